@@ -1,0 +1,1 @@
+"""mobivio backend: measurements -> trajectory (GTSAM), evaluation, baselines, CLI."""

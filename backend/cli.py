@@ -1,0 +1,70 @@
+"""mobivio: visual-inertial odometry toolkit (simulate, characterize IMUs, run, compare).
+
+Each subcommand prints one line and exits with code 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Callable
+
+from frontend import __version__
+from frontend.errors import InputError
+
+from . import commands
+
+logger = logging.getLogger("mobivio")
+
+NOT_YET = {
+    "run": ("VIO on a sequence -> run folder", 5),
+    "sfm": ("COLMAP baseline on the same images", 6),
+    "eval": ("ATE / RPE of an estimate against ground truth", 6),
+    "compare": ("VIO vs COLMAP vs ground truth -> report", 6),
+    "experiment": ("config-driven grid of runs -> results table + plots", 7),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mobivio", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"mobivio {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    commands.add_simulate(sub)
+    commands.add_info(sub)
+    commands.add_imu(sub)
+    for name, (summary, issue) in NOT_YET.items():
+        p = sub.add_parser(name, help=f"{summary} (not implemented yet)", add_help=True)
+        p.add_argument("args", nargs="*", help=argparse.SUPPRESS)
+        p.set_defaults(func=_not_implemented(name, issue))
+    return parser
+
+
+def _not_implemented(name: str, issue: int) -> Callable[[argparse.Namespace], int]:
+    def run(args: argparse.Namespace) -> int:
+        raise InputError(
+            f"'mobivio {name}' is not implemented yet (planned in issue #{issue})"
+        )
+
+    return run
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        print(f"mobivio {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"mobivio {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,7 @@
+"""One module per `mobivio` subcommand: parse arguments, call the stages, write outputs."""
+
+from .imu import add_imu
+from .info import add_info
+from .simulate import add_simulate
+
+__all__ = ["add_imu", "add_info", "add_simulate"]

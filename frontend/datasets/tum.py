@@ -1,0 +1,39 @@
+"""TUM trajectory files: `t x y z qx qy qz qw` per line, t in seconds."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
+from ..types import Trajectory
+from .csvio import check_increasing, read_numeric_csv
+
+
+def read_tum(path: Path) -> Trajectory:
+    """Read a TUM trajectory (space separated, `#` comments)."""
+    path = Path(path)
+    t, values = read_numeric_csv(path, 8, delimiter=None)
+    check_increasing(path, t)
+    quat_xyzw = values[:, 3:7]
+    quat_wxyz = quat_xyzw[:, [3, 0, 1, 2]]
+    return Trajectory(t, make_pose(matrix_from_quat_wxyz(quat_wxyz), values[:, 0:3]))
+
+
+def format_tum(traj: Trajectory) -> str:
+    """TUM text for `traj` (full float precision, so a write-read round trip is exact)."""
+    quat_xyzw = quat_wxyz_from_matrix(traj.world_from_body[:, :3, :3])[:, [1, 2, 3, 0]]
+    rows = np.hstack([traj.timestamps[:, None], traj.positions, quat_xyzw])
+    lines = ["# timestamp tx ty tz qx qy qz qw"]
+    lines += [" ".join(f"{x:.17g}" for x in row) for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_tum(path: Path, traj: Trajectory) -> None:
+    """Write `traj` atomically (temporary file, then rename)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(format_tum(traj), encoding="utf-8")
+    os.replace(tmp, path)

@@ -1,0 +1,104 @@
+"""Procedural hand-held motion: a person sweeping a tablet around a room (AR use)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import inverse, make_pose, quat_wxyz_from_matrix
+from .motion import SplineMotion
+
+
+@dataclass(frozen=True, kw_only=True)
+class HandheldConfig:
+    """Sum-of-sinusoids device path looking at a wandering target point."""
+
+    center_m: tuple[float, ...] = (0.0, 0.0, 1.4)
+    """Mean device position, metres in the room frame (x, y, z up); (0, 0) = room centre."""
+    amplitude_m: tuple[float, ...] = (0.6, 0.4, 0.15)
+    """Per-axis amplitude of the slow device motion, metres."""
+    target_distance_m: float = 2.2
+    """Distance from the device to the point it looks at, metres."""
+    target_amplitude_m: tuple[float, ...] = (1.2, 1.2, 0.4)
+    """Per-axis amplitude of the looked-at point's wandering, metres."""
+    frequency_range_hz: tuple[float, ...] = (0.05, 0.35)
+    """Frequencies of the slow motion components, Hz."""
+    num_components: int = 3
+    """Sinusoids per axis."""
+    tremor_amplitude_m: float = 0.002
+    """Hand tremor amplitude, metres (2-6 Hz)."""
+    roll_amplitude_deg: float = 6.0
+    """Roll of the device about its viewing axis, degrees."""
+    static_start_s: float = 1.0
+    """The device rests this long before moving (static initialization), seconds."""
+    ramp_s: float = 1.0
+    """Smooth ramp from rest to full motion, seconds."""
+    sample_rate_hz: float = 200.0
+    """Grid on which the motion is sampled before the spline fit, Hz."""
+
+
+def _sinusoids(
+    t: np.ndarray, amplitude: np.ndarray, conf: HandheldConfig, rng
+) -> np.ndarray:
+    f_lo, f_hi = conf.frequency_range_hz
+    out = np.zeros((len(t), 3))
+    for axis in range(3):
+        for _ in range(conf.num_components):
+            f = rng.uniform(f_lo, f_hi)
+            out[:, axis] += (
+                amplitude[axis]
+                / conf.num_components
+                * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
+            )
+    return out
+
+
+def _ramp(t: np.ndarray, start: float, length: float) -> np.ndarray:
+    """Quintic smoothstep 0 -> 1: position, velocity and acceleration continuous."""
+    x = np.clip((t - start) / max(length, 1e-9), 0.0, 1.0)
+    return x**3 * (10 - 15 * x + 6 * x**2)
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, roll: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) world_from_cam rotations, OpenCV camera (x right, y down, z forward)."""
+    z = target - eye
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    x = np.cross(z, np.array([0.0, 0.0, 1.0]))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    y = np.cross(z, x)
+    c, s = np.cos(roll)[:, None], np.sin(roll)[:, None]
+    x, y = c * x + s * y, -s * x + c * y
+    return np.stack([x, y, z], axis=2)
+
+
+def handheld_motion(
+    conf: HandheldConfig,
+    duration_s: float,
+    room_center: np.ndarray,
+    body_from_cam: np.ndarray,
+    rng: np.random.Generator,
+) -> SplineMotion:
+    """Motion over [0, duration_s] (plus a margin) of a body carrying the camera."""
+    margin = 1.0
+    t = np.arange(-margin, duration_s + margin + 1e-9, 1.0 / conf.sample_rate_hz)
+    ramp = _ramp(t, conf.static_start_s, conf.ramp_s)[:, None]
+    center = np.array([room_center[0], room_center[1], 0.0]) + np.asarray(conf.center_m)
+    eye = center + ramp * _sinusoids(t, np.asarray(conf.amplitude_m), conf, rng)
+    tremor_f = rng.uniform(2.0, 6.0, 3)
+    eye = eye + ramp * conf.tremor_amplitude_m * np.sin(
+        2 * np.pi * tremor_f * t[:, None] + rng.uniform(0, 2 * np.pi, 3)
+    )
+    heading = rng.uniform(0, 2 * np.pi)
+    ahead = np.array([np.cos(heading), np.sin(heading), -0.25]) * conf.target_distance_m
+    wander = _sinusoids(t, np.asarray(conf.target_amplitude_m), conf, rng)
+    target = center + ahead + ramp * wander
+    roll = (
+        ramp[:, 0]
+        * np.deg2rad(conf.roll_amplitude_deg)
+        * np.sin(2 * np.pi * rng.uniform(0.1, 0.3) * t + rng.uniform(0, 2 * np.pi))
+    )
+    world_from_cam = make_pose(look_at(eye, target, roll), eye)
+    world_from_body = world_from_cam @ inverse(body_from_cam)
+    quat = quat_wxyz_from_matrix(world_from_body[:, :3, :3])
+    return SplineMotion(t, world_from_body[:, :3, 3], quat)

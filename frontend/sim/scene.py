@@ -1,0 +1,263 @@
+"""A textured room with boxes, ray cast on the CPU with open3d's RaycastingScene.
+
+Every surface is a textured rectangle ("face"). A ray's hit point is mapped to
+texture coordinates on its face and looked up in one texture atlas (bilinear), so
+each pixel's intensity comes from the exact 3D point the lens model sends it to.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..camera import pixel_grid, unproject
+from ..types import CameraModel
+
+
+@dataclass(frozen=True)
+class Face:
+    """A textured rectangle: points origin + a * u_axis + b * v_axis, 0<=a<=size_u."""
+
+    origin: np.ndarray  # (3,) metres, world
+    u_axis: np.ndarray  # (3,) unit vector
+    v_axis: np.ndarray  # (3,) unit vector
+    size_m: tuple[float, float]  # extent along u and v, metres
+    texture: np.ndarray  # (H, W) float32 intensities 0..255; H along v, W along u
+
+    @property
+    def normal(self) -> np.ndarray:
+        n = np.cross(self.u_axis, self.v_axis)
+        return n / np.linalg.norm(n)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SceneConfig:
+    """The rendered environment."""
+
+    room_size_m: tuple[float, ...] = (6.0, 5.0, 3.0)
+    """Room extent along x, y, z in metres (grown to fit a trajectory if needed)."""
+    num_boxes: int = 10
+    """Boxes standing along the walls."""
+    texel_m: float = 0.006
+    """Texture resolution, metres per texel."""
+    ambient: float = 0.45
+    """Share of light that does not depend on the surface orientation (0..1)."""
+    image_noise_sigma: float = 2.0
+    """Gaussian sensor noise, grey levels (0..255)."""
+
+
+def make_texture(height: int, width: int, rng: np.random.Generator) -> np.ndarray:
+    """Corner-rich texture: multi-scale noise plus random shapes, (H, W) float32."""
+    tex = np.zeros((height, width), np.float32)
+    for cell, weight in ((160, 45.0), (40, 25.0), (10, 15.0), (3, 8.0)):
+        small = rng.standard_normal((height // cell + 2, width // cell + 2)).astype(
+            np.float32
+        )
+        tex += weight * cv2.resize(
+            small, (width, height), interpolation=cv2.INTER_CUBIC
+        )
+    tex += 128.0
+    num_shapes = int(height * width / 900)
+    for _ in range(num_shapes):
+        colour = float(rng.uniform(10, 245))
+        x, y = int(rng.integers(0, width)), int(rng.integers(0, height))
+        size = int(rng.integers(4, 45))
+        kind = rng.integers(0, 3)
+        if kind == 0:
+            cv2.rectangle(
+                tex, (x, y), (x + size, y + int(size * rng.uniform(0.4, 2))), colour, -1
+            )
+        elif kind == 1:
+            cv2.circle(tex, (x, y), size // 2, colour, -1)
+        else:
+            x2, y2 = x + int(rng.integers(-60, 60)), y + int(rng.integers(-60, 60))
+            cv2.line(tex, (x, y), (x2, y2), colour, int(rng.integers(2, 6)))
+    tex = cv2.GaussianBlur(tex, (0, 0), 0.8)
+    return np.clip(tex, 0, 255)
+
+
+def _box_faces(center, size, yaw, rng, texel_m, inward: bool) -> list[Face]:
+    c, s = np.cos(yaw), np.sin(yaw)
+    axes = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # rows: box x, y, z
+    half = np.asarray(size) / 2
+    faces = []
+    for k in range(3):
+        i, j = (k + 1) % 3, (k + 2) % 3
+        for sign in (-1.0, 1.0):
+            u, v = axes[i], axes[j]
+            if (sign < 0) != inward:
+                u, v = v, u  # normal = u x v points outward (or inward for a room)
+                su, sv = size[j], size[i]
+            else:
+                su, sv = size[i], size[j]
+            corner = (
+                center
+                + sign * half[k] * axes[k]
+                - half[i] * axes[i]
+                - half[j] * axes[j]
+            )
+            h = max(2, int(np.ceil(sv / texel_m)))
+            w = max(2, int(np.ceil(su / texel_m)))
+            faces.append(Face(corner, u, v, (su, sv), make_texture(h, w, rng)))
+    return faces
+
+
+def build_room(
+    conf: SceneConfig, rng: np.random.Generator, keep_clear: np.ndarray | None = None
+) -> list[Face]:
+    """Room (origin at a floor corner) plus boxes, avoiding points in `keep_clear`."""
+    size = np.asarray(conf.room_size_m, float)
+    room_texel = max(
+        conf.texel_m * 1.5, float(size.max()) / 2500
+    )  # keeps the atlas small
+    faces = _box_faces(size / 2, size, 0.0, rng, room_texel, inward=True)
+    placed, tries = 0, 0
+    while placed < conf.num_boxes and tries < 50 * max(conf.num_boxes, 1):
+        tries += 1
+        box = rng.uniform([0.3, 0.3, 0.3], [1.0, 1.0, 1.2])
+        wall = rng.integers(0, 4)
+        along = rng.uniform(0.6, size[wall % 2] - 0.6) if wall < 2 else None
+        x = rng.uniform(0.6, size[0] - 0.6)
+        y = rng.uniform(0.6, size[1] - 0.6)
+        offset = 0.1 + box.max() / 2
+        x, y = {
+            0: (offset, along or y),
+            1: (x, offset),
+            2: (size[0] - offset, y),
+            3: (x, size[1] - offset),
+        }[int(wall)]
+        center = np.array([x, y, box[2] / 2])
+        if (
+            keep_clear is not None
+            and np.min(np.linalg.norm(keep_clear[:, :2] - center[:2], axis=1))
+            < box.max() + 0.5
+        ):
+            continue
+        faces += _box_faces(
+            center, box, rng.uniform(0, np.pi), rng, conf.texel_m, False
+        )
+        placed += 1
+    return faces
+
+
+_PAD = 2  # texels of replicated border around each face in the atlas
+
+
+class Renderer:
+    """Casts one ray per pixel through a lens model into a list of faces."""
+
+    def __init__(self, faces: list[Face], ambient: float = 0.45):
+        import open3d as o3d
+
+        self._o3d = o3d
+        self.faces = faces
+        verts, tris = [], []
+        for f in faces:
+            a = f.origin
+            b, c = a + f.u_axis * f.size_m[0], a + f.v_axis * f.size_m[1]
+            d = b + f.v_axis * f.size_m[1]
+            base = len(verts)
+            verts += [a, b, d, c]
+            tris += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
+        self._scene = o3d.t.geometry.RaycastingScene()
+        self._scene.add_triangles(
+            o3d.core.Tensor(np.asarray(verts, np.float32)),
+            o3d.core.Tensor(np.asarray(tris, np.uint32)),
+        )
+        # one atlas, faces stacked vertically, each padded by a replicated border so
+        # that bilinear lookups at a face's edge never read its neighbour
+        light = np.array([0.3, 0.5, 0.81])
+        tiles = [
+            cv2.copyMakeBorder(
+                f.texture * (ambient + (1 - ambient) * abs(float(f.normal @ light))),
+                _PAD,
+                _PAD,
+                _PAD,
+                _PAD,
+                cv2.BORDER_REPLICATE,
+            )
+            for f in faces
+        ]
+        heights = [tile.shape[0] for tile in tiles]
+        self._row0 = (np.cumsum([0] + heights[:-1]) + _PAD).astype(np.float32)
+        atlas = np.zeros(
+            (sum(heights), max(tile.shape[1] for tile in tiles)), np.float32
+        )
+        for tile, r0 in zip(tiles, self._row0, strict=True):
+            atlas[int(r0) - _PAD : int(r0) - _PAD + tile.shape[0], : tile.shape[1]] = (
+                tile
+            )
+        if atlas.shape[0] >= 32767 or atlas.shape[1] >= 32767:
+            raise ValueError(
+                f"texture atlas {atlas.shape} too large: raise SceneConfig.texel_m"
+            )
+        self._atlas = atlas
+        # atlas coordinates of each triangle's three vertices (texel centres at integers)
+        corners = []
+        for f, r0 in zip(faces, self._row0, strict=True):
+            h, w = f.texture.shape
+            a, b, d, c = (
+                np.array(x, np.float32) + [_PAD - 0.5, r0 - 0.5]
+                for x in ((0, 0), (w, 0), (w, h), (0, h))
+            )
+            corners += [[a, b, d], [a, d, c]]
+        tri = np.asarray(corners, np.float32)  # (T, 3, 2)
+        self._tex0, self._tex_du, self._tex_dv = (
+            tri[:, 0],
+            tri[:, 1] - tri[:, 0],
+            tri[:, 2] - tri[:, 0],
+        )
+        self._bearings: dict[int, np.ndarray] = {}
+
+    def _bearings_of(self, model: CameraModel) -> np.ndarray:
+        key = hash(
+            (
+                model.width,
+                model.height,
+                model.K.tobytes(),
+                model.distortion_coeffs.tobytes(),
+            )
+        )
+        if key not in self._bearings:
+            self._bearings[key] = unproject(model, pixel_grid(model)).astype(np.float32)
+        return self._bearings[key]
+
+    def render(
+        self, model: CameraModel, world_from_cam: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free intensity (H, W) float32 and ray depth along the bearing (H, W), metres."""
+        bearings = self._bearings_of(model)
+        rays = np.empty((len(bearings), 6), np.float32)
+        rays[:, :3] = world_from_cam[:3, 3]
+        rays[:, 3:] = bearings @ world_from_cam[:3, :3].T.astype(np.float32)
+        hit = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(rays))
+        dist = hit["t_hit"].numpy()
+        valid = np.isfinite(dist)
+        tri = hit["primitive_ids"].numpy().astype(np.int64)
+        tri[~valid] = 0
+        bary = hit["primitive_uvs"].numpy()  # weights of the 2nd and 3rd vertex
+        tex = (
+            self._tex0[tri]
+            + bary[:, :1] * self._tex_du[tri]
+            + bary[:, 1:] * self._tex_dv[tri]
+        )
+        shape = (model.height, model.width)
+        image = cv2.remap(
+            self._atlas,
+            tex.reshape(shape + (2,)),
+            None,
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        image[~valid.reshape(shape)] = 0
+        return image, np.where(valid, dist, np.inf).reshape(shape)
+
+
+def add_sensor_noise(
+    image: np.ndarray, sigma: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Gaussian read noise and 8-bit quantization."""
+    noisy = image + rng.standard_normal(image.shape, dtype=np.float32) * sigma
+    return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)

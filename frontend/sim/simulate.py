@@ -1,0 +1,342 @@
+"""`mobivio simulate`: a complete ASL sequence with exact ground truth."""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from ..config import StrEnum, dump_yaml
+from ..datasets import euroc
+from ..datasets.device import save_device
+from ..errors import InputError
+from ..geometry import make_pose
+from ..noise import ImuNoiseModel
+from ..types import CameraCalibration, CameraModel, DistortionModel, Trajectory
+from .handheld import HandheldConfig, handheld_motion
+from .imu import SimulatedImu, simulate_imu
+from .motion import SplineMotion, motion_from_poses
+from .scene import Renderer, SceneConfig, add_sensor_noise, build_room
+
+logger = logging.getLogger(__name__)
+
+# Android device axes (x right, y up, z out of the screen) vs the rear camera (OpenCV)
+TABLET_BODY_FROM_CAM = (
+    1.0,
+    0,
+    0,
+    0.05,
+    0,
+    -1.0,
+    0,
+    0.03,
+    0,
+    0,
+    -1.0,
+    0.0,
+    0,
+    0,
+    0,
+    1.0,
+)
+
+
+class MotionSource(StrEnum):
+    HANDHELD = "handheld"
+    FILE = "file"
+
+
+@dataclass(frozen=True, kw_only=True)
+class MotionConfig:
+    source: MotionSource = MotionSource.HANDHELD
+    """`handheld` (procedural) or `file` (a real trajectory, smoothed)."""
+    trajectory_path: str = ""
+    """TUM `.txt` or EuRoC ground-truth `.csv`, for source `file` (relative: to the config)."""
+    start_s: float = 0.0
+    """Seconds into the trajectory file where the sequence starts."""
+    smoothing_s: float = 0.1
+    """Gaussian smoothing of the file trajectory, seconds (realistic accelerations)."""
+    handheld: HandheldConfig = field(default_factory=HandheldConfig)
+    """Procedural hand-held motion, for source `handheld`."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ImuSimConfig:
+    device: str = "asus_tf201"
+    """Device noise file: a name in configs/devices or a path."""
+    rate_hz: float | None = None
+    """IMU sample rate, Hz; default: the device's rate."""
+    use_noise: bool = True
+    """False gives exact (noise- and bias-free) measurements."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class CameraSimConfig:
+    rate_hz: float = 30.0
+    """Frame rate, Hz."""
+    width: int = 640
+    """Image width, pixels."""
+    height: int = 480
+    """Image height, pixels."""
+    intrinsics: tuple[float, ...] = (500.0, 500.0, 319.5, 239.5)
+    """fx, fy, cx, cy in pixels."""
+    distortion_coeffs: tuple[float, ...] = (-0.25, 0.07, 2e-4, 2e-5)
+    """Radial-tangential k1, k2, p1, p2."""
+    body_from_cam: tuple[float, ...] = TABLET_BODY_FROM_CAM
+    """Row-major 4x4 pose of cam0 in the body (IMU) frame, metres."""
+    stereo: bool = False
+    """Also render cam1."""
+    body_from_cam1: tuple[float, ...] | None = None
+    """Row-major 4x4 pose of cam1; default: cam0 shifted by `baseline_m` along its x."""
+    baseline_m: float = 0.11
+    """Stereo baseline when `body_from_cam1` is not given, metres."""
+    time_offset_s: float = 0.0123
+    """Time of the first frame after the first IMU sample, seconds."""
+    render: bool = True
+    """False writes only the image lists and calibration (fast tests)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimulatorConfig:
+    duration_s: float = 20.0
+    """Sequence length, seconds."""
+    seed: int = 0
+    """Seed of every random draw (motion, scene, noise)."""
+    start_time_ns: int = 1_700_000_000_000_000_000
+    """Absolute time of the first IMU sample, nanoseconds."""
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    imu: ImuSimConfig = field(default_factory=ImuSimConfig)
+    camera: CameraSimConfig = field(default_factory=CameraSimConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """What the simulator produced, before rendering (times relative to the start)."""
+
+    motion: SplineMotion
+    imu: SimulatedImu
+    imu_ns: np.ndarray  # (N,) int64 absolute stamps
+    frame_t: np.ndarray  # (F,) float64 relative seconds
+    frame_ns: np.ndarray  # (F,) int64 absolute stamps
+    cameras: tuple[CameraCalibration, ...]
+    room_size_m: np.ndarray  # (3,)
+    ground_truth: Trajectory  # at IMU times, absolute seconds, with biases
+
+
+def _pose16(values: tuple[float, ...], name: str) -> np.ndarray:
+    if len(values) != 16:
+        raise InputError(
+            f"camera.{name} needs 16 numbers (row-major 4x4), got {len(values)}"
+        )
+    return np.asarray(values, float).reshape(4, 4)
+
+
+def _cameras(conf: CameraSimConfig) -> tuple[CameraCalibration, ...]:
+    model = CameraModel.from_intrinsics(
+        conf.width,
+        conf.height,
+        conf.intrinsics,
+        DistortionModel.RADTAN,
+        conf.distortion_coeffs,
+    )
+    body_from_cam0 = _pose16(conf.body_from_cam, "body_from_cam")
+    cams = [CameraCalibration("cam0", model, body_from_cam0, conf.rate_hz)]
+    if conf.stereo:
+        if conf.body_from_cam1 is not None:
+            body_from_cam1 = _pose16(conf.body_from_cam1, "body_from_cam1")
+        else:
+            body_from_cam1 = body_from_cam0 @ make_pose(
+                np.eye(3), [conf.baseline_m, 0, 0]
+            )
+        cams.append(CameraCalibration("cam1", model, body_from_cam1, conf.rate_hz))
+    return tuple(cams)
+
+
+def _file_motion(
+    conf: MotionConfig, duration_s: float, trajectory: Trajectory
+) -> SplineMotion:
+    t0 = trajectory.timestamps[0] + conf.start_s - 1.0  # 1 s margin on both ends
+    t1 = t0 + duration_s + 2.0
+    if t0 < trajectory.timestamps[0] or t1 > trajectory.timestamps[-1]:
+        span = trajectory.timestamps[-1] - trajectory.timestamps[0]
+        raise InputError(
+            f"{conf.trajectory_path}: needs {conf.start_s - 1.0:.1f}..{conf.start_s + duration_s + 1:.1f}"
+            f" s but the trajectory spans 0..{span:.1f} s; lower duration_s or motion.start_s"
+        )
+    keep = (trajectory.timestamps >= t0 - 0.5) & (trajectory.timestamps <= t1 + 0.5)
+    motion = motion_from_poses(
+        trajectory.timestamps[keep], trajectory.world_from_body[keep], conf.smoothing_s
+    )
+    # the spline's clock starts at the first kept sample; sequence time 0 is t0 + 1 s
+    return motion.moved(t0 + 1.0 - trajectory.timestamps[keep][0])
+
+
+def simulate(
+    conf: SimulatorConfig, noise: ImuNoiseModel, trajectory: Trajectory | None = None
+) -> Simulation:
+    """Motion, IMU and ground truth (no images). `trajectory` feeds source `file`."""
+    rng = np.random.default_rng(conf.seed)
+    cameras = _cameras(conf.camera)
+    room = np.asarray(conf.scene.room_size_m, float)
+    if conf.motion.source is MotionSource.FILE:
+        if trajectory is None:
+            raise InputError(
+                "motion.source is 'file' but no motion.trajectory_path was given"
+            )
+        motion = _file_motion(conf.motion, conf.duration_s, trajectory)
+        positions = motion.state(np.linspace(0, conf.duration_s, 500)).world_from_body[
+            :, :3, 3
+        ]
+        lo, hi = positions.min(0) - 1.5, positions.max(0) + 1.5
+        lo[2] = min(lo[2], 0.0)  # the room's floor is z = 0
+        room = np.maximum(hi - lo, room)
+        motion = motion.moved(offset_m=-lo)
+    else:
+        motion = handheld_motion(
+            conf.motion.handheld,
+            conf.duration_s,
+            room / 2,
+            cameras[0].body_from_cam,
+            rng,
+        )
+    rate = conf.imu.rate_hz or noise.rate_hz
+    num_imu = int(np.floor(conf.duration_s * rate)) + 1
+    imu_t = np.arange(num_imu) / rate
+    frame_t = (
+        conf.camera.time_offset_s
+        + np.arange(
+            int(
+                np.floor(
+                    (conf.duration_s - conf.camera.time_offset_s) * conf.camera.rate_hz
+                )
+            )
+            + 1
+        )
+        / conf.camera.rate_hz
+    )
+    frame_t = frame_t[frame_t <= imu_t[-1]]
+    sim_imu = simulate_imu(motion, imu_t, noise, rng, conf.imu.use_noise)
+    imu_ns = conf.start_time_ns + np.round(imu_t * 1e9).astype(np.int64)
+    frame_ns = conf.start_time_ns + np.round(frame_t * 1e9).astype(np.int64)
+    state = motion.state(imu_t)
+    truth = Trajectory(
+        imu_ns * 1e-9,
+        state.world_from_body,
+        state.velocity,
+        sim_imu.gyro_bias,
+        sim_imu.accel_bias,
+    )
+    return Simulation(motion, sim_imu, imu_ns, frame_t, frame_ns, cameras, room, truth)
+
+
+def _frames_world_from_cam(sim: Simulation, cam: CameraCalibration) -> np.ndarray:
+    return sim.motion.state(sim.frame_t).world_from_body @ cam.body_from_cam
+
+
+def render_frames(
+    conf: SimulatorConfig, sim: Simulation, out_dir: Path, renderer: Renderer
+) -> float:
+    """Render and write every frame of every camera; returns seconds spent."""
+    start = time.perf_counter()
+    jobs = []
+    for cam_idx, cam in enumerate(sim.cameras):
+        paths = euroc.write_image_list(out_dir / "mav0" / cam.name, sim.frame_ns)
+        poses = _frames_world_from_cam(sim, cam)
+        jobs += [(cam_idx, j, cam, poses[j], p) for j, p in enumerate(paths)]
+    if not conf.camera.render:
+        return 0.0
+
+    def finish(intensity: np.ndarray, cam_idx: int, j: int, path: Path) -> None:
+        rng = np.random.default_rng([conf.seed, cam_idx, j])  # per image: order-free
+        image = add_sensor_noise(intensity, conf.scene.image_noise_sigma, rng)
+        if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
+            raise OSError(f"{path}: could not write image")
+
+    # ray casting runs in this thread while noise and PNG encoding overlap in another
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        pending = []
+        for cam_idx, j, cam, world_from_cam, path in tqdm(
+            jobs, desc="render", unit="img", disable=None, leave=False
+        ):
+            intensity, _ = renderer.render(cam.model, world_from_cam)
+            pending.append(pool.submit(finish, intensity, cam_idx, j, path))
+            if len(pending) > 8:
+                pending.pop(0).result()
+        for future in pending:
+            future.result()
+    return time.perf_counter() - start
+
+
+def write_sequence(
+    out_dir: Path, conf: SimulatorConfig, sim: Simulation, noise: ImuNoiseModel
+) -> dict[str, float]:
+    """Write the ASL folder atomically: built beside `out_dir`, renamed when complete."""
+    out_dir = Path(out_dir)
+    tmp = out_dir.with_name(f".{out_dir.name}.tmp-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    mav0 = tmp / "mav0"
+    try:
+        euroc.write_imu(mav0 / "imu0" / "data.csv", sim.imu.samples, sim.imu_ns)
+        rate = sim.imu.samples.rate_hz
+        model = noise.at_rate(rate)
+        euroc.write_imu_yaml(
+            mav0 / "imu0" / "sensor.yaml",
+            rate,
+            {
+                "gyroscope_noise_density": float(
+                    np.sqrt(np.mean(model.gyro_density**2))
+                ),
+                "gyroscope_random_walk": float(
+                    np.sqrt(np.mean(model.gyro_random_walk**2))
+                ),
+                "accelerometer_noise_density": float(
+                    np.sqrt(np.mean(model.accel_density**2))
+                ),
+                "accelerometer_random_walk": float(
+                    np.sqrt(np.mean(model.accel_random_walk**2))
+                ),
+            },
+        )
+        for cam in sim.cameras:
+            euroc.write_camera_yaml(mav0 / cam.name / "sensor.yaml", cam)
+        euroc.write_ground_truth(
+            mav0 / "state_groundtruth_estimate0" / "data.csv",
+            sim.ground_truth,
+            sim.imu_ns,
+        )
+        (mav0 / "body.yaml").write_text("%YAML:1.0\ncomment: mobivio simulation\n")
+        (tmp / "simulation.yaml").write_text(dump_yaml(conf), encoding="utf-8")
+        save_device(
+            tmp / "device.yaml", model, header="IMU noise used by the simulation"
+        )
+        scene_conf = SceneConfig(
+            **{**conf.scene.__dict__, "room_size_m": tuple(sim.room_size_m)}
+        )
+        keep_clear = sim.ground_truth.positions[:: max(1, len(sim.ground_truth) // 400)]
+        faces = build_room(
+            scene_conf, np.random.default_rng([conf.seed, 7]), keep_clear
+        )
+        render_s = render_frames(conf, sim, tmp, Renderer(faces, conf.scene.ambient))
+        if out_dir.exists():
+            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
+            os.replace(out_dir, old)
+            os.replace(tmp, out_dir)
+            shutil.rmtree(old)
+        else:
+            os.replace(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return {
+        "render_s": render_s,
+        "num_frames": float(len(sim.frame_t) * len(sim.cameras)),
+    }

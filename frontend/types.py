@@ -1,0 +1,251 @@
+"""Data contracts between the stages: frozen dataclasses of stacked numpy arrays."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+
+class DistortionModel(str, Enum):
+    """Lens distortion models (EuRoC/Kalibr names)."""
+
+    NONE = "none"
+    RADTAN = "radial-tangential"
+    EQUIDISTANT = "equidistant"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+def _check_shape(name: str, array: np.ndarray, shape: tuple[int | None, ...]) -> None:
+    ok = array.ndim == len(shape) and all(
+        s is None or s == a for s, a in zip(shape, array.shape, strict=True)
+    )
+    if not ok:
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        raise InputError(f"{name} has shape {array.shape}, expected {want}")
+
+
+def _check_timestamps(name: str, t: np.ndarray) -> None:
+    _check_shape(name, t, (None,))
+    if not np.all(np.isfinite(t)):
+        i = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise InputError(f"{name} is not finite at index {i}: {t[i]}")
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise InputError(f"{name} not increasing at index {i}: {t[i - 1]} >= {t[i]}")
+
+
+@dataclass(frozen=True)
+class ImuSamples:
+    """Raw IMU readings in the IMU (= body) frame."""
+
+    timestamps: np.ndarray  # (N,) float64, seconds
+    gyro: np.ndarray  # (N, 3) float64, rad/s, IMU frame
+    accel: np.ndarray  # (N, 3) float64, m/s^2 specific force, IMU frame
+    gravity_removed: bool = False
+    """True for phone "linear acceleration" streams: gravity already subtracted."""
+
+    def __post_init__(self) -> None:
+        _check_timestamps("IMU timestamps", self.timestamps)
+        n = len(self.timestamps)
+        _check_shape("IMU gyro", self.gyro, (n, 3))
+        _check_shape("IMU accel", self.accel, (n, 3))
+
+    def __len__(self) -> int:
+        return len(self.timestamps)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.timestamps[-1] - self.timestamps[0]) if len(self) else 0.0
+
+    @property
+    def rate_hz(self) -> float:
+        """Mean sample rate from the timestamps."""
+        return (len(self) - 1) / self.duration_s if len(self) > 1 else 0.0
+
+    def slice(self, t_start: float, t_end: float) -> ImuSamples:
+        """Samples with t_start <= t <= t_end."""
+        keep = (self.timestamps >= t_start) & (self.timestamps <= t_end)
+        return ImuSamples(
+            self.timestamps[keep],
+            self.gyro[keep],
+            self.accel[keep],
+            self.gravity_removed,
+        )
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Pinhole intrinsics with lens distortion; pixel centres at integer coordinates."""
+
+    width: int  # pixels
+    height: int  # pixels
+    K: (
+        np.ndarray
+    )  # (3, 3) float64 intrinsic matrix [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]
+    distortion_model: DistortionModel = DistortionModel.NONE
+    distortion_coeffs: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    # (4,) float64: radtan k1 k2 p1 p2, equidistant k1 k2 k3 k4
+
+    def __post_init__(self) -> None:
+        _check_shape("camera K", self.K, (3, 3))
+        _check_shape("camera distortion_coeffs", self.distortion_coeffs, (4,))
+        if self.width <= 0 or self.height <= 0:
+            raise InputError(
+                f"camera resolution {self.width}x{self.height} must be > 0"
+            )
+        if self.K[0, 0] <= 0 or self.K[1, 1] <= 0:
+            raise InputError(
+                f"camera focal lengths {self.K[0, 0]}, {self.K[1, 1]} must be > 0"
+            )
+
+    @classmethod
+    def from_intrinsics(
+        cls,
+        width: int,
+        height: int,
+        intrinsics: tuple[float, float, float, float] | np.ndarray | list[float],
+        distortion_model: DistortionModel | str = DistortionModel.NONE,
+        distortion_coeffs: np.ndarray | list[float] | None = None,
+    ) -> CameraModel:
+        """Build from EuRoC-style `[fu, fv, cu, cv]`."""
+        fx, fy, cx, cy = (float(x) for x in intrinsics)
+        K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+        coeffs = (
+            np.zeros(4)
+            if distortion_coeffs is None
+            else np.asarray(distortion_coeffs, float)
+        )
+        return cls(
+            int(width), int(height), K, DistortionModel(distortion_model), coeffs
+        )
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        """(4,) fx, fy, cx, cy in pixels."""
+        return np.array([self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]])
+
+
+@dataclass(frozen=True)
+class CameraCalibration:
+    """One camera of a rig: intrinsics and where it sits on the body."""
+
+    name: str  # folder name, e.g. "cam0"
+    model: CameraModel
+    body_from_cam: np.ndarray  # (4, 4) float64, EuRoC T_BS
+    rate_hz: float
+
+    def __post_init__(self) -> None:
+        _check_shape(f"{self.name} body_from_cam", self.body_from_cam, (4, 4))
+        R = self.body_from_cam[:3, :3]
+        if not np.allclose(R @ R.T, np.eye(3), atol=1e-5) or np.linalg.det(R) < 0:
+            raise InputError(
+                f"{self.name} body_from_cam rotation is not a rotation matrix"
+            )
+
+
+@dataclass(frozen=True)
+class ImageStream:
+    """Timestamps and file paths of one camera's images (loaded on demand)."""
+
+    camera: str  # camera name, e.g. "cam0"
+    timestamps: np.ndarray  # (N,) float64, seconds
+    paths: tuple[Path, ...]  # N image files
+
+    def __post_init__(self) -> None:
+        _check_timestamps(f"{self.camera} image timestamps", self.timestamps)
+        if len(self.paths) != len(self.timestamps):
+            raise InputError(
+                f"{self.camera}: {len(self.paths)} paths for {len(self.timestamps)} timestamps"
+            )
+
+    def __len__(self) -> int:
+        return len(self.timestamps)
+
+    def load(self, i: int) -> np.ndarray:
+        """Image `i` as (H, W) uint8 grayscale; InputError when unreadable."""
+        import cv2
+
+        image = cv2.imread(str(self.paths[i]), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise InputError(
+                f"{self.paths[i]}: cannot read image (missing or corrupt file)"
+            )
+        return image
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Body poses over time, optionally with velocity and IMU biases."""
+
+    timestamps: np.ndarray  # (N,) float64, seconds
+    world_from_body: np.ndarray  # (N, 4, 4) float64
+    velocity: np.ndarray | None = None  # (N, 3) float64, m/s, world frame
+    gyro_bias: np.ndarray | None = None  # (N, 3) float64, rad/s
+    accel_bias: np.ndarray | None = None  # (N, 3) float64, m/s^2
+
+    def __post_init__(self) -> None:
+        _check_timestamps("trajectory timestamps", self.timestamps)
+        n = len(self.timestamps)
+        _check_shape("trajectory world_from_body", self.world_from_body, (n, 4, 4))
+        for name in ("velocity", "gyro_bias", "accel_bias"):
+            value = getattr(self, name)
+            if value is not None:
+                _check_shape(f"trajectory {name}", value, (n, 3))
+
+    def __len__(self) -> int:
+        return len(self.timestamps)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(N, 3) body origins in world, metres."""
+        return self.world_from_body[:, :3, 3]
+
+    @property
+    def path_length_m(self) -> float:
+        return float(np.linalg.norm(np.diff(self.positions, axis=0), axis=1).sum())
+
+
+@dataclass(frozen=True)
+class Sequence:
+    """Everything recorded in one sequence folder."""
+
+    name: str
+    root: Path  # the folder that holds mav0/
+    imu: ImuSamples
+    cameras: tuple[CameraCalibration, ...]
+    images: tuple[ImageStream, ...]  # one per camera, same order
+    ground_truth: Trajectory | None = None
+
+    def __post_init__(self) -> None:
+        if len(self.cameras) != len(self.images):
+            raise InputError(
+                f"{self.name}: {len(self.cameras)} cameras, {len(self.images)} streams"
+            )
+
+    @property
+    def is_stereo(self) -> bool:
+        return len(self.cameras) >= 2
+
+
+@dataclass(frozen=True)
+class Tracks:
+    """Flat table of feature observations."""
+
+    frame_timestamps: np.ndarray  # (F,) float64, seconds
+    frame_idx: np.ndarray  # (M,) int64, index into frame_timestamps
+    track_id: np.ndarray  # (M,) int64
+    uv: np.ndarray  # (M, 2) float64, pixels
+
+    def __post_init__(self) -> None:
+        m = len(self.frame_idx)
+        _check_shape("tracks frame_idx", self.frame_idx, (m,))
+        _check_shape("tracks track_id", self.track_id, (m,))
+        _check_shape("tracks uv", self.uv, (m, 2))
