@@ -3,8 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import time
+from pathlib import Path
 
-from frontend.errors import InputError
+from frontend.config import from_dict, parse_overrides
+from frontend.datasets.atomic import atomic_dir
+from frontend.datasets.imu_log import (
+    AccelUnit,
+    GyroUnit,
+    LogConfig,
+    LogFormat,
+    read_imu_log,
+)
+from frontend.imu_noise.characterize import CharacterizeConfig, characterize
+
+from .common import check_output_dir, layered_config
 
 
 def add_imu(sub: argparse._SubParsersAction) -> None:
@@ -12,13 +25,94 @@ def add_imu(sub: argparse._SubParsersAction) -> None:
     imu_sub = p.add_subparsers(dest="imu_command", metavar="IMU_COMMAND", required=True)
     c = imu_sub.add_parser(
         "characterize",
-        help="static log -> device YAML, report, figures (not implemented yet)",
+        help="static log -> device YAML, Kalibr imu.yaml, report, figures",
+        description="Noise analysis of an IMU at rest: rate and timing, bias blocks, "
+        "histograms, Table 1 sigmas (A, Omega), Welch PSD, overlapping Allan deviation "
+        "with N/B/K fits, normality/whiteness tests, quantization.",
     )
-    c.add_argument("log", help="static IMU recording")
+    c.add_argument(
+        "log",
+        type=Path,
+        metavar="LOG",
+        help="EuRoC imu0/data.csv, CSV with header (t [s] + 6 columns), "
+        "MPU-6050 counts; .gz accepted",
+    )
+    c.add_argument("--out", type=Path, help="output folder [imu_noise_<LOG name>]")
+    c.add_argument(
+        "--rate",
+        type=float,
+        metavar="HZ",
+        help="sample rate for logs without usable timestamps (replaces them)",
+    )
+    c.add_argument("--format", choices=[f.value for f in LogFormat], default="auto")
+    c.add_argument(
+        "--gyro-unit",
+        choices=[u.value for u in GyroUnit],
+        default="auto",
+        help="gyro columns of a plain CSV [auto: from the header]",
+    )
+    c.add_argument(
+        "--accel-unit",
+        choices=[u.value for u in AccelUnit],
+        default="auto",
+        help="accel columns of a plain CSV [auto: from the header]",
+    )
+    c.add_argument(
+        "--accel-lsb-per-g", type=float, default=16384.0, help="MPU-6050 [16384]"
+    )
+    c.add_argument(
+        "--gyro-lsb-per-dps", type=float, default=131.0, help="MPU-6050 [131]"
+    )
+    c.add_argument("--name", help="device name in the YAML [LOG name]")
+    c.add_argument("--config", type=Path, help="YAML of CharacterizeConfig keys")
+    c.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one analysis setting, e.g. --set block_size=500",
+    )
+    c.add_argument("--overwrite", action="store_true", help="replace the output folder")
     c.set_defaults(func=run_characterize)
 
 
 def run_characterize(args: argparse.Namespace) -> int:
-    raise InputError(
-        "'mobivio imu characterize' is not implemented yet (planned in issue #3)"
+    from frontend.imu_noise.export import write_outputs
+    from frontend.imu_noise.figures import write_figures
+
+    stem = args.log.name.split(".")[0]
+    out_dir = args.out or Path(f"imu_noise_{stem}")
+    check_output_dir(out_dir, args.overwrite)
+    data = layered_config([args.config] if args.config else [], args.set, set())
+    conf = from_dict(CharacterizeConfig, data, where="characterize config")
+    log_conf = LogConfig(
+        format=LogFormat(args.format),
+        rate_hz=args.rate,
+        gyro_unit=GyroUnit(args.gyro_unit),
+        accel_unit=AccelUnit(args.accel_unit),
+        accel_lsb_per_g=args.accel_lsb_per_g,
+        gyro_lsb_per_dps=args.gyro_lsb_per_dps,
     )
+    start = time.perf_counter()
+    log = read_imu_log(args.log, log_conf)
+    result = characterize(conf, log)
+    import numpy as np
+
+    a, b = result.segment
+    signals = np.hstack([log.samples.gyro, log.samples.accel])[a:b]
+    with atomic_dir(out_dir) as tmp:
+        numbers = write_figures(result, signals, conf.block_size, tmp / "figures")
+        write_outputs(tmp, log, result, numbers, args.name or stem)
+    sig = result.white_sigma()
+    print(
+        f"wrote {out_dir}: {result.timing.num_samples} samples at {result.rate_hz:.4f} Hz; "
+        f"accel sigma {np.array2string(sig[3:], precision=4)} m/s^2, gyro sigma "
+        f"{np.array2string(sig[:3], precision=4)} rad/s"
+        + (
+            f", suggested window {result.suggested_lag_s():.3g} s"
+            if result.allan_fits
+            else ""
+        )
+        + f" ({time.perf_counter() - start:.1f} s)"
+    )
+    return 0

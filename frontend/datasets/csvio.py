@@ -74,8 +74,9 @@ def read_numeric_csv(
     if values.shape[0] == 0:
         raise InputError(f"{path}: no data rows")
     if values.shape[1] != num_cols:
+        line = line_of_data_row(path, 0, skip_rows)
         raise InputError(
-            f"{path}: {values.shape[1]} columns, expected {num_cols}; "
+            f"{path}: line {line} has {values.shape[1]} columns, expected {num_cols}; "
             "check the file format (delimiter, column layout)"
         )
     if not np.all(np.isfinite(values)):

@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import logging
-import os
-import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -16,6 +14,7 @@ from tqdm import tqdm
 
 from ..config import StrEnum, dump_yaml
 from ..datasets import euroc
+from ..datasets.atomic import atomic_dir
 from ..datasets.device import save_device
 from ..errors import InputError
 from ..geometry import make_pose
@@ -248,8 +247,9 @@ def render_frames(
     """Render and write every frame of every camera; returns seconds spent."""
     start = time.perf_counter()
     jobs = []
+    frame_ns = sim.frame_ns if conf.camera.render else sim.frame_ns[:0]  # IMU-only
     for cam_idx, cam in enumerate(sim.cameras):
-        paths = euroc.write_image_list(out_dir / "mav0" / cam.name, sim.frame_ns)
+        paths = euroc.write_image_list(out_dir / "mav0" / cam.name, frame_ns)
         poses = _frames_world_from_cam(sim, cam)
         jobs += [(cam_idx, j, cam, poses[j], p) for j, p in enumerate(paths)]
     if not conf.camera.render:
@@ -280,30 +280,23 @@ def write_sequence(
     out_dir: Path, conf: SimulatorConfig, sim: Simulation, noise: ImuNoiseModel
 ) -> dict[str, float]:
     """Write the ASL folder atomically: built beside `out_dir`, renamed when complete."""
-    out_dir = Path(out_dir)
-    tmp = out_dir.with_name(f".{out_dir.name}.tmp-{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    mav0 = tmp / "mav0"
-    try:
+    with atomic_dir(Path(out_dir)) as tmp:
+        mav0 = tmp / "mav0"
         euroc.write_imu(mav0 / "imu0" / "data.csv", sim.imu.samples, sim.imu_ns)
         rate = sim.imu.samples.rate_hz
         model = noise.at_rate(rate)
+
+        def rms(values: np.ndarray) -> float:
+            return float(np.sqrt(np.mean(values**2)))
+
         euroc.write_imu_yaml(
             mav0 / "imu0" / "sensor.yaml",
             rate,
             {
-                "gyroscope_noise_density": float(
-                    np.sqrt(np.mean(model.gyro_density**2))
-                ),
-                "gyroscope_random_walk": float(
-                    np.sqrt(np.mean(model.gyro_random_walk**2))
-                ),
-                "accelerometer_noise_density": float(
-                    np.sqrt(np.mean(model.accel_density**2))
-                ),
-                "accelerometer_random_walk": float(
-                    np.sqrt(np.mean(model.accel_random_walk**2))
-                ),
+                "gyroscope_noise_density": rms(model.gyro_density),
+                "gyroscope_random_walk": rms(model.gyro_random_walk),
+                "accelerometer_noise_density": rms(model.accel_density),
+                "accelerometer_random_walk": rms(model.accel_random_walk),
             },
         )
         for cam in sim.cameras:
@@ -318,24 +311,14 @@ def write_sequence(
         save_device(
             tmp / "device.yaml", model, header="IMU noise used by the simulation"
         )
-        scene_conf = SceneConfig(
-            **{**conf.scene.__dict__, "room_size_m": tuple(sim.room_size_m)}
-        )
+        room = tuple(float(x) for x in sim.room_size_m)
         keep_clear = sim.ground_truth.positions[:: max(1, len(sim.ground_truth) // 400)]
         faces = build_room(
-            scene_conf, np.random.default_rng([conf.seed, 7]), keep_clear
+            replace(conf.scene, room_size_m=room),
+            np.random.default_rng([conf.seed, 7]),
+            keep_clear,
         )
         render_s = render_frames(conf, sim, tmp, Renderer(faces, conf.scene.ambient))
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
-            os.replace(out_dir, old)
-            os.replace(tmp, out_dir)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return {
         "render_s": render_s,
         "num_frames": float(len(sim.frame_t) * len(sim.cameras)),

@@ -1,0 +1,261 @@
+"""Static recording -> noise model: the reference study's procedure, then Allan and more."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..datasets.imu_log import ImuLog
+from ..errors import InputError
+from ..noise import ImuNoiseModel
+from .allan import (
+    BIAS_INSTABILITY_FACTOR,
+    AllanFit,
+    AllanResult,
+    cluster_sizes,
+    fit_allan,
+    overlapping_adev,
+)
+from .spectrum import density_from_psd, welch_psd, white_level
+from .stats import AxisStats, axis_stats, block_means, drift_free_residual
+from .timing import TimingReport, analyse_timing
+
+logger = logging.getLogger(__name__)
+
+AXES = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True, kw_only=True)
+class CharacterizeConfig:
+    """Static-log analysis settings."""
+
+    block_size: int = 1000
+    """Samples per block for the bias-over-time plot (the study used 1000)."""
+    detrend_window_s: float = 20.0
+    """Moving-average window that separates bias drift from white noise, seconds."""
+    welch_segment_s: float = 60.0
+    """Welch segment length, seconds."""
+    allan_per_decade: int = 10
+    """Averaging times per decade of the Allan curve."""
+    min_duration_s: float = 60.0
+    """Shorter logs are analysed but get no Allan fit (stated in the report)."""
+    agreement_tolerance: float = 0.10
+    """Relative disagreement between white-noise estimates that raises a warning."""
+    num_lags: int = 20
+    """Autocorrelation / Ljung-Box lags."""
+    seed: int = 0
+    """Seed of the Shapiro-Wilk subsample."""
+
+
+@dataclass(frozen=True)
+class NoiseCharacterization:
+    """Everything measured on one static log (signal units: rad/s and m/s^2)."""
+
+    timing: TimingReport
+    segment: tuple[int, int]  # sample range analysed (the longest without gaps)
+    gravity_axis: str | None  # e.g. "accel_z" when gravity dominates one axis
+    gravity_removed: bool
+    axes: dict[str, AxisStats]
+    block_t_s: np.ndarray  # (B,) block centres, seconds
+    block_means: np.ndarray  # (B, 6)
+    covariance_accel: np.ndarray  # (3, 3) per-sample, drift removed
+    covariance_gyro: np.ndarray  # (3, 3)
+    psd_freqs: np.ndarray  # (F,)
+    psd: np.ndarray  # (F, 6)
+    psd_density: np.ndarray  # (6,) sqrt(S/2), unit/sqrt(Hz)
+    allan: AllanResult | None
+    allan_fits: dict[str, AllanFit] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    limitations: tuple[str, ...] = ()
+
+    @property
+    def rate_hz(self) -> float:
+        return self.timing.rate_hz
+
+    def white_sigma(self) -> np.ndarray:
+        """(6,) per-sample white-noise sigma (gyro xyz, accel xyz)."""
+        return np.array([self.axes[a].white_std for a in AXES])
+
+    def suggested_lag_s(self) -> float | None:
+        """Where the slowest-falling Allan curve stops falling: bias drift dominates beyond."""
+        if not self.allan_fits:
+            return None
+        return float(min(f.tau_min_s for f in self.allan_fits.values()))
+
+    def noise_model(self, name: str) -> ImuNoiseModel:
+        sigma = self.white_sigma()
+        fits = self.allan_fits
+
+        def walk(prefix: str) -> np.ndarray:
+            if not fits:
+                return np.zeros(3)
+            return np.array(
+                [random_walk_or_bound(fits[f"{prefix}_{c}"]) for c in "xyz"]
+            )
+
+        return ImuNoiseModel(
+            name=name,
+            rate_hz=self.rate_hz,
+            accel_sigma=sigma[3:],
+            gyro_sigma=sigma[:3],
+            accel_random_walk=walk("accel"),
+            gyro_random_walk=walk("gyro"),
+            accel_covariance=self.covariance_accel,
+            gyro_covariance=self.covariance_gyro,
+            suggested_lag_s=self.suggested_lag_s(),
+            gravity_removed=self.gravity_removed,
+        )
+
+
+def random_walk_or_bound(fit: AllanFit) -> float:
+    """K where a +1/2 slope was resolved; else the bound from the curve's minimum.
+
+    The random-walk line K sqrt(tau / 3) lies below the Allan curve everywhere, in
+    particular at its minimum: K <= sigma_min sqrt(3 / tau_min). Using the bound keeps a
+    smoother from treating an unresolved bias as constant.
+    """
+    if fit.random_walk is not None:
+        return fit.random_walk
+    return (
+        fit.bias_instability
+        * BIAS_INSTABILITY_FACTOR
+        * float(np.sqrt(3.0 / fit.tau_min_s))
+    )
+
+
+def _gravity(accel_mean: np.ndarray) -> tuple[str | None, bool]:
+    norm = float(np.linalg.norm(accel_mean))
+    if norm < 0.5:
+        return None, True
+    axis = int(np.argmax(np.abs(accel_mean)))
+    return (
+        f"accel_{'xyz'[axis]}" if abs(accel_mean[axis]) > 0.8 * norm else None
+    ), False
+
+
+def characterize(conf: CharacterizeConfig, log: ImuLog) -> NoiseCharacterization:
+    """Analyse a static log; raises InputError when it cannot be analysed at all."""
+    samples = log.samples
+    timing = analyse_timing(samples.timestamps)
+    a, b = max(timing.segments, key=lambda s: s[1] - s[0])
+    data = np.hstack([samples.gyro, samples.accel])[a:b]
+    n, rate = len(data), timing.rate_hz
+    warnings: list[str] = []
+    limitations: list[str] = list(log.notes)
+    if timing.gaps:
+        limitations.append(
+            f"{len(timing.gaps)} gap(s) in the timestamps (longest {max(g[1] for g in timing.gaps):.3f} s);"
+            f" statistics use the longest gap-free segment, samples {a}..{b} ({n / rate:.1f} s)"
+        )
+    if n < 100:
+        raise InputError(
+            f"{log.path}: only {n} gap-free samples; a static log needs at least 100"
+        )
+    axes = {
+        name: axis_stats(
+            data[:, i],
+            rate,
+            conf.detrend_window_s,
+            conf.num_lags,
+            np.random.default_rng(conf.seed),
+        )
+        for i, name in enumerate(AXES)
+    }
+    gravity_axis, gravity_removed = _gravity(data[:, 3:].mean(0))
+    window = int(round(conf.detrend_window_s * rate))
+    resid = np.column_stack([drift_free_residual(data[:, i], window) for i in range(6)])
+    w = max(3, min(window, n // 2) | 1)
+    cov = np.cov(resid.T) / (1 - 1 / w)
+    blocks = (
+        block_means(data, conf.block_size)
+        if n >= 2 * conf.block_size
+        else np.empty((0, 6))
+    )
+    block_t = (np.arange(len(blocks)) + 0.5) * conf.block_size / rate
+    if len(blocks) == 0:
+        limitations.append(
+            f"fewer than {2 * conf.block_size} samples: no bias-over-time blocks"
+        )
+    freqs, psd = welch_psd(data, rate, conf.welch_segment_s)
+    psd_density = density_from_psd(white_level(freqs, psd, rate))
+    allan, fits = None, {}
+    if n / rate >= conf.min_duration_s:
+        allan = overlapping_adev(
+            data, 1.0 / rate, cluster_sizes(n, conf.allan_per_decade)
+        )
+        fits = {
+            name: fit_allan(allan.tau_s, allan.adev[:, i], allan.edf)
+            for i, name in enumerate(AXES)
+        }
+    else:
+        limitations.append(
+            f"log is {n / rate:.1f} s long; an Allan fit needs at least {conf.min_duration_s:g} s"
+            " (white noise from the sample statistics only)"
+        )
+    result = NoiseCharacterization(
+        timing,
+        (a, b),
+        gravity_axis,
+        gravity_removed,
+        axes,
+        block_t,
+        blocks,
+        cov[3:, 3:],
+        cov[:3, :3],
+        freqs,
+        psd,
+        psd_density,
+        allan,
+        fits,
+    )
+    warnings += _cross_check(result, conf.agreement_tolerance)
+    for s_name, st in axes.items():
+        if (
+            st.quantization_step is not None
+            and st.quantization_step > 0.3 * st.white_std
+        ):
+            warnings.append(
+                f"{s_name}: quantized with step {st.quantization_step:.3g} = "
+                f"{st.quantization_step / st.white_std:.2f} sigma; noise figures near one LSB are coarse"
+            )
+    for w_ in warnings:
+        logger.warning(w_)
+    return _replace(result, warnings=tuple(warnings), limitations=tuple(limitations))
+
+
+def _replace(result: NoiseCharacterization, **changes) -> NoiseCharacterization:
+    from dataclasses import replace
+
+    return replace(result, **changes)
+
+
+def white_noise_views(result: NoiseCharacterization) -> np.ndarray:
+    """(6, 3) densities: sigma_d / sqrt(f), sqrt(S/2) from Welch, Allan N (NaN if none)."""
+    rate = result.rate_hz
+    allan_n = np.array(
+        [
+            result.allan_fits[a].white_density if result.allan_fits else np.nan
+            for a in AXES
+        ]
+    )
+    return np.column_stack(
+        [result.white_sigma() / np.sqrt(rate), result.psd_density, allan_n]
+    )
+
+
+def _cross_check(result: NoiseCharacterization, tol: float) -> list[str]:
+    views = white_noise_views(result)
+    out = []
+    for name, row in zip(AXES, views, strict=True):
+        finite = row[np.isfinite(row)]
+        spread = finite.max() / finite.min() - 1
+        if spread > tol:
+            out.append(
+                f"{name}: white-noise density disagrees between estimates by {spread:.0%} "
+                f"(sigma/sqrt(f) {row[0]:.3g}, Welch {row[1]:.3g}, Allan {row[2]:.3g}); "
+                "the stream may be low-pass filtered or not white"
+            )
+    return out
