@@ -34,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands.add_simulate(sub)
     commands.add_info(sub)
     commands.add_imu(sub)
+    commands.add_track(sub)
     for name, (summary, issue) in NOT_YET.items():
         p = sub.add_parser(name, help=f"{summary} (not implemented yet)", add_help=True)
         p.add_argument("args", nargs="*", help=argparse.SUPPRESS)

@@ -235,17 +235,79 @@ class Sequence:
         return len(self.cameras) >= 2
 
 
+class FrameStatus(int, Enum):
+    """Why a frame has (or lacks) observations."""
+
+    OK = 0
+    MISSING = 1  # image file unreadable
+    BLANK = 2  # (nearly) uniform image: lens cap, dark
+    SATURATED = 3  # mostly white
+
+
 @dataclass(frozen=True)
 class Tracks:
-    """Flat table of feature observations."""
+    """Flat table of feature observations (one row per track, frame and camera).
+
+    File format `tracks.npz`: one array per field below, same names. Pixels are
+    distorted image coordinates (OpenCV, pixel centres at integers); `xy` are the
+    undistorted normalized coordinates (z = 1) of the same observation.
+    """
 
     frame_timestamps: np.ndarray  # (F,) float64, seconds
     frame_idx: np.ndarray  # (M,) int64, index into frame_timestamps
     track_id: np.ndarray  # (M,) int64
     uv: np.ndarray  # (M, 2) float64, pixels
+    camera: np.ndarray | None = None  # (M,) int64, 0 = cam0 (left), 1 = cam1 (right)
+    xy: np.ndarray | None = None  # (M, 2) float64, normalized image coordinates
+    keyframe: np.ndarray | None = None  # (F,) bool
+    frame_status: np.ndarray | None = None  # (F,) int64 FrameStatus values
 
     def __post_init__(self) -> None:
         m = len(self.frame_idx)
+        f = len(self.frame_timestamps)
+        _check_shape("tracks frame_timestamps", self.frame_timestamps, (None,))
         _check_shape("tracks frame_idx", self.frame_idx, (m,))
         _check_shape("tracks track_id", self.track_id, (m,))
         _check_shape("tracks uv", self.uv, (m, 2))
+        if self.camera is not None:
+            _check_shape("tracks camera", self.camera, (m,))
+        if self.xy is not None:
+            _check_shape("tracks xy", self.xy, (m, 2))
+        if self.keyframe is not None:
+            _check_shape("tracks keyframe", self.keyframe, (f,))
+        if self.frame_status is not None:
+            _check_shape("tracks frame_status", self.frame_status, (f,))
+        if m and (self.frame_idx.min() < 0 or self.frame_idx.max() >= f):
+            raise InputError(f"tracks frame_idx outside 0..{f - 1}")
+
+    def __len__(self) -> int:
+        return len(self.frame_idx)
+
+    def cameras(self) -> np.ndarray:
+        """(M,) camera index of each row (all 0 for mono tables)."""
+        return self.camera if self.camera is not None else np.zeros(len(self), np.int64)
+
+    def save(self, path: Path) -> None:
+        """Write `tracks.npz` atomically."""
+        import os
+
+        arrays = {k: v for k, v in self.__dict__.items() if v is not None}
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(tmp, **arrays)
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: Path) -> Tracks:
+        """Read a `tracks.npz` written by `save`."""
+        path = Path(path)
+        if not path.is_file():
+            from .errors import MissingInputError
+
+            raise MissingInputError(f"{path}: tracks file not found")
+        with np.load(path) as data:
+            fields = {k: data[k] for k in data.files}
+        unknown = set(fields) - set(cls.__dataclass_fields__)
+        if unknown or "frame_idx" not in fields:
+            raise InputError(f"{path}: not a tracks file (fields {sorted(fields)})")
+        return cls(**fields)

@@ -43,3 +43,25 @@ def tablet_noise():
     from frontend.datasets.device import load_device
 
     return load_device(DEVICES / "asus_tf201.yaml")
+
+
+@pytest.fixture(scope="session")
+def sim_stereo_seq(tmp_path_factory) -> Path:
+    """A 3 s hand-held stereo sequence (tablet motion, 30 Hz) written by the CLI."""
+    out = tmp_path_factory.mktemp("sim") / "stereo"
+    result = run_cli(
+        "simulate",
+        str(out),
+        "--preset",
+        "tablet",
+        "--seed",
+        "1",
+        "--set",
+        "duration_s=3.0",
+        "--set",
+        "camera.stereo=true",
+        "--set",
+        "motion.handheld.static_start_s=0.2",
+    )
+    assert result.returncode == 0, result.stderr
+    return out

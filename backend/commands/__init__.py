@@ -3,5 +3,6 @@
 from .imu import add_imu
 from .info import add_info
 from .simulate import add_simulate
+from .track import add_track
 
-__all__ = ["add_imu", "add_info", "add_simulate"]
+__all__ = ["add_imu", "add_info", "add_simulate", "add_track"]

@@ -140,7 +140,18 @@ def read_image_stream(cam_dir: Path) -> ImageStream:
             ns_list.append(int(fields[0]))
             names.append(fields[1])
     ns = np.array(ns_list, dtype=np.int64)
-    check_increasing(csv_path, ns, "image timestamps")
+    if np.any(
+        np.diff(ns) <= 0
+    ):  # out of order or duplicated rows: sort, keep the first
+        order = np.argsort(ns, kind="stable")
+        keep = np.r_[True, np.diff(ns[order]) > 0]
+        logger.warning(
+            "%s: image rows out of order (%d) or duplicated (%d); sorted by timestamp",
+            csv_path,
+            int(np.sum(np.diff(ns) < 0)),
+            int((~keep).sum()),
+        )
+        ns, names = ns[order][keep], [names[i] for i in order[keep]]
     paths = [cam_dir / "data" / n for n in names]
     exists = np.array([p.is_file() for p in paths], dtype=bool)
     if not exists.all():

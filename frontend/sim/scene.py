@@ -209,7 +209,7 @@ class Renderer:
             tri[:, 1] - tri[:, 0],
             tri[:, 2] - tri[:, 0],
         )
-        self._bearings: dict[int, np.ndarray] = {}
+        self._bearings: dict = {}
 
     def _bearings_of(self, model: CameraModel) -> np.ndarray:
         key = hash(
@@ -224,14 +224,44 @@ class Renderer:
             self._bearings[key] = unproject(model, pixel_grid(model)).astype(np.float32)
         return self._bearings[key]
 
-    def render(
-        self, model: CameraModel, world_from_cam: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Noise-free intensity (H, W) float32 and ray depth along the bearing (H, W), metres."""
-        bearings = self._bearings_of(model)
-        rays = np.empty((len(bearings), 6), np.float32)
+    def _sub_bearings_of(self, model: CameraModel) -> np.ndarray:
+        """(4, H*W, 3) bearings at the 4 sub-pixel offsets (+-1/4 px) of every pixel."""
+        key = (
+            "sub",
+            hash(
+                (
+                    model.width,
+                    model.height,
+                    model.K.tobytes(),
+                    model.distortion_coeffs.tobytes(),
+                )
+            ),
+        )
+        if key not in self._bearings:
+            grid = pixel_grid(model)
+            self._bearings[key] = np.stack(
+                [
+                    unproject(model, grid + offset).astype(np.float32)
+                    for offset in (
+                        (-0.25, -0.25),
+                        (0.25, -0.25),
+                        (-0.25, 0.25),
+                        (0.25, 0.25),
+                    )
+                ]
+            )
+        return self._bearings[key]
+
+    def cast(self, world_from_cam: np.ndarray, bearings_cam: np.ndarray) -> np.ndarray:
+        """(N,) distance along unit bearings (N, 3) from the camera to the first surface."""
+        rays = np.empty((len(bearings_cam), 6), np.float32)
         rays[:, :3] = world_from_cam[:3, 3]
-        rays[:, 3:] = bearings @ world_from_cam[:3, :3].T.astype(np.float32)
+        rays[:, 3:] = bearings_cam @ world_from_cam[:3, :3].T
+        hit = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(rays))
+        return hit["t_hit"].numpy().astype(np.float64)
+
+    def _shade(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cast rays (N, 6): intensity (N,), distance (N,), face index (N,)."""
         hit = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(rays))
         dist = hit["t_hit"].numpy()
         valid = np.isfinite(dist)
@@ -243,16 +273,53 @@ class Renderer:
             + bary[:, :1] * self._tex_du[tri]
             + bary[:, 1:] * self._tex_dv[tri]
         )
-        shape = (model.height, model.width)
-        image = cv2.remap(
+        n, cols = len(tex), 1024  # remap wants both map sides below 32767
+        padded = np.zeros((-(-n // cols) * cols, 2), np.float32)
+        padded[:n] = tex
+        value = cv2.remap(
             self._atlas,
-            tex.reshape(shape + (2,)),
+            padded.reshape(-1, cols, 2),
             None,
             cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_REPLICATE,
+        ).ravel()[:n]
+        value[~valid] = 0
+        return value, np.where(valid, dist, np.inf), np.where(valid, tri // 2, -1)
+
+    def _rays(self, world_from_cam: np.ndarray, bearings: np.ndarray) -> np.ndarray:
+        rays = np.empty((len(bearings), 6), np.float32)
+        rays[:, :3] = world_from_cam[:3, 3]
+        rays[:, 3:] = bearings @ world_from_cam[:3, :3].T.astype(np.float32)
+        return rays
+
+    def render(
+        self, model: CameraModel, world_from_cam: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free intensity (H, W) float32 and ray depth along the bearing (H, W), metres.
+
+        One ray per pixel centre; pixels on silhouettes (where the face changes) are
+        re-rendered as the mean of 4 sub-pixel rays, as a lens and a sensor pixel's area
+        would blur them: aliased staircase edges make false corners that slide.
+        """
+        shape = (model.height, model.width)
+        value, dist, face = self._shade(
+            self._rays(world_from_cam, self._bearings_of(model))
         )
-        image[~valid.reshape(shape)] = 0
-        return image, np.where(valid, dist, np.inf).reshape(shape)
+        face = face.reshape(shape)
+        edge = np.zeros(shape, bool)
+        edge[:, :-1] |= face[:, :-1] != face[:, 1:]
+        edge[:-1, :] |= face[:-1, :] != face[1:, :]
+        edge = (
+            cv2.dilate(edge.astype(np.uint8), np.ones((3, 3), np.uint8))
+            .astype(bool)
+            .ravel()
+        )
+        if edge.any():
+            idx = np.flatnonzero(edge)
+            sub = self._sub_bearings_of(model)[:, idx].reshape(-1, 3)
+            samples = self._shade(self._rays(world_from_cam, sub))[0]
+            value[idx] = samples.reshape(4, -1).mean(axis=0)
+        return value.reshape(shape), dist.reshape(shape)
 
 
 def add_sensor_noise(

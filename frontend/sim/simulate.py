@@ -237,6 +237,12 @@ def simulate(
     return Simulation(motion, sim_imu, imu_ns, frame_t, frame_ns, cameras, room, truth)
 
 
+def scene_faces(conf: SimulatorConfig, ground_truth: Trajectory) -> list:
+    """The rendered room of a simulation (deterministic given the config and truth)."""
+    keep_clear = ground_truth.positions[:: max(1, len(ground_truth) // 400)]
+    return build_room(conf.scene, np.random.default_rng([conf.seed, 7]), keep_clear)
+
+
 def _frames_world_from_cam(sim: Simulation, cam: CameraCalibration) -> np.ndarray:
     return sim.motion.state(sim.frame_t).world_from_body @ cam.body_from_cam
 
@@ -307,17 +313,14 @@ def write_sequence(
             sim.imu_ns,
         )
         (mav0 / "body.yaml").write_text("%YAML:1.0\ncomment: mobivio simulation\n")
+        # the resolved config, with the room as built (it grows around file trajectories)
+        room = tuple(float(x) for x in sim.room_size_m)
+        conf = replace(conf, scene=replace(conf.scene, room_size_m=room))
         (tmp / "simulation.yaml").write_text(dump_yaml(conf), encoding="utf-8")
         save_device(
             tmp / "device.yaml", model, header="IMU noise used by the simulation"
         )
-        room = tuple(float(x) for x in sim.room_size_m)
-        keep_clear = sim.ground_truth.positions[:: max(1, len(sim.ground_truth) // 400)]
-        faces = build_room(
-            replace(conf.scene, room_size_m=room),
-            np.random.default_rng([conf.seed, 7]),
-            keep_clear,
-        )
+        faces = scene_faces(conf, sim.ground_truth)
         render_s = render_frames(conf, sim, tmp, Renderer(faces, conf.scene.ambient))
     return {
         "render_s": render_s,

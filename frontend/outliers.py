@@ -1,0 +1,71 @@
+"""Geometric outlier rejection between two views: essential matrix with USAC, gyro check."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .geometry import log_so3
+
+
+@dataclass(frozen=True, kw_only=True)
+class OutlierConfig:
+    use_essential: bool = True
+    """Reject tracks that violate the epipolar geometry of the two frames."""
+    threshold_px: float = 1.0
+    """Epipolar distance threshold, pixels (converted with the focal length)."""
+    confidence: float = 0.999
+    """RANSAC confidence."""
+    min_parallax_px: float = 1.5
+    """Below this median rotation-compensated flow the essential matrix is ill-posed: skip it."""
+    max_gyro_disagreement_deg: float = 5.0
+    """An essential matrix whose rotation differs more from the gyro is rejected (flips)."""
+    min_points: int = 12
+    """Fewer tracks than this: no geometric check."""
+
+
+@dataclass(frozen=True)
+class OutlierResult:
+    inliers: np.ndarray  # (N,) bool
+    status: str  # "ok", "skipped_parallax", "skipped_few", "rejected_gyro", "failed"
+    rotation_error_deg: float | None  # vs gyro, when both exist
+
+
+def reject_outliers(
+    conf: OutlierConfig,
+    xy0: np.ndarray,
+    xy1: np.ndarray,
+    focal_px: float,
+    cam1_from_cam0_gyro: np.ndarray | None,
+) -> OutlierResult:
+    """Inliers among normalized correspondences xy0 -> xy1 (N, 2)."""
+    n = len(xy0)
+    everyone = np.ones(n, bool)
+    if not conf.use_essential or n < conf.min_points:
+        return OutlierResult(everyone, "skipped_few", None)
+    flow = xy1 - xy0
+    if cam1_from_cam0_gyro is not None:  # remove the rotation part of the flow
+        rays = np.hstack([xy0, np.ones((n, 1))]) @ cam1_from_cam0_gyro.T
+        flow = xy1 - rays[:, :2] / rays[:, 2:]
+    if np.median(np.linalg.norm(flow, axis=1)) * focal_px < conf.min_parallax_px:
+        return OutlierResult(everyone, "skipped_parallax", None)
+    E, mask = cv2.findEssentialMat(
+        xy0,
+        xy1,
+        np.eye(3),
+        method=cv2.USAC_ACCURATE,
+        prob=conf.confidence,
+        threshold=conf.threshold_px / focal_px,
+    )
+    if E is None or E.shape != (3, 3) or mask is None:
+        return OutlierResult(everyone, "failed", None)
+    inliers = mask.ravel().astype(bool)
+    if cam1_from_cam0_gyro is None:
+        return OutlierResult(inliers, "ok", None)
+    _, R, _, _ = cv2.recoverPose(E, xy0, xy1, np.eye(3), mask=mask.copy())
+    err = float(np.degrees(np.linalg.norm(log_so3(R @ cam1_from_cam0_gyro.T))))
+    if err > conf.max_gyro_disagreement_deg:
+        return OutlierResult(everyone, "rejected_gyro", err)
+    return OutlierResult(inliers, "ok", err)

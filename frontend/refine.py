@@ -1,0 +1,175 @@
+"""Drift-free refinement of tracked points against their anchor images.
+
+Frame-to-frame KLT assumes a patch only translates; under rotation and perspective it
+converges a fraction of a pixel off, and the offsets add up along a track (on the
+simulator's ground truth: about 0.5 px per 5 degrees of in-plane rotation). Here each
+feature's patch is cut from the image the track was born in, warped by the local
+affine of the anchor -> current homography (fitted in normalized coordinates, so lens
+distortion is handled), and laid into a mosaic of patches; one single-level KLT call
+then aligns all patches with the current image, starting at the frame-to-frame result.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .camera import project, undistort_points
+from .klt import KltConfig
+from .types import CameraModel
+
+PATCH_PX = 31  # mosaic cell side; the KLT window must fit inside it
+STEP_PX = 2.0
+USE_NEIGHBOURS = True  # finite-difference step for the local affine, pixels
+
+
+def _homography(
+    xy_anchor: np.ndarray, xy_now: np.ndarray, focal_px: float
+) -> np.ndarray:
+    if len(xy_anchor) < 8:
+        return np.eye(3)
+    H, _ = cv2.findHomography(xy_anchor, xy_now, cv2.RANSAC, 3.0 / focal_px)
+    return H if H is not None else np.eye(3)
+
+
+def local_affines(
+    model: CameraModel, uv_anchor: np.ndarray, H: np.ndarray
+) -> np.ndarray:
+    """(N, 2, 2) Jacobians of anchor pixel -> current pixel through undistort, H, distort."""
+    n = len(uv_anchor)
+    probes = np.concatenate(
+        [uv_anchor, uv_anchor + [STEP_PX, 0], uv_anchor + [0, STEP_PX]]
+    )
+    xy = undistort_points(model, probes)
+    mapped = np.hstack([xy, np.ones((3 * n, 1))]) @ H.T
+    uv = project(model, mapped / mapped[:, 2:])
+    base, du, dv = uv[:n], uv[n : 2 * n], uv[2 * n :]
+    return np.stack([(du - base) / STEP_PX, (dv - base) / STEP_PX], axis=2)
+
+
+def neighbour_affines(
+    uv_anchor: np.ndarray, uv_now: np.ndarray, num_neighbours: int = 10
+) -> np.ndarray | None:
+    """(N, 2, 2) local affines from each point's nearest neighbours (robust reweighting)."""
+    n = len(uv_anchor)
+    if n < num_neighbours + 1:
+        return None
+    from scipy.spatial import cKDTree
+
+    _, nb = cKDTree(uv_anchor).query(uv_anchor, num_neighbours + 1)
+    src = (
+        uv_anchor[nb] - uv_anchor[:, None]
+    )  # (N, K+1, 2), first row is the point itself
+    dst = uv_now[nb] - uv_now[:, None]
+    w = np.ones(src.shape[:2])
+    for _ in range(
+        2
+    ):  # weighted least squares dst = src @ A^T, then Cauchy reweighting
+        sw = src * w[..., None]
+        AtA = np.einsum("nki,nkj->nij", sw, src) + 1e-6 * np.eye(2)
+        Atb = np.einsum("nki,nkj->nij", sw, dst)
+        At = np.linalg.solve(AtA, Atb)  # (N, 2, 2) = A^T
+        resid = np.linalg.norm(np.einsum("nki,nij->nkj", src, At) - dst, axis=2)
+        w = 1.0 / (1.0 + (resid / 0.5) ** 2)
+    return np.swapaxes(At, 1, 2)
+
+
+def _mosaic(
+    images: dict[int, np.ndarray],
+    anchors: np.ndarray,
+    uv_anchor: np.ndarray,
+    affines: np.ndarray,
+    shape: tuple[int, int],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Warped anchor patches on a grid; returns the mosaic and each patch's centre."""
+    h, w = shape
+    cols = w // PATCH_PX
+    mosaic = np.zeros(shape, np.uint8)
+    centres = np.zeros((len(anchors), 2))
+    half = PATCH_PX // 2
+    for k, (a, uv0, A) in enumerate(zip(anchors, uv_anchor, affines, strict=True)):
+        r, c = divmod(k, cols)
+        centre = np.array([c * PATCH_PX + half, r * PATCH_PX + half], float)
+        # patch-local dest = (half, half) + A (src - uv0): the anchor patch as seen now
+        M = np.hstack([A, (np.array([half, half], float) - A @ uv0)[:, None]])
+        patch = cv2.warpAffine(
+            images[int(a)],
+            M,
+            (PATCH_PX, PATCH_PX),
+            flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        mosaic[r * PATCH_PX : (r + 1) * PATCH_PX, c * PATCH_PX : (c + 1) * PATCH_PX] = (
+            patch
+        )
+        centres[k] = centre
+    return mosaic, centres
+
+
+def capacity(shape: tuple[int, int]) -> int:
+    """How many patches one mosaic holds."""
+    return (shape[0] // PATCH_PX) * (shape[1] // PATCH_PX)
+
+
+def refine(
+    klt: KltConfig,
+    model: CameraModel,
+    images: dict[int, np.ndarray],
+    image: np.ndarray,
+    anchors: np.ndarray,
+    uv_anchor: np.ndarray,
+    uv_now: np.ndarray,
+    window_px: int = 11,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Refined positions (N, 2), success (N,) and KLT residual (N,) of points in `image`.
+
+    A small window (11 px) keeps patches off nearby occlusion edges, which pull them.
+    """
+    n = len(anchors)
+    out, ok = uv_now.copy(), np.zeros(n, bool)
+    residual = np.full(n, np.inf)
+    if n == 0:
+        return out, ok, residual
+    focal = float(model.K[0, 0])
+    xy_anchor, xy_now = (
+        undistort_points(model, uv_anchor),
+        undistort_points(model, uv_now),
+    )
+    affines = np.empty((n, 2, 2))
+    for a in np.unique(anchors):
+        sel = anchors == a
+        local = (
+            neighbour_affines(uv_anchor[sel], uv_now[sel]) if USE_NEIGHBOURS else None
+        )
+        if local is None:
+            local = local_affines(
+                model, uv_anchor[sel], _homography(xy_anchor[sel], xy_now[sel], focal)
+            )
+        affines[sel] = local
+    window = min(window_px, PATCH_PX - 10)
+    criteria = (
+        cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS,
+        klt.max_iterations,
+        klt.epsilon,
+    )
+    per_mosaic = capacity(image.shape)
+    for start in range(0, n, per_mosaic):
+        s = slice(start, min(n, start + per_mosaic))
+        mosaic, centres = _mosaic(
+            images, anchors[s], uv_anchor[s], affines[s], image.shape
+        )
+        p1 = uv_now[s].astype(np.float32).reshape(-1, 1, 2).copy()
+        p1, st, err = cv2.calcOpticalFlowPyrLK(
+            mosaic,
+            image,
+            centres.astype(np.float32).reshape(-1, 1, 2),
+            p1,
+            winSize=(window, window),
+            maxLevel=0,
+            criteria=criteria,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+        )
+        out[s] = p1.reshape(-1, 2)
+        ok[s] = st.ravel() == 1
+        residual[s] = err.ravel()
+    return out, ok, residual

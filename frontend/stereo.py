@@ -1,0 +1,125 @@
+"""Stereo matching of left features into the right image: KLT + epipolar check + depth."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+from .camera import project, undistort_points
+from .geometry import inverse, skew
+from .klt import KltConfig, track
+from .types import CameraCalibration
+
+
+@dataclass(frozen=True, kw_only=True)
+class StereoConfig:
+    enabled: bool = True
+    """Match features into cam1 when the sequence has one."""
+    max_epipolar_error_px: float = 1.0
+    """Distance of the right point to the epipolar line of the left one, pixels."""
+    prior_depth_m: float = 3.0
+    """Depth assumed for the initial right-image guess, metres."""
+    min_depth_m: float = 0.1
+    """Matches triangulating closer than this are rejected, metres."""
+    max_depth_m: float = 50.0
+    """Matches triangulating farther than this are rejected, metres."""
+    refine_window_px: int = 11
+    """KLT window of the full-resolution second pass, pixels."""
+
+
+@dataclass(frozen=True)
+class StereoRig:
+    """Geometry of a calibrated pair."""
+
+    left: CameraCalibration
+    right: CameraCalibration
+    right_from_left: np.ndarray  # (4, 4)
+    essential: np.ndarray  # (3, 3), x_right^T E x_left = 0 in normalized coordinates
+
+    @classmethod
+    def from_calibrations(
+        cls, left: CameraCalibration, right: CameraCalibration
+    ) -> StereoRig:
+        right_from_left = inverse(right.body_from_cam) @ left.body_from_cam
+        R, t = right_from_left[:3, :3], right_from_left[:3, 3]
+        return cls(left, right, right_from_left, skew(t) @ R)
+
+    @property
+    def baseline_m(self) -> float:
+        return float(np.linalg.norm(self.right_from_left[:3, 3]))
+
+
+@dataclass(frozen=True)
+class StereoMatches:
+    ok: np.ndarray  # (N,) bool
+    uv_right: np.ndarray  # (N, 2) pixels
+    xy_right: np.ndarray  # (N, 2) normalized
+    depth_left_m: (
+        np.ndarray
+    )  # (N,) depth along the left camera z axis, NaN where not ok
+
+
+def triangulate(
+    rig: StereoRig, xy_left: np.ndarray, xy_right: np.ndarray
+) -> np.ndarray:
+    """(N, 3) points in the left camera frame (linear triangulation)."""
+    P0 = np.hstack([np.eye(3), np.zeros((3, 1))])
+    P1 = rig.right_from_left[:3, :]
+    X = cv2.triangulatePoints(
+        P0, P1, xy_left.T.astype(np.float64), xy_right.T.astype(np.float64)
+    )
+    return (X[:3] / X[3]).T
+
+
+def match(
+    conf: StereoConfig,
+    klt: KltConfig,
+    rig: StereoRig,
+    pyr_left: np.ndarray,
+    pyr_right: np.ndarray,
+    uv_left: np.ndarray,
+    xy_left: np.ndarray,
+) -> StereoMatches:
+    """Find each left feature in the right image and triangulate it."""
+    n = len(uv_left)
+    if n == 0:
+        e = np.empty((0, 2))
+        return StereoMatches(np.zeros(0, bool), e, e, np.empty(0))
+    rays = np.hstack([xy_left, np.ones((n, 1))]) * conf.prior_depth_m
+    guess = project(
+        rig.right.model,
+        rays @ rig.right_from_left[:3, :3].T + rig.right_from_left[:3, 3],
+    )
+    size = (rig.right.model.width, rig.right.model.height)
+    uv_right, ok = track(klt, pyr_left, pyr_right, uv_left, guess, size)
+    # second pass with a small window at full resolution: off occlusion edges, sharper
+    fine = replace(klt, window_px=conf.refine_window_px, levels=0)
+    uv_fine, ok_fine = track(
+        fine, pyr_left, pyr_right, uv_left, uv_right, size, check_backward=False
+    )
+    ok &= ok_fine & (np.linalg.norm(uv_fine - uv_right, axis=1) < 1.0)
+    uv_right = uv_fine
+    xy_right = undistort_points(rig.right.model, uv_right)
+    line = (
+        np.hstack([xy_left, np.ones((n, 1))]) @ rig.essential.T
+    )  # epipolar lines in right
+    dist = np.abs(np.sum(line[:, :2] * xy_right, 1) + line[:, 2]) / np.linalg.norm(
+        line[:, :2], axis=1
+    )
+    ok &= dist * rig.right.model.K[0, 0] < conf.max_epipolar_error_px
+    depth = np.full(n, np.nan)
+    if ok.any():
+        X = triangulate(rig, xy_left[ok], xy_right[ok])
+        z_right = X @ rig.right_from_left[2, :3] + rig.right_from_left[2, 3]
+        d = X[:, 2]
+        good = (
+            (d > conf.min_depth_m)
+            & (d < conf.max_depth_m)
+            & (z_right > conf.min_depth_m)
+        )
+        idx = np.flatnonzero(ok)
+        ok[idx[~good]] = False
+        depth[idx[good]] = d[good]
+    return StereoMatches(ok, uv_right, xy_right, depth)

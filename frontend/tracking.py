@@ -1,0 +1,442 @@
+"""The visual frontend: images -> feature tracks (mono or stereo), with statistics.
+
+Per frame: KLT from the previous frame (initialized by the gyro rotation), then a
+refinement against each track's anchor image (its last keyframe, or the frame it was
+born in) that stops frame-to-frame drift, a forward-backward check, an essential
+matrix test (USAC, gyro-checked), replenishment on a grid, stereo matching.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import Counter, defaultdict
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from .camera import project, undistort_points
+from .detect import DetectorConfig, detect
+from .errors import InputError
+from .gyro import body_rotation, camera_rotation
+from .keyframes import KeyframeConfig, is_keyframe, rotation_compensated_parallax
+from .klt import KltConfig, track
+from .outliers import OutlierConfig, reject_outliers
+from .refine import refine
+from .stereo import StereoConfig, StereoRig, match
+from .types import CameraCalibration, FrameStatus, Sequence, Tracks
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrontendConfig:
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    klt: KltConfig = field(default_factory=KltConfig)
+    outliers: OutlierConfig = field(default_factory=OutlierConfig)
+    stereo: StereoConfig = field(default_factory=StereoConfig)
+    keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
+    use_imu_prediction: bool = True
+    """Predict feature positions from the gyro rotation between frames."""
+    use_anchor_refinement: bool = True
+    """Re-track each feature from its anchor image to stop frame-to-frame drift."""
+    refine_window_px: int = 11
+    """KLT window of the anchor refinement, pixels (small: keeps off occlusion edges)."""
+    max_anchor_disagreement_px: float = 1.0
+    """Drop a track whose anchor refinement moves it more than this, pixels."""
+    keyframe_threshold_px: float = 0.5
+    """Epipolar threshold of the keyframe checks, pixels (tracks are refined, so tight)."""
+    num_check_keyframes: int = 3
+    """At a keyframe, tracks are checked against this many recent keyframes' positions."""
+    blank_max_std: float = 2.0
+    """An image whose intensity std is below this is blank (grey levels)."""
+    saturated_fraction: float = 0.8
+    """An image with more than this fraction of pixels at 255 is saturated."""
+    max_stereo_dt_s: float = 0.002
+    """Left and right images further apart in time than this are not paired, seconds."""
+    stereo_clahe_clip_limit: float = 0.0
+    """Contrast-limited histogram equalization of both images for stereo matching only
+    (0 = off, then the right image's gain and offset are matched to the left's). CLAHE
+    finds more matches on real images with very different exposures, but its local,
+    image-dependent mapping biases disparities (2x the depth error on the simulator),
+    and it is never used over time, where it makes KLT drift."""
+
+
+@dataclass
+class FrontendStats:
+    """Counts and timings of one frontend run (plain types, JSON-ready)."""
+
+    num_frames: int = 0
+    frame_status: dict[str, int] = field(default_factory=dict)
+    num_resets: int = 0
+    num_keyframes: int = 0
+    mean_features_per_frame: float = 0.0
+    mean_stereo_matches_per_frame: float = 0.0
+    median_track_length: float = 0.0
+    mean_track_length: float = 0.0
+    essential: dict[str, int] = field(default_factory=dict)
+    dropped: dict[str, int] = field(default_factory=dict)  # tracks lost, by reason
+    timing_ms: dict[str, float] = field(
+        default_factory=dict
+    )  # mean per processed frame
+    ms_per_frame: float = 0.0
+
+
+def image_status(conf: FrontendConfig, image: np.ndarray) -> FrameStatus:
+    sample = image[::4, ::4]  # statistics of a 1/16 subsample are plenty
+    if float(np.mean(sample >= 255)) > conf.saturated_fraction:
+        return FrameStatus.SATURATED
+    if float(sample.std()) < conf.blank_max_std:
+        return FrameStatus.BLANK
+    return FrameStatus.OK
+
+
+@dataclass
+class _Live:
+    """Tracks alive in the current frame (all arrays indexed alike)."""
+
+    uv: np.ndarray  # (N, 2) pixels
+    xy: np.ndarray  # (N, 2) normalized
+    ids: np.ndarray  # (N,) int64
+    anchor: np.ndarray  # (N,) int64 frame index of each track's anchor image
+    anchor_uv: np.ndarray  # (N, 2) position in the anchor image
+
+    @classmethod
+    def empty(cls) -> _Live:
+        e2 = np.empty((0, 2))
+        return cls(e2, e2, np.empty(0, np.int64), np.empty(0, np.int64), e2)
+
+    def keep(self, mask: np.ndarray) -> _Live:
+        return _Live(
+            self.uv[mask],
+            self.xy[mask],
+            self.ids[mask],
+            self.anchor[mask],
+            self.anchor_uv[mask],
+        )
+
+    def with_positions(self, uv: np.ndarray, xy: np.ndarray) -> _Live:
+        return _Live(uv, xy, self.ids, self.anchor, self.anchor_uv)
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+class _Frontend:
+    """State carried from frame to frame (one instance per run)."""
+
+    def __init__(self, conf: FrontendConfig, seq: Sequence):
+        self.conf, self.seq = conf, seq
+        self.cal: CameraCalibration = seq.cameras[0]
+        self.model = self.cal.model
+        self.focal = float(self.model.K[0, 0])
+        self.size = (self.model.width, self.model.height)
+        limit = conf.stereo_clahe_clip_limit
+        self.clahe = cv2.createCLAHE(limit, (8, 8)) if limit > 0 else None
+        self.live = _Live.empty()
+        self.images: dict[int, np.ndarray] = {}  # anchor frame -> prepared image
+        self.prev: tuple[int, float] | None = None  # (frame, t)
+        self.kf: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, ids, xy)
+        self.kfs: list[tuple[float, np.ndarray, np.ndarray]] = []  # recent keyframes
+        self.next_id = 0
+        self.ess: Counter[str] = Counter()
+        self.dropped: Counter[str] = Counter()
+        self.timing: dict[str, float] = defaultdict(float)
+        self._t = 0.0
+
+    def tick(self, name: str) -> None:
+        now = time.perf_counter()
+        self.timing[name] += now - self._t
+        self._t = now
+
+    def stereo_pair(
+        self, left: np.ndarray, right: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Both images photometrically matched for stereo KLT."""
+        if self.clahe is not None:
+            return self.clahe.apply(left), self.clahe.apply(right)
+        ls, rs = left[::4, ::4], right[::4, ::4]
+        gain = float(ls.std()) / max(float(rs.std()), 1e-6)
+        offset = float(ls.mean()) - gain * float(rs.mean())
+        return left, cv2.addWeighted(right, gain, right, 0.0, offset)  # saturating
+
+    def reset(self) -> None:
+        self.live, self.images, self.prev, self.kf, self.kfs = (
+            _Live.empty(),
+            {},
+            None,
+            None,
+            [],
+        )
+
+    def gyro_rotation(self, t0: float, t1: float) -> np.ndarray | None:
+        """cam_t0_from_cam_t1 from the gyro, or None without prediction."""
+        if not self.conf.use_imu_prediction or len(self.seq.imu) < 2:
+            return None
+        return camera_rotation(
+            body_rotation(self.seq.imu, t0, t1), self.cal.body_from_cam
+        )
+
+    def step(self, i: int, t: float, image: np.ndarray) -> tuple[_Live, bool]:
+        """Process one good frame; returns the live tracks and whether it is a keyframe."""
+        self._t = time.perf_counter()
+        live = self.live
+        if self.prev is not None and len(live):
+            live = self._track(i, t, image)
+        d = self.conf.detector
+        if len(live) < d.replenish_ratio * d.max_features:
+            live = self._replenish(i, image, live)
+            self.tick("detect")
+        keyframe = self._keyframe(t, live)
+        if keyframe:
+            live = self._check_against_keyframes(t, live)
+            self.kf = (t, live.ids.copy(), live.xy.copy())
+            self.kfs = (self.kfs + [self.kf])[-self.conf.num_check_keyframes :]
+        self.images[i] = image
+        self.images = {
+            k: v for k, v in self.images.items() if k in set(live.anchor.tolist()) | {i}
+        }
+        self.live, self.prev = live, (i, t)
+        self.tick("keyframe")
+        return live, keyframe
+
+    def _track(self, i: int, t: float, image: np.ndarray) -> _Live:
+        live, (j, t_prev) = self.live, self.prev  # type: ignore[misc]
+        R = self.gyro_rotation(t_prev, t)
+        guess = None
+        if R is not None:
+            rays = np.hstack([live.xy, np.ones((len(live), 1))]) @ R  # rows: R^T x
+            guess = live.uv.copy()
+            front = rays[:, 2] > 0.1
+            guess[front] = project(self.model, rays[front])
+        uv, ok = track(self.conf.klt, self.images[j], image, live.uv, guess, self.size)
+        self.dropped["klt"] += int((~ok).sum())
+        self.tick("klt")
+        if self.conf.use_anchor_refinement:
+            uv, refined_ok = self._refine(image, live, uv, ok)
+            self.dropped["anchor"] += int((ok & ~refined_ok).sum())
+            ok = refined_ok
+            self.tick("anchor")
+        live = live.keep(ok)
+        xy_prev = live.xy
+        live = live.with_positions(uv[ok], undistort_points(self.model, uv[ok]))
+        res = reject_outliers(
+            self.conf.outliers, xy_prev, live.xy, self.focal, None if R is None else R.T
+        )
+        self.ess[res.status] += 1
+        self.dropped["essential"] += int((~res.inliers).sum())
+        self.tick("outliers")
+        return live.keep(res.inliers)
+
+    def _refine(self, image: np.ndarray, live: _Live, uv: np.ndarray, ok: np.ndarray):
+        """Align each track's warped birth patch with the current image (see refine.py)."""
+        out, good = uv.copy(), ok.copy()
+        sel = np.flatnonzero(ok)
+        ref, ref_ok, _ = refine(
+            self.conf.klt,
+            self.model,
+            self.images,
+            image,
+            live.anchor[sel],
+            live.anchor_uv[sel],
+            uv[sel],
+            self.conf.refine_window_px,
+        )
+        close = (
+            np.linalg.norm(ref - uv[sel], axis=1) < self.conf.max_anchor_disagreement_px
+        )
+        good[sel] = ref_ok & close
+        out[sel] = ref
+        return out, good
+
+    def _replenish(self, i: int, image: np.ndarray, live: _Live) -> _Live:
+        d = self.conf.detector
+        new = detect(d, image, live.uv, d.max_features - len(live))
+        if not len(new):
+            return live
+        ids = np.arange(self.next_id, self.next_id + len(new))
+        self.next_id += len(new)
+        return _Live(
+            np.vstack([live.uv, new]),
+            np.vstack([live.xy, undistort_points(self.model, new)]),
+            np.concatenate([live.ids, ids]),
+            np.concatenate([live.anchor, np.full(len(new), i)]),
+            np.vstack([live.anchor_uv, new]),
+        )
+
+    def _check_against_keyframes(self, t: float, live: _Live) -> _Live:
+        """Epipolar tests over the longer baselines to recent keyframes: catch slow slides
+        (features on occlusion boundaries) that no single frame-to-frame test sees."""
+        keep = np.ones(len(live), bool)
+        for t_kf, ids_kf, xy_kf in self.kfs:
+            _, a, b = np.intersect1d(ids_kf, live.ids, return_indices=True)
+            R = self.gyro_rotation(t_kf, t)
+            conf = replace(
+                self.conf.outliers, threshold_px=self.conf.keyframe_threshold_px
+            )
+            res = reject_outliers(
+                conf, xy_kf[a], live.xy[b], self.focal, None if R is None else R.T
+            )
+            self.ess["keyframe_" + res.status] += 1
+            keep[b[~res.inliers]] = False
+        self.dropped["keyframe_essential"] += int((~keep).sum())
+        return live.keep(keep)
+
+    def _keyframe(self, t: float, live: _Live) -> bool:
+        if self.kf is None:
+            return True
+        t_kf, ids_kf, xy_kf = self.kf
+        common, a, b = np.intersect1d(ids_kf, live.ids, return_indices=True)
+        R = self.gyro_rotation(t_kf, t)
+        parallax = rotation_compensated_parallax(
+            xy_kf[a], live.xy[b], None if R is None else R.T, self.focal
+        )
+        fraction = len(common) / max(len(ids_kf), 1)
+        return is_keyframe(self.conf.keyframes, t - t_kf, parallax, fraction)
+
+
+def _pair_right(seq: Sequence, max_dt: float) -> np.ndarray:
+    """Index into cam1 for each cam0 frame, -1 where no right image at that time."""
+    t0 = seq.images[0].timestamps
+    if len(seq.images) < 2 or len(seq.images[1]) == 0:
+        return np.full(len(t0), -1)
+    t1 = seq.images[1].timestamps
+    j = np.clip(np.searchsorted(t1, t0), 0, len(t1) - 1)
+    j_prev = np.maximum(j - 1, 0)
+    near = np.where(np.abs(t1[j_prev] - t0) < np.abs(t1[j] - t0), j_prev, j)
+    return np.where(np.abs(t1[near] - t0) <= max_dt, near, -1)
+
+
+def _load(stream, i: int, what: str) -> np.ndarray | None:
+    try:
+        return stream.load(i)
+    except InputError as exc:
+        logger.warning("%s frame %d: %s", what, i, exc)
+        return None
+
+
+def run_frontend(conf: FrontendConfig, seq: Sequence) -> tuple[Tracks, FrontendStats]:
+    """Track features through cam0 (and match them into cam1) of a sequence."""
+    if not seq.images or len(seq.images[0]) == 0:
+        raise InputError(f"{seq.root}: no cam0 images to track")
+    left = seq.images[0]
+    fe = _Frontend(conf, seq)
+    use_stereo = conf.stereo.enabled and seq.is_stereo
+    rig = (
+        StereoRig.from_calibrations(seq.cameras[0], seq.cameras[1])
+        if use_stereo
+        else None
+    )
+    right_idx = _pair_right(seq, conf.max_stereo_dt_s)
+    rows: list[tuple[np.ndarray, ...]] = []
+    status = np.zeros(len(left), np.int64)
+    keyframe = np.zeros(len(left), bool)
+    stats = FrontendStats(num_frames=len(left))
+    stereo_counts: list[int] = []
+    wall = time.perf_counter()
+    for i in tqdm(
+        range(len(left)), desc="track", unit="frame", disable=None, leave=False
+    ):
+        t = float(left.timestamps[i])
+        image = _load(left, i, "cam0")
+        st = FrameStatus.MISSING if image is None else image_status(conf, image)
+        status[i] = int(st)
+        if st is not FrameStatus.OK:
+            if fe.prev is not None:
+                stats.num_resets += 1
+                logger.warning(
+                    "frame %d (t=%.3f): %s image, tracks reset", i, t, st.name.lower()
+                )
+            fe.reset()
+            continue
+        assert image is not None
+        live, keyframe[i] = fe.step(i, t, image)
+        rows.append(
+            (
+                np.full(len(live), i),
+                live.ids,
+                np.zeros(len(live), np.int64),
+                live.uv,
+                live.xy,
+            )
+        )
+        if rig is not None and right_idx[i] >= 0:
+            fe._t = time.perf_counter()
+            right = _load(seq.images[1], int(right_idx[i]), "cam1")
+            if right is not None and image_status(conf, right) is FrameStatus.OK:
+                m = match(
+                    conf.stereo,
+                    conf.klt,
+                    rig,
+                    *fe.stereo_pair(image, right),
+                    live.uv,
+                    live.xy,
+                )
+                rows.append(
+                    (
+                        np.full(int(m.ok.sum()), i),
+                        live.ids[m.ok],
+                        np.ones(int(m.ok.sum()), np.int64),
+                        m.uv_right[m.ok],
+                        m.xy_right[m.ok],
+                    )
+                )
+                stereo_counts.append(int(m.ok.sum()))
+            fe.tick("stereo")
+    cols = (
+        [np.concatenate(c) for c in zip(*rows, strict=True)]
+        if rows
+        else [
+            np.empty(0, np.int64),
+            np.empty(0, np.int64),
+            np.empty(0, np.int64),
+            np.empty((0, 2)),
+            np.empty((0, 2)),
+        ]
+    )
+    tracks = Tracks(
+        left.timestamps.copy(),
+        cols[0].astype(np.int64),
+        cols[1].astype(np.int64),
+        cols[3],
+        cols[2].astype(np.int64),
+        cols[4],
+        keyframe,
+        status,
+    )
+    _fill_stats(stats, tracks, fe, stereo_counts, time.perf_counter() - wall)
+    return tracks, stats
+
+
+def _fill_stats(
+    stats: FrontendStats,
+    tracks: Tracks,
+    fe: _Frontend,
+    stereo_counts: list[int],
+    wall_s: float,
+) -> None:
+    status = tracks.frame_status
+    assert status is not None and tracks.keyframe is not None
+    names = {int(s): s.name.lower() for s in FrameStatus}
+    values, counts = np.unique(status, return_counts=True)
+    stats.frame_status = {
+        names[int(k)]: int(v) for k, v in zip(values, counts, strict=True)
+    }
+    stats.num_keyframes = int(tracks.keyframe.sum())
+    left = tracks.cameras() == 0
+    per_frame = np.bincount(tracks.frame_idx[left], minlength=len(status))
+    ok = status == int(FrameStatus.OK)
+    stats.mean_features_per_frame = float(per_frame[ok].mean()) if ok.any() else 0.0
+    stats.mean_stereo_matches_per_frame = (
+        float(np.mean(stereo_counts)) if stereo_counts else 0.0
+    )
+    _, lengths = np.unique(tracks.track_id[left], return_counts=True)
+    stats.median_track_length = float(np.median(lengths)) if len(lengths) else 0.0
+    stats.mean_track_length = float(np.mean(lengths)) if len(lengths) else 0.0
+    stats.essential = dict(fe.ess)
+    stats.dropped = dict(fe.dropped)
+    n = max(int(ok.sum()), 1)
+    stats.timing_ms = {k: 1e3 * v / n for k, v in fe.timing.items()}
+    stats.ms_per_frame = 1e3 * wall_s / max(stats.num_frames, 1)

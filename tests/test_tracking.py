@@ -1,0 +1,161 @@
+import logging
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from frontend.datasets import load_sequence
+from frontend.klt import KltConfig, track
+from frontend.refine import local_affines, neighbour_affines
+from frontend.sim.scene import make_texture
+from frontend.stereo import StereoRig
+from frontend.tracking import FrontendConfig, run_frontend
+from frontend.types import CameraModel, FrameStatus, Tracks
+
+from .conftest import run_cli, shared
+
+
+def test_klt_recovers_known_shift(rng):
+    image = np.clip(make_texture(480, 640, rng), 0, 255).astype(np.uint8)
+    shift = np.array([3.3, -1.7])
+    M = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
+    moved = cv2.warpAffine(image, M, (640, 480), flags=cv2.INTER_CUBIC)
+    pts = cv2.goodFeaturesToTrack(image, 100, 0.01, 10).reshape(-1, 2).astype(float)
+    pts = pts[
+        (pts[:, 0] > 30) & (pts[:, 0] < 610) & (pts[:, 1] > 30) & (pts[:, 1] < 450)
+    ]
+    new, ok = track(KltConfig(), image, moved, pts)
+    assert ok.mean() > 0.95
+    np.testing.assert_allclose(np.median(new[ok] - pts[ok], axis=0), shift, atol=0.05)
+
+
+def test_neighbour_affines_recover_a_known_affine(rng):
+    A = np.array([[1.05, 0.1], [-0.08, 0.97]])
+    src = rng.uniform(0, 600, (200, 2))
+    dst = src @ A.T + [5, -3]
+    est = neighbour_affines(src, dst)
+    np.testing.assert_allclose(est, np.broadcast_to(A, est.shape), atol=1e-6)
+
+
+def test_local_affine_of_identity_homography_is_identity():
+    model = CameraModel.from_intrinsics(
+        752, 480, [458, 457, 367, 248], "radial-tangential", [-0.28, 0.07, 2e-4, 2e-5]
+    )
+    uv = np.array([[100.0, 100.0], [400.0, 250.0], [700.0, 450.0]])
+    np.testing.assert_allclose(
+        local_affines(model, uv, np.eye(3)),
+        np.broadcast_to(np.eye(2), (3, 2, 2)),
+        atol=1e-6,
+    )
+
+
+@pytest.fixture(scope="module")
+def frontend_run(sim_stereo_seq):
+    seq = load_sequence(sim_stereo_seq)
+    tracks, stats = run_frontend(FrontendConfig(), seq)
+    return seq, tracks, stats
+
+
+def test_tracks_follow_the_true_image_motion(sim_stereo_seq, frontend_run):
+    from frontend.sim.oracle import SimulationOracle, track_accuracy
+
+    _, tracks, stats = frontend_run
+    acc = track_accuracy(SimulationOracle(sim_stereo_seq), tracks)
+    assert stats.mean_features_per_frame > 150
+    assert acc.median_track_length >= 15
+    assert acc.fraction_observations_off < 0.01
+    assert acc.median_error_px < 0.3
+
+
+def test_stereo_depth_matches_the_truth(sim_stereo_seq, frontend_run):
+    from frontend.sim.oracle import SimulationOracle, stereo_depth_accuracy
+
+    seq, tracks, stats = frontend_run
+    rig = StereoRig.from_calibrations(seq.cameras[0], seq.cameras[1])
+    acc = stereo_depth_accuracy(
+        SimulationOracle(sim_stereo_seq), tracks, rig, band_m=(1.5, 4.5)
+    )
+    assert stats.mean_stereo_matches_per_frame > 100
+    assert acc.num_near > 50
+    assert acc.median_relative_error < 0.02 and acc.fraction_within_5pct > 0.85
+
+
+def test_tracks_file_round_trip(tmp_path, frontend_run):
+    _, tracks, _ = frontend_run
+    tracks.save(tmp_path / "tracks.npz")
+    back = Tracks.load(tmp_path / "tracks.npz")
+    for name in (
+        "frame_timestamps",
+        "frame_idx",
+        "track_id",
+        "uv",
+        "camera",
+        "xy",
+        "keyframe",
+    ):
+        np.testing.assert_array_equal(getattr(back, name), getattr(tracks, name))
+
+
+def test_bad_images_are_counted_and_survived(sim_stereo_seq, tmp_path, caplog):
+    root = tmp_path / "seq"
+    shutil.copytree(sim_stereo_seq, root)
+    frames = sorted((root / "mav0" / "cam0" / "data").glob("*.png"))
+    cv2.imwrite(str(frames[10]), np.full((480, 640), 90, np.uint8))  # blank
+    cv2.imwrite(str(frames[20]), np.full((480, 640), 255, np.uint8))  # saturated
+    frames[30].write_bytes(b"garbage")  # unreadable
+    frames[40].unlink()  # missing (still listed)
+    csv = root / "mav0" / "cam0" / "data.csv"
+    lines = csv.read_text().splitlines()
+    lines[50], lines[51] = lines[51], lines[50]  # two rows out of order
+    csv.write_text("\n".join(lines) + "\n")
+    with caplog.at_level(logging.WARNING):
+        seq = load_sequence(root)
+        tracks, stats = run_frontend(FrontendConfig(), seq)
+    assert any("out of order" in r.getMessage() for r in caplog.records)
+    assert len(seq.images[0]) == len(frames) - 1
+    assert stats.frame_status == {
+        "ok": len(frames) - 4,
+        "missing": 1,
+        "blank": 1,
+        "saturated": 1,
+    }
+    assert stats.num_resets == 3
+    status = tracks.frame_status
+    assert status is not None and status[10] == FrameStatus.BLANK
+    assert not np.any(tracks.frame_idx == 10)
+    assert stats.mean_features_per_frame > 150  # recovered after each reset
+
+
+def test_track_cli(sim_stereo_seq, tmp_path):
+    out = tmp_path / "tracks"
+    result = run_cli(
+        "track",
+        str(sim_stereo_seq),
+        "--out",
+        str(out),
+        "--set",
+        "detector.max_features=120",
+    )
+    assert result.returncode == 0, result.stderr
+    assert (out / "overlay.png").stat().st_size > 10_000
+    tracks = Tracks.load(out / "tracks.npz")
+    per_frame = np.bincount(tracks.frame_idx[tracks.cameras() == 0])
+    assert per_frame.max() <= 120
+    bad = run_cli(
+        "track",
+        str(sim_stereo_seq),
+        "--out",
+        str(tmp_path / "x"),
+        "--set",
+        "klt.windw_px=5",
+    )
+    assert bad.returncode == 2 and "windw_px" in bad.stderr
+
+
+def test_real_euroc_feature_counts():
+    seq = load_sequence(shared("euroc/V1_01_micro"))
+    _, stats = run_frontend(FrontendConfig(), seq)
+    assert stats.mean_features_per_frame >= 150
+    assert stats.mean_stereo_matches_per_frame >= 100
+    assert stats.frame_status == {"ok": 95}
