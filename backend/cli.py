@@ -18,7 +18,6 @@ from . import commands
 logger = logging.getLogger("mobivio")
 
 NOT_YET = {
-    "run": ("VIO on a sequence -> run folder", 5),
     "sfm": ("COLMAP baseline on the same images", 6),
     "eval": ("ATE / RPE of an estimate against ground truth", 6),
     "compare": ("VIO vs COLMAP vs ground truth -> report", 6),
@@ -35,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands.add_info(sub)
     commands.add_imu(sub)
     commands.add_track(sub)
+    commands.add_run(sub)
     for name, (summary, issue) in NOT_YET.items():
         p = sub.add_parser(name, help=f"{summary} (not implemented yet)", add_help=True)
         p.add_argument("args", nargs="*", help=argparse.SUPPRESS)

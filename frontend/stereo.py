@@ -25,6 +25,8 @@ class StereoConfig:
     """Matches triangulating closer than this are rejected, metres."""
     max_depth_m: float = 50.0
     """Matches triangulating farther than this are rejected, metres."""
+    keyframes_only: bool = False
+    """Match only on keyframes (all the smoother uses; saves ~9 ms per other frame)."""
     refine_window_px: int = 11
     """KLT window of the full-resolution second pass, pixels."""
 

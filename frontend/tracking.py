@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
+from concurrent.futures import ThreadPoolExecutor
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field, replace
 
@@ -336,11 +337,19 @@ def run_frontend(conf: FrontendConfig, seq: Sequence) -> tuple[Tracks, FrontendS
     stats = FrontendStats(num_frames=len(left))
     stereo_counts: list[int] = []
     wall = time.perf_counter()
+    # PNG decoding (~4 ms per 752x480 image) runs ahead on the other core
+    pool = ThreadPoolExecutor(max_workers=1)
+    ahead = 4
+    pending = {
+        i: pool.submit(_load, left, i, "cam0") for i in range(min(ahead, len(left)))
+    }
     for i in tqdm(
         range(len(left)), desc="track", unit="frame", disable=None, leave=False
     ):
         t = float(left.timestamps[i])
-        image = _load(left, i, "cam0")
+        image = pending.pop(i).result()
+        if i + ahead < len(left):
+            pending[i + ahead] = pool.submit(_load, left, i + ahead, "cam0")
         st = FrameStatus.MISSING if image is None else image_status(conf, image)
         status[i] = int(st)
         if st is not FrameStatus.OK:
@@ -362,7 +371,11 @@ def run_frontend(conf: FrontendConfig, seq: Sequence) -> tuple[Tracks, FrontendS
                 live.xy,
             )
         )
-        if rig is not None and right_idx[i] >= 0:
+        if (
+            rig is not None
+            and right_idx[i] >= 0
+            and (keyframe[i] or not conf.stereo.keyframes_only)
+        ):
             fe._t = time.perf_counter()
             right = _load(seq.images[1], int(right_idx[i]), "cam1")
             if right is not None and image_status(conf, right) is FrameStatus.OK:
@@ -385,6 +398,7 @@ def run_frontend(conf: FrontendConfig, seq: Sequence) -> tuple[Tracks, FrontendS
                 )
                 stereo_counts.append(int(m.ok.sum()))
             fe.tick("stereo")
+    pool.shutdown()
     cols = (
         [np.concatenate(c) for c in zip(*rows, strict=True)]
         if rows

@@ -1,0 +1,152 @@
+"""Trajectory metrics through evo: association, alignment (SE(3), Sim(3), pos+yaw, none),
+ATE and RPE with evo's statistics."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+from evo.core import filters, metrics, sync
+from evo.core.trajectory import PoseTrajectory3D
+
+from frontend.config import StrEnum
+from frontend.errors import InputError
+from frontend.geometry import quat_wxyz_from_matrix
+from frontend.types import Trajectory
+
+
+class Alignment(StrEnum):
+    SE3 = "se3"
+    SIM3 = "sim3"
+    POSYAW = "posyaw"
+    NONE = "none"
+
+
+def to_evo(traj: Trajectory) -> PoseTrajectory3D:
+    quat_wxyz = quat_wxyz_from_matrix(traj.world_from_body[:, :3, :3])
+    return PoseTrajectory3D(traj.positions.copy(), quat_wxyz, traj.timestamps.copy())
+
+
+@dataclass(frozen=True)
+class AteResult:
+    alignment: str
+    num_pairs: int
+    scale: float
+    trans_stats: dict[str, float]  # rmse, mean, median, std, min, max, sse (m)
+    rot_stats: dict[str, float]  # same, degrees
+    errors_m: np.ndarray  # (N,) per associated pose
+    timestamps: np.ndarray  # (N,)
+    est_aligned: PoseTrajectory3D
+    ref: PoseTrajectory3D
+
+
+def _posyaw_align(ref: PoseTrajectory3D, est: PoseTrajectory3D) -> None:
+    """Rotation about z and translation minimizing position error (4-DoF, Horn on xy)."""
+    p_ref, p_est = ref.positions_xyz, est.positions_xyz
+    mu_r, mu_e = p_ref.mean(0), p_est.mean(0)
+    a, b = (p_est - mu_e)[:, :2], (p_ref - mu_r)[:, :2]
+    yaw = np.arctan2(
+        np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]),
+        np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]),
+    )
+    R = np.array(
+        [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
+    )
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = mu_r - R @ mu_e
+    est.transform(T)
+
+
+def interpolate(traj: Trajectory, t: np.ndarray) -> Trajectory:
+    """Poses at times t inside traj's span (positions linear, rotations slerp)."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    inside = (t >= traj.timestamps[0]) & (t <= traj.timestamps[-1])
+    t = t[inside]
+    p = np.column_stack(
+        [np.interp(t, traj.timestamps, traj.positions[:, i]) for i in range(3)]
+    )
+    R = Slerp(traj.timestamps, Rotation.from_matrix(traj.world_from_body[:, :3, :3]))(
+        t
+    ).as_matrix()
+    from frontend.geometry import make_pose
+
+    return Trajectory(t, make_pose(R, p))
+
+
+def associate(
+    ref: Trajectory, est: Trajectory, max_diff_s: float = 0.01
+) -> tuple[PoseTrajectory3D, PoseTrajectory3D]:
+    r, e = sync.associate_trajectories(to_evo(ref), to_evo(est), max_diff=max_diff_s)
+    if r.num_poses < 3:
+        raise InputError(
+            f"only {r.num_poses} poses associated within {max_diff_s} s: check the time stamps"
+        )
+    return r, e
+
+
+def ate(
+    ref: Trajectory,
+    est: Trajectory,
+    alignment: Alignment = Alignment.SE3,
+    max_diff_s: float = 0.01,
+    interpolate_reference: bool = False,
+) -> AteResult:
+    """Absolute trajectory error (translation and rotation parts), as evo_ape computes it.
+
+    With `interpolate_reference` the reference is first interpolated at the estimate's
+    times: nearest-stamp association against a 48.53 Hz ground truth would otherwise
+    add up to 10 ms of motion (centimetres on hand-held motion) to the error.
+    """
+    if interpolate_reference:
+        ref = interpolate(ref, est.timestamps)
+    r, e = associate(ref, est, max_diff_s)
+    e = copy.deepcopy(e)
+    scale = 1.0
+    if alignment is Alignment.SE3:
+        e.align(r, correct_scale=False)
+    elif alignment is Alignment.SIM3:
+        _, _, scale = e.align(r, correct_scale=True)
+    elif alignment is Alignment.POSYAW:
+        _posyaw_align(r, e)
+    trans = metrics.APE(metrics.PoseRelation.translation_part)
+    trans.process_data((r, e))
+    rot = metrics.APE(metrics.PoseRelation.rotation_angle_deg)
+    rot.process_data((r, e))
+    return AteResult(
+        alignment.value,
+        r.num_poses,
+        float(scale),
+        {k: float(v) for k, v in trans.get_all_statistics().items()},
+        {k: float(v) for k, v in rot.get_all_statistics().items()},
+        trans.error.copy(),
+        r.timestamps.copy(),
+        e,
+        r,
+    )
+
+
+def rpe(
+    ref: Trajectory,
+    est: Trajectory,
+    delta_m: float,
+    max_diff_s: float = 0.01,
+    interpolate_reference: bool = False,
+) -> dict[str, float] | None:
+    """Relative pose error (translation, m) over segments of `delta_m` metres of path."""
+    if interpolate_reference:
+        ref = interpolate(ref, est.timestamps)
+    r, e = associate(ref, est, max_diff_s)
+    metric = metrics.RPE(
+        metrics.PoseRelation.translation_part,
+        delta=delta_m,
+        delta_unit=metrics.Unit.meters,
+        all_pairs=False,
+    )
+    try:
+        metric.process_data((r, e))
+    except (metrics.MetricsException, filters.FilterException):
+        return None  # path shorter than delta
+    return {k: float(v) for k, v in metric.get_all_statistics().items()}

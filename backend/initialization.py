@@ -1,0 +1,175 @@
+"""First state of the estimator: static start (gravity and gyro bias at rest), ground
+truth (for experiments, clearly labelled), or an approximate moving start."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from frontend.config import StrEnum
+from frontend.geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
+from frontend.types import ImuSamples, Trajectory
+
+
+# Yaw is unobservable from gravity: any value will do, and its prior only fixes the
+# gauge. A loose one (1 rad) left iSAM2's Cholesky indeterminate next to the stiff IMU
+# factors of a landmark-free first window (mono), so it is kept moderate.
+YAW_SIGMA = 0.1
+
+
+class InitMode(StrEnum):
+    AUTO = "auto"
+    STATIC = "static"
+    GROUND_TRUTH = "ground_truth"
+
+
+@dataclass(frozen=True, kw_only=True)
+class InitConfig:
+    mode: InitMode = InitMode.AUTO
+    """auto: static if the device rests at the start, else approximate moving start;
+    ground_truth: the first state from the ground truth (experiments only)."""
+    window_s: float = 1.0
+    """IMU window used to detect rest and average gravity and gyro bias, seconds."""
+    max_gyro_std: float = 0.01
+    """At rest the std of 0.1 s gyro means is below this, rad/s."""
+    max_accel_std: float = 0.15
+    """At rest the std of 0.1 s accelerometer means is below this, m/s^2."""
+    block_s: float = 0.1
+    """Block length whose means are compared: averages out vibration (rotors), seconds."""
+
+
+@dataclass(frozen=True)
+class InitialState:
+    t: float
+    world_from_body: np.ndarray  # (4, 4)
+    velocity: np.ndarray  # (3,)
+    gyro_bias: np.ndarray  # (3,)
+    accel_bias: np.ndarray  # (3,)
+    method: str  # "static", "ground_truth", "moving_approximate"
+    pose_covariance: np.ndarray  # (6, 6) GTSAM Pose3 tangent (rotation rad, position m)
+    velocity_sigma: float
+    bias_sigma: np.ndarray  # (6,) accel, gyro
+
+
+def is_static(conf: InitConfig, imu: ImuSamples, t0: float, t1: float) -> bool:
+    """Rest: means over short blocks stay put (white noise and vibration average out)."""
+    w = imu.slice(t0, t1)
+    per_block = max(1, int(round(conf.block_s * w.rate_hz))) if len(w) > 1 else 1
+    num_blocks = len(w) // per_block
+    if num_blocks < 4:
+        return False
+    n = num_blocks * per_block
+    gyro = w.gyro[:n].reshape(num_blocks, per_block, 3).mean(1)
+    accel = w.accel[:n].reshape(num_blocks, per_block, 3).mean(1)
+    return bool(
+        gyro.std(0).max() < conf.max_gyro_std
+        and accel.std(0).max() < conf.max_accel_std
+    )
+
+
+def gravity_aligned_rotation(mean_specific_force: np.ndarray) -> np.ndarray:
+    """world_from_body rotation with body `f` mapped to world +z (yaw = 0)."""
+    f = mean_specific_force / np.linalg.norm(mean_specific_force)
+    z = np.array([0.0, 0.0, 1.0])
+    v, c = np.cross(f, z), float(f @ z)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx * (1 / (1 + c))
+
+
+def pose_covariance(
+    world_from_body: np.ndarray,
+    tilt_sigma: float,
+    yaw_sigma: float,
+    position_sigma: float,
+) -> np.ndarray:
+    """(6, 6) covariance loose about world z (yaw), expressed in the body-local tangent."""
+    R = world_from_body[:3, :3]
+    cov = np.zeros((6, 6))
+    cov[:3, :3] = R.T @ np.diag([tilt_sigma**2, tilt_sigma**2, yaw_sigma**2]) @ R
+    cov[3:, 3:] = np.eye(3) * position_sigma**2
+    return cov
+
+
+def _interpolate_truth(
+    gt: Trajectory, t: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    i = int(np.clip(np.searchsorted(gt.timestamps, t), 1, len(gt) - 1))
+    w = (t - gt.timestamps[i - 1]) / (gt.timestamps[i] - gt.timestamps[i - 1])
+    p = (1 - w) * gt.positions[i - 1] + w * gt.positions[i]
+    q = quat_wxyz_from_matrix(gt.world_from_body[[i - 1, i], :3, :3])
+    if q[0] @ q[1] < 0:
+        q[1] = -q[1]
+    R = matrix_from_quat_wxyz(((1 - w) * q[0] + w * q[1])[None])[0]
+
+    def lerp(a: np.ndarray | None) -> np.ndarray:
+        return np.zeros(3) if a is None else (1 - w) * a[i - 1] + w * a[i]
+
+    return make_pose(R, p), lerp(gt.velocity), lerp(gt.gyro_bias), lerp(gt.accel_bias)
+
+
+def initialize(
+    conf: InitConfig, imu: ImuSamples, t: float, ground_truth: Trajectory | None
+) -> InitialState:
+    """The state at time t (the first keyframe) and how certain it is."""
+    if conf.mode is InitMode.GROUND_TRUTH:
+        if ground_truth is None:
+            from frontend.errors import InputError
+
+            raise InputError(
+                "init.mode is ground_truth but the sequence has no ground truth"
+            )
+        T, v, bg, ba = _interpolate_truth(ground_truth, t)
+        return InitialState(
+            t,
+            T,
+            v,
+            bg,
+            ba,
+            "ground_truth",
+            pose_covariance(T, 1e-3, 1e-3, 1e-3),
+            0.01,
+            np.array([0.02] * 3 + [2e-3] * 3),
+        )
+    window = imu.slice(t - conf.window_s, t)
+    if len(window) < 5:
+        window = imu.slice(t, t + conf.window_s)
+    static = is_static(conf, imu, window.timestamps[0], window.timestamps[-1])
+    if conf.mode is InitMode.STATIC and not static:
+        from frontend.errors import InputError
+
+        raise InputError(
+            f"init.mode is static but the device moves at t={t:.3f} s; use init.mode=auto"
+        )
+    f = window.accel.mean(0)
+    R = gravity_aligned_rotation(f) if not imu.gravity_removed else np.eye(3)
+    T = make_pose(R, np.zeros(3))
+    if (
+        static
+    ):  # yaw is unobservable: loose on yaw, tight on roll/pitch; gyro bias = mean
+        return InitialState(
+            t,
+            T,
+            np.zeros(3),
+            window.gyro.mean(0),
+            np.zeros(3),
+            "static",
+            pose_covariance(T, 0.01, YAW_SIGMA, 1e-3),
+            0.01,
+            np.array([0.1] * 3 + [0.005] * 3),
+        )
+    # moving: gravity from the mean specific force is only approximate (the device
+    # accelerates); loose priors let vision and the IMU factors pull the state in
+    return InitialState(
+        t,
+        T,
+        np.zeros(3),
+        np.zeros(3),
+        np.zeros(3),
+        "moving_approximate",
+        pose_covariance(T, 0.1, YAW_SIGMA, 1e-3),
+        1.0,
+        np.array([0.2] * 3 + [0.05] * 3),
+    )

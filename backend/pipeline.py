@@ -1,0 +1,198 @@
+"""`Sequence` + `PipelineConfig` -> estimated trajectory (frontend, initialization, smoother)."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+from tqdm import tqdm
+
+from frontend.noise import ImuNoiseModel
+from frontend.tracking import FrontendStats, run_frontend
+from frontend.types import FrameStatus, Sequence, Trajectory, Tracks
+
+from .config import PipelineConfig
+from .factors import to_pose3
+from .initialization import initialize
+from .noise_model import preintegration_params
+from .preintegration import preintegrate
+from .smoother import KeyframeObservations, SmootherMode, SmootherStats, VioSmoother
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    trajectory: Trajectory  # causal estimate at every processed frame
+    keyframes: Trajectory  # causal keyframe states with velocity and biases
+    batch: Trajectory | None  # batch (full smoothing) keyframe states, when computed
+    landmarks: np.ndarray  # (N, 3) world points
+    tracks: Tracks
+    frontend: FrontendStats
+    smoother: SmootherStats
+    init_method: str
+    lag_s: float
+    timings_s: dict[str, float]
+
+
+def _trim(seq: Sequence, max_duration_s: float | None) -> Sequence:
+    if max_duration_s is None or not seq.images:
+        return seq
+    t0 = seq.images[0].timestamps[0]
+    images = tuple(
+        dataclasses.replace(
+            s,
+            timestamps=s.timestamps[keep],
+            paths=tuple(p for p, k in zip(s.paths, keep, strict=True) if k),
+        )
+        for s in seq.images
+        for keep in [s.timestamps <= t0 + max_duration_s]
+    )
+    return dataclasses.replace(seq, images=images)
+
+
+def _observations(tracks: Tracks, frame: int) -> KeyframeObservations:
+    assert tracks.xy is not None
+    rows = tracks.frame_idx == frame
+    cams = tracks.cameras()
+    left, right = rows & (cams == 0), rows & (cams == 1)
+    ids = tracks.track_id[left]
+    xy_right = np.full((len(ids), 2), np.nan)
+    pos = {int(t): k for k, t in enumerate(ids)}
+    for t, xy in zip(tracks.track_id[right], tracks.xy[right], strict=True):
+        xy_right[pos[int(t)]] = xy
+    return KeyframeObservations(ids, tracks.xy[left], xy_right)
+
+
+def _is_still(
+    conf: PipelineConfig,
+    seq: Sequence,
+    prev: KeyframeObservations,
+    now: KeyframeObservations,
+    t0: float,
+    t1: float,
+) -> bool:
+    if not conf.zupt.enabled:
+        return False
+    _, a, b = np.intersect1d(prev.ids, now.ids, return_indices=True)
+    if len(a) < 10:
+        return False
+    flow = (
+        np.median(np.linalg.norm(prev.xy[a] - now.xy[b], axis=1))
+        * seq.cameras[0].model.K[0, 0]
+    )
+    window = seq.imu.slice(t0, t1)
+    return bool(
+        flow < conf.zupt.max_flow_px
+        and len(window) > 2
+        and window.gyro.std(0).max() < conf.zupt.max_gyro_std
+    )
+
+
+def _stack(
+    times: list[float],
+    states: list[tuple[np.ndarray, np.ndarray, gtsam.imuBias.ConstantBias]],
+) -> Trajectory:
+    return Trajectory(
+        np.asarray(times),
+        np.stack([s[0] for s in states]),
+        np.stack([s[1] for s in states]),
+        np.stack([s[2].gyroscope() for s in states]),
+        np.stack([s[2].accelerometer() for s in states]),
+    )
+
+
+def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
+    """Estimate the trajectory of a sequence."""
+    start = time.perf_counter()
+    seq = _trim(seq, conf.max_duration_s)
+    tracks, fstats = run_frontend(conf.frontend, seq)
+    frontend_s = time.perf_counter() - start
+    assert tracks.keyframe is not None and tracks.frame_status is not None
+    ok = tracks.frame_status == int(FrameStatus.OK)
+    kf_frames = np.flatnonzero(tracks.keyframe & ok)
+    if len(kf_frames) < 2:
+        from frontend.errors import InputError
+
+        raise InputError(
+            f"{seq.root}: fewer than 2 usable keyframes; nothing to estimate"
+        )
+    frame_t = tracks.frame_timestamps
+    init = initialize(
+        conf.init, seq.imu, float(frame_t[kf_frames[0]]), seq.ground_truth
+    )
+    lag = conf.smoother.lag_s or noise.suggested_lag_s or 3.0
+    params = preintegration_params(conf.noise, noise)
+    smoother = VioSmoother(
+        conf.smoother, conf.vision, conf.zupt, lag, params, seq.imu, seq.cameras, init
+    )
+    out_t, out_states, kf_t, kf_states = [], [], [], []
+    last, prev_obs = None, None  # (frame time, state) of the newest keyframe
+    backend_start = time.perf_counter()
+    for i in tqdm(
+        np.flatnonzero(ok), desc="estimate", unit="frame", disable=None, leave=False
+    ):
+        t = float(frame_t[i])
+        if t < frame_t[kf_frames[0]]:
+            continue
+        if tracks.keyframe[i]:
+            obs = _observations(tracks, int(i))
+            still = (
+                prev_obs is not None
+                and last is not None
+                and _is_still(conf, seq, prev_obs, obs, last[0], t)
+            )
+            k = smoother.add_keyframe(t, obs, still)
+            last, prev_obs = (t, smoother.state(k)), obs
+            kf_t.append(t)
+            kf_states.append(smoother.state(k))
+            state = smoother.state(k)
+        else:  # between keyframes: IMU prediction from the newest keyframe estimate (causal)
+            assert last is not None
+            T, v, bias = last[1]
+            pim = preintegrate(
+                params, seq.imu, last[0], t, bias, conf.smoother.substeps
+            )
+            nav = pim.predict(gtsam.NavState(to_pose3(T), v), bias)
+            state = (nav.pose().matrix(), nav.velocity(), bias)
+        out_t.append(t)
+        out_states.append(state)
+    batch = None
+    if conf.smoother.mode is SmootherMode.BATCH or conf.smoother.also_batch:
+        solution = smoother.batch_solution()
+        ks = sorted(solution)
+        batch = _stack([smoother.times[k] for k in ks], [solution[k] for k in ks])
+    backend_s = time.perf_counter() - backend_start
+    trajectory = _stack(out_t, out_states)
+    if conf.smoother.mode is SmootherMode.BATCH and batch is not None:
+        trajectory = batch  # offline: the smoothed keyframe trajectory is the product
+    landmarks = (
+        np.array(list(smoother.points.values()))
+        if smoother.points
+        else np.empty((0, 3))
+    )
+    total = time.perf_counter() - start
+    span = float(frame_t[ok][-1] - frame_t[ok][0])
+    timings = {
+        "frontend_s": frontend_s,
+        "backend_s": backend_s,
+        "total_s": total,
+        "sequence_s": span,
+        "real_time_factor": span / total if total > 0 else float("inf"),
+    }
+    return RunResult(
+        trajectory,
+        _stack(kf_t, kf_states),
+        batch,
+        landmarks,
+        tracks,
+        fstats,
+        smoother.stats,
+        init.method,
+        float(lag),
+        timings,
+    )

@@ -1,0 +1,60 @@
+"""IMU preintegration between two times, split at arbitrary (image) times.
+
+IMU samples (48.53 Hz on the tablet) do not line up with frames (30 Hz): the interval
+[t0, t1] is cut at both ends by linear interpolation of the measurements. GTSAM holds
+each measurement constant over its step (first order); `substeps` > 1 integrates the
+linearly interpolated signal in smaller steps (see scripts/bench_preintegration.py).
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+from frontend.types import ImuSamples
+
+
+def interval_samples(
+    imu: ImuSamples, t0: float, t1: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Knot times (K,) in [t0, t1] with interpolated gyro (K, 3) and accel (K, 3)."""
+    t = imu.timestamps
+    inner = t[(t > t0) & (t < t1)]
+    knots = np.concatenate([[t0], inner, [t1]])
+    gyro = np.column_stack([np.interp(knots, t, imu.gyro[:, i]) for i in range(3)])
+    accel = np.column_stack([np.interp(knots, t, imu.accel[:, i]) for i in range(3)])
+    return knots, gyro, accel
+
+
+def preintegrate(
+    params: gtsam.PreintegrationCombinedParams,
+    imu: ImuSamples,
+    t0: float,
+    t1: float,
+    bias: gtsam.imuBias.ConstantBias,
+    substeps: int = 1,
+) -> gtsam.PreintegratedCombinedMeasurements:
+    """Preintegrated measurements over [t0, t1] at the given bias estimate."""
+    pim = gtsam.PreintegratedCombinedMeasurements(params, bias)
+    knots, gyro, accel = interval_samples(imu, t0, t1)
+    for k in range(len(knots) - 1):
+        dt = knots[k + 1] - knots[k]
+        if dt <= 0:
+            continue
+        if substeps <= 1:  # zero-order hold of the sample at the start of the step
+            pim.integrateMeasurement(accel[k], gyro[k], dt)
+            continue
+        for s in range(substeps):
+            w = (s + 0.5) / substeps
+            pim.integrateMeasurement(
+                (1 - w) * accel[k] + w * accel[k + 1],
+                (1 - w) * gyro[k] + w * gyro[k + 1],
+                dt / substeps,
+            )
+    return pim
+
+
+def largest_gap_s(imu: ImuSamples, t0: float, t1: float) -> float:
+    """Longest interval without an IMU sample inside [t0, t1], seconds."""
+    knots, _, _ = interval_samples(imu, t0, t1)
+    return float(np.max(np.diff(knots))) if len(knots) > 1 else t1 - t0

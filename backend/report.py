@@ -1,0 +1,163 @@
+"""Figures and the Markdown report of a run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from frontend.datasets.atomic import write_text_atomic  # noqa: E402
+from frontend.types import Sequence  # noqa: E402
+
+from .evaluation import Alignment, ate  # noqa: E402
+from .pipeline import RunResult  # noqa: E402
+
+
+def _trajectory_figure(path: Path, est: np.ndarray, gt: np.ndarray | None) -> None:
+    fig, axs = plt.subplots(1, 2, figsize=(12, 5))
+    for ax, (i, j, name) in zip(
+        axs, ((0, 1, "top view (x-y)"), (0, 2, "side view (x-z)")), strict=True
+    ):
+        if gt is not None:
+            ax.plot(gt[:, i], gt[:, j], "k-", lw=1.5, label="ground truth")
+        ax.plot(
+            est[:, i],
+            est[:, j],
+            "-",
+            color="tab:red",
+            lw=1.0,
+            label="VIO (SE(3)-aligned)" if gt is not None else "VIO",
+        )
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)" if j == 1 else "z (m)")
+        ax.set_title(name)
+        ax.axis("equal")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _error_figure(path: Path, t: np.ndarray, err: np.ndarray) -> None:
+    fig, ax = plt.subplots(figsize=(10, 3.5))
+    ax.plot(t - t[0], err * 100, "tab:red", lw=1)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("position error (cm)")
+    ax.set_title("Absolute position error after SE(3) alignment")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _bias_figure(path: Path, seq: Sequence, result: RunResult) -> None:
+    kf, gt = result.keyframes, seq.ground_truth
+    fig, axs = plt.subplots(1, 2, figsize=(12, 4))
+    t0 = kf.timestamps[0]
+    for ax, name, est, ref, unit in (
+        (
+            axs[0],
+            "gyroscope bias",
+            kf.gyro_bias,
+            None if gt is None else gt.gyro_bias,
+            "rad/s",
+        ),
+        (
+            axs[1],
+            "accelerometer bias",
+            kf.accel_bias,
+            None if gt is None else gt.accel_bias,
+            "m/s²",
+        ),
+    ):
+        for c, colour in enumerate(("tab:red", "tab:green", "tab:blue")):
+            ax.plot(
+                kf.timestamps - t0,
+                est[:, c],
+                color=colour,
+                lw=1.2,
+                label=f"{'xyz'[c]} estimate",
+            )
+            if ref is not None and gt is not None:
+                sel = (gt.timestamps >= kf.timestamps[0]) & (
+                    gt.timestamps <= kf.timestamps[-1]
+                )
+                ax.plot(
+                    gt.timestamps[sel] - t0,
+                    ref[sel, c],
+                    color=colour,
+                    ls="--",
+                    lw=1,
+                    label=f"{'xyz'[c]} truth",
+                )
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(unit)
+        ax.set_title(name)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_report(
+    out_dir: Path, seq: Sequence, result: RunResult, metrics: dict[str, Any]
+) -> None:
+    figs = out_dir / "figures"
+    figs.mkdir(exist_ok=True)
+    gt = seq.ground_truth
+    est = result.trajectory.positions
+    gt_xyz = None
+    if gt is not None:
+        a = ate(gt, result.trajectory, Alignment.SE3, interpolate_reference=True)
+        est, gt_xyz = a.est_aligned.positions_xyz, a.ref.positions_xyz
+        _error_figure(figs / "error.png", a.timestamps, a.errors_m)
+    _trajectory_figure(figs / "trajectory.png", est, gt_xyz)
+    if result.keyframes.gyro_bias is not None:
+        _bias_figure(figs / "biases.png", seq, result)
+    t = metrics["timing"]
+    lines = [
+        f"# mobivio run: {seq.name}",
+        "",
+        f"- {metrics['num_frames']} frames, {metrics['num_keyframes']} keyframes, {metrics['num_landmarks']} landmarks;"
+        f" initialization: **{metrics['init_method']}**; window {metrics['lag_s']:.3g} s",
+        f"- Time: {t['total_s']:.1f} s for {t['sequence_s']:.1f} s of data (real-time factor {t['real_time_factor']:.2f});"
+        f" frontend {t['frontend_ms_per_frame']:.1f} ms/frame; smoother update p50 {t['update_ms_p50']:.1f} ms,"
+        f" p95 {t['update_ms_p95']:.1f} ms",
+        f"- Recoveries: {metrics['num_recoveries']} {metrics['recoveries'] or ''}; dropped frames:"
+        f" {metrics['dropped_frames'] or 'none'}; zero-velocity keyframes: {metrics['zupt_keyframes']}",
+        "",
+    ]
+    if "ate" in metrics:
+        m = metrics["ate"]
+        lines += [
+            "## Accuracy (evo, SE(3) alignment)",
+            "",
+            "| ATE RMSE (m) | % of path | mean (m) | max (m) | rotation RMSE (deg) | path (m) |",
+            "| --- | --- | --- | --- | --- | --- |",
+            f"| {m['rmse_m']:.4f} | {m['rmse_percent_of_path']:.3f} | {m['mean_m']:.4f} | {m['max_m']:.4f} |"
+            f" {m['rot_rmse_deg']:.3f} | {m['path_length_m']:.2f} |",
+            "",
+        ]
+        if "ate_batch" in metrics:
+            lines += [
+                f"Batch (full smoothing) ATE RMSE: {metrics['ate_batch']['rmse_m']:.4f} m.",
+                "",
+            ]
+        rows = [(k, v) for k, v in metrics["rpe"].items() if v is not None]
+        if rows:
+            lines += ["| RPE over | RMSE (m) | mean (m) |", "| --- | --- | --- |"]
+            lines += [
+                f"| {k} | {v['rmse']:.4f} | {v['mean']:.4f} |" for k, v in rows
+            ] + [""]
+    lines += ["## Figures", "", "![trajectory](figures/trajectory.png)", ""]
+    if gt is not None:
+        lines += ["![error over time](figures/error.png)", ""]
+    lines += ["![bias estimates](figures/biases.png)", ""]
+    write_text_atomic(out_dir / "report.md", "\n".join(lines) + "\n")

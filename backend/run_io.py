@@ -1,0 +1,131 @@
+"""The run folder: config, trajectory (TUM), states, landmarks (PLY), metrics, report."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from frontend.config import dump_yaml
+from frontend.datasets.atomic import atomic_dir, write_text_atomic
+from frontend.datasets.tum import format_tum
+from frontend.geometry import quat_wxyz_from_matrix
+from frontend.types import Sequence, Trajectory
+
+from .config import PipelineConfig
+from .evaluation import Alignment, ate, rpe
+from .pipeline import RunResult
+
+RPE_DELTAS_M = (1.0, 2.0, 5.0, 10.0)
+
+
+def states_csv(traj: Trajectory) -> str:
+    q = quat_wxyz_from_matrix(traj.world_from_body[:, :3, :3])
+    header = "t,px,py,pz,qw,qx,qy,qz,vx,vy,vz,bgx,bgy,bgz,bax,bay,baz"
+    cols = [
+        traj.timestamps[:, None],
+        traj.positions,
+        q,
+        traj.velocity,
+        traj.gyro_bias,
+        traj.accel_bias,
+    ]
+    rows = np.hstack([np.zeros((len(traj), 0)) if c is None else c for c in cols])
+    return (
+        header + "\n" + "\n".join(",".join(f"{x:.9f}" for x in r) for r in rows) + "\n"
+    )
+
+
+def write_ply(path: Path, points: np.ndarray) -> None:
+    import open3d as o3d
+
+    cloud = o3d.geometry.PointCloud(
+        o3d.utility.Vector3dVector(points.astype(np.float64))
+    )
+    tmp = path.with_name(path.name + ".tmp.ply")
+    if not o3d.io.write_point_cloud(str(tmp), cloud):
+        raise OSError(f"{path}: could not write point cloud")
+    tmp.replace(path)
+
+
+def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
+    f, s = result.frontend, result.smoother
+    upd = np.asarray(s.update_ms) if s.update_ms else np.zeros(1)
+    metrics: dict[str, Any] = {
+        "sequence": seq.name,
+        "init_method": result.init_method,
+        "lag_s": result.lag_s,
+        "num_frames": f.num_frames,
+        "num_keyframes": s.num_keyframes,
+        "num_landmarks": s.num_landmarks,
+        "dropped_frames": {k: v for k, v in f.frame_status.items() if k != "ok"},
+        "frontend_resets": f.num_resets,
+        "recoveries": dict(s.recoveries),
+        "num_recoveries": int(sum(s.recoveries.values())),
+        "zupt_keyframes": s.zupt_keyframes,
+        "timing": {
+            **result.timings_s,
+            "update_ms_p50": float(np.percentile(upd, 50)),
+            "update_ms_p95": float(np.percentile(upd, 95)),
+            "frontend_ms_per_frame": f.ms_per_frame,
+        },
+    }
+    gt = seq.ground_truth
+    if gt is not None:
+        a = ate(gt, result.trajectory, Alignment.SE3, interpolate_reference=True)
+        gt_span = gt.positions[
+            (gt.timestamps >= result.trajectory.timestamps[0])
+            & (gt.timestamps <= result.trajectory.timestamps[-1])
+        ]
+        path = float(np.linalg.norm(np.diff(gt_span, axis=0), axis=1).sum())
+        metrics["ate"] = {
+            "alignment": "se3",
+            "reference": "ground truth interpolated at estimate times",
+            "rmse_m": a.trans_stats["rmse"],
+            "mean_m": a.trans_stats["mean"],
+            "median_m": a.trans_stats["median"],
+            "max_m": a.trans_stats["max"],
+            "rot_rmse_deg": a.rot_stats["rmse"],
+            "num_pairs": a.num_pairs,
+            "path_length_m": path,
+            "rmse_percent_of_path": 100 * a.trans_stats["rmse"] / max(path, 1e-9),
+        }
+        metrics["rpe"] = {
+            f"{d:g}m": rpe(gt, result.trajectory, d, interpolate_reference=True)
+            for d in RPE_DELTAS_M
+        }
+        if result.batch is not None:
+            b = ate(gt, result.batch, Alignment.SE3, interpolate_reference=True)
+            metrics["ate_batch"] = {
+                "rmse_m": b.trans_stats["rmse"],
+                "num_pairs": b.num_pairs,
+            }
+    return metrics
+
+
+def write_run(
+    out_dir: Path, conf: PipelineConfig, seq: Sequence, result: RunResult
+) -> dict[str, Any]:
+    """Write the whole run folder atomically; returns the metrics."""
+    from .report import write_report
+
+    metrics = compute_metrics(result, seq)
+    with atomic_dir(out_dir) as tmp:
+        write_text_atomic(tmp / "config.yaml", dump_yaml(conf))
+        write_text_atomic(tmp / "trajectory.txt", format_tum(result.trajectory))
+        write_text_atomic(tmp / "keyframes.txt", format_tum(result.keyframes))
+        if result.batch is not None:
+            write_text_atomic(tmp / "trajectory_batch.txt", format_tum(result.batch))
+        write_text_atomic(tmp / "states.csv", states_csv(result.keyframes))
+        write_ply(tmp / "landmarks.ply", result.landmarks)
+        result.tracks.save(tmp / "tracks.npz")
+        write_text_atomic(
+            tmp / "frontend_stats.json",
+            json.dumps(dataclasses.asdict(result.frontend), indent=1),
+        )
+        write_report(tmp, seq, result, metrics)
+        write_text_atomic(tmp / "metrics.json", json.dumps(metrics, indent=1))
+    return metrics

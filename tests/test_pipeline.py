@@ -1,0 +1,133 @@
+import json
+
+import numpy as np
+import pytest
+
+from backend.config import load_pipeline_config
+from backend.evaluation import ate
+from backend.initialization import InitConfig, gravity_aligned_rotation, is_static
+from backend.pipeline import run
+from frontend.datasets import load_sequence
+from frontend.datasets.device import load_device
+from frontend.datasets.tum import read_tum
+
+from .conftest import ROOT, run_cli, shared
+
+DEFAULT = ROOT / "configs" / "pipeline" / "default.yaml"
+
+
+def test_gravity_alignment(rng):
+    f = rng.normal(size=3)
+    R = gravity_aligned_rotation(f)
+    np.testing.assert_allclose(R @ (f / np.linalg.norm(f)), [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def stereo_run(sim_stereo_seq):
+    seq = load_sequence(sim_stereo_seq)
+    noise = load_device(sim_stereo_seq / "device.yaml")
+    conf = load_pipeline_config([DEFAULT], ["smoother.also_batch=true"])
+    return seq, run(conf, seq, noise)
+
+
+def test_stereo_vio_accuracy(stereo_run):
+    seq, res = stereo_run
+    a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
+    path = seq.ground_truth.path_length_m
+    assert a.trans_stats["rmse"] < 0.01 * path
+    b = ate(seq.ground_truth, res.batch, interpolate_reference=True)
+    assert b.trans_stats["rmse"] < 0.01 * path
+    assert not res.smoother.recoveries
+    # biases converge towards the simulated truth
+    gt = seq.ground_truth
+    np.testing.assert_allclose(res.keyframes.gyro_bias[-1], gt.gyro_bias[-1], atol=3e-3)
+
+
+def test_mono_vio_accuracy(sim_stereo_seq):
+    seq = load_sequence(sim_stereo_seq)
+    noise = load_device(sim_stereo_seq / "device.yaml")
+    conf = load_pipeline_config(
+        [DEFAULT], ["vision.use_stereo=false", "frontend.stereo.enabled=false"]
+    )
+    res = run(conf, seq, noise)
+    a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
+    # 0.2 s of rest is too short for a static start: the approximate moving start and
+    # mono landmarks that need parallax first limit a 3 s run (30 s runs: see the bench)
+    assert res.init_method == "moving_approximate"
+    assert a.trans_stats["rmse"] < 0.08 * seq.ground_truth.path_length_m
+
+
+def test_wrong_noise_model_shows(sim_stereo_seq):
+    """10x too small noise makes the IMU overconfident: the estimate gets worse."""
+    seq = load_sequence(sim_stereo_seq)
+    noise = load_device(sim_stereo_seq / "device.yaml")
+    errs = {}
+    for inflation in (1.0, 0.1):
+        conf = load_pipeline_config(
+            [DEFAULT],
+            [
+                f"noise.inflation={inflation}",
+                "vision.use_stereo=false",
+                "frontend.stereo.enabled=false",
+            ],
+        )
+        res = run(conf, seq, noise)
+        errs[inflation] = ate(
+            seq.ground_truth, res.trajectory, interpolate_reference=True
+        ).trans_stats["rmse"]
+    assert errs[0.1] > errs[1.0]
+
+
+def test_run_cli_writes_run_folder(sim_stereo_seq, tmp_path):
+    out = tmp_path / "run"
+    result = run_cli("run", str(sim_stereo_seq), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    for name in (
+        "config.yaml",
+        "trajectory.txt",
+        "states.csv",
+        "landmarks.ply",
+        "metrics.json",
+        "report.md",
+        "figures/trajectory.png",
+        "figures/error.png",
+        "figures/biases.png",
+    ):
+        assert (out / name).is_file(), name
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["ate"]["rmse_percent_of_path"] < 1.0
+    traj = read_tum(out / "trajectory.txt")
+    assert len(traj) == metrics["num_frames"]
+    bad = run_cli(
+        "run",
+        str(sim_stereo_seq),
+        "--out",
+        str(tmp_path / "x"),
+        "--set",
+        "smoother.lagg_s=2",
+    )
+    assert (
+        bad.returncode == 2 and "lagg_s" in bad.stderr and not (tmp_path / "x").exists()
+    )
+
+
+def test_real_v1_01_micro_static_start():
+    root = shared("euroc/V1_01_micro")
+    seq = load_sequence(root)
+    assert is_static(
+        InitConfig(),
+        seq.imu,
+        seq.images[0].timestamps[0],
+        seq.images[0].timestamps[0] + 1.0,
+    )
+    from backend.commands.run import resolve_noise
+
+    conf = load_pipeline_config([DEFAULT])
+    res = run(conf, seq, resolve_noise(conf, root))
+    assert res.init_method == "static"
+    a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
+    assert a.trans_stats["max"] < 0.03
+    gt = seq.ground_truth
+    k = np.searchsorted(gt.timestamps, res.keyframes.timestamps[-1])
+    assert np.abs(res.keyframes.gyro_bias[-1] - gt.gyro_bias[k]).max() < 3e-3

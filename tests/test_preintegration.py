@@ -1,0 +1,97 @@
+import gtsam
+import numpy as np
+import pytest
+
+from backend.noise_model import NoiseConfig, preintegration_params
+from backend.preintegration import preintegrate
+from frontend.geometry import log_so3
+from frontend.noise import ImuNoiseModel
+from frontend.sim import SimulatorConfig, simulate
+from frontend.sim.simulate import ImuSimConfig
+from frontend.types import ImuSamples
+
+NOISE = ImuNoiseModel(
+    rate_hz=200.0, accel_sigma=np.full(3, 0.02), gyro_sigma=np.full(3, 1e-3)
+)
+
+
+def scenario_samples(rate_hz: float, duration_s: float):
+    """gtsam.ConstantTwistScenario + ScenarioRunner-style exact measurements."""
+    scenario = gtsam.ConstantTwistScenario(
+        np.array([0.1, 0.3, 0.5]), np.array([1.0, 0.2, 0.0])
+    )
+    params = gtsam.PreintegrationParams.MakeSharedU(9.81)
+    runner = gtsam.ScenarioRunner(
+        scenario, params, 1.0 / rate_hz, gtsam.imuBias.ConstantBias()
+    )
+    t = np.arange(0, duration_s + 1e-9, 1.0 / rate_hz)
+    gyro = np.array([runner.actualAngularVelocity(ti) for ti in t])
+    accel = np.array([runner.actualSpecificForce(ti) for ti in t])
+    return scenario, ImuSamples(t, gyro, accel)
+
+
+def pose_error(pred: gtsam.NavState, truth: gtsam.NavState) -> tuple[float, float]:
+    dp = np.linalg.norm(pred.pose().translation() - truth.pose().translation())
+    dr = np.linalg.norm(
+        log_so3(pred.pose().rotation().matrix().T @ truth.pose().rotation().matrix())
+    )
+    return float(dp), float(dr)
+
+
+def test_matches_gtsam_scenario_runner():
+    """Our interval preintegration equals GTSAM's own ScenarioRunner on a constant twist."""
+    scenario, imu = scenario_samples(200.0, 2.0)
+    zero = gtsam.imuBias.ConstantBias()
+    runner = gtsam.ScenarioRunner(
+        scenario, gtsam.PreintegrationParams.MakeSharedU(9.81), 1 / 200.0, zero
+    )
+    reference = runner.predict(runner.integrate(1.0, zero, False), zero)
+    params = preintegration_params(NoiseConfig(), NOISE)
+    ours = preintegrate(params, imu, 0.0, 1.0, zero).predict(
+        scenario.navState(0.0), zero
+    )
+    dp, dr = pose_error(ours, reference)
+    assert dp < 1e-9 and dr < 1e-12
+    dp, dr = pose_error(ours, scenario.navState(1.0))
+    assert dp < 1e-3 and dr < 1e-9  # GTSAM's first-order position integration
+
+
+def test_interval_split_at_arbitrary_times_composes():
+    scenario, imu = scenario_samples(48.53, 3.0)
+    params = preintegration_params(NoiseConfig(), NOISE)
+    zero = gtsam.imuBias.ConstantBias()
+    state = scenario.navState(0.3137)
+    for t0, t1 in ((0.3137, 0.9001), (0.9001, 1.6663)):
+        state = preintegrate(params, imu, t0, t1, zero, 8).predict(state, zero)
+    whole = preintegrate(params, imu, 0.3137, 1.6663, zero, 8).predict(
+        scenario.navState(0.3137), zero
+    )
+    dp, dr = pose_error(state, whole)
+    assert (
+        dp < 1e-4 and dr < 1e-7
+    )  # split or not: same to first-order integration error
+    dp, _ = pose_error(state, scenario.navState(1.6663))
+    assert dp < 1e-2  # 1.35 s at 48.53 Hz: GTSAM first-order error, a few mm
+
+
+def test_substeps_reduce_first_order_error_on_handheld_motion(tablet_noise):
+    conf = SimulatorConfig(duration_s=8.0, seed=2, imu=ImuSimConfig(use_noise=False))
+    sim = simulate(conf, tablet_noise)
+    imu = sim.imu.samples
+    params = preintegration_params(NoiseConfig(), tablet_noise)
+    zero = gtsam.imuBias.ConstantBias()
+    errors = {}
+    for substeps in (1, 8):
+        errs = []
+        for t0 in (3.0, 4.5, 6.0):
+            s = sim.motion.state(np.array([t0, t0 + 1.0]))
+            start = gtsam.NavState(gtsam.Pose3(s.world_from_body[0]), s.velocity[0])
+            pred = preintegrate(params, imu, t0, t0 + 1.0, zero, substeps).predict(
+                start, zero
+            )
+            errs.append(
+                np.linalg.norm(pred.pose().translation() - s.world_from_body[1, :3, 3])
+            )
+        errors[substeps] = np.mean(errs)
+    assert errors[8] < 0.5 * errors[1]
+    assert errors[8] < 5e-3
