@@ -19,7 +19,6 @@ logger = logging.getLogger("mobivio")
 
 NOT_YET = {
     "sfm": ("COLMAP baseline on the same images", 6),
-    "eval": ("ATE / RPE of an estimate against ground truth", 6),
     "compare": ("VIO vs COLMAP vs ground truth -> report", 6),
     "experiment": ("config-driven grid of runs -> results table + plots", 7),
 }
@@ -35,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands.add_imu(sub)
     commands.add_track(sub)
     commands.add_run(sub)
+    commands.add_eval(sub)
     for name, (summary, issue) in NOT_YET.items():
         p = sub.add_parser(name, help=f"{summary} (not implemented yet)", add_help=True)
         p.add_argument("args", nargs="*", help=argparse.SUPPRESS)

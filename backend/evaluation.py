@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from evo.core import filters, metrics, sync
-from evo.core.trajectory import PoseTrajectory3D
+from evo.core.trajectory import PosePath3D, PoseTrajectory3D
 
 from frontend.config import StrEnum
 from frontend.errors import InputError
@@ -37,8 +37,8 @@ class AteResult:
     rot_stats: dict[str, float]  # same, degrees
     errors_m: np.ndarray  # (N,) per associated pose
     timestamps: np.ndarray  # (N,)
-    est_aligned: PoseTrajectory3D
-    ref: PoseTrajectory3D
+    est_aligned: PosePath3D
+    ref: PosePath3D
 
 
 def _posyaw_align(ref: PoseTrajectory3D, est: PoseTrajectory3D) -> None:
@@ -76,10 +76,25 @@ def interpolate(traj: Trajectory, t: np.ndarray) -> Trajectory:
     return Trajectory(t, make_pose(R, p))
 
 
+AnyTrajectory = Trajectory | PoseTrajectory3D | PosePath3D
+
+
+def _as_evo(traj: AnyTrajectory) -> PosePath3D:
+    return to_evo(traj) if isinstance(traj, Trajectory) else traj
+
+
 def associate(
-    ref: Trajectory, est: Trajectory, max_diff_s: float = 0.01
-) -> tuple[PoseTrajectory3D, PoseTrajectory3D]:
-    r, e = sync.associate_trajectories(to_evo(ref), to_evo(est), max_diff=max_diff_s)
+    ref: AnyTrajectory, est: AnyTrajectory, max_diff_s: float = 0.01
+) -> tuple[PosePath3D, PosePath3D]:
+    """Pairs by nearest time stamp (evo's association); time-less paths pair by index."""
+    r, e = _as_evo(ref), _as_evo(est)
+    if not isinstance(r, PoseTrajectory3D) or not isinstance(e, PoseTrajectory3D):
+        if r.num_poses != e.num_poses:
+            raise InputError(
+                f"paths without time stamps need equal lengths ({r.num_poses} vs {e.num_poses})"
+            )
+        return r, e
+    r, e = sync.associate_trajectories(r, e, max_diff=max_diff_s)
     if r.num_poses < 3:
         raise InputError(
             f"only {r.num_poses} poses associated within {max_diff_s} s: check the time stamps"
@@ -100,7 +115,11 @@ def ate(
     times: nearest-stamp association against a 48.53 Hz ground truth would otherwise
     add up to 10 ms of motion (centimetres on hand-held motion) to the error.
     """
-    if interpolate_reference:
+    if (
+        interpolate_reference
+        and isinstance(ref, Trajectory)
+        and isinstance(est, Trajectory)
+    ):
         ref = interpolate(ref, est.timestamps)
     r, e = associate(ref, est, max_diff_s)
     e = copy.deepcopy(e)
@@ -122,7 +141,7 @@ def ate(
         {k: float(v) for k, v in trans.get_all_statistics().items()},
         {k: float(v) for k, v in rot.get_all_statistics().items()},
         trans.error.copy(),
-        r.timestamps.copy(),
+        getattr(r, "timestamps", np.arange(r.num_poses, dtype=float)).copy(),
         e,
         r,
     )
@@ -136,7 +155,11 @@ def rpe(
     interpolate_reference: bool = False,
 ) -> dict[str, float] | None:
     """Relative pose error (translation, m) over segments of `delta_m` metres of path."""
-    if interpolate_reference:
+    if (
+        interpolate_reference
+        and isinstance(ref, Trajectory)
+        and isinstance(est, Trajectory)
+    ):
         ref = interpolate(ref, est.timestamps)
     r, e = associate(ref, est, max_diff_s)
     metric = metrics.RPE(

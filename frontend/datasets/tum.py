@@ -7,15 +7,23 @@ from pathlib import Path
 
 import numpy as np
 
+import logging
+
 from ..geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from ..types import Trajectory
 from .csvio import check_increasing, read_numeric_csv
+
+logger = logging.getLogger(__name__)
 
 
 def read_tum(path: Path) -> Trajectory:
     """Read a TUM trajectory (space separated, `#` comments)."""
     path = Path(path)
     t, values = read_numeric_csv(path, 8, delimiter=None)
+    dup = np.r_[False, np.diff(t) == 0]
+    if dup.any():  # real files (TUM RGB-D, some SLAM outputs) repeat stamps: keep the first
+        logger.warning("%s: %d rows repeat the previous timestamp and are skipped", path, int(dup.sum()))
+        t, values = t[~dup], values[~dup]
     check_increasing(path, t)
     quat_xyzw = values[:, 3:7]
     quat_wxyz = quat_xyzw[:, [3, 0, 1, 2]]

@@ -1,0 +1,92 @@
+"""`mobivio eval GT EST`: ATE and RPE of an estimate, computed with evo."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..evaluation import Alignment, ate, rpe
+from ..trajectory_io import load_for_evaluation
+
+DELTAS_M = (1.0, 2.0, 5.0, 10.0)
+
+
+def add_eval(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "eval",
+        help="ATE / RPE of an estimate against ground truth (evo)",
+        description="Inputs: TUM or KITTI files, EuRoC ground-truth CSV, sequence folders, "
+        "run folders (trajectory.txt) and SfM folders (camera_trajectory.txt). Numbers are "
+        "those of evo_ape / evo_rpe with the same options.",
+    )
+    p.add_argument("gt", type=Path, metavar="GT", help="reference trajectory")
+    p.add_argument("est", type=Path, metavar="EST", help="estimated trajectory")
+    p.add_argument(
+        "--align",
+        choices=[a.value for a in Alignment],
+        default="se3",
+        help="se3 (VIO), sim3 (scale-free SfM), posyaw (4-DoF), none [se3]",
+    )
+    p.add_argument(
+        "--max-diff",
+        type=float,
+        default=0.01,
+        help="association tolerance, seconds [0.01]",
+    )
+    p.add_argument(
+        "--delta",
+        type=float,
+        nargs="*",
+        default=list(DELTAS_M),
+        metavar="M",
+        help="RPE segment lengths in metres [1 2 5 10]",
+    )
+    p.add_argument(
+        "--interpolate-gt",
+        action="store_true",
+        help="interpolate GT at the estimate's times instead of nearest stamps",
+    )
+    p.add_argument("--json", type=Path, help="also write the numbers to this JSON file")
+    p.set_defaults(func=run_eval)
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    gt, est = load_for_evaluation(args.gt), load_for_evaluation(args.est)
+    align = Alignment(args.align)
+    a = ate(gt, est, align, args.max_diff, args.interpolate_gt)
+    out = {
+        "alignment": align.value,
+        "num_pairs": a.num_pairs,
+        "scale": a.scale,
+        "ate_translation_m": a.trans_stats,
+        "ate_rotation_deg": a.rot_stats,
+        "rpe_translation_m": {
+            f"{d:g}m": rpe(gt, est, d, args.max_diff, args.interpolate_gt)
+            for d in args.delta
+        },
+    }
+    print(
+        f"{args.est} vs {args.gt}: {a.num_pairs} pairs, alignment {align.value}"
+        + (f", scale {a.scale:.6f}" if align is Alignment.SIM3 else "")
+    )
+    keys = ("rmse", "mean", "median", "std", "min", "max", "sse")
+    print(f"{'metric':22}" + "".join(f"{k:>12}" for k in keys))
+    print(
+        f"{'ATE translation (m)':22}"
+        + "".join(f"{a.trans_stats[k]:12.6f}" for k in keys)
+    )
+    print(
+        f"{'ATE rotation (deg)':22}" + "".join(f"{a.rot_stats[k]:12.6f}" for k in keys)
+    )
+    for name, stats in out["rpe_translation_m"].items():
+        if stats is not None:
+            print(
+                f"{'RPE ' + name + ' (m)':22}"
+                + "".join(f"{stats[k]:12.6f}" for k in keys)
+            )
+    if args.json:
+        from frontend.datasets.atomic import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(out, indent=1))
+    return 0

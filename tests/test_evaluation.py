@@ -1,0 +1,213 @@
+"""Our metrics equal evo's (the library evo_ape / evo_rpe run) on real trajectories."""
+
+import copy
+import json
+
+import numpy as np
+import pytest
+from evo.core import metrics, sync
+from evo.tools import file_interface
+
+from backend.evaluation import Alignment, ate, rpe
+from backend.trajectory_io import load_for_evaluation as load_trajectory
+from frontend.geometry import exp_so3, make_pose
+from frontend.types import Trajectory
+
+from .conftest import run_cli, shared
+
+STATS = ("rmse", "mean", "median", "std", "min", "max", "sse")
+
+
+def evo_ape(ref_path, est_path, kind, correct_scale, align=True, max_diff=0.01):
+    """What evo_ape computes, through evo's own API."""
+    if kind == "kitti":
+        ref, est = (
+            file_interface.read_kitti_poses_file(str(ref_path)),
+            file_interface.read_kitti_poses_file(str(est_path)),
+        )
+    else:
+        read = (
+            file_interface.read_euroc_csv_trajectory
+            if str(ref_path).endswith(".csv")
+            else file_interface.read_tum_trajectory_file
+        )
+        ref, est = (
+            read(str(ref_path)),
+            file_interface.read_tum_trajectory_file(str(est_path)),
+        )
+        ref, est = sync.associate_trajectories(ref, est, max_diff=max_diff)
+    est = copy.deepcopy(est)
+    if align:
+        est.align(ref, correct_scale=correct_scale)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, est))
+    return ape.get_all_statistics()
+
+
+def evo_rpe(ref_path, est_path, delta_m, max_diff=0.01):
+    ref, est = (
+        file_interface.read_tum_trajectory_file(str(ref_path)),
+        file_interface.read_tum_trajectory_file(str(est_path)),
+    )
+    ref, est = sync.associate_trajectories(ref, est, max_diff=max_diff)
+    r = metrics.RPE(
+        metrics.PoseRelation.translation_part,
+        delta=delta_m,
+        delta_unit=metrics.Unit.meters,
+        all_pairs=False,
+    )
+    r.process_data((ref, est))
+    return r.get_all_statistics()
+
+
+CASES = [
+    ("KITTI_00_gt.txt", "KITTI_00_ORB.txt", "kitti", Alignment.SE3),
+    ("KITTI_00_gt.txt", "KITTI_00_SPTAM.txt", "kitti", Alignment.SE3),
+    (
+        "freiburg1_xyz-groundtruth.txt",
+        "freiburg1_xyz-rgbdslam.txt",
+        "tum",
+        Alignment.SE3,
+    ),
+    (
+        "freiburg1_xyz-groundtruth.txt",
+        "freiburg1_xyz-ORB_kf_mono.txt",
+        "tum",
+        Alignment.SIM3,
+    ),
+    ("fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt", "tum", Alignment.SE3),
+    ("V101_gt.txt", "V101_openvins.txt", "tum", Alignment.SE3),
+    ("V102_groundtruth.csv", "V102.txt", "tum", Alignment.SE3),
+    (
+        "freiburg1_xyz-groundtruth.txt",
+        "freiburg1_xyz-rgbdslam.txt",
+        "tum",
+        Alignment.NONE,
+    ),
+]
+
+
+@pytest.mark.parametrize("ref_name, est_name, kind, align", CASES, ids=lambda x: str(x))
+def test_ate_equals_evo(ref_name, est_name, kind, align):
+    root = shared("trajectories/evo")
+    ours = ate(
+        load_trajectory(root / ref_name), load_trajectory(root / est_name), align
+    )
+    theirs = evo_ape(
+        root / ref_name,
+        root / est_name,
+        kind,
+        align is Alignment.SIM3,
+        align is not Alignment.NONE,
+    )
+    for key in STATS:
+        assert ours.trans_stats[key] == pytest.approx(
+            theirs[key], rel=1e-6, abs=1e-9
+        ), key
+
+
+@pytest.mark.parametrize(
+    "name, est", [("orb_ape", "KITTI_00_ORB.txt"), ("sptam_ape", "KITTI_00_SPTAM.txt")]
+)
+def test_reproduces_evo_2018_saved_ape(name, est):
+    root = shared("trajectories/evo")
+    saved = json.loads((root / "res_files" / name / "stats.json").read_text())
+    ours = ate(
+        load_trajectory(root / "KITTI_00_gt.txt"),
+        load_trajectory(root / est),
+        Alignment.SE3,
+    )
+    for key in STATS:
+        assert ours.trans_stats[key] == pytest.approx(saved[key], rel=1e-6), key
+    errors = np.load(root / "res_files" / name / "error_array.npz")
+    errors = errors[errors.files[0]] if hasattr(errors, "files") else errors
+    np.testing.assert_allclose(ours.errors_m, errors, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "ref_name, est_name, delta",
+    [
+        ("freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt", 0.5),
+        ("V101_gt.txt", "V101_openvins.txt", 5.0),
+        ("fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt", 2.0),
+    ],
+)
+def test_rpe_equals_evo(ref_name, est_name, delta):
+    root = shared("trajectories/evo")
+    ours = rpe(
+        load_trajectory(root / ref_name), load_trajectory(root / est_name), delta
+    )
+    theirs = evo_rpe(root / ref_name, root / est_name, delta)
+    for key in STATS:
+        assert ours[key] == pytest.approx(theirs[key], rel=1e-6, abs=1e-9), key
+
+
+@pytest.mark.parametrize(
+    "run",
+    [
+        "laptop/vio_mono/laptop_vio_mono_MH_01",
+        "laptop/vio_stereo/laptop_vio_stereo_V2_02",
+    ],
+)
+def test_rpg_results_equal_evo(run):
+    folder = shared("trajectories/rpg/euroc_mono_stereo") / run
+    gt, est = folder / "stamped_groundtruth.txt", folder / "stamped_traj_estimate.txt"
+    ours = ate(load_trajectory(gt), load_trajectory(est), Alignment.SE3)
+    theirs = evo_ape(gt, est, "tum", False)
+    assert ours.trans_stats["rmse"] == pytest.approx(theirs["rmse"], rel=1e-6)
+    # 4-DoF alignment can only be worse than the 6-DoF one
+    assert (
+        ate(load_trajectory(gt), load_trajectory(est), Alignment.POSYAW).trans_stats[
+            "rmse"
+        ]
+        >= ours.trans_stats["rmse"] - 1e-9
+    )
+
+
+def test_posyaw_removes_yaw_and_offset(rng):
+    n = 200
+    t = np.arange(n) * 0.1
+    ref = Trajectory(
+        t,
+        make_pose(
+            exp_so3(rng.normal(size=(n, 3)) * 0.3),
+            np.cumsum(rng.normal(size=(n, 3)), 0),
+        ),
+    )
+    moved = (
+        make_pose(exp_so3(np.array([0, 0, 0.7])), [1.0, -2.0, 0.5])
+        @ ref.world_from_body
+    )
+    assert ate(ref, Trajectory(t, moved), Alignment.POSYAW).trans_stats["rmse"] < 1e-9
+    tilted = make_pose(exp_so3(np.array([0.2, 0, 0])), [0, 0, 0]) @ ref.world_from_body
+    assert ate(ref, Trajectory(t, tilted), Alignment.POSYAW).trans_stats["rmse"] > 0.01
+
+
+def test_sim3_recovers_scale(rng):
+    n = 100
+    t = np.arange(n) * 0.1
+    ref = Trajectory(
+        t, make_pose(exp_so3(rng.normal(size=(n, 3))), rng.normal(size=(n, 3)) * 5)
+    )
+    scaled = ref.world_from_body.copy()
+    scaled[:, :3, 3] *= 0.25
+    res = ate(ref, Trajectory(t, scaled), Alignment.SIM3)
+    assert res.scale == pytest.approx(4.0) and res.trans_stats["rmse"] < 1e-9
+
+
+def test_eval_cli(tmp_path):
+    root = shared("trajectories/evo")
+    out = tmp_path / "m.json"
+    result = run_cli(
+        "eval",
+        str(root / "KITTI_00_gt.txt"),
+        str(root / "KITTI_00_ORB.txt"),
+        "--json",
+        str(out),
+    )
+    assert result.returncode == 0, result.stderr
+    assert json.loads(out.read_text())["ate_translation_m"]["rmse"] == pytest.approx(
+        1.3034497145650266, rel=1e-9
+    )
+    bad = run_cli("eval", str(root / "KITTI_00_gt.txt"), str(tmp_path / "none.txt"))
+    assert bad.returncode == 2 and "none.txt" in bad.stderr
