@@ -18,8 +18,6 @@ from . import commands
 logger = logging.getLogger("mobivio")
 
 NOT_YET = {
-    "sfm": ("COLMAP baseline on the same images", 6),
-    "compare": ("VIO vs COLMAP vs ground truth -> report", 6),
     "experiment": ("config-driven grid of runs -> results table + plots", 7),
 }
 
@@ -35,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
     commands.add_track(sub)
     commands.add_run(sub)
     commands.add_eval(sub)
+    commands.add_sfm(sub)
+    commands.add_compare(sub)
     for name, (summary, issue) in NOT_YET.items():
         p = sub.add_parser(name, help=f"{summary} (not implemented yet)", add_help=True)
         p.add_argument("args", nargs="*", help=argparse.SUPPRESS)

@@ -39,9 +39,12 @@ class AteResult:
     timestamps: np.ndarray  # (N,)
     est_aligned: PosePath3D
     ref: PosePath3D
+    aligned_from_est: (
+        np.ndarray
+    )  # (4, 4) rotation and translation applied (after scaling)
 
 
-def _posyaw_align(ref: PoseTrajectory3D, est: PoseTrajectory3D) -> None:
+def _posyaw_align(ref: PoseTrajectory3D, est: PoseTrajectory3D) -> np.ndarray:
     """Rotation about z and translation minimizing position error (4-DoF, Horn on xy)."""
     p_ref, p_est = ref.positions_xyz, est.positions_xyz
     mu_r, mu_e = p_ref.mean(0), p_est.mean(0)
@@ -57,6 +60,7 @@ def _posyaw_align(ref: PoseTrajectory3D, est: PoseTrajectory3D) -> None:
     T[:3, :3] = R
     T[:3, 3] = mu_r - R @ mu_e
     est.transform(T)
+    return T
 
 
 def interpolate(traj: Trajectory, t: np.ndarray) -> Trajectory:
@@ -123,13 +127,12 @@ def ate(
         ref = interpolate(ref, est.timestamps)
     r, e = associate(ref, est, max_diff_s)
     e = copy.deepcopy(e)
-    scale = 1.0
-    if alignment is Alignment.SE3:
-        e.align(r, correct_scale=False)
-    elif alignment is Alignment.SIM3:
-        _, _, scale = e.align(r, correct_scale=True)
+    scale, T = 1.0, np.eye(4)
+    if alignment in (Alignment.SE3, Alignment.SIM3):
+        rot, trans_vec, scale = e.align(r, correct_scale=alignment is Alignment.SIM3)
+        T[:3, :3], T[:3, 3] = rot, trans_vec
     elif alignment is Alignment.POSYAW:
-        _posyaw_align(r, e)
+        T = _posyaw_align(r, e)
     trans = metrics.APE(metrics.PoseRelation.translation_part)
     trans.process_data((r, e))
     rot = metrics.APE(metrics.PoseRelation.rotation_angle_deg)
@@ -144,6 +147,7 @@ def ate(
         getattr(r, "timestamps", np.arange(r.num_poses, dtype=float)).copy(),
         e,
         r,
+        T,
     )
 
 

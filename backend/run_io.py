@@ -56,6 +56,7 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
     upd = np.asarray(s.update_ms) if s.update_ms else np.zeros(1)
     metrics: dict[str, Any] = {
         "sequence": seq.name,
+        "sequence_path": str(Path(seq.root).resolve()),
         "init_method": result.init_method,
         "lag_s": result.lag_s,
         "num_frames": f.num_frames,

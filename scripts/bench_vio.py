@@ -20,7 +20,9 @@ DURATION = {"euroc": 60.0, "tablet": 30.0}
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--presets", nargs="+", default=["euroc", "tablet"])
     parser.add_argument("--work", type=Path, default=Path("out/bench_vio"))
@@ -32,22 +34,48 @@ def main() -> None:
         for seed in args.seeds:
             seq = args.work / f"{preset}_s{seed}"
             if not (seq / "mav0").is_dir():
-                subprocess.run([*cli, "simulate", str(seq), "--preset", preset, "--seed", str(seed),
-                                "--set", f"duration_s={DURATION[preset]}", "--overwrite"], check=True)
+                subprocess.run(
+                    [
+                        *cli,
+                        "simulate",
+                        str(seq),
+                        "--preset",
+                        preset,
+                        "--seed",
+                        str(seed),
+                        "--set",
+                        f"duration_s={DURATION[preset]}",
+                        "--overwrite",
+                    ],
+                    check=True,
+                )
             run_dir = args.work / f"run_{preset}_s{seed}"
-            cmd = [*cli, "run", str(seq), "--out", str(run_dir), "--overwrite", "--set", "smoother.also_batch=true"]
+            cmd = [
+                *cli,
+                "run",
+                str(seq),
+                "--out",
+                str(run_dir),
+                "--overwrite",
+                "--set",
+                "smoother.also_batch=true",
+            ]
             for item in args.set:
                 cmd += ["--set", item]
             subprocess.run(cmd, check=True)
             m = json.loads((run_dir / "metrics.json").read_text())
             rows.append((preset, seed, m))
-    print(f"\n{'preset':8} {'seed':>4} {'path m':>7} {'ATE cm':>7} {'% path':>7} {'batch cm':>8} {'FL/batch':>8} "
-          f"{'RTF':>5} {'upd p50':>7} {'upd p95':>7} {'recov':>5}")
+    print(
+        f"\n{'preset':8} {'seed':>4} {'path m':>7} {'ATE cm':>7} {'% path':>7} {'batch cm':>8} {'FL/batch':>8} "
+        f"{'RTF':>5} {'upd p50':>7} {'upd p95':>7} {'recov':>5}"
+    )
     for preset, seed, m in rows:
         a, b, t = m["ate"], m["ate_batch"], m["timing"]
-        print(f"{preset:8} {seed:4d} {a['path_length_m']:7.1f} {100 * a['rmse_m']:7.2f} {a['rmse_percent_of_path']:7.3f} "
-              f"{100 * b['rmse_m']:8.2f} {a['rmse_m'] / max(b['rmse_m'], 1e-9):8.2f} {t['real_time_factor']:5.2f} "
-              f"{t['update_ms_p50']:7.1f} {t['update_ms_p95']:7.1f} {m['num_recoveries']:5d}")
+        print(
+            f"{preset:8} {seed:4d} {a['path_length_m']:7.1f} {100 * a['rmse_m']:7.2f} {a['rmse_percent_of_path']:7.3f} "
+            f"{100 * b['rmse_m']:8.2f} {a['rmse_m'] / max(b['rmse_m'], 1e-9):8.2f} {t['real_time_factor']:5.2f} "
+            f"{t['update_ms_p50']:7.1f} {t['update_ms_p95']:7.1f} {m['num_recoveries']:5d}"
+        )
 
 
 if __name__ == "__main__":

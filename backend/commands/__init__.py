@@ -1,10 +1,21 @@
 """One module per `mobivio` subcommand: parse arguments, call the stages, write outputs."""
 
+from .compare import add_compare
 from .eval import add_eval
 from .imu import add_imu
 from .info import add_info
 from .run import add_run
+from .sfm import add_sfm
 from .simulate import add_simulate
 from .track import add_track
 
-__all__ = ["add_eval", "add_imu", "add_info", "add_run", "add_simulate", "add_track"]
+__all__ = [
+    "add_compare",
+    "add_eval",
+    "add_imu",
+    "add_info",
+    "add_run",
+    "add_sfm",
+    "add_simulate",
+    "add_track",
+]

@@ -21,8 +21,14 @@ def read_tum(path: Path) -> Trajectory:
     path = Path(path)
     t, values = read_numeric_csv(path, 8, delimiter=None)
     dup = np.r_[False, np.diff(t) == 0]
-    if dup.any():  # real files (TUM RGB-D, some SLAM outputs) repeat stamps: keep the first
-        logger.warning("%s: %d rows repeat the previous timestamp and are skipped", path, int(dup.sum()))
+    if (
+        dup.any()
+    ):  # real files (TUM RGB-D, some SLAM outputs) repeat stamps: keep the first
+        logger.warning(
+            "%s: %d rows repeat the previous timestamp and are skipped",
+            path,
+            int(dup.sum()),
+        )
         t, values = t[~dup], values[~dup]
     check_increasing(path, t)
     quat_xyzw = values[:, 3:7]

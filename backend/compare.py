@@ -1,0 +1,329 @@
+"""VIO vs COLMAP vs ground truth: trajectories, scale, point clouds, run time."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from frontend.datasets import load_sequence  # noqa: E402
+from frontend.datasets.atomic import write_text_atomic  # noqa: E402
+from frontend.datasets.tum import read_tum  # noqa: E402
+from frontend.errors import InputError, MissingInputError  # noqa: E402
+from frontend.types import Sequence, Trajectory  # noqa: E402
+
+from .evaluation import Alignment, AteResult, ate, interpolate, rpe  # noqa: E402
+
+
+def camera_trajectory(traj: Trajectory, body_from_cam: np.ndarray) -> Trajectory:
+    """world_from_cam = world_from_body @ body_from_cam, with the metric lever arm."""
+    return Trajectory(traj.timestamps, traj.world_from_body @ body_from_cam)
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise MissingInputError(f"{path}: not found; is this a mobivio run/sfm folder?")
+    return json.loads(path.read_text())
+
+
+def _cloud_stats(vio_points: np.ndarray, colmap_points: np.ndarray) -> dict[str, Any]:
+    """Nearest-neighbour distances VIO -> COLMAP (both in the GT frame), and ICP."""
+    import open3d as o3d
+
+    if len(vio_points) < 3 or len(colmap_points) < 3:
+        return {"num_vio": int(len(vio_points)), "num_colmap": int(len(colmap_points))}
+    a = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(vio_points))
+    b = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(colmap_points))
+    d = np.asarray(a.compute_point_cloud_distance(b))
+    icp = o3d.pipelines.registration.registration_icp(
+        a,
+        b,
+        0.05,
+        np.eye(4),
+        o3d.pipelines.registration.TransformationEstimationPointToPoint(),
+    )
+    return {
+        "num_vio": int(len(vio_points)),
+        "num_colmap": int(len(colmap_points)),
+        "nn_distance_m": {
+            "median": float(np.median(d)),
+            "mean": float(d.mean()),
+            "p90": float(np.percentile(d, 90)),
+        },
+        "icp": {
+            "fitness": float(icp.fitness),
+            "inlier_rmse_m": float(icp.inlier_rmse),
+            "correction_translation_m": float(
+                np.linalg.norm(icp.transformation[:3, 3])
+            ),
+        },
+    }
+
+
+def _transform_points(
+    points: np.ndarray, T: np.ndarray, scale: float = 1.0
+) -> np.ndarray:
+    return (scale * points) @ T[:3, :3].T + T[:3, 3] if len(points) else points
+
+
+def compare(
+    run_dir: Path, sfm_dir: Path, seq: Sequence | None = None
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Numbers of the comparison plus the arrays the figures need."""
+    run_metrics = _read_json(run_dir / "metrics.json")
+    sfm_info = _read_json(sfm_dir / "sfm.json")
+    seq = seq or load_sequence(Path(run_metrics["sequence_path"]))
+    if seq.ground_truth is None:
+        raise InputError(f"{seq.root}: the comparison needs ground truth")
+    body_from_cam = seq.cameras[sfm_info["camera"]].body_from_cam
+    vio_cam = camera_trajectory(read_tum(run_dir / "trajectory.txt"), body_from_cam)
+    colmap_cam = read_tum(sfm_dir / "camera_trajectory.txt")
+    gt = seq.ground_truth
+    gt_for_vio = camera_trajectory(interpolate(gt, vio_cam.timestamps), body_from_cam)
+    gt_for_colmap = camera_trajectory(
+        interpolate(gt, colmap_cam.timestamps), body_from_cam
+    )
+    # COLMAP's scale is unknown: compare *camera* trajectories, so the metric lever arm
+    # never meets the arbitrary scale (body poses from scale-free cameras are biased)
+    vio = ate(gt_for_vio, vio_cam, Alignment.SE3)
+    vio_scale = ate(gt_for_vio, vio_cam, Alignment.SIM3).scale
+    col = ate(gt_for_colmap, colmap_cam, Alignment.SIM3)
+    path = float(np.linalg.norm(np.diff(gt_for_colmap.positions, axis=0), axis=1).sum())
+    numbers: dict[str, Any] = {
+        "sequence": seq.name,
+        "vio": {
+            "alignment": "se3",
+            "ate_rmse_m": vio.trans_stats["rmse"],
+            "ate_stats_m": vio.trans_stats,
+            "rot_rmse_deg": vio.rot_stats["rmse"],
+            "num_poses": vio.num_pairs,
+            "sim3_scale": vio_scale,
+            "scale_error_percent": 100 * abs(vio_scale - 1),
+            "rpe_1m": rpe(gt_for_vio, vio_cam, 1.0),
+            "run_time_s": run_metrics["timing"]["total_s"],
+        },
+        "colmap": {
+            "alignment": "sim3",
+            "ate_rmse_m": col.trans_stats["rmse"],
+            "ate_stats_m": col.trans_stats,
+            "rot_rmse_deg": col.rot_stats["rmse"],
+            "num_poses": col.num_pairs,
+            "sim3_scale": col.scale,
+            "rpe_1m": rpe(gt_for_colmap, _scaled(colmap_cam, col.scale), 1.0),
+            "registered": sfm_info["num_registered"],
+            "num_images": sfm_info["num_images"],
+            "registered_percent": 100
+            * sfm_info["num_registered"]
+            / max(sfm_info["num_images"], 1),
+            "lost_images": sfm_info["lost_images"],
+            "run_time_s": sfm_info["timings_s"]["total_s"],
+            "stage_times_s": sfm_info["timings_s"],
+        },
+        "path_length_m": path,
+    }
+    numbers["run_time_ratio_colmap_over_vio"] = numbers["colmap"]["run_time_s"] / max(
+        numbers["vio"]["run_time_s"], 1e-9
+    )
+    arrays = {
+        "gt": gt_for_colmap.positions,
+        "vio": vio.est_aligned.positions_xyz,
+        "colmap": col.est_aligned.positions_xyz,
+        "vio_t": vio.timestamps,
+        "vio_err": vio.errors_m,
+        "colmap_t": col.timestamps,
+        "colmap_err": col.errors_m,
+    }
+    numbers["point_clouds"], arrays["clouds"] = _clouds(
+        run_dir, sfm_dir, vio, col, vio_cam, colmap_cam
+    )
+    return numbers, arrays
+
+
+def _scaled(traj: Trajectory, scale: float) -> Trajectory:
+    T = traj.world_from_body.copy()
+    T[:, :3, 3] *= scale
+    return Trajectory(traj.timestamps, T)
+
+
+def _clouds(
+    run_dir,
+    sfm_dir,
+    vio: AteResult,
+    col: AteResult,
+    vio_cam: Trajectory,
+    colmap_cam: Trajectory,
+):
+    import open3d as o3d
+
+    vio_pts = np.asarray(o3d.io.read_point_cloud(str(run_dir / "landmarks.ply")).points)
+    col_pts = np.asarray(o3d.io.read_point_cloud(str(sfm_dir / "points.ply")).points)
+    # evo scales first, then rotates and translates: p' = R (s p) + t
+    vio_gt = _transform_points(vio_pts, vio.aligned_from_est, vio.scale)
+    col_gt = _transform_points(col_pts, col.aligned_from_est, col.scale)
+    return _cloud_stats(vio_gt, col_gt), (vio_gt, col_gt)
+
+
+def write_figures(out_dir: Path, arrays: dict[str, Any]) -> list[str]:
+    figs = out_dir / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    fig, axs = plt.subplots(1, 2, figsize=(13, 5))
+    for ax, (i, j, title) in zip(
+        axs, ((0, 1, "top view (x-y)"), (0, 2, "side view (x-z)")), strict=True
+    ):
+        ax.plot(
+            arrays["gt"][:, i],
+            arrays["gt"][:, j],
+            "k-",
+            lw=2,
+            label="ground truth (camera)",
+        )
+        ax.plot(
+            arrays["vio"][:, i],
+            arrays["vio"][:, j],
+            "-",
+            color="tab:red",
+            lw=1,
+            label="VIO (SE(3))",
+        )
+        ax.plot(
+            arrays["colmap"][:, i],
+            arrays["colmap"][:, j],
+            "--",
+            color="tab:blue",
+            lw=1,
+            label="COLMAP (Sim(3))",
+        )
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)" if j == 1 else "z (m)")
+        ax.set_title(title)
+        ax.axis("equal")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(figs / "trajectories.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(10, 3.5))
+    t0 = min(arrays["vio_t"][0], arrays["colmap_t"][0])
+    ax.plot(
+        arrays["vio_t"] - t0,
+        arrays["vio_err"] * 100,
+        color="tab:red",
+        lw=1,
+        label="VIO",
+    )
+    ax.plot(
+        arrays["colmap_t"] - t0,
+        arrays["colmap_err"] * 100,
+        color="tab:blue",
+        lw=1,
+        label="COLMAP",
+    )
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("camera position error (cm)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(figs / "errors.png", dpi=110)
+    plt.close(fig)
+    vio_pts, col_pts = arrays["clouds"]
+    fig, ax = plt.subplots(figsize=(7, 6))
+    if len(col_pts):
+        ax.scatter(
+            col_pts[:, 0],
+            col_pts[:, 1],
+            s=1,
+            c="tab:blue",
+            alpha=0.4,
+            label=f"COLMAP points ({len(col_pts)})",
+        )
+    if len(vio_pts):
+        ax.scatter(
+            vio_pts[:, 0],
+            vio_pts[:, 1],
+            s=1,
+            c="tab:red",
+            alpha=0.4,
+            label=f"VIO landmarks ({len(vio_pts)})",
+        )
+    ax.plot(arrays["gt"][:, 0], arrays["gt"][:, 1], "k-", lw=1)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("Point clouds in the ground-truth frame (top view)")
+    ax.axis("equal")
+    ax.legend(fontsize=8, markerscale=8)
+    fig.tight_layout()
+    fig.savefig(figs / "points.png", dpi=110)
+    plt.close(fig)
+    return ["trajectories.png", "errors.png", "points.png"]
+
+
+def report_markdown(n: dict[str, Any]) -> str:
+    v, c = n["vio"], n["colmap"]
+
+    def rpe_text(r):
+        return f"{r['rmse']:.4f}" if r else "–"
+
+    lines = [
+        f"# VIO vs COLMAP: {n['sequence']}",
+        "",
+        f"Camera trajectories (ground-truth camera = world_from_body @ body_from_cam), path {n['path_length_m']:.2f} m.",
+        "VIO is aligned with SE(3) (it is metric); COLMAP with Sim(3) (its scale is arbitrary).",
+        "",
+        "| method | alignment | poses | ATE RMSE (m) | ATE max (m) | rot. RMSE (deg) | RPE 1 m RMSE (m) | scale | run time (s) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        f"| VIO | SE(3) | {v['num_poses']} | {v['ate_rmse_m']:.4f} | {v['ate_stats_m']['max']:.4f} | {v['rot_rmse_deg']:.3f} |"
+        f" {rpe_text(v['rpe_1m'])} | {v['sim3_scale']:.4f} (error {v['scale_error_percent']:.2f} %) | {v['run_time_s']:.1f} |",
+        f"| COLMAP | Sim(3) | {c['num_poses']} | {c['ate_rmse_m']:.4f} | {c['ate_stats_m']['max']:.4f} | {c['rot_rmse_deg']:.3f} |"
+        f" {rpe_text(c['rpe_1m'])} | {c['sim3_scale']:.4f} (recovered) | {c['run_time_s']:.1f} |",
+        "",
+        f"COLMAP registered {c['registered']}/{c['num_images']} images ({c['registered_percent']:.1f} %)"
+        + (f"; lost: {', '.join(c['lost_images'][:10])}" if c["lost_images"] else "")
+        + ".",
+        f"COLMAP stages (s): "
+        + ", ".join(
+            f"{k.replace('_s', '')} {val:.1f}" for k, val in c["stage_times_s"].items()
+        )
+        + ".",
+        f"Run time ratio COLMAP / VIO: {n['run_time_ratio_colmap_over_vio']:.1f}.",
+        "",
+    ]
+    pc = n["point_clouds"]
+    if "nn_distance_m" in pc:
+        lines += [
+            "## Point clouds (both mapped into the ground-truth frame by their trajectory alignment)",
+            "",
+            f"{pc['num_vio']} VIO landmarks, {pc['num_colmap']} COLMAP points. VIO -> nearest COLMAP point:"
+            f" median {pc['nn_distance_m']['median'] * 100:.2f} cm, mean {pc['nn_distance_m']['mean'] * 100:.2f} cm,"
+            f" p90 {pc['nn_distance_m']['p90'] * 100:.2f} cm. ICP (point-to-point, 5 cm): fitness"
+            f" {pc['icp']['fitness']:.3f}, inlier RMSE {pc['icp']['inlier_rmse_m'] * 100:.2f} cm, correction"
+            f" {pc['icp']['correction_translation_m'] * 100:.2f} cm.",
+            "",
+        ]
+    lines += [
+        "## Figures",
+        "",
+        "![trajectories](figures/trajectories.png)",
+        "",
+        "![errors](figures/errors.png)",
+        "",
+        "![points](figures/points.png)",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_comparison(
+    out_dir: Path, numbers: dict[str, Any], arrays: dict[str, Any]
+) -> None:
+    from frontend.datasets.atomic import atomic_dir
+
+    with atomic_dir(out_dir) as tmp:
+        write_figures(tmp, arrays)
+        write_text_atomic(tmp / "comparison.json", json.dumps(numbers, indent=1))
+        write_text_atomic(tmp / "report.md", report_markdown(numbers))

@@ -1,0 +1,145 @@
+import json
+
+import numpy as np
+import pytest
+
+from backend.compare import camera_trajectory
+from backend.evaluation import Alignment, ate, interpolate
+from backend.sfm import Matching, SfmConfig, reconstruct, world_from_cam
+from frontend.datasets import load_sequence
+from frontend.datasets.tum import read_tum
+from frontend.geometry import inverse, make_pose
+from frontend.types import Trajectory
+
+from .conftest import run_cli, shared
+
+
+def test_middlebury_temple_camera_centres():
+    root = shared("sfm/middlebury_templeSparseRing")
+    rows = [
+        ln.split()
+        for ln in (root / "templeSR_par.txt").read_text().splitlines()[1:]
+        if ln.strip()
+    ]
+    names = [r[0] for r in rows]
+    K = np.array(rows[0][1:10], float).reshape(3, 3)
+    centres = {}
+    for r in rows:
+        R, t = np.array(r[10:19], float).reshape(3, 3), np.array(r[19:22], float)
+        centres[r[0]] = -R.T @ t  # P = K [R | t], world to camera
+    params = f"{K[0, 0]},{K[1, 1]},{K[0, 2] + 0.5},{K[1, 2] + 0.5}"  # COLMAP: pixel origin at the corner
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        conf = SfmConfig(
+            max_num_features=8192,
+            first_octave=-1,
+            matching=Matching.EXHAUSTIVE,
+            abs_pose_min_num_inliers=15,
+            init_min_num_inliers=50,
+        )
+        rec, _, _ = reconstruct(conf, root, names, "PINHOLE", params, Path(tmp))
+        reg = {
+            img.name: world_from_cam(img)[:3, 3]
+            for img in rec.images.values()
+            if img.has_pose
+        }
+    assert len(reg) == 16
+    common = sorted(reg)
+    t = np.arange(len(common), dtype=float)
+    truth = Trajectory(
+        t,
+        make_pose(
+            np.broadcast_to(np.eye(3), (len(t), 3, 3)),
+            np.array([centres[n] for n in common]),
+        ),
+    )
+    est = Trajectory(
+        t,
+        make_pose(
+            np.broadcast_to(np.eye(3), (len(t), 3, 3)),
+            np.array([reg[n] for n in common]),
+        ),
+    )
+    res = ate(truth, est, Alignment.SIM3)
+    diameter = np.max(
+        np.linalg.norm(truth.positions[:, None] - truth.positions[None], axis=2)
+    )
+    assert res.trans_stats["max"] < 0.02 * diameter
+
+
+def test_camera_trajectory_comparison_is_unbiased(rng):
+    """Sim(3) on camera poses is exact for a scaled copy; body poses built with a metric
+    lever arm from scale-free cameras are not (the bias the compare report avoids)."""
+    n = 200
+    t = np.arange(n) * 0.05
+    ang = t * 0.6
+    positions = np.column_stack([np.cos(ang), np.sin(ang), 0.1 * np.sin(3 * ang)]) * 2.5
+    from frontend.geometry import exp_so3
+
+    body = Trajectory(
+        t,
+        make_pose(
+            exp_so3(np.column_stack([0.2 * np.sin(ang), 0.1 * np.cos(ang), ang])),
+            positions,
+        ),
+    )
+    body_from_cam = make_pose(exp_so3(np.array([1.2, -0.3, 0.4])), [0.05, 0.03, -0.02])
+    cam = camera_trajectory(body, body_from_cam)
+    scale = 0.13
+    colmap = cam.world_from_body.copy()
+    colmap[:, :3, 3] *= scale
+    colmap_cam = Trajectory(t, colmap)
+    assert ate(cam, colmap_cam, Alignment.SIM3).trans_stats["rmse"] < 1e-9
+    wrong_body = Trajectory(
+        t, colmap @ inverse(body_from_cam)
+    )  # metric lever arm, unscaled camera
+    assert ate(body, wrong_body, Alignment.SIM3).trans_stats["rmse"] > 1e-3
+
+
+@pytest.fixture(scope="module")
+def compared(sim_stereo_seq, tmp_path_factory):
+    out = tmp_path_factory.mktemp("cmp") / "cmp"
+    result = run_cli(
+        "compare",
+        str(sim_stereo_seq),
+        "--out",
+        str(out),
+        "--sfm-set",
+        "frame_step=2",
+        "--sfm-set",
+        "max_num_features=1024",
+    )
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def test_compare_end_to_end(compared, sim_stereo_seq):
+    numbers = json.loads((compared / "report" / "comparison.json").read_text())
+    assert numbers["colmap"]["registered_percent"] >= 95
+    for name in ("trajectories.png", "errors.png", "points.png"):
+        assert (compared / "report" / "figures" / name).stat().st_size > 10_000
+    # the report's numbers are evo's: recompute directly
+    seq = load_sequence(sim_stereo_seq)
+    body_from_cam = seq.cameras[0].body_from_cam
+    colmap = read_tum(compared / "sfm" / "camera_trajectory.txt")
+    gt_cam = camera_trajectory(
+        interpolate(seq.ground_truth, colmap.timestamps), body_from_cam
+    )
+    direct = ate(gt_cam, colmap, Alignment.SIM3)
+    assert numbers["colmap"]["ate_rmse_m"] == pytest.approx(
+        direct.trans_stats["rmse"], rel=1e-9
+    )
+    assert numbers["colmap"]["sim3_scale"] == pytest.approx(direct.scale, rel=1e-9)
+    vio = camera_trajectory(
+        read_tum(compared / "run" / "trajectory.txt"), body_from_cam
+    )
+    gt_vio = camera_trajectory(
+        interpolate(seq.ground_truth, vio.timestamps), body_from_cam
+    )
+    assert numbers["vio"]["ate_rmse_m"] == pytest.approx(
+        ate(gt_vio, vio, Alignment.SE3).trans_stats["rmse"], rel=1e-9
+    )
+    assert numbers["colmap"]["ate_rmse_m"] < 0.01 * numbers["path_length_m"]
+    assert "nn_distance_m" in numbers["point_clouds"]
