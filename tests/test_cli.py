@@ -23,7 +23,7 @@ def test_help(args):
     assert result.returncode == 0 and "usage: mobivio" in result.stdout
 
 
-@pytest.mark.parametrize("command", ["sfm", "eval", "compare", "experiment"])
+@pytest.mark.parametrize("command", ["experiment"])
 def test_not_implemented_is_a_clear_error(command):
     result = run_cli(command, "x")
     assert result.returncode == 2 and "not implemented yet" in result.stderr
