@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from collections.abc import Callable
 
 from frontend import __version__
 from frontend.errors import InputError
@@ -16,10 +15,6 @@ from frontend.errors import InputError
 from . import commands
 
 logger = logging.getLogger("mobivio")
-
-NOT_YET = {
-    "experiment": ("config-driven grid of runs -> results table + plots", 7),
-}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,20 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
     commands.add_eval(sub)
     commands.add_sfm(sub)
     commands.add_compare(sub)
-    for name, (summary, issue) in NOT_YET.items():
-        p = sub.add_parser(name, help=f"{summary} (not implemented yet)", add_help=True)
-        p.add_argument("args", nargs="*", help=argparse.SUPPRESS)
-        p.set_defaults(func=_not_implemented(name, issue))
+    commands.add_experiment(sub)
     return parser
-
-
-def _not_implemented(name: str, issue: int) -> Callable[[argparse.Namespace], int]:
-    def run(args: argparse.Namespace) -> int:
-        raise InputError(
-            f"'mobivio {name}' is not implemented yet (planned in issue #{issue})"
-        )
-
-    return run
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -31,14 +31,14 @@ def imu_factor(
 
 
 def bias_equality(
-    i: int, j: int, sigma: float = 1e-6
+    i: int, j: int, sigmas: np.ndarray
 ) -> gtsam.BetweenFactorConstantBias:
-    """Bias held constant from keyframe i to j (the 'constant within the window' model)."""
+    """Bias (nearly) constant from keyframe i to j; sigmas (6,) accel then gyro."""
     return gtsam.BetweenFactorConstantBias(
         B(i),
         B(j),
         gtsam.imuBias.ConstantBias(),
-        gtsam.noiseModel.Isotropic.Sigma(6, sigma),
+        gtsam.noiseModel.Diagonal.Sigmas(sigmas),
     )
 
 

@@ -40,6 +40,11 @@ def states_csv(traj: Trajectory) -> str:
 
 
 def write_ply(path: Path, points: np.ndarray) -> None:
+    """Points (N, 3) as PLY (open3d; it refuses empty clouds, which get a bare header)."""
+    if len(points) == 0:
+        header = "ply\nformat ascii 1.0\nelement vertex 0\nproperty double x\nproperty double y\nproperty double z\nend_header\n"
+        write_text_atomic(path, header)
+        return
     import open3d as o3d
 
     cloud = o3d.geometry.PointCloud(

@@ -37,12 +37,15 @@ class SfmConfig:
     """SIFT first octave (-1 upsamples: more features, slower)."""
     matching: Matching = Matching.SEQUENTIAL
     """sequential (video) or exhaustive (small unordered sets, wide baselines)."""
-    overlap: int = 10
+    overlap: int = 20
     """Sequential matching: each image is matched with this many following images."""
     abs_pose_min_num_inliers: int = 30
     """Inliers needed to register an image (COLMAP's default 30)."""
     init_min_num_inliers: int = 100
     """Inliers needed by the initial pair (COLMAP's default 100)."""
+    init_min_tri_angle_deg: float = 8.0
+    """Triangulation angle the initial pair needs, degrees (COLMAP's 16 fails on short
+    hand-held clips whose matched frames are close together)."""
     loop_detection: bool = False
     """Vocabulary-tree loop detection in sequential matching (needs a vocabulary file)."""
     refine_focal_length: bool = False
@@ -149,6 +152,7 @@ def reconstruct(
     options.random_seed = conf.seed
     options.mapper.abs_pose_min_num_inliers = conf.abs_pose_min_num_inliers
     options.mapper.init_min_num_inliers = conf.init_min_num_inliers
+    options.mapper.init_min_tri_angle = conf.init_min_tri_angle_deg
     options.num_threads = conf.num_threads
     start = time.perf_counter()
     models = pycolmap.incremental_mapping(db, image_dir, work_dir / "sparse", options)

@@ -410,7 +410,21 @@ class VioSmoother:
                 return k
             graph.add(factors.imu_factor(k - 1, k, pim))
             if self.conf.bias_model is BiasModel.CONSTANT:
-                graph.add(factors.bias_equality(k - 1, k))
+                # an extra between-factor at 0.3x the random walk over the interval: with
+                # the combined factor's own term the bias may change 3.5x less than its
+                # random walk. Tighter (0.05x) left iSAM2's Cholesky indeterminate; a
+                # truly shared bias per window needs ImuFactor + one B key (NOTES.md)
+                rw = np.sqrt(
+                    np.concatenate(
+                        [
+                            np.diag(self.params.getBiasAccCovariance()),
+                            np.diag(self.params.getBiasOmegaCovariance()),
+                        ]
+                    )
+                )
+                graph.add(
+                    factors.bias_equality(k - 1, k, 0.3 * rw * np.sqrt(t - t_prev))
+                )
             if still and self.zupt.enabled:
                 for f in factors.zero_motion(k - 1, k, self.zupt.sigma_velocity, 1e-3):
                     graph.add(f)

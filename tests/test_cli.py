@@ -23,13 +23,6 @@ def test_help(args):
     assert result.returncode == 0 and "usage: mobivio" in result.stdout
 
 
-@pytest.mark.parametrize("command", ["experiment"])
-def test_not_implemented_is_a_clear_error(command):
-    result = run_cli(command, "x")
-    assert result.returncode == 2 and "not implemented yet" in result.stderr
-    assert "Traceback" not in result.stderr
-
-
 def test_unknown_command():
     result = run_cli("fly")
     assert result.returncode == 2 and "invalid choice" in result.stderr

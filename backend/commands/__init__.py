@@ -2,6 +2,7 @@
 
 from .compare import add_compare
 from .eval import add_eval
+from .experiment import add_experiment
 from .imu import add_imu
 from .info import add_info
 from .run import add_run

@@ -1,0 +1,71 @@
+"""`mobivio experiment FILE`: a config-driven grid of runs -> results table + plots."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from frontend.errors import InputError
+
+from ..resources import CONFIGS_DIR
+
+
+def add_experiment(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "experiment",
+        help="config-driven grid of runs -> results table + plots",
+        description=f"Run every (sequence x override) combination of an experiment file "
+        f"(see {CONFIGS_DIR / 'experiments'}), locally or on Ray; writes results.csv, "
+        "results.md, figures/ and metadata.json.",
+    )
+    p.add_argument("file", type=Path, metavar="FILE", help="experiment YAML")
+    p.add_argument("--out", type=Path, help="experiment folder [experiments/<name>]")
+    p.add_argument("--executor", choices=["local", "ray"], default="local")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="parallel runs (local processes or Ray CPUs) [1]",
+    )
+    p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue a previous run of this experiment",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="discard a previous run of this experiment",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="apply the file's `quick:` section (reduced size)",
+    )
+    p.set_defaults(func=run_experiment_command)
+
+
+def run_experiment_command(args: argparse.Namespace) -> int:
+    import shutil
+
+    from ..experiments import load_experiment
+    from ..runner import Executor, run_experiment
+
+    exp = load_experiment(args.file, quick=args.quick)  # validated before anything runs
+    out = args.out or Path("experiments") / exp.name
+    if out.exists() and any(out.iterdir()):
+        if args.overwrite:
+            shutil.rmtree(out)
+        elif not args.resume:
+            raise InputError(
+                f"{out}: already exists; pass --resume to continue it or --overwrite to restart"
+            )
+    if args.jobs < 1:
+        raise InputError(f"--jobs {args.jobs}: must be at least 1")
+    rows = run_experiment(
+        exp, out, Executor(args.executor), args.jobs, args.address, args.resume
+    )
+    failed = sum(r["status"] != "done" for r in rows)
+    print(f"wrote {out}: {len(rows)} runs ({failed} failed); see {out / 'results.md'}")
+    return 0

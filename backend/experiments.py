@@ -1,0 +1,235 @@
+"""Config-driven experiments: a grid of pipeline overrides over several sequences.
+
+Each run gets its own folder named by a stable hash of its sequence and resolved
+config; a run is finished when its `metrics.json` exists (written last, atomically),
+so `--resume` skips finished runs and redoes the rest. Results: results.csv,
+results.md, one plot per swept parameter, metadata.json.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from frontend.config import dump_yaml, from_dict, load_yaml, merge
+from frontend.errors import InputError
+
+from .config import PipelineConfig
+from .resources import sim_preset_path
+
+logger = logging.getLogger(__name__)
+
+TOP_KEYS = {
+    "name",
+    "description",
+    "sequences",
+    "base",
+    "grid",
+    "runs",
+    "metrics",
+    "plots",
+    "sfm",
+    "sfm_config",
+    "quick",
+}
+DEFAULT_METRICS = (
+    "ate.rmse_m",
+    "ate.rmse_percent_of_path",
+    "timing.real_time_factor",
+    "num_recoveries",
+)
+
+
+@dataclass(frozen=True)
+class SequenceSpec:
+    """A sequence folder, or a simulator preset + seed + overrides to generate one."""
+
+    label: str
+    path: Path | None = None
+    preset: str | None = None
+    seed: int = 0
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    def key(self) -> str:
+        if self.path is not None:
+            return str(self.path.resolve())
+        return json.dumps(
+            {"preset": self.preset, "seed": self.seed, "set": self.overrides},
+            sort_keys=True,
+        )
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    sequence: SequenceSpec
+    overrides: dict[str, Any]  # dotted key -> value (what varies)
+    config: dict[str, Any]  # resolved pipeline config (plain YAML types)
+    run_id: str
+    with_sfm: bool = False
+    sfm_config: dict[str, Any] = field(default_factory=dict)  # SfmConfig keys
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    path: Path
+    sequences: tuple[SequenceSpec, ...]
+    runs: tuple[RunSpec, ...]
+    swept: tuple[str, ...]  # dotted keys that vary
+    metrics: tuple[str, ...]
+    plots: tuple[dict[str, str], ...]
+
+
+def dotted_to_nested(overrides: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in overrides.items():
+        node = out
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    return out
+
+
+def _sequences(path: Path, items: Any) -> tuple[SequenceSpec, ...]:
+    if not isinstance(items, list) or not items:
+        raise InputError(f"{path}: 'sequences' must be a non-empty list")
+    out = []
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise InputError(
+                f"{path}: sequences[{i}] must be a mapping with 'path' or 'simulate'"
+            )
+        unknown = set(item) - {"path", "simulate", "label"}
+        if unknown:
+            raise InputError(
+                f"{path}: unknown key sequences[{i}].{sorted(unknown)[0]}; use path, simulate, label"
+            )
+        if "path" in item:
+            p = (path.parent / item["path"]).resolve()
+            if not (p / "mav0").is_dir():
+                raise InputError(
+                    f"{path}: sequences[{i}].path {p} is not an ASL sequence folder (no mav0/)"
+                )
+            out.append(SequenceSpec(item.get("label", p.name), path=p))
+        elif "simulate" in item:
+            sim = item["simulate"]
+            if not isinstance(sim, dict) or "preset" not in sim:
+                raise InputError(
+                    f"{path}: sequences[{i}].simulate needs a preset (e.g. tablet)"
+                )
+            bad = set(sim) - {"preset", "seed", "set"}
+            if bad:
+                raise InputError(
+                    f"{path}: unknown key sequences[{i}].simulate.{sorted(bad)[0]}; use preset, seed, set"
+                )
+            try:
+                sim_preset_path(str(sim["preset"]))
+            except InputError as exc:
+                raise InputError(
+                    f"{path}: sequences[{i}].simulate.preset: {exc}"
+                ) from None
+            label = item.get("label", f"{sim['preset']}_s{sim.get('seed', 0)}")
+            out.append(
+                SequenceSpec(
+                    label,
+                    preset=str(sim["preset"]),
+                    seed=int(sim.get("seed", 0)),
+                    overrides=dict(sim.get("set", {})),
+                )
+            )
+        else:
+            raise InputError(f"{path}: sequences[{i}] needs 'path' or 'simulate'")
+    return tuple(out)
+
+
+def _override_sets(path: Path, data: dict[str, Any]) -> list[dict[str, Any]]:
+    grid = data.get("grid") or {}
+    runs = data.get("runs") or []
+    if not isinstance(grid, dict) or not isinstance(runs, list):
+        raise InputError(
+            f"{path}: 'grid' must map dotted keys to lists; 'runs' must be a list of mappings"
+        )
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise InputError(f"{path}: grid.{key} must be a non-empty list of values")
+    keys = list(grid)
+    combos = [
+        dict(zip(keys, vals, strict=True))
+        for vals in itertools.product(*(grid[k] for k in keys))
+    ] or [{}]
+    if runs:
+        combos = [merge(c, r) for c in combos for r in runs]
+    return combos
+
+
+def run_id(seq: SequenceSpec, config: dict[str, Any], with_sfm: bool) -> str:
+    blob = json.dumps(
+        {"sequence": seq.key(), "config": config, "sfm": with_sfm},
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha1(blob.encode()).hexdigest()[:12]
+
+
+def load_experiment(path: Path, quick: bool = False) -> Experiment:
+    """Parse and fully validate an experiment file before anything runs."""
+    path = Path(path)
+    data = load_yaml(path)
+    unknown = set(data) - TOP_KEYS
+    if unknown:
+        raise InputError(
+            f"{path}: unknown key {sorted(unknown)[0]!r}; allowed: {', '.join(sorted(TOP_KEYS))}"
+        )
+    if quick and isinstance(data.get("quick"), dict):
+        data = {**data, **data["quick"]}
+    sequences = _sequences(path, data.get("sequences"))
+    base = data.get("base") or {}
+    if not isinstance(base, dict):
+        raise InputError(f"{path}: 'base' must be a mapping of pipeline config keys")
+    with_sfm = bool(data.get("sfm", False))
+    sfm_config = data.get("sfm_config") or {}
+    from .sfm import SfmConfig
+
+    from_dict(SfmConfig, sfm_config, where=f"{path}: sfm_config")
+    runs = []
+    for overrides in _override_sets(path, data):
+        nested = merge(base, dotted_to_nested(overrides))
+        try:
+            conf = from_dict(
+                PipelineConfig, nested, where=f"{path} (overrides {overrides})"
+            )
+        except InputError as exc:
+            raise InputError(str(exc)) from None
+        resolved = yaml.safe_load(dump_yaml(conf))
+        for seq in sequences:
+            rid = run_id(seq, {**resolved, "sfm_config": sfm_config}, with_sfm)
+            runs.append(RunSpec(seq, overrides, resolved, rid, with_sfm, sfm_config))
+    swept = tuple(dict.fromkeys(k for r in runs for k in r.overrides))
+    metrics = tuple(data.get("metrics") or DEFAULT_METRICS)
+    plots = tuple(data.get("plots") or [{"x": k, "y": metrics[0]} for k in swept])
+    for plot in plots:
+        if not isinstance(plot, dict) or "x" not in plot or "y" not in plot:
+            raise InputError(
+                f"{path}: each plot needs 'x' (a swept key) and 'y' (a metric)"
+            )
+        if plot["x"] not in swept and plot["x"] != "sequence":
+            raise InputError(
+                f"{path}: plot x {plot['x']!r} is not a swept key ({', '.join(swept)})"
+            )
+    return Experiment(
+        str(data.get("name", path.stem)),
+        path,
+        sequences,
+        tuple(runs),
+        swept,
+        metrics,
+        plots,
+    )

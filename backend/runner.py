@@ -1,0 +1,346 @@
+"""Execute an experiment's runs locally (processes) or on a Ray cluster; tabulate."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from frontend.config import StrEnum
+from frontend.datasets.atomic import write_text_atomic
+
+from .experiments import Experiment, RunSpec, SequenceSpec
+
+logger = logging.getLogger(__name__)
+
+
+class Executor(StrEnum):
+    LOCAL = "local"
+    RAY = "ray"
+
+
+def sequence_dir(data_dir: Path, seq: SequenceSpec) -> Path:
+    if seq.path is not None:
+        return seq.path
+    import hashlib
+
+    return data_dir / f"{seq.label}_{hashlib.sha1(seq.key().encode()).hexdigest()[:8]}"
+
+
+def prepare_sequences(exp: Experiment, data_dir: Path) -> dict[str, Path]:
+    """Simulate every preset sequence that is not there yet (atomic, resumable)."""
+    from frontend.config import from_dict, load_yaml, merge
+    from frontend.datasets.device import load_device
+    from frontend.datasets.euroc import read_ground_truth
+    from frontend.datasets.tum import read_tum
+    from frontend.sim import SimulatorConfig, simulate, write_sequence
+    from frontend.sim.simulate import MotionSource
+
+    from .commands.common import absolutize
+    from .experiments import dotted_to_nested
+    from .resources import device_path, sim_preset_path
+
+    out = {}
+    for seq in exp.sequences:
+        path = sequence_dir(data_dir, seq)
+        out[seq.key()] = path
+        if seq.path is not None or (path / "mav0").is_dir():
+            continue
+        preset = sim_preset_path(seq.preset or "tablet")
+        data = merge(
+            absolutize(load_yaml(preset), {"trajectory_path"}, preset.parent),
+            dotted_to_nested(seq.overrides),
+        )
+        conf = from_dict(
+            SimulatorConfig,
+            merge(data, {"seed": seq.seed}),
+            where=f"sequence {seq.label}",
+        )
+        noise = load_device(device_path(conf.imu.device))
+        traj = None
+        if conf.motion.source is MotionSource.FILE:
+            p = Path(conf.motion.trajectory_path)
+            traj = read_ground_truth(p) if p.suffix == ".csv" else read_tum(p)
+        logger.info("simulating %s into %s", seq.label, path)
+        write_sequence(path, conf, simulate(conf, noise, traj), noise)
+    return out
+
+
+def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
+    """One run in a worker process; failures are recorded, never raised."""
+    start = time.perf_counter()
+    out = Path(run_dir)
+    try:
+        from frontend.config import from_dict
+        from frontend.datasets import load_sequence
+
+        from .commands.run import resolve_noise
+        from .config import PipelineConfig
+        from .pipeline import run as run_pipeline
+        from .run_io import write_run
+
+        conf = from_dict(PipelineConfig, run.config)
+        seq = load_sequence(Path(seq_dir))
+        vio_dir = out / "vio" if run.with_sfm else out
+        metrics = write_run(
+            vio_dir,
+            conf,
+            seq,
+            run_pipeline(conf, seq, resolve_noise(conf, Path(seq_dir))),
+        )
+        if run.with_sfm:
+            from .commands.sfm import sfm_to_folder
+            from .compare import compare, write_comparison
+            from .sfm import SfmConfig
+
+            from frontend.config import from_dict as build
+
+            sfm_to_folder(build(SfmConfig, run.sfm_config), Path(seq_dir), out / "sfm")
+            numbers, arrays = compare(vio_dir, out / "sfm", seq)
+            write_comparison(out / "compare", numbers, arrays)
+            metrics["colmap"] = {
+                k: numbers["colmap"][k]
+                for k in (
+                    "ate_rmse_m",
+                    "sim3_scale",
+                    "registered_percent",
+                    "run_time_s",
+                )
+            }
+            metrics["vio_vs_colmap"] = {
+                "vio_ate_rmse_m": numbers["vio"]["ate_rmse_m"],
+                "vio_scale_error_percent": numbers["vio"]["scale_error_percent"],
+                "time_ratio": numbers["run_time_ratio_colmap_over_vio"],
+            }
+        metrics["wall_s"] = time.perf_counter() - start
+        write_text_atomic(
+            out / "result.json",
+            json.dumps({"status": "done", "metrics": metrics}, indent=1),
+        )
+        return {"status": "done", "metrics": metrics}
+    except Exception as exc:  # one failed run must not stop the others: record it
+        out.mkdir(parents=True, exist_ok=True)
+        info = {
+            "status": "failed",
+            "error": f"{type(exc).__name__}: {exc}",
+            "traceback": traceback.format_exc(),
+        }
+        write_text_atomic(out / "error.json", json.dumps(info, indent=1))
+        return info
+
+
+def is_done(run_dir: Path) -> bool:
+    return (run_dir / "result.json").is_file()
+
+
+def _ray_run(runs: list[tuple[RunSpec, str, str]], address: str | None, jobs: int):
+    try:
+        import ray
+    except ImportError:
+        from frontend.errors import InputError
+
+        raise InputError(
+            "--executor ray needs Ray: pip install 'mobivio[ray]'"
+        ) from None
+    if not ray.is_initialized():
+        ray.init(
+            address=address,
+            num_cpus=None if address else jobs,
+            include_dashboard=False,
+            log_to_driver=False,
+            ignore_reinit_error=True,
+        )
+    remote = ray.remote(num_cpus=1)(execute_run)
+    pending = {remote.remote(*r): r for r in runs}
+    while pending:
+        done, _ = ray.wait(list(pending), num_returns=1)
+        for ref in done:
+            r = pending.pop(ref)
+            yield r, ray.get(ref)
+
+
+def _local_run(runs: list[tuple[RunSpec, str, str]], jobs: int):
+    if jobs <= 1:
+        for r in runs:
+            yield r, execute_run(*r)
+        return
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(execute_run, *r): r for r in runs}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+
+
+def run_experiment(
+    exp: Experiment,
+    out_dir: Path,
+    executor: Executor = Executor.LOCAL,
+    jobs: int = 1,
+    address: str | None = None,
+    resume: bool = False,
+) -> list[dict[str, Any]]:
+    """Run what is not finished yet, then write the tables and plots."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    runs_dir = out_dir / "runs"
+    runs_dir.mkdir(exist_ok=True)
+    for stale in runs_dir.rglob(".*.tmp-*"):  # half-written folders of a killed runner
+        shutil.rmtree(stale, ignore_errors=True)
+    seq_dirs = prepare_sequences(exp, out_dir / "data")
+    todo = []
+    for r in exp.runs:
+        run_dir = runs_dir / r.run_id
+        if is_done(run_dir):
+            continue
+        shutil.rmtree(run_dir, ignore_errors=True)  # unfinished: redo from scratch
+        write_text_atomic_mk(run_dir / "config.yaml", json.dumps(r.config))
+        todo.append((r, str(seq_dirs[r.sequence.key()]), str(run_dir)))
+    logger.info(
+        "%d runs, %d already finished", len(exp.runs), len(exp.runs) - len(todo)
+    )
+    stream = (
+        _ray_run(todo, address, jobs)
+        if executor is Executor.RAY
+        else _local_run(todo, jobs)
+    )
+    for (r, _, _), res in tqdm(
+        stream, total=len(todo), desc="runs", unit="run", disable=None
+    ):
+        if res["status"] != "done":
+            logger.warning(
+                "run %s (%s, %s) failed: %s",
+                r.run_id,
+                r.sequence.label,
+                r.overrides,
+                res["error"],
+            )
+    rows = collect(exp, runs_dir)
+    write_results(exp, out_dir, rows)
+    return rows
+
+
+def write_text_atomic_mk(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(path, text)
+
+
+def _get(d: dict[str, Any], dotted: str) -> Any:
+    node: Any = d
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def collect(exp: Experiment, runs_dir: Path) -> list[dict[str, Any]]:
+    rows = []
+    for r in exp.runs:
+        row: dict[str, Any] = {
+            "run_id": r.run_id,
+            "sequence": r.sequence.label,
+            **r.overrides,
+        }
+        result = runs_dir / r.run_id / "result.json"
+        error = runs_dir / r.run_id / "error.json"
+        if result.is_file():
+            m = json.loads(result.read_text())["metrics"]
+            row.update({k: _get(m, k) for k in exp.metrics})
+            row["status"] = "done"
+        else:
+            row["status"] = "failed" if error.is_file() else "missing"
+            if error.is_file():
+                row["error"] = json.loads(error.read_text())["error"]
+        rows.append(row)
+    return rows
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return "" if v is None else str(v)
+
+
+def write_results(exp: Experiment, out_dir: Path, rows: list[dict[str, Any]]) -> None:
+    from .experiment_plots import plot_results
+
+    columns = ["run_id", "sequence", *exp.swept, *exp.metrics, "status", "error"]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, columns, extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text_atomic(out_dir / "results.csv", buf.getvalue())
+    shown = [
+        c
+        for c in columns
+        if c != "run_id" and any(r.get(c) not in (None, "") for r in rows)
+    ]
+    lines = [
+        f"# Experiment: {exp.name}",
+        "",
+        f"Source: `{exp.path}`; {len(rows)} runs.",
+        "",
+        "| " + " | ".join(shown) + " |",
+        "| " + " | ".join("---" for _ in shown) + " |",
+    ]
+    lines += ["| " + " | ".join(_fmt(r.get(c)) for c in shown) + " |" for r in rows]
+    figures = plot_results(exp, rows, out_dir / "figures")
+    lines += [""] + [f"![{f}](figures/{f})\n" for f in figures]
+    write_text_atomic(out_dir / "results.md", "\n".join(lines) + "\n")
+    write_text_atomic(out_dir / "metadata.json", json.dumps(metadata(exp), indent=1))
+
+
+def metadata(exp: Experiment) -> dict[str, Any]:
+    import importlib.metadata as md
+
+    versions = {}
+    for pkg in (
+        "mobivio",
+        "gtsam",
+        "numpy",
+        "opencv-python-headless",
+        "pycolmap",
+        "open3d-cpu",
+        "open3d",
+        "evo",
+        "scipy",
+        "ray",
+    ):
+        try:
+            versions[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            pass
+    try:
+        commit = (
+            subprocess.run(
+                ["git", "rev-parse", "HEAD"],
+                capture_output=True,
+                text=True,
+                cwd=Path(__file__).parent,
+                timeout=5,
+            ).stdout.strip()
+            or None
+        )
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    return {
+        "experiment": exp.name,
+        "file": str(exp.path),
+        "git_commit": commit,
+        "versions": versions,
+        "python": sys.version.split()[0],
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
+        "seeds": {s.label: s.seed for s in exp.sequences},
+        "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
+    }
