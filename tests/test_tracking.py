@@ -159,3 +159,12 @@ def test_real_euroc_feature_counts():
     assert stats.mean_features_per_frame >= 150
     assert stats.mean_stereo_matches_per_frame >= 100
     assert stats.frame_status == {"ok": 95}
+
+
+def test_detection_tolerates_points_outside_the_image(rng):
+    from frontend.detect import DetectorConfig, detect
+
+    image = np.clip(make_texture(240, 320, rng), 0, 255).astype(np.uint8)
+    existing = np.array([[-0.4, 10.0], [319.6, 239.9], [100.0, -0.2]])
+    new = detect(DetectorConfig(max_features=50), image, existing, 20)
+    assert 0 < len(new) <= 20
