@@ -57,8 +57,8 @@ def detect(
     cap = int(np.ceil(conf.max_features / (conf.grid_rows * conf.grid_cols)))
 
     def cell_of(p: np.ndarray) -> np.ndarray:
-        r = np.minimum((p[:, 1] // cell_h).astype(int), conf.grid_rows - 1)
-        c = np.minimum((p[:, 0] // cell_w).astype(int), conf.grid_cols - 1)
+        r = np.clip((p[:, 1] // cell_h).astype(int), 0, conf.grid_rows - 1)
+        c = np.clip((p[:, 0] // cell_w).astype(int), 0, conf.grid_cols - 1)
         return r * conf.grid_cols + c
 
     counts = (

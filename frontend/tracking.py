@@ -248,7 +248,9 @@ class _Frontend:
         close = (
             np.linalg.norm(ref - uv[sel], axis=1) < self.conf.max_anchor_disagreement_px
         )
-        good[sel] = ref_ok & close
+        w, h = self.size
+        inside = (ref[:, 0] >= 0) & (ref[:, 0] <= w - 1) & (ref[:, 1] >= 0) & (ref[:, 1] <= h - 1)
+        good[sel] = ref_ok & close & inside
         out[sel] = ref
         return out, good
 
