@@ -40,13 +40,14 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    name = " ".join(n for n in ("mobivio", args.command, getattr(args, "imu_command", None)) if n)
     try:
         return int(args.func(args) or 0)
     except InputError as exc:
-        print(f"mobivio {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"mobivio {args.command}: interrupted", file=sys.stderr)
+        print(f"{name}: interrupted", file=sys.stderr)
         return 130
 
 
