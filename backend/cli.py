@@ -40,7 +40,9 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(levelname)s %(name)s: %(message)s",
     )
-    name = " ".join(n for n in ("mobivio", args.command, getattr(args, "imu_command", None)) if n)
+    name = " ".join(
+        n for n in ("mobivio", args.command, getattr(args, "imu_command", None)) if n
+    )
     try:
         return int(args.func(args) or 0)
     except InputError as exc:

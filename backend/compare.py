@@ -285,7 +285,7 @@ def report_markdown(n: dict[str, Any]) -> str:
         f"COLMAP registered {c['registered']}/{c['num_images']} images ({c['registered_percent']:.1f} %)"
         + (f"; lost: {', '.join(c['lost_images'][:10])}" if c["lost_images"] else "")
         + ".",
-        f"COLMAP stages (s): "
+        "COLMAP stages (s): "
         + ", ".join(
             f"{k.replace('_s', '')} {val:.1f}" for k, val in c["stage_times_s"].items()
         )

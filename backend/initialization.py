@@ -11,7 +11,6 @@ from frontend.config import StrEnum
 from frontend.geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from frontend.types import ImuSamples, Trajectory
 
-
 # Yaw is unobservable from gravity: any value will do, and its prior only fixes the
 # gauge. A loose one (1 rad) left iSAM2's Cholesky indeterminate next to the stiff IMU
 # factors of a landmark-free first window (mono), so it is kept moderate.

@@ -13,7 +13,7 @@ from tqdm import tqdm
 
 from frontend.noise import ImuNoiseModel
 from frontend.tracking import FrontendStats, run_frontend
-from frontend.types import FrameStatus, Sequence, Trajectory, Tracks
+from frontend.types import FrameStatus, Sequence, Tracks, Trajectory
 
 from .config import PipelineConfig
 from .factors import to_pose3

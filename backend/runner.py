@@ -102,11 +102,11 @@ def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
             run_pipeline(conf, seq, resolve_noise(conf, Path(seq_dir))),
         )
         if run.with_sfm:
+            from frontend.config import from_dict as build
+
             from .commands.sfm import sfm_to_folder
             from .compare import compare, write_comparison
             from .sfm import SfmConfig
-
-            from frontend.config import from_dict as build
 
             sfm_to_folder(build(SfmConfig, run.sfm_config), Path(seq_dir), out / "sfm")
             numbers, arrays = compare(vio_dir, out / "sfm", seq)

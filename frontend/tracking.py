@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import logging
 import time
-from concurrent.futures import ThreadPoolExecutor
 from collections import Counter, defaultdict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -249,7 +249,12 @@ class _Frontend:
             np.linalg.norm(ref - uv[sel], axis=1) < self.conf.max_anchor_disagreement_px
         )
         w, h = self.size
-        inside = (ref[:, 0] >= 0) & (ref[:, 0] <= w - 1) & (ref[:, 1] >= 0) & (ref[:, 1] <= h - 1)
+        inside = (
+            (ref[:, 0] >= 0)
+            & (ref[:, 0] <= w - 1)
+            & (ref[:, 1] >= 0)
+            & (ref[:, 1] <= h - 1)
+        )
         good[sel] = ref_ok & close & inside
         out[sel] = ref
         return out, good

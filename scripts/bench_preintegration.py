@@ -14,11 +14,11 @@ import argparse
 import gtsam
 import numpy as np
 
+from backend.resources import device_path
 from frontend.datasets.device import load_device
 from frontend.geometry import log_so3
 from frontend.sim import SimulatorConfig, simulate
 from frontend.sim.simulate import ImuSimConfig
-from backend.resources import device_path
 
 
 def preintegrate(

@@ -13,8 +13,8 @@ from frontend.imu_noise.characterize import (
 )
 from frontend.imu_noise.stats import quantization_step
 from frontend.sim import SimulatorConfig, simulate
-from frontend.sim.simulate import CameraSimConfig, MotionConfig
 from frontend.sim.handheld import HandheldConfig
+from frontend.sim.simulate import CameraSimConfig, MotionConfig
 
 from .conftest import run_cli, shared
 

@@ -1,6 +1,5 @@
 import gtsam
 import numpy as np
-import pytest
 
 from backend.noise_model import NoiseConfig, preintegration_params
 from backend.preintegration import preintegrate

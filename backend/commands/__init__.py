@@ -13,6 +13,7 @@ from .track import add_track
 __all__ = [
     "add_compare",
     "add_eval",
+    "add_experiment",
     "add_imu",
     "add_info",
     "add_run",

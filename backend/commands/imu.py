@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from frontend.config import from_dict, parse_overrides
+from frontend.config import from_dict
 from frontend.datasets.atomic import atomic_dir
 from frontend.datasets.imu_log import (
     AccelUnit,

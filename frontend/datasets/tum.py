@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
 import numpy as np
-
-import logging
 
 from ..geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from ..types import Trajectory

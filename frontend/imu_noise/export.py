@@ -132,7 +132,7 @@ def report_markdown(
         f"- Rate: **{t.rate_hz:.4f} Hz** (mean interval without gaps); overall "
         f"{t.mean_rate_hz:.4f} Hz; jitter {t.jitter_s * 1e3:.3f} ms; "
         f"{len(t.gaps)} gap(s); {log.num_duplicates_dropped} duplicate timestamp(s) dropped",
-        f"- Gravity: "
+        "- Gravity: "
         + (
             "removed from the stream (mean |accel| < 0.5 m/s²)"
             if result.gravity_removed
