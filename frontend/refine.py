@@ -48,15 +48,21 @@ def local_affines(
 
 
 def neighbour_affines(
-    uv_anchor: np.ndarray, uv_now: np.ndarray, num_neighbours: int = 10
+    uv_anchor: np.ndarray, uv_now: np.ndarray, num_neighbours: int = 10,
+    groups: np.ndarray | None = None,
 ) -> np.ndarray | None:
-    """(N, 2, 2) local affines from each point's nearest neighbours (robust reweighting)."""
+    """(N, 2, 2) local affines from each point's nearest neighbours (robust reweighting).
+
+    With `groups`, neighbours come from the same group only (each group needs more than
+    `num_neighbours` points): groups sit 1e6 px apart along a third KD-tree axis.
+    """
     n = len(uv_anchor)
     if n < num_neighbours + 1:
         return None
     from scipy.spatial import cKDTree
 
-    _, nb = cKDTree(uv_anchor).query(uv_anchor, num_neighbours + 1)
+    keys = uv_anchor if groups is None else np.column_stack([uv_anchor, groups * 1e6])
+    _, nb = cKDTree(keys).query(keys, num_neighbours + 1)
     src = (
         uv_anchor[nb] - uv_anchor[:, None]
     )  # (N, K+1, 2), first row is the point itself
@@ -85,24 +91,19 @@ def _mosaic(
     h, w = shape
     cols = w // PATCH_PX
     mosaic = np.zeros(shape, np.uint8)
-    centres = np.zeros((len(anchors), 2))
     half = PATCH_PX // 2
-    for k, (a, uv0, A) in enumerate(zip(anchors, uv_anchor, affines, strict=True)):
-        r, c = divmod(k, cols)
-        centre = np.array([c * PATCH_PX + half, r * PATCH_PX + half], float)
-        # patch-local dest = (half, half) + A (src - uv0): the anchor patch as seen now
-        M = np.hstack([A, (np.array([half, half], float) - A @ uv0)[:, None]])
-        patch = cv2.warpAffine(
-            images[int(a)],
-            M,
-            (PATCH_PX, PATCH_PX),
-            flags=cv2.INTER_LINEAR,
+    k = np.arange(len(anchors))
+    rows, cols_ = np.divmod(k, cols)
+    centres = np.column_stack([cols_ * PATCH_PX + half, rows * PATCH_PX + half]).astype(float)
+    # patch-local dest = (half, half) + A (src - uv0): the anchor patch as seen now
+    offsets = half - np.einsum("nij,nj->ni", affines, uv_anchor)
+    Ms = np.concatenate([affines, offsets[:, :, None]], axis=2)
+    for i in range(len(anchors)):
+        r, c = rows[i], cols_[i]
+        mosaic[r * PATCH_PX : (r + 1) * PATCH_PX, c * PATCH_PX : (c + 1) * PATCH_PX] = cv2.warpAffine(
+            images[int(anchors[i])], Ms[i], (PATCH_PX, PATCH_PX), flags=cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_REPLICATE,
         )
-        mosaic[r * PATCH_PX : (r + 1) * PATCH_PX, c * PATCH_PX : (c + 1) * PATCH_PX] = (
-            patch
-        )
-        centres[k] = centre
     return mosaic, centres
 
 
@@ -136,16 +137,13 @@ def refine(
         undistort_points(model, uv_now),
     )
     affines = np.empty((n, 2, 2))
-    for a in np.unique(anchors):
-        sel = anchors == a
-        local = (
-            neighbour_affines(uv_anchor[sel], uv_now[sel]) if USE_NEIGHBOURS else None
-        )
-        if local is None:
-            local = local_affines(
-                model, uv_anchor[sel], _homography(xy_anchor[sel], xy_now[sel], focal)
-            )
-        affines[sel] = local
+    groups, inverse, counts = np.unique(anchors, return_inverse=True, return_counts=True)
+    big = counts[inverse] > 10  # enough same-anchor neighbours for a local affine fit
+    if USE_NEIGHBOURS and big.any():
+        affines[big] = neighbour_affines(uv_anchor[big], uv_now[big], groups=inverse[big])
+    for g in np.flatnonzero(~(counts > 10) if USE_NEIGHBOURS else np.ones(len(groups), bool)):
+        sel = inverse == g  # small groups: the local affine of a fitted homography
+        affines[sel] = local_affines(model, uv_anchor[sel], _homography(xy_anchor[sel], xy_now[sel], focal))
     window = min(window_px, PATCH_PX - 10)
     criteria = (
         cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS,
