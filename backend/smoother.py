@@ -80,6 +80,8 @@ class VisionConfig:
     """Keyframes a mono track needs before it becomes a landmark."""
     use_stereo: bool = True
     """Use cam1 observations (triangulation and factors) when present."""
+    max_new_landmarks: int = 1000
+    """At most this many landmarks are created per keyframe (bounds the update cost)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -327,6 +329,7 @@ class VioSmoother:
         oldest = (
             t - 0.8 * self.lag_s
         )  # keyframes older than this may leave the window now
+        new_count = 0
         for tid, xy, xr in zip(obs.ids.tolist(), obs.xy, obs.xy_right, strict=True):
             j = self.landmarks.get(tid)
             stereo = self.rig is not None and np.all(np.isfinite(xr))
@@ -345,7 +348,10 @@ class VioSmoother:
                     self._add_projection(graph, k, j, 1, xr)
                 stamps[L(j)] = t
                 continue
+            if new_count >= self.vision.max_new_landmarks:
+                continue
             if stereo:
+                new_count += 1
                 point = self._stereo_point(T_pred, xy, xr)
                 if point is not None:
                     j = self._new_landmark(graph, values, point)

@@ -48,7 +48,9 @@ def local_affines(
 
 
 def neighbour_affines(
-    uv_anchor: np.ndarray, uv_now: np.ndarray, num_neighbours: int = 10,
+    uv_anchor: np.ndarray,
+    uv_now: np.ndarray,
+    num_neighbours: int = 10,
     groups: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """(N, 2, 2) local affines from each point's nearest neighbours (robust reweighting).
@@ -94,15 +96,22 @@ def _mosaic(
     half = PATCH_PX // 2
     k = np.arange(len(anchors))
     rows, cols_ = np.divmod(k, cols)
-    centres = np.column_stack([cols_ * PATCH_PX + half, rows * PATCH_PX + half]).astype(float)
+    centres = np.column_stack([cols_ * PATCH_PX + half, rows * PATCH_PX + half]).astype(
+        float
+    )
     # patch-local dest = (half, half) + A (src - uv0): the anchor patch as seen now
     offsets = half - np.einsum("nij,nj->ni", affines, uv_anchor)
     Ms = np.concatenate([affines, offsets[:, :, None]], axis=2)
     for i in range(len(anchors)):
         r, c = rows[i], cols_[i]
-        mosaic[r * PATCH_PX : (r + 1) * PATCH_PX, c * PATCH_PX : (c + 1) * PATCH_PX] = cv2.warpAffine(
-            images[int(anchors[i])], Ms[i], (PATCH_PX, PATCH_PX), flags=cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_REPLICATE,
+        mosaic[r * PATCH_PX : (r + 1) * PATCH_PX, c * PATCH_PX : (c + 1) * PATCH_PX] = (
+            cv2.warpAffine(
+                images[int(anchors[i])],
+                Ms[i],
+                (PATCH_PX, PATCH_PX),
+                flags=cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_REPLICATE,
+            )
         )
     return mosaic, centres
 
@@ -137,13 +146,21 @@ def refine(
         undistort_points(model, uv_now),
     )
     affines = np.empty((n, 2, 2))
-    groups, inverse, counts = np.unique(anchors, return_inverse=True, return_counts=True)
+    groups, inverse, counts = np.unique(
+        anchors, return_inverse=True, return_counts=True
+    )
     big = counts[inverse] > 10  # enough same-anchor neighbours for a local affine fit
     if USE_NEIGHBOURS and big.any():
-        affines[big] = neighbour_affines(uv_anchor[big], uv_now[big], groups=inverse[big])
-    for g in np.flatnonzero(~(counts > 10) if USE_NEIGHBOURS else np.ones(len(groups), bool)):
+        affines[big] = neighbour_affines(
+            uv_anchor[big], uv_now[big], groups=inverse[big]
+        )
+    for g in np.flatnonzero(
+        ~(counts > 10) if USE_NEIGHBOURS else np.ones(len(groups), bool)
+    ):
         sel = inverse == g  # small groups: the local affine of a fitted homography
-        affines[sel] = local_affines(model, uv_anchor[sel], _homography(xy_anchor[sel], xy_now[sel], focal))
+        affines[sel] = local_affines(
+            model, uv_anchor[sel], _homography(xy_anchor[sel], xy_now[sel], focal)
+        )
     window = min(window_px, PATCH_PX - 10)
     criteria = (
         cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS,
