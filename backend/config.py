@@ -24,6 +24,8 @@ class PipelineConfig:
     zupt: ZuptConfig = field(default_factory=ZuptConfig)
     max_duration_s: float | None = None
     """Process only this many seconds from the first image (None: all)."""
+    parallel_frontend: bool = True
+    """Run the frontend in its own process, streaming frames to the smoother (2 cores)."""
 
 
 def load_pipeline_config(

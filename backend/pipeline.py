@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import multiprocessing as mp
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import gtsam
 import numpy as np
 from tqdm import tqdm
 
 from frontend.noise import ImuNoiseModel
-from frontend.tracking import FrontendStats, run_frontend
+from frontend.tracking import FrameResult, FrontendStats, run_frontend
 from frontend.types import FrameStatus, Sequence, Tracks, Trajectory
 
 from .config import PipelineConfig
@@ -106,41 +109,86 @@ def _stack(
     )
 
 
+def _frontend_process(conf, seq: Sequence, queue) -> None:  # runs in a spawned process
+    try:
+        tracks, stats = run_frontend(
+            conf, seq, lambda frame: queue.put(("frame", frame))
+        )
+        queue.put(("done", (tracks, stats)))
+    except BaseException as exc:  # hand every failure to the parent, which re-raises
+        queue.put(("error", exc))
+
+
+def _frames(conf: PipelineConfig, seq: Sequence) -> Iterator[tuple[str, Any]]:
+    """Frontend results as a stream: ("frame", FrameResult)..., then ("done", (tracks, stats)).
+
+    With `parallel_frontend` the frontend runs in its own process (GTSAM holds the GIL,
+    so a thread would not overlap), and the smoother consumes frames as they come.
+    """
+    if not conf.parallel_frontend:
+        frames: list[FrameResult] = []
+        tracks, stats = run_frontend(conf.frontend, seq, frames.append)
+        yield from (("frame", f) for f in frames)
+        yield "done", (tracks, stats)
+        return
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue(maxsize=64)
+    proc = ctx.Process(
+        target=_frontend_process, args=(conf.frontend, seq, queue), daemon=True
+    )
+    proc.start()
+    try:
+        while True:
+            kind, payload = queue.get()
+            if kind == "error":
+                raise payload
+            yield kind, payload
+            if kind == "done":
+                break
+    finally:
+        proc.join(timeout=10)
+        if proc.is_alive():
+            proc.terminate()
+
+
 def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
     """Estimate the trajectory of a sequence."""
     start = time.perf_counter()
     seq = _trim(seq, conf.max_duration_s)
-    tracks, fstats = run_frontend(conf.frontend, seq)
-    frontend_s = time.perf_counter() - start
-    assert tracks.keyframe is not None and tracks.frame_status is not None
-    ok = tracks.frame_status == int(FrameStatus.OK)
-    kf_frames = np.flatnonzero(tracks.keyframe & ok)
-    if len(kf_frames) < 2:
-        from frontend.errors import InputError
-
-        raise InputError(
-            f"{seq.root}: fewer than 2 usable keyframes; nothing to estimate"
-        )
-    frame_t = tracks.frame_timestamps
-    init = initialize(
-        conf.init, seq.imu, float(frame_t[kf_frames[0]]), seq.ground_truth
-    )
     lag = conf.smoother.lag_s or noise.suggested_lag_s or 3.0
     params = preintegration_params(conf.noise, noise)
-    smoother = VioSmoother(
-        conf.smoother, conf.vision, conf.zupt, lag, params, seq.imu, seq.cameras, init
-    )
+    smoother, init = None, None
     out_t, out_states, kf_t, kf_states = [], [], [], []
     last, prev_obs = None, None  # (frame time, state) of the newest keyframe
-    backend_start = time.perf_counter()
-    for i in tqdm(
-        np.flatnonzero(ok), desc="estimate", unit="frame", disable=None, leave=False
+    backend_s = 0.0
+    tracks, fstats = None, None
+    for kind, payload in tqdm(
+        _frames(conf, seq), desc="estimate", unit="frame", disable=None, leave=False
     ):
-        t = float(frame_t[i])
-        if t < frame_t[kf_frames[0]]:
+        if kind == "done":
+            tracks, fstats = payload
+            break
+        frame: FrameResult = payload
+        if frame.status != int(FrameStatus.OK) or (
+            smoother is None and not frame.keyframe
+        ):
             continue
-        if tracks.keyframe[i]:
-            obs = _observations(tracks, int(i))
+        tick = time.perf_counter()
+        t = frame.timestamp
+        if frame.keyframe:
+            obs = KeyframeObservations(frame.ids, frame.xy, frame.xy_right)
+            if smoother is None:
+                init = initialize(conf.init, seq.imu, t, seq.ground_truth)
+                smoother = VioSmoother(
+                    conf.smoother,
+                    conf.vision,
+                    conf.zupt,
+                    lag,
+                    params,
+                    seq.imu,
+                    seq.cameras,
+                    init,
+                )
             still = (
                 prev_obs is not None
                 and last is not None
@@ -161,12 +209,23 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
             state = (nav.pose().matrix(), nav.velocity(), bias)
         out_t.append(t)
         out_states.append(state)
+        backend_s += time.perf_counter() - tick
+    assert tracks is not None and fstats is not None
+    if smoother is None or len(kf_t) < 2:
+        from frontend.errors import InputError
+
+        raise InputError(
+            f"{seq.root}: fewer than 2 usable keyframes; nothing to estimate"
+        )
+    assert init is not None
+    frontend_s = fstats.ms_per_frame * fstats.num_frames / 1e3
+    backend_start = time.perf_counter()
     batch = None
     if conf.smoother.mode is SmootherMode.BATCH or conf.smoother.also_batch:
         solution = smoother.batch_solution()
         ks = sorted(solution)
         batch = _stack([smoother.times[k] for k in ks], [solution[k] for k in ks])
-    backend_s = time.perf_counter() - backend_start
+    backend_s += time.perf_counter() - backend_start
     trajectory = _stack(out_t, out_states)
     if conf.smoother.mode is SmootherMode.BATCH and batch is not None:
         trajectory = batch  # offline: the smoothed keyframe trajectory is the product
@@ -176,7 +235,8 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
         else np.empty((0, 3))
     )
     total = time.perf_counter() - start
-    span = float(frame_t[ok][-1] - frame_t[ok][0])
+    ok = tracks.frame_status == int(FrameStatus.OK)
+    span = float(tracks.frame_timestamps[ok][-1] - tracks.frame_timestamps[ok][0])
     timings = {
         "frontend_s": frontend_s,
         "backend_s": backend_s,

@@ -12,6 +12,7 @@ import logging
 import time
 from collections import Counter, defaultdict
 from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -63,6 +64,19 @@ class FrontendConfig:
     finds more matches on real images with very different exposures, but its local,
     image-dependent mapping biases disparities (2x the depth error on the simulator),
     and it is never used over time, where it makes KLT drift."""
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """One frame's output, for streaming consumers (see run_frontend's on_frame)."""
+
+    index: int
+    timestamp: float  # seconds
+    status: int  # FrameStatus
+    keyframe: bool
+    ids: np.ndarray  # (N,) cam0 track ids
+    xy: np.ndarray  # (N, 2) cam0 normalized coordinates
+    xy_right: np.ndarray  # (N, 2) cam1 normalized coordinates, NaN where unmatched
 
 
 @dataclass
@@ -325,8 +339,15 @@ def _load(stream, i: int, what: str) -> np.ndarray | None:
         return None
 
 
-def run_frontend(conf: FrontendConfig, seq: Sequence) -> tuple[Tracks, FrontendStats]:
-    """Track features through cam0 (and match them into cam1) of a sequence."""
+def run_frontend(
+    conf: FrontendConfig,
+    seq: Sequence,
+    on_frame: Callable[[FrameResult], None] | None = None,
+) -> tuple[Tracks, FrontendStats]:
+    """Track features through cam0 (and match them into cam1) of a sequence.
+
+    `on_frame` receives each frame's result as soon as it is done (streaming consumers).
+    """
     if not seq.images or len(seq.images[0]) == 0:
         raise InputError(f"{seq.root}: no cam0 images to track")
     left = seq.images[0]
@@ -366,9 +387,15 @@ def run_frontend(conf: FrontendConfig, seq: Sequence) -> tuple[Tracks, FrontendS
                     "frame %d (t=%.3f): %s image, tracks reset", i, t, st.name.lower()
                 )
             fe.reset()
+            if on_frame is not None:
+                e2 = np.empty((0, 2))
+                on_frame(
+                    FrameResult(i, t, int(st), False, np.empty(0, np.int64), e2, e2)
+                )
             continue
         assert image is not None
         live, keyframe[i] = fe.step(i, t, image)
+        xy_right = np.full((len(live), 2), np.nan)
         rows.append(
             (
                 np.full(len(live), i),
@@ -404,7 +431,14 @@ def run_frontend(conf: FrontendConfig, seq: Sequence) -> tuple[Tracks, FrontendS
                     )
                 )
                 stereo_counts.append(int(m.ok.sum()))
+                xy_right[m.ok] = m.xy_right[m.ok]
             fe.tick("stereo")
+        if on_frame is not None:
+            on_frame(
+                FrameResult(
+                    i, t, int(st), bool(keyframe[i]), live.ids, live.xy, xy_right
+                )
+            )
     pool.shutdown()
     cols = (
         [np.concatenate(c) for c in zip(*rows, strict=True)]

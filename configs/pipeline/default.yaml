@@ -1,6 +1,8 @@
 # The pipeline as `mobivio run` uses it unless --config is given. Every key is
 # optional: defaults live in the code (backend/config.py and the *Config classes).
 frontend:
+  detector:
+    max_features: 180        # 250 (the frontend's default) costs ~25 % more time for no accuracy
   stereo:
     keyframes_only: true     # the smoother only uses stereo at keyframes
 smoother:
