@@ -330,8 +330,12 @@ class VioSmoother:
             t - 0.8 * self.lag_s
         )  # keyframes older than this may leave the window now
         new_count = 0
-        for tid in [tid for tid, buf in self.mono.items() if self.times[buf[-1][0]] < oldest]:
-            del self.mono[tid]  # tracks that ended before the window: forget (memory stays flat)
+        for tid in [
+            tid for tid, buf in self.mono.items() if self.times[buf[-1][0]] < oldest
+        ]:
+            del self.mono[
+                tid
+            ]  # tracks that ended before the window: forget (memory stays flat)
         for tid, xy, xr in zip(obs.ids.tolist(), obs.xy, obs.xy_right, strict=True):
             j = self.landmarks.get(tid)
             stereo = self.rig is not None and np.all(np.isfinite(xr))

@@ -2,12 +2,31 @@
 
 from __future__ import annotations
 
+import argparse
 import shutil
 from pathlib import Path
 from typing import Any
 
 from frontend.config import load_yaml, merge, parse_overrides
 from frontend.errors import InputError
+
+
+def add_config_options(
+    parser: argparse.ArgumentParser,
+    what: str,
+    example: str,
+    overwrite_help: str = "replace the output folder if it exists",
+) -> None:
+    """The options every configurable subcommand shares: --config, --set, --overwrite."""
+    parser.add_argument("--config", type=Path, help=f"YAML of {what} keys")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"override one key, e.g. --set {example} (repeatable)",
+    )
+    parser.add_argument("--overwrite", action="store_true", help=overwrite_help)
 
 
 def absolutize(data: dict[str, Any], keys: set[str], base_dir: Path) -> dict[str, Any]:

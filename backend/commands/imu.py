@@ -17,7 +17,7 @@ from frontend.datasets.imu_log import (
 )
 from frontend.imu_noise.characterize import CharacterizeConfig, characterize
 
-from .common import check_output_dir, layered_config
+from .common import add_config_options, check_output_dir, layered_config
 
 
 def add_imu(sub: argparse._SubParsersAction) -> None:
@@ -64,15 +64,7 @@ def add_imu(sub: argparse._SubParsersAction) -> None:
         "--gyro-lsb-per-dps", type=float, default=131.0, help="MPU-6050 [131]"
     )
     c.add_argument("--name", help="device name in the YAML [LOG name]")
-    c.add_argument("--config", type=Path, help="YAML of CharacterizeConfig keys")
-    c.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override one analysis setting, e.g. --set block_size=500",
-    )
-    c.add_argument("--overwrite", action="store_true", help="replace the output folder")
+    add_config_options(c, "CharacterizeConfig", "block_size=500")
     c.set_defaults(func=run_characterize)
 
 

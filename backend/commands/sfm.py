@@ -13,7 +13,7 @@ from frontend.datasets.atomic import atomic_dir, write_text_atomic
 from frontend.datasets.tum import format_tum
 
 from ..sfm import SfmConfig, run_sfm
-from .common import check_output_dir, layered_config
+from .common import add_config_options, check_output_dir, layered_config
 
 
 def add_sfm(sub: argparse._SubParsersAction) -> None:
@@ -26,15 +26,7 @@ def add_sfm(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("sequence", type=Path, metavar="SEQUENCE", help="EuRoC ASL folder")
     p.add_argument("--out", type=Path, help="output folder [<SEQUENCE>_sfm]")
-    p.add_argument("--config", type=Path, help="YAML of SfmConfig keys")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="e.g. --set max_num_features=4096 --set frame_step=2",
-    )
-    p.add_argument("--overwrite", action="store_true", help="replace the output folder")
+    add_config_options(p, "SfmConfig", "max_num_features=4096")
     p.set_defaults(func=run_sfm_command)
 
 

@@ -16,7 +16,7 @@ from frontend.datasets.atomic import atomic_dir, write_text_atomic
 from frontend.overlay import draw_tracks
 from frontend.tracking import FrontendConfig, run_frontend
 
-from .common import check_output_dir, layered_config
+from .common import add_config_options, check_output_dir, layered_config
 
 
 def add_track(sub: argparse._SubParsersAction) -> None:
@@ -29,15 +29,7 @@ def add_track(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("sequence", type=Path, metavar="SEQUENCE", help="EuRoC ASL folder")
     p.add_argument("--out", type=Path, help="output folder [<SEQUENCE>_tracks]")
-    p.add_argument("--config", type=Path, help="YAML of FrontendConfig keys")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override one key, e.g. --set detector.max_features=300",
-    )
-    p.add_argument("--overwrite", action="store_true", help="replace the output folder")
+    add_config_options(p, "FrontendConfig", "detector.max_features=300")
     p.set_defaults(func=run_track)
 
 
