@@ -19,6 +19,7 @@ from frontend.errors import InputError, MissingInputError  # noqa: E402
 from frontend.types import Sequence, Trajectory  # noqa: E402
 
 from .evaluation import Alignment, AteResult, ate, interpolate, rpe  # noqa: E402
+from .report import GT_STYLE, VIO_STYLE, plot_top_and_side  # noqa: E402
 
 
 def camera_trajectory(traj: Trajectory, body_from_cam: np.ndarray) -> Trajectory:
@@ -172,42 +173,18 @@ def _clouds(
 def write_figures(out_dir: Path, arrays: dict[str, Any]) -> list[str]:
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)
-    fig, axs = plt.subplots(1, 2, figsize=(13, 5))
-    for ax, (i, j, title) in zip(
-        axs, ((0, 1, "top view (x-y)"), (0, 2, "side view (x-z)")), strict=True
-    ):
-        ax.plot(
-            arrays["gt"][:, i],
-            arrays["gt"][:, j],
-            "k-",
-            lw=2,
-            label="ground truth (camera)",
-        )
-        ax.plot(
-            arrays["vio"][:, i],
-            arrays["vio"][:, j],
-            "-",
-            color="tab:red",
-            lw=1,
-            label="VIO (SE(3))",
-        )
-        ax.plot(
-            arrays["colmap"][:, i],
-            arrays["colmap"][:, j],
-            "--",
-            color="tab:blue",
-            lw=1,
-            label="COLMAP (Sim(3))",
-        )
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)" if j == 1 else "z (m)")
-        ax.set_title(title)
-        ax.axis("equal")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(figs / "trajectories.png", dpi=110)
-    plt.close(fig)
+    plot_top_and_side(
+        figs / "trajectories.png",
+        [
+            ("ground truth (camera)", arrays["gt"], {**GT_STYLE, "lw": 2}),
+            ("VIO (SE(3))", arrays["vio"], VIO_STYLE),
+            (
+                "COLMAP (Sim(3))",
+                arrays["colmap"],
+                {"color": "tab:blue", "lw": 1, "ls": "--"},
+            ),
+        ],
+    )
     fig, ax = plt.subplots(figsize=(10, 3.5))
     t0 = min(arrays["vio_t"][0], arrays["colmap_t"][0])
     ax.plot(

@@ -58,19 +58,6 @@ def _trim(seq: Sequence, max_duration_s: float | None) -> Sequence:
     return dataclasses.replace(seq, images=images)
 
 
-def _observations(tracks: Tracks, frame: int) -> KeyframeObservations:
-    assert tracks.xy is not None
-    rows = tracks.frame_idx == frame
-    cams = tracks.cameras()
-    left, right = rows & (cams == 0), rows & (cams == 1)
-    ids = tracks.track_id[left]
-    xy_right = np.full((len(ids), 2), np.nan)
-    pos = {int(t): k for k, t in enumerate(ids)}
-    for t, xy in zip(tracks.track_id[right], tracks.xy[right], strict=True):
-        xy_right[pos[int(t)]] = xy
-    return KeyframeObservations(ids, tracks.xy[left], xy_right)
-
-
 def _is_still(
     conf: PipelineConfig,
     seq: Sequence,

@@ -18,30 +18,29 @@ from .evaluation import Alignment, ate  # noqa: E402
 from .pipeline import RunResult  # noqa: E402
 
 
-def _trajectory_figure(path: Path, est: np.ndarray, gt: np.ndarray | None) -> None:
-    fig, axs = plt.subplots(1, 2, figsize=(12, 5))
-    for ax, (i, j, name) in zip(
+def plot_top_and_side(
+    path: Path, series: list[tuple[str, np.ndarray, dict[str, Any]]]
+) -> None:
+    """Top (x-y) and side (x-z) views of trajectories: (label, (N, 3) metres, plot style)."""
+    fig, axs = plt.subplots(1, 2, figsize=(12.5, 5))
+    for ax, (i, j, title) in zip(
         axs, ((0, 1, "top view (x-y)"), (0, 2, "side view (x-z)")), strict=True
     ):
-        if gt is not None:
-            ax.plot(gt[:, i], gt[:, j], "k-", lw=1.5, label="ground truth")
-        ax.plot(
-            est[:, i],
-            est[:, j],
-            "-",
-            color="tab:red",
-            lw=1.0,
-            label="VIO (SE(3)-aligned)" if gt is not None else "VIO",
-        )
+        for label, xyz, style in series:
+            ax.plot(xyz[:, i], xyz[:, j], label=label, **style)
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)" if j == 1 else "z (m)")
-        ax.set_title(name)
+        ax.set_title(title)
         ax.axis("equal")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+GT_STYLE = {"color": "k", "lw": 1.5}
+VIO_STYLE = {"color": "tab:red", "lw": 1.0}
 
 
 def _error_figure(path: Path, t: np.ndarray, err: np.ndarray) -> None:
@@ -118,7 +117,11 @@ def write_report(
         a = ate(gt, result.trajectory, Alignment.SE3, interpolate_reference=True)
         est, gt_xyz = a.est_aligned.positions_xyz, a.ref.positions_xyz
         _error_figure(figs / "error.png", a.timestamps, a.errors_m)
-    _trajectory_figure(figs / "trajectory.png", est, gt_xyz)
+    series = [] if gt_xyz is None else [("ground truth", gt_xyz, GT_STYLE)]
+    series.append(
+        ("VIO (SE(3)-aligned)" if gt_xyz is not None else "VIO", est, VIO_STYLE)
+    )
+    plot_top_and_side(figs / "trajectory.png", series)
     if result.keyframes.gyro_bias is not None:
         _bias_figure(figs / "biases.png", seq, result)
     t = metrics["timing"]

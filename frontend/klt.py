@@ -1,4 +1,7 @@
-"""Pyramidal Lucas-Kanade with a forward-backward check, on prebuilt pyramids."""
+"""Pyramidal Lucas-Kanade with a forward-backward check.
+
+OpenCV's Python bindings (5.x) take no prebuilt pyramids, so each call builds them.
+"""
 
 from __future__ import annotations
 
@@ -22,25 +25,16 @@ class KltConfig:
     """Forward-backward round-trip error above which a track is dropped, pixels."""
 
 
-def pyramid(conf: KltConfig, image: np.ndarray) -> np.ndarray:
-    """What `track` takes for an image.
-
-    OpenCV's C++ API accepts prebuilt pyramids; its Python bindings (5.x) do not, so
-    the image itself is passed and the pyramid is built inside each call.
-    """
-    return image
-
-
 def track(
     conf: KltConfig,
-    pyr0: np.ndarray,
-    pyr1: np.ndarray,
+    image0: np.ndarray,
+    image1: np.ndarray,
     points: np.ndarray,
     guess: np.ndarray | None = None,
     image_size: tuple[int, int] | None = None,
     check_backward: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Track (N, 2) points from image pyr0 to image pyr1; returns (positions (N, 2), ok (N,) bool)."""
+    """Track (N, 2) points from image image0 to image image1; returns (positions (N, 2), ok (N,) bool)."""
     if len(points) == 0:
         return np.empty((0, 2)), np.zeros(0, bool)
     p0 = points.astype(np.float32).reshape(-1, 1, 2)
@@ -56,8 +50,8 @@ def track(
         p1 = guess.astype(np.float32).reshape(-1, 1, 2).copy()
         flags = cv2.OPTFLOW_USE_INITIAL_FLOW
     p1, st1, _ = cv2.calcOpticalFlowPyrLK(
-        pyr0,
-        pyr1,
+        image0,
+        image1,
         p0,
         p1,
         winSize=win,
@@ -69,8 +63,8 @@ def track(
     if check_backward:
         back = p0.copy()
         pb, st2, _ = cv2.calcOpticalFlowPyrLK(
-            pyr1,
-            pyr0,
+            image1,
+            image0,
             p1,
             back,
             winSize=win,

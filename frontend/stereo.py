@@ -79,8 +79,8 @@ def match(
     conf: StereoConfig,
     klt: KltConfig,
     rig: StereoRig,
-    pyr_left: np.ndarray,
-    pyr_right: np.ndarray,
+    image_left: np.ndarray,
+    image_right: np.ndarray,
     uv_left: np.ndarray,
     xy_left: np.ndarray,
 ) -> StereoMatches:
@@ -95,11 +95,11 @@ def match(
         rays @ rig.right_from_left[:3, :3].T + rig.right_from_left[:3, 3],
     )
     size = (rig.right.model.width, rig.right.model.height)
-    uv_right, ok = track(klt, pyr_left, pyr_right, uv_left, guess, size)
+    uv_right, ok = track(klt, image_left, image_right, uv_left, guess, size)
     # second pass with a small window at full resolution: off occlusion edges, sharper
     fine = replace(klt, window_px=conf.refine_window_px, levels=0)
     uv_fine, ok_fine = track(
-        fine, pyr_left, pyr_right, uv_left, uv_right, size, check_backward=False
+        fine, image_left, image_right, uv_left, uv_right, size, check_backward=False
     )
     ok &= ok_fine & (np.linalg.norm(uv_fine - uv_right, axis=1) < 1.0)
     uv_right = uv_fine

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -58,7 +57,3 @@ def check_output_dir(path: Path, overwrite: bool) -> None:
         raise InputError(f"{path}: already exists; pass --overwrite to replace it")
     if path.exists() and not path.is_dir():
         raise InputError(f"{path}: exists and is not a folder")
-
-
-def remove_tree(path: Path) -> None:
-    shutil.rmtree(path, ignore_errors=True)
