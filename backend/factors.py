@@ -23,17 +23,22 @@ def from_pose3(pose: gtsam.Pose3) -> np.ndarray:
     return pose.matrix()
 
 
-def imu_factor(
+def combined_imu_factor(
     i: int, j: int, pim: gtsam.PreintegratedCombinedMeasurements
 ) -> gtsam.CombinedImuFactor:
-    """IMU (with bias random walk) between keyframes i and j."""
+    """IMU between keyframes i and j with the bias random walk B(i) -> B(j) inside."""
     return gtsam.CombinedImuFactor(X(i), V(i), X(j), V(j), B(i), B(j), pim)
 
 
-def bias_equality(
-    i: int, j: int, sigmas: np.ndarray
-) -> gtsam.BetweenFactorConstantBias:
-    """Bias (nearly) constant from keyframe i to j; sigmas (6,) accel then gyro."""
+def imu_factor(
+    i: int, j: int, bias: int, pim: gtsam.PreintegratedImuMeasurements
+) -> gtsam.ImuFactor:
+    """IMU between keyframes i and j, at the bias B(bias) (which may be shared)."""
+    return gtsam.ImuFactor(X(i), V(i), X(j), V(j), B(bias), pim)
+
+
+def bias_between(i: int, j: int, sigmas: np.ndarray) -> gtsam.BetweenFactorConstantBias:
+    """Bias random walk from B(i) to B(j); sigmas (6,) accel then gyro, over the span."""
     return gtsam.BetweenFactorConstantBias(
         B(i),
         B(j),

@@ -5,9 +5,11 @@ from __future__ import annotations
 import dataclasses
 import logging
 import multiprocessing as mp
+import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gtsam
@@ -32,14 +34,25 @@ logger = logging.getLogger(__name__)
 class RunResult:
     trajectory: Trajectory  # causal estimate at every processed frame
     keyframes: Trajectory  # causal keyframe states with velocity and biases
+    smoothed: (
+        Trajectory  # fixed-lag smoothed keyframe states (each as it left the window)
+    )
     batch: Trajectory | None  # batch (full smoothing) keyframe states, when computed
     landmarks: np.ndarray  # (N, 3) world points
-    tracks: Tracks
+    tracks_dir: tempfile.TemporaryDirectory  # holds tracks.npz until the run is written
     frontend: FrontendStats
     smoother: SmootherStats
     init_method: str
     lag_s: float
     timings_s: dict[str, float]
+
+    @property
+    def tracks_file(self) -> Path:
+        """The frontend's `tracks.npz` (written by the frontend, never held here)."""
+        return Path(self.tracks_dir.name) / "tracks.npz"
+
+    def tracks(self) -> Tracks:
+        return Tracks.load(self.tracks_file)
 
 
 def _trim(seq: Sequence, max_duration_s: float | None) -> Sequence:
@@ -96,32 +109,42 @@ def _stack(
     )
 
 
-def _frontend_process(conf, seq: Sequence, queue) -> None:  # runs in a spawned process
+def _frontend_process(conf, seq: Sequence, tracks_file: Path, queue) -> None:
+    """Runs in a spawned process; the track table goes to a file, not the queue."""
     try:
         tracks, stats = run_frontend(
             conf, seq, lambda frame: queue.put(("frame", frame))
         )
-        queue.put(("done", (tracks, stats)))
+        tracks.save(tracks_file)
+        queue.put(("done", stats))
     except BaseException as exc:  # hand every failure to the parent, which re-raises
         queue.put(("error", exc))
 
 
-def _frames(conf: PipelineConfig, seq: Sequence) -> Iterator[tuple[str, Any]]:
-    """Frontend results as a stream: ("frame", FrameResult)..., then ("done", (tracks, stats)).
+def _frames(
+    conf: PipelineConfig, seq: Sequence, tracks_file: Path
+) -> Iterator[tuple[str, Any]]:
+    """Frontend results as a stream: ("frame", FrameResult)..., then ("done", stats).
 
     With `parallel_frontend` the frontend runs in its own process (GTSAM holds the GIL,
     so a thread would not overlap), and the smoother consumes frames as they come.
+    The whole-sequence track table is written to `tracks_file` by the frontend and
+    never crosses into this process: the estimator's memory stays flat with length.
     """
     if not conf.parallel_frontend:
         frames: list[FrameResult] = []
         tracks, stats = run_frontend(conf.frontend, seq, frames.append)
+        tracks.save(tracks_file)
+        del tracks
         yield from (("frame", f) for f in frames)
-        yield "done", (tracks, stats)
+        yield "done", stats
         return
     ctx = mp.get_context("spawn")
     queue = ctx.Queue(maxsize=64)
     proc = ctx.Process(
-        target=_frontend_process, args=(conf.frontend, seq, queue), daemon=True
+        target=_frontend_process,
+        args=(conf.frontend, seq, tracks_file, queue),
+        daemon=True,
     )
     proc.start()
     try:
@@ -148,14 +171,19 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
     out_t, out_states, kf_t, kf_states = [], [], [], []
     last, prev_obs = None, None  # (frame time, state) of the newest keyframe
     backend_s = 0.0
-    tracks, fstats = None, None
+    fstats, first_ok, last_ok = None, None, None  # times of usable frames
+    tracks_dir = tempfile.TemporaryDirectory(prefix="mobivio-tracks-")
+    frames = _frames(conf, seq, Path(tracks_dir.name) / "tracks.npz")
     for kind, payload in tqdm(
-        _frames(conf, seq), desc="estimate", unit="frame", disable=None, leave=False
+        frames, desc="estimate", unit="frame", disable=None, leave=False
     ):
         if kind == "done":
-            tracks, fstats = payload
+            fstats = payload
             break
         frame: FrameResult = payload
+        if frame.status == int(FrameStatus.OK):
+            first_ok = frame.timestamp if first_ok is None else first_ok
+            last_ok = frame.timestamp
         if frame.status != int(FrameStatus.OK) or (
             smoother is None and not frame.keyframe
         ):
@@ -197,7 +225,7 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
         out_t.append(t)
         out_states.append(state)
         backend_s += time.perf_counter() - tick
-    assert tracks is not None and fstats is not None
+    assert fstats is not None
     if smoother is None or len(kf_t) < 2:
         from frontend.errors import InputError
 
@@ -222,8 +250,7 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
         else np.empty((0, 3))
     )
     total = time.perf_counter() - start
-    ok = tracks.frame_status == int(FrameStatus.OK)
-    span = float(tracks.frame_timestamps[ok][-1] - tracks.frame_timestamps[ok][0])
+    span = float(last_ok - first_ok)
     timings = {
         "frontend_s": frontend_s,
         "backend_s": backend_s,
@@ -234,9 +261,10 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
     return RunResult(
         trajectory,
         _stack(kf_t, kf_states),
+        _stack(kf_t, [smoother.state(k) for k in range(len(kf_t))]),
         batch,
         landmarks,
-        tracks,
+        tracks_dir,
         fstats,
         smoother.stats,
         init.method,

@@ -33,9 +33,19 @@ def preintegrate(
     t1: float,
     bias: gtsam.imuBias.ConstantBias,
     substeps: int = 1,
-) -> gtsam.PreintegratedCombinedMeasurements:
-    """Preintegrated measurements over [t0, t1] at the given bias estimate."""
-    pim = gtsam.PreintegratedCombinedMeasurements(params, bias)
+    combined: bool = True,
+) -> gtsam.PreintegratedCombinedMeasurements | gtsam.PreintegratedImuMeasurements:
+    """Preintegrated measurements over [t0, t1] at the given bias estimate.
+
+    `combined`: for a `CombinedImuFactor` (bias random walk inside the factor), else
+    for an `ImuFactor` (white noise only; the bias is handled by other factors).
+    """
+    kind = (
+        gtsam.PreintegratedCombinedMeasurements
+        if combined
+        else gtsam.PreintegratedImuMeasurements
+    )
+    pim = kind(params, bias)
     knots, gyro, accel = interval_samples(imu, t0, t1)
     for k in range(len(knots) - 1):
         dt = knots[k + 1] - knots[k]

@@ -148,11 +148,23 @@ def write_report(
             f" {m['rot_rmse_deg']:.3f} | {m['path_length_m']:.2f} |",
             "",
         ]
-        if "ate_batch" in metrics:
+        kf = metrics.get("ate_keyframes", {})
+        if kf:
+            labels = {
+                "causal": "causal (as first estimated)",
+                "fixed_lag": "fixed-lag smoothed (as it left the window)",
+                "batch": "batch (full smoothing)",
+            }
             lines += [
-                f"Batch (full smoothing) ATE RMSE: {metrics['ate_batch']['rmse_m']:.4f} m.",
+                "Keyframe states on the same tracks:",
                 "",
+                "| keyframe estimate | ATE RMSE (m) | rotation RMSE (deg) |",
+                "| --- | --- | --- |",
             ]
+            lines += [
+                f"| {labels[k]} | {v['rmse_m']:.4f} | {v['rot_rmse_deg']:.3f} |"
+                for k, v in kf.items()
+            ] + [""]
         rows = [(k, v) for k, v in metrics["rpe"].items() if v is not None]
         if rows:
             lines += ["| RPE over | RMSE (m) | mean (m) |", "| --- | --- | --- |"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -103,13 +104,28 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
             f"{d:g}m": rpe(gt, result.trajectory, d, interpolate_reference=True)
             for d in RPE_DELTAS_M
         }
-        if result.batch is not None:
-            b = ate(gt, result.batch, Alignment.SE3, interpolate_reference=True)
-            metrics["ate_batch"] = {
-                "rmse_m": b.trans_stats["rmse"],
-                "num_pairs": b.num_pairs,
-            }
+        # keyframe states three ways, on the same keyframes and tracks: as first
+        # estimated (causal), as they left the fixed-lag window, and batch smoothing
+        keyframe_ate = {
+            "causal": result.keyframes,
+            "fixed_lag": result.smoothed,
+            "batch": result.batch,
+        }
+        metrics["ate_keyframes"] = {
+            name: _ate_summary(gt, traj)
+            for name, traj in keyframe_ate.items()
+            if traj is not None
+        }
     return metrics
+
+
+def _ate_summary(gt: Trajectory, traj: Trajectory) -> dict[str, float]:
+    a = ate(gt, traj, Alignment.SE3, interpolate_reference=True)
+    return {
+        "rmse_m": a.trans_stats["rmse"],
+        "rot_rmse_deg": a.rot_stats["rmse"],
+        "num_pairs": a.num_pairs,
+    }
 
 
 def write_run(
@@ -123,11 +139,12 @@ def write_run(
         write_text_atomic(tmp / "config.yaml", dump_yaml(conf))
         write_text_atomic(tmp / "trajectory.txt", format_tum(result.trajectory))
         write_text_atomic(tmp / "keyframes.txt", format_tum(result.keyframes))
+        write_text_atomic(tmp / "keyframes_fixed_lag.txt", format_tum(result.smoothed))
         if result.batch is not None:
             write_text_atomic(tmp / "trajectory_batch.txt", format_tum(result.batch))
         write_text_atomic(tmp / "states.csv", states_csv(result.keyframes))
         write_ply(tmp / "landmarks.ply", result.landmarks)
-        result.tracks.save(tmp / "tracks.npz")
+        shutil.copyfile(result.tracks_file, tmp / "tracks.npz")
         write_text_atomic(
             tmp / "frontend_stats.json",
             json.dumps(dataclasses.asdict(result.frontend), indent=1),

@@ -1,6 +1,8 @@
 """Visual-inertial fixed-lag smoother (iSAM2 based) over keyframes, with a batch mode.
 
-States X(k), V(k), B(k) per keyframe; IMU factors between consecutive keyframes;
+States X(k), V(k) per keyframe and bias keys B(k): one per keyframe (random walk,
+through CombinedImuFactor or ImuFactor + a between-factor) or one per segment shared
+by its keyframes (constant within the window); IMU factors join consecutive keyframes;
 explicit landmarks L(j) with projection factors from cam0 (and cam1), a weak prior
 each and a robust loss. The window is `lag_s` seconds: older states and landmarks
 not seen since are marginalized, so cost per keyframe stays flat.
@@ -33,6 +35,11 @@ class BiasModel(StrEnum):
     CONSTANT = "constant"
 
 
+class ImuFactorType(StrEnum):
+    COMBINED = "combined"
+    IMU = "imu"
+
+
 class SmootherMode(StrEnum):
     FIXED_LAG = "fixed_lag"
     BATCH = "batch"
@@ -45,7 +52,14 @@ class SmootherConfig:
     lag_s: float | None = None
     """Window length, seconds; None: the device file's suggested_lag_s, else 3 s."""
     bias_model: BiasModel = BiasModel.RANDOM_WALK
-    """random_walk (CombinedImuFactor) or constant (bias equal across the window)."""
+    """random_walk: one bias per keyframe, random walk between consecutive ones;
+    constant: one bias shared by every keyframe of a segment (`bias_segment_s`), so it
+    is constant across the window; segments are joined by the random walk."""
+    imu_factor: ImuFactorType = ImuFactorType.COMBINED
+    """For random_walk: combined (CombinedImuFactor) or imu (ImuFactor + bias
+    between-factor). The constant model always uses ImuFactor on the shared bias."""
+    bias_segment_s: float | None = None
+    """Length of a constant-bias segment, seconds; None: the window length."""
     substeps: int = 4
     """Integration steps per IMU sample interval (first-order error at low rates)."""
     relinearize_threshold: float = 0.05
@@ -160,6 +174,19 @@ class VioSmoother:
             int, list[tuple[int, np.ndarray]]
         ] = {}  # track id -> (kf, xy) buffer
         self.next_landmark = 0
+        self.bias_of: dict[int, int] = {}  # keyframe -> index of its bias key B(.)
+        self.combined = (
+            conf.bias_model is BiasModel.RANDOM_WALK
+            and conf.imu_factor is ImuFactorType.COMBINED
+        )
+        self.random_walk = np.sqrt(
+            np.concatenate(
+                [
+                    np.diag(params.getBiasAccCovariance()),
+                    np.diag(params.getBiasOmegaCovariance()),
+                ]
+            )
+        )  # (6,) accel then gyro, per sqrt(s)
         self.full_graph = gtsam.NonlinearFactorGraph()
         self.full_values = gtsam.Values()
         self.keep_full = conf.mode is SmootherMode.BATCH or conf.also_batch
@@ -235,6 +262,7 @@ class VioSmoother:
         vals.insert(X(k), to_pose3(T))
         vals.insert(V(k), v)
         vals.insert(B(k), bias)
+        self.bias_of[k] = k
         self.smoother.update(g, vals, {X(k): t, V(k): t, B(k): t})
         if self.keep_full:  # the batch problem restarts here too
             self.full_graph.push_back(g)
@@ -404,11 +432,20 @@ class VioSmoother:
                 )
             )
             T_pred, v_pred = i0.world_from_body, i0.velocity
+            self.bias_of[0] = 0
+            values.insert(B(0), bias)
+            stamps[B(0)] = t
         else:
             T_prev, v_prev, bias = self.estimates[k - 1]
             t_prev = self.times[k - 1]
             pim = preintegrate(
-                self.params, self.imu, t_prev, t, bias, self.conf.substeps
+                self.params,
+                self.imu,
+                t_prev,
+                t,
+                bias,
+                self.conf.substeps,
+                combined=self.combined,
             )
             nav = pim.predict(gtsam.NavState(to_pose3(T_prev), v_prev), bias)
             T_pred, v_pred = nav.pose().matrix(), nav.velocity()
@@ -420,31 +457,14 @@ class VioSmoother:
                 self._restart(k, t, T_pred, v_pred, bias)
                 self.stats.num_keyframes += 1
                 return k
-            graph.add(factors.imu_factor(k - 1, k, pim))
-            if self.conf.bias_model is BiasModel.CONSTANT:
-                # an extra between-factor at 0.3x the random walk over the interval: with
-                # the combined factor's own term the bias may change 3.5x less than its
-                # random walk. Tighter (0.05x) left iSAM2's Cholesky indeterminate; a
-                # truly shared bias per window needs ImuFactor + one B key (NOTES.md)
-                rw = np.sqrt(
-                    np.concatenate(
-                        [
-                            np.diag(self.params.getBiasAccCovariance()),
-                            np.diag(self.params.getBiasOmegaCovariance()),
-                        ]
-                    )
-                )
-                graph.add(
-                    factors.bias_equality(k - 1, k, 0.3 * rw * np.sqrt(t - t_prev))
-                )
+            self._imu(k, t, pim, graph, values, stamps)
             if still and self.zupt.enabled:
                 for f in factors.zero_motion(k - 1, k, self.zupt.sigma_velocity, 1e-3):
                     graph.add(f)
                 self.stats.zupt_keyframes += 1
         values.insert(X(k), to_pose3(T_pred))
         values.insert(V(k), v_pred)
-        values.insert(B(k), bias)
-        stamps.update({X(k): t, V(k): t, B(k): t})
+        stamps.update({X(k): t, V(k): t})
         self.estimates[k] = (T_pred, v_pred, bias)  # provisional, for triangulation
         self._vision(k, t, T_pred, obs, graph, values, stamps)
         if not self._update(graph, values, stamps):
@@ -454,15 +474,39 @@ class VioSmoother:
         self.stats.num_keyframes += 1
         return k
 
+    def _imu(self, k: int, t: float, pim, graph, values, stamps) -> None:
+        """IMU factor k-1 -> k and the bias key keyframe k uses (new or shared)."""
+        prev = self.bias_of[k - 1]
+        bias = self.estimates[k - 1][2]
+        if self.conf.bias_model is BiasModel.CONSTANT:
+            segment = self.conf.bias_segment_s or self.lag_s
+            if t - self.times[prev] < segment:  # same segment: share B(prev)
+                self.bias_of[k] = prev
+                stamps[B(prev)] = t  # still in use: not marginalized yet
+                graph.add(factors.imu_factor(k - 1, k, prev, pim))
+                return
+        self.bias_of[k] = k
+        values.insert(B(k), bias)
+        stamps[B(k)] = t
+        if self.combined:
+            graph.add(factors.combined_imu_factor(k - 1, k, pim))
+            return
+        graph.add(factors.imu_factor(k - 1, k, prev, pim))
+        span = t - self.times[prev]  # random walk since the previous bias key's time
+        graph.add(factors.bias_between(prev, k, self.random_walk * np.sqrt(span)))
+
     def _read_estimate(self, k: int) -> None:
         est = self.smoother.calculateEstimate()
-        for kk in range(max(0, k - 200), k + 1):
-            if est.exists(X(kk)):
-                self.estimates[kk] = (
-                    est.atPose3(X(kk)).matrix(),
-                    est.atVector(V(kk)),
-                    est.atConstantBias(B(kk)),
-                )
+        # states still in the window get their smoothed values; a marginalized state
+        # keeps the last one it had (the fixed-lag smoother's output for that time)
+        kk = k
+        while kk >= 0 and est.exists(X(kk)):
+            self.estimates[kk] = (
+                est.atPose3(X(kk)).matrix(),
+                est.atVector(V(kk)),
+                est.atConstantBias(B(self.bias_of[kk])),
+            )
+            kk -= 1
         for tid, j in list(self.landmarks.items()):
             if est.exists(L(j)):
                 self.points[j] = est.atPoint3(L(j))
@@ -512,7 +556,7 @@ class VioSmoother:
                 out[k] = (
                     result.atPose3(X(k)).matrix(),
                     result.atVector(V(k)),
-                    result.atConstantBias(B(k)),
+                    result.atConstantBias(B(self.bias_of[k])),
                 )
         for j in list(self.points):
             if result.exists(L(j)):

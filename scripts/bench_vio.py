@@ -2,8 +2,9 @@
 
 Simulates (into --work, reused when present) the stereo `euroc` preset (60 s) and the
 mono `tablet` preset (30 s) for several seeds, runs the fixed-lag smoother (and the
-batch solution on the same tracks) and prints ATE (SE(3), evo) as % of path length,
-fixed-lag/batch ratio, real-time factor, update p50/p95 and recoveries.
+batch solution on the same tracks) and prints ATE (SE(3), evo) of the causal per-frame
+trajectory as % of path length, keyframe ATE as first estimated (causal), as smoothed
+by the fixed-lag window and by batch smoothing, the fixed-lag/batch ratio, real-time factor, update p50/p95 and recoveries.
 
     .venv/bin/python scripts/bench_vio.py [--seeds 0 1 2 3 4] [--presets euroc tablet]
 """
@@ -27,6 +28,11 @@ def main() -> None:
     parser.add_argument("--presets", nargs="+", default=["euroc", "tablet"])
     parser.add_argument("--work", type=Path, default=Path("out/bench_vio"))
     parser.add_argument("--set", action="append", default=[], help="pipeline override")
+    parser.add_argument(
+        "--reuse-runs",
+        action="store_true",
+        help="only tabulate run folders that already have metrics.json",
+    )
     args = parser.parse_args()
     cli = [sys.executable, "-m", "backend.cli"]
     rows = []
@@ -50,6 +56,11 @@ def main() -> None:
                     check=True,
                 )
             run_dir = args.work / f"run_{preset}_s{seed}"
+            if args.reuse_runs and (run_dir / "metrics.json").is_file():
+                rows.append(
+                    (preset, seed, json.loads((run_dir / "metrics.json").read_text()))
+                )
+                continue
             cmd = [
                 *cli,
                 "run",
@@ -66,15 +77,19 @@ def main() -> None:
             m = json.loads((run_dir / "metrics.json").read_text())
             rows.append((preset, seed, m))
     print(
-        f"\n{'preset':8} {'seed':>4} {'path m':>7} {'ATE cm':>7} {'% path':>7} {'batch cm':>8} {'FL/batch':>8} "
+        f"\n{'preset':8} {'seed':>4} {'path m':>7} {'ATE cm':>7} {'% path':>7} "
+        f"{'kf causal':>9} {'kf FL':>7} {'kf batch':>8} {'FL/batch':>8} {'causal/b':>8} "
         f"{'RTF':>5} {'upd p50':>7} {'upd p95':>7} {'recov':>5}"
     )
     for preset, seed, m in rows:
-        a, b, t = m["ate"], m["ate_batch"], m["timing"]
+        a, kf, t = m["ate"], m["ate_keyframes"], m["timing"]
+        c, f, b = (100 * kf[k]["rmse_m"] for k in ("causal", "fixed_lag", "batch"))
         print(
-            f"{preset:8} {seed:4d} {a['path_length_m']:7.1f} {100 * a['rmse_m']:7.2f} {a['rmse_percent_of_path']:7.3f} "
-            f"{100 * b['rmse_m']:8.2f} {a['rmse_m'] / max(b['rmse_m'], 1e-9):8.2f} {t['real_time_factor']:5.2f} "
-            f"{t['update_ms_p50']:7.1f} {t['update_ms_p95']:7.1f} {m['num_recoveries']:5d}"
+            f"{preset:8} {seed:4d} {a['path_length_m']:7.1f} {100 * a['rmse_m']:7.2f} "
+            f"{a['rmse_percent_of_path']:7.3f} {c:9.2f} {f:7.2f} {b:8.2f} "
+            f"{f / max(b, 1e-9):8.2f} {c / max(b, 1e-9):8.2f} "
+            f"{t['real_time_factor']:5.2f} {t['update_ms_p50']:7.1f} "
+            f"{t['update_ms_p95']:7.1f} {m['num_recoveries']:5d}"
         )
 
 

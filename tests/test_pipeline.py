@@ -44,6 +44,33 @@ def test_stereo_vio_accuracy(stereo_run):
     np.testing.assert_allclose(res.keyframes.gyro_bias[-1], gt.gyro_bias[-1], atol=3e-3)
 
 
+@pytest.mark.parametrize(
+    "bias_model, imu_factor", [("random_walk", "imu"), ("constant", "imu")]
+)
+def test_bias_models(sim_stereo_seq, bias_model, imu_factor):
+    """ImuFactor + between-factor, and one bias shared per 1 s segment."""
+    seq = load_sequence(sim_stereo_seq)
+    noise = load_device(sim_stereo_seq / "device.yaml")
+    conf = load_pipeline_config(
+        [DEFAULT],
+        [
+            f"smoother.bias_model={bias_model}",
+            f"smoother.imu_factor={imu_factor}",
+            "smoother.bias_segment_s=1.0",
+        ],
+    )
+    res = run(conf, seq, noise)
+    a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
+    assert a.trans_stats["rmse"] < 0.01 * seq.ground_truth.path_length_m
+    distinct = len(np.unique(res.smoothed.gyro_bias, axis=0))
+    span = res.smoothed.timestamps[-1] - res.smoothed.timestamps[0]
+    segments = np.ceil(span / 1.0) + 1
+    if bias_model == "constant":  # one value per segment, shared by its keyframes
+        assert distinct <= segments
+    else:  # a bias per keyframe
+        assert distinct > segments
+
+
 def test_mono_vio_accuracy(sim_stereo_seq):
     seq = load_sequence(sim_stereo_seq)
     noise = load_device(sim_stereo_seq / "device.yaml")

@@ -7,5 +7,6 @@ frontend:
     keyframes_only: true     # the smoother only uses stereo at keyframes
 smoother:
   mode: fixed_lag
-  bias_model: random_walk
+  bias_model: random_walk    # or constant: one bias per segment, shared across the window
+  imu_factor: combined       # or imu: ImuFactor + bias between-factor (random_walk only)
   substeps: 4
