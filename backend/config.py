@@ -22,8 +22,10 @@ class PipelineConfig:
     vision: VisionConfig = field(default_factory=VisionConfig)
     init: InitConfig = field(default_factory=InitConfig)
     zupt: ZuptConfig = field(default_factory=ZuptConfig)
+    start_s: float = 0.0
+    """Skip this many seconds from the first image (e.g. to start while moving)."""
     max_duration_s: float | None = None
-    """Process only this many seconds from the first image (None: all)."""
+    """Process only this many seconds from the start (None: all)."""
     parallel_frontend: bool = True
     """Run the frontend in its own process, streaming frames to the smoother (2 cores)."""
 

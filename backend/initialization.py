@@ -1,15 +1,18 @@
-"""First state of the estimator: static start (gravity and gyro bias at rest), ground
-truth (for experiments, clearly labelled), or an approximate moving start."""
+"""First state of the estimator: static start (gravity and gyro bias at rest), moving
+start (visual-inertial alignment, `backend/alignment.py`; approximate if it fails),
+or ground truth (for experiments, clearly labelled)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from frontend.config import StrEnum
 from frontend.geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from frontend.types import ImuSamples, Trajectory
+
+from .alignment import AlignmentConfig, AlignmentResult
 
 # Yaw is unobservable from gravity: any value will do, and its prior only fixes the
 # gauge. A loose one (1 rad) left iSAM2's Cholesky indeterminate next to the stiff IMU
@@ -20,14 +23,17 @@ YAW_SIGMA = 0.1
 class InitMode(StrEnum):
     AUTO = "auto"
     STATIC = "static"
+    VISUAL_INERTIAL = "visual_inertial"
     GROUND_TRUTH = "ground_truth"
 
 
 @dataclass(frozen=True, kw_only=True)
 class InitConfig:
     mode: InitMode = InitMode.AUTO
-    """auto: static if the device rests at the start, else approximate moving start;
-    ground_truth: the first state from the ground truth (experiments only)."""
+    """auto: static if the device rests at the start, else visual-inertial alignment
+    (approximate moving start if that fails); visual_inertial: alignment even at rest;
+    static: require rest; ground_truth: the first state from the ground truth
+    (experiments only)."""
     window_s: float = 1.0
     """IMU window used to detect rest and average gravity and gyro bias, seconds."""
     max_gyro_std: float = 0.01
@@ -36,6 +42,8 @@ class InitConfig:
     """At rest the std of 0.1 s accelerometer means is below this, m/s^2."""
     block_s: float = 0.1
     """Block length whose means are compared: averages out vibration (rotors), seconds."""
+    alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
+    """Moving start: visual-inertial alignment of the first keyframes."""
 
 
 @dataclass(frozen=True)
@@ -45,7 +53,7 @@ class InitialState:
     velocity: np.ndarray  # (3,)
     gyro_bias: np.ndarray  # (3,)
     accel_bias: np.ndarray  # (3,)
-    method: str  # "static", "ground_truth", "moving_approximate"
+    method: str  # "static", "visual_inertial", "moving_approximate", "ground_truth"
     pose_covariance: np.ndarray  # (6, 6) GTSAM Pose3 tangent (rotation rad, position m)
     velocity_sigma: float
     bias_sigma: np.ndarray  # (6,) accel, gyro
@@ -107,6 +115,22 @@ def _interpolate_truth(
         return np.zeros(3) if a is None else (1 - w) * a[i - 1] + w * a[i]
 
     return make_pose(R, p), lerp(gt.velocity), lerp(gt.gyro_bias), lerp(gt.accel_bias)
+
+
+def aligned_state(t: float, a: AlignmentResult) -> InitialState:
+    """The first keyframe's state from a visual-inertial alignment."""
+    tilt = max(a.tilt_sigma, 0.01)  # floors: the alignment's own covariance is small
+    return InitialState(
+        t,
+        a.world_from_body,
+        a.velocity,
+        a.gyro_bias,
+        a.accel_bias,
+        "visual_inertial",
+        pose_covariance(a.world_from_body, tilt, YAW_SIGMA, 1e-3),
+        max(a.velocity_sigma, 0.05),
+        np.array([0.2] * 3 + [0.005] * 3),
+    )
 
 
 def initialize(

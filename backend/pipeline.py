@@ -20,9 +20,10 @@ from frontend.noise import ImuNoiseModel
 from frontend.tracking import FrameResult, FrontendStats, run_frontend
 from frontend.types import FrameStatus, Sequence, Tracks, Trajectory
 
+from .alignment import visual_inertial_alignment
 from .config import PipelineConfig
 from .factors import to_pose3
-from .initialization import initialize
+from .initialization import InitialState, InitMode, aligned_state, initialize
 from .noise_model import preintegration_params
 from .preintegration import preintegrate
 from .smoother import KeyframeObservations, SmootherMode, SmootherStats, VioSmoother
@@ -55,10 +56,11 @@ class RunResult:
         return Tracks.load(self.tracks_file)
 
 
-def _trim(seq: Sequence, max_duration_s: float | None) -> Sequence:
-    if max_duration_s is None or not seq.images:
+def _trim(seq: Sequence, start_s: float, max_duration_s: float | None) -> Sequence:
+    if (max_duration_s is None and start_s <= 0) or not seq.images:
         return seq
-    t0 = seq.images[0].timestamps[0]
+    t0 = seq.images[0].timestamps[0] + start_s
+    t1 = np.inf if max_duration_s is None else t0 + max_duration_s
     images = tuple(
         dataclasses.replace(
             s,
@@ -66,8 +68,14 @@ def _trim(seq: Sequence, max_duration_s: float | None) -> Sequence:
             paths=tuple(p for p, k in zip(s.paths, keep, strict=True) if k),
         )
         for s in seq.images
-        for keep in [s.timestamps <= t0 + max_duration_s]
+        for keep in [(s.timestamps >= t0) & (s.timestamps <= t1)]
     )
+    if len(images[0]) == 0:
+        from frontend.errors import InputError
+
+        raise InputError(
+            f"{seq.root}: no images after start_s={start_s:g} s; use a smaller start_s"
+        )
     return dataclasses.replace(seq, images=images)
 
 
@@ -161,15 +169,153 @@ def _frames(
             proc.terminate()
 
 
+class _Estimator:
+    """Feeds usable frames to the smoother and keeps the causal outputs.
+
+    A moving start (no rest at the first keyframe) buffers frames until the
+    visual-inertial alignment of the buffered keyframes succeeds, then replays them:
+    the first window's states are output once aligned (latency of that window only).
+    """
+
+    def __init__(self, conf: PipelineConfig, seq: Sequence, params, lag: float):
+        self.conf, self.seq, self.params, self.lag = conf, seq, params, lag
+        self.smoother: VioSmoother | None = None
+        self.init: InitialState | None = None
+        self.pending: list[FrameResult] = []
+        self.fallback: InitialState | None = (
+            None  # approximate start, if alignment fails
+        )
+        self.out_t: list[float] = []
+        self.out_states: list = []
+        self.kf_t: list[float] = []
+        self.kf_states: list = []
+        self.last = None  # (time, state) of the newest keyframe
+        self.prev_obs: KeyframeObservations | None = None
+        self.use_stereo = (
+            len(seq.cameras) > 1
+            and conf.vision.use_stereo
+            and conf.frontend.stereo.enabled
+        )
+
+    def feed(self, frame: FrameResult) -> None:
+        if self.smoother is not None:
+            self._step(frame)
+        elif frame.keyframe or self.pending:
+            self._start(frame)
+
+    def finish(self) -> None:
+        """End of the stream: a start still waiting for alignment falls back."""
+        if self.smoother is None and self.pending:
+            logger.warning(
+                "moving start: the sequence ended before the visual-inertial "
+                "alignment succeeded; approximate start"
+            )
+            self._begin(self.fallback)
+
+    def _start(self, frame: FrameResult) -> None:
+        conf, t = self.conf.init, frame.timestamp
+        if not self.pending:  # the first keyframe
+            init = initialize(conf, self.seq.imu, t, self.seq.ground_truth)
+            wants_alignment = conf.mode is InitMode.VISUAL_INERTIAL or (
+                conf.mode is InitMode.AUTO and init.method == "moving_approximate"
+            )
+            if not wants_alignment:
+                self.pending.append(frame)
+                self._begin(init)
+                return
+            self.fallback = init
+        self.pending.append(frame)
+        if not frame.keyframe:
+            return
+        keyframes = [
+            (f.timestamp, KeyframeObservations(f.ids, f.xy, f.xy_right))
+            for f in self.pending
+            if f.keyframe
+        ]
+        result = visual_inertial_alignment(
+            conf.alignment,
+            keyframes,
+            self.seq.cameras,
+            self.use_stereo,
+            self.seq.imu,
+            self.params,
+            self.conf.smoother.substeps,
+        )
+        if result is not None:
+            logger.info(
+                "moving start: visual-inertial alignment over %d keyframes (%.2f s), "
+                "scale %.3f, |v| %.2f m/s",
+                len(keyframes),
+                keyframes[-1][0] - keyframes[0][0],
+                result.scale,
+                np.linalg.norm(result.velocity),
+            )
+            self._begin(aligned_state(keyframes[0][0], result))
+        elif keyframes[-1][0] - keyframes[0][0] > conf.alignment.max_window_s:
+            logger.warning(
+                "moving start: no visual-inertial alignment within %.1f s; "
+                "approximate start",
+                conf.alignment.max_window_s,
+            )
+            self._begin(self.fallback)
+
+    def _begin(self, init: InitialState | None) -> None:
+        assert init is not None
+        self.init = init
+        self.smoother = VioSmoother(
+            self.conf.smoother,
+            self.conf.vision,
+            self.conf.zupt,
+            self.lag,
+            self.params,
+            self.seq.imu,
+            self.seq.cameras,
+            init,
+        )
+        pending, self.pending = self.pending, []
+        for frame in pending:
+            self._step(frame)
+
+    def _step(self, frame: FrameResult) -> None:
+        assert self.smoother is not None
+        t = frame.timestamp
+        if frame.keyframe:
+            obs = KeyframeObservations(frame.ids, frame.xy, frame.xy_right)
+            still = (
+                self.prev_obs is not None
+                and self.last is not None
+                and _is_still(self.conf, self.seq, self.prev_obs, obs, self.last[0], t)
+            )
+            k = self.smoother.add_keyframe(t, obs, still)
+            state = self.smoother.state(k)
+            self.last, self.prev_obs = (t, state), obs
+            self.kf_t.append(t)
+            self.kf_states.append(state)
+        else:  # between keyframes: IMU prediction from the newest keyframe (causal)
+            if self.last is None:
+                return
+            T, v, bias = self.last[1]
+            pim = preintegrate(
+                self.params,
+                self.seq.imu,
+                self.last[0],
+                t,
+                bias,
+                self.conf.smoother.substeps,
+            )
+            nav = pim.predict(gtsam.NavState(to_pose3(T), v), bias)
+            state = (nav.pose().matrix(), nav.velocity(), bias)
+        self.out_t.append(t)
+        self.out_states.append(state)
+
+
 def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
     """Estimate the trajectory of a sequence."""
     start = time.perf_counter()
-    seq = _trim(seq, conf.max_duration_s)
+    seq = _trim(seq, conf.start_s, conf.max_duration_s)
     lag = conf.smoother.lag_s or noise.suggested_lag_s or 3.0
     params = preintegration_params(conf.noise, noise)
-    smoother, init = None, None
-    out_t, out_states, kf_t, kf_states = [], [], [], []
-    last, prev_obs = None, None  # (frame time, state) of the newest keyframe
+    est = _Estimator(conf, seq, params, lag)
     backend_s = 0.0
     fstats, first_ok, last_ok = None, None, None  # times of usable frames
     tracks_dir = tempfile.TemporaryDirectory(prefix="mobivio-tracks-")
@@ -181,50 +327,23 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
             fstats = payload
             break
         frame: FrameResult = payload
-        if frame.status == int(FrameStatus.OK):
-            first_ok = frame.timestamp if first_ok is None else first_ok
-            last_ok = frame.timestamp
-        if frame.status != int(FrameStatus.OK) or (
-            smoother is None and not frame.keyframe
-        ):
+        if frame.status != int(FrameStatus.OK):
             continue
+        first_ok = frame.timestamp if first_ok is None else first_ok
+        last_ok = frame.timestamp
         tick = time.perf_counter()
-        t = frame.timestamp
-        if frame.keyframe:
-            obs = KeyframeObservations(frame.ids, frame.xy, frame.xy_right)
-            if smoother is None:
-                init = initialize(conf.init, seq.imu, t, seq.ground_truth)
-                smoother = VioSmoother(
-                    conf.smoother,
-                    conf.vision,
-                    conf.zupt,
-                    lag,
-                    params,
-                    seq.imu,
-                    seq.cameras,
-                    init,
-                )
-            still = (
-                prev_obs is not None
-                and last is not None
-                and _is_still(conf, seq, prev_obs, obs, last[0], t)
-            )
-            k = smoother.add_keyframe(t, obs, still)
-            last, prev_obs = (t, smoother.state(k)), obs
-            kf_t.append(t)
-            kf_states.append(smoother.state(k))
-            state = smoother.state(k)
-        else:  # between keyframes: IMU prediction from the newest keyframe estimate (causal)
-            assert last is not None
-            T, v, bias = last[1]
-            pim = preintegrate(
-                params, seq.imu, last[0], t, bias, conf.smoother.substeps
-            )
-            nav = pim.predict(gtsam.NavState(to_pose3(T), v), bias)
-            state = (nav.pose().matrix(), nav.velocity(), bias)
-        out_t.append(t)
-        out_states.append(state)
+        est.feed(frame)
         backend_s += time.perf_counter() - tick
+    tick = time.perf_counter()
+    est.finish()
+    backend_s += time.perf_counter() - tick
+    smoother, init = est.smoother, est.init
+    out_t, out_states, kf_t, kf_states = (
+        est.out_t,
+        est.out_states,
+        est.kf_t,
+        est.kf_states,
+    )
     assert fstats is not None
     if smoother is None or len(kf_t) < 2:
         from frontend.errors import InputError
@@ -250,6 +369,7 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
         else np.empty((0, 3))
     )
     total = time.perf_counter() - start
+    assert first_ok is not None and last_ok is not None
     span = float(last_ok - first_ok)
     timings = {
         "frontend_s": frontend_s,

@@ -71,18 +71,63 @@ def test_bias_models(sim_stereo_seq, bias_model, imu_factor):
         assert distinct > segments
 
 
-def test_mono_vio_accuracy(sim_stereo_seq):
+def test_mono_moving_start(sim_stereo_seq):
+    """0.2 s of rest is too short for a static start: the visual-inertial alignment
+    (scale, gravity, velocity, gyro bias) starts mono VIO, far better than the
+    approximate start it falls back to."""
     seq = load_sequence(sim_stereo_seq)
     noise = load_device(sim_stereo_seq / "device.yaml")
-    conf = load_pipeline_config(
-        [DEFAULT], ["vision.use_stereo=false", "frontend.stereo.enabled=false"]
+    mono = ["vision.use_stereo=false", "frontend.stereo.enabled=false"]
+    errors = {}
+    for name, extra in (
+        ("aligned", []),
+        ("approximate", ["init.alignment.max_window_s=0"]),
+    ):
+        res = run(conf := load_pipeline_config([DEFAULT], mono + extra), seq, noise)
+        assert conf.init.mode == "auto"
+        a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
+        errors[name] = a.trans_stats["rmse"]
+        expected = "visual_inertial" if name == "aligned" else "moving_approximate"
+        assert res.init_method == expected
+    assert errors["aligned"] < 0.01 * seq.ground_truth.path_length_m
+    assert errors["aligned"] < 0.5 * errors["approximate"]
+
+
+def test_alignment_recovers_gravity_velocity_scale(sim_stereo_seq):
+    """Alignment of a ground-truth camera structure at an unknown scale with the IMU."""
+    import dataclasses
+
+    from backend.alignment import AlignmentConfig, VisualStructure, align
+    from backend.initialization import _interpolate_truth
+    from backend.noise_model import NoiseConfig, preintegration_params
+    from frontend.geometry import inverse
+
+    seq = load_sequence(sim_stereo_seq)
+    gt = seq.ground_truth
+    cam = seq.cameras[0].body_from_cam
+    times = np.arange(gt.timestamps[0] + 0.5, gt.timestamps[0] + 2.6, 0.15)
+    world_from_cam = [_interpolate_truth(gt, t)[0] @ cam for t in times]
+    c0_from_world = inverse(world_from_cam[0])
+    true_scale = 0.37  # metres per visual unit
+    poses = np.stack([c0_from_world @ T for T in world_from_cam])
+    poses[:, :3, 3] /= true_scale
+    structure = VisualStructure(times, poses, False, 0, 0.0)
+    # the accelerometer bias is not estimated by default: remove the simulated one
+    ba = _interpolate_truth(gt, times[0])[3]
+    imu = dataclasses.replace(seq.imu, accel=seq.imu.accel - ba)
+    params = preintegration_params(
+        NoiseConfig(), load_device(sim_stereo_seq / "device.yaml")
     )
-    res = run(conf, seq, noise)
-    a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
-    # 0.2 s of rest is too short for a static start: the approximate moving start and
-    # mono landmarks that need parallax first limit a 3 s run (30 s runs: see the bench)
-    assert res.init_method == "moving_approximate"
-    assert a.trans_stats["rmse"] < 0.08 * seq.ground_truth.path_length_m
+    res = align(AlignmentConfig(), structure, cam, imu, params, substeps=4)
+    assert res is not None
+    T0, v0, bg, _ = _interpolate_truth(gt, times[0])
+    assert abs(res.scale / true_scale - 1) < 0.02
+    up_est = res.world_from_body[:3, :3].T @ [0, 0, 1]
+    up_true = T0[:3, :3].T @ [0, 0, 1]
+    assert np.degrees(np.arccos(np.clip(up_est @ up_true, -1, 1))) < 0.3
+    v_body = res.world_from_body[:3, :3].T @ res.velocity
+    assert np.linalg.norm(v_body - T0[:3, :3].T @ v0) < 0.02
+    assert np.abs(res.gyro_bias - bg).max() < 1e-3
 
 
 def test_wrong_noise_model_shows(sim_stereo_seq):
