@@ -120,10 +120,9 @@ def _stack(
 def _frontend_process(conf, seq: Sequence, tracks_file: Path, queue) -> None:
     """Runs in a spawned process; the track table goes to a file, not the queue."""
     try:
-        tracks, stats = run_frontend(
-            conf, seq, lambda frame: queue.put(("frame", frame))
+        _, stats = run_frontend(
+            conf, seq, lambda frame: queue.put(("frame", frame)), tracks_file
         )
-        tracks.save(tracks_file)
         queue.put(("done", stats))
     except BaseException as exc:  # hand every failure to the parent, which re-raises
         queue.put(("error", exc))
@@ -141,9 +140,7 @@ def _frames(
     """
     if not conf.parallel_frontend:
         frames: list[FrameResult] = []
-        tracks, stats = run_frontend(conf.frontend, seq, frames.append)
-        tracks.save(tracks_file)
-        del tracks
+        _, stats = run_frontend(conf.frontend, seq, frames.append, tracks_file)
         yield from (("frame", f) for f in frames)
         yield "done", stats
         return

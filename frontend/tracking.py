@@ -14,6 +14,7 @@ from collections import Counter, defaultdict
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -28,6 +29,7 @@ from .klt import KltConfig, track
 from .outliers import OutlierConfig, reject_outliers
 from .refine import refine
 from .stereo import StereoConfig, StereoRig, match
+from .track_table import TrackTableBuilder
 from .types import CameraCalibration, FrameStatus, Sequence, Tracks
 
 logger = logging.getLogger(__name__)
@@ -343,10 +345,13 @@ def run_frontend(
     conf: FrontendConfig,
     seq: Sequence,
     on_frame: Callable[[FrameResult], None] | None = None,
-) -> tuple[Tracks, FrontendStats]:
+    tracks_file: Path | None = None,
+) -> tuple[Tracks | None, FrontendStats]:
     """Track features through cam0 (and match them into cam1) of a sequence.
 
     `on_frame` receives each frame's result as soon as it is done (streaming consumers).
+    With `tracks_file` the table is streamed to that `tracks.npz` (memory stays flat
+    with sequence length) and None is returned in its place.
     """
     if not seq.images or len(seq.images[0]) == 0:
         raise InputError(f"{seq.root}: no cam0 images to track")
@@ -359,7 +364,8 @@ def run_frontend(
         else None
     )
     right_idx = _pair_right(seq, conf.max_stereo_dt_s)
-    rows: list[tuple[np.ndarray, ...]] = []
+    spill = None if tracks_file is None else Path(f"{tracks_file}.rows")
+    table = TrackTableBuilder(len(left), spill)
     status = np.zeros(len(left), np.int64)
     keyframe = np.zeros(len(left), bool)
     stats = FrontendStats(num_frames=len(left))
@@ -396,15 +402,7 @@ def run_frontend(
         assert image is not None
         live, keyframe[i] = fe.step(i, t, image)
         xy_right = np.full((len(live), 2), np.nan)
-        rows.append(
-            (
-                np.full(len(live), i),
-                live.ids,
-                np.zeros(len(live), np.int64),
-                live.uv,
-                live.xy,
-            )
-        )
+        table.add(i, 0, live.ids, live.uv, live.xy)
         if (
             rig is not None
             and right_idx[i] >= 0
@@ -421,15 +419,7 @@ def run_frontend(
                     live.uv,
                     live.xy,
                 )
-                rows.append(
-                    (
-                        np.full(int(m.ok.sum()), i),
-                        live.ids[m.ok],
-                        np.ones(int(m.ok.sum()), np.int64),
-                        m.uv_right[m.ok],
-                        m.xy_right[m.ok],
-                    )
-                )
+                table.add(i, 1, live.ids[m.ok], m.uv_right[m.ok], m.xy_right[m.ok])
                 stereo_counts.append(int(m.ok.sum()))
                 xy_right[m.ok] = m.xy_right[m.ok]
             fe.tick("stereo")
@@ -440,54 +430,37 @@ def run_frontend(
                 )
             )
     pool.shutdown()
-    cols = (
-        [np.concatenate(c) for c in zip(*rows, strict=True)]
-        if rows
-        else [
-            np.empty(0, np.int64),
-            np.empty(0, np.int64),
-            np.empty(0, np.int64),
-            np.empty((0, 2)),
-            np.empty((0, 2)),
-        ]
+    _fill_stats(
+        stats, table, status, keyframe, fe, stereo_counts, time.perf_counter() - wall
     )
-    tracks = Tracks(
-        left.timestamps.copy(),
-        cols[0].astype(np.int64),
-        cols[1].astype(np.int64),
-        cols[3],
-        cols[2].astype(np.int64),
-        cols[4],
-        keyframe,
-        status,
-    )
-    _fill_stats(stats, tracks, fe, stereo_counts, time.perf_counter() - wall)
-    return tracks, stats
+    if tracks_file is not None:
+        table.save(tracks_file, left.timestamps, keyframe, status)
+        return None, stats
+    return table.build(left.timestamps, keyframe, status), stats
 
 
 def _fill_stats(
     stats: FrontendStats,
-    tracks: Tracks,
+    table: TrackTableBuilder,
+    status: np.ndarray,
+    keyframe: np.ndarray,
     fe: _Frontend,
     stereo_counts: list[int],
     wall_s: float,
 ) -> None:
-    status = tracks.frame_status
-    assert status is not None and tracks.keyframe is not None
     names = {int(s): s.name.lower() for s in FrameStatus}
     values, counts = np.unique(status, return_counts=True)
     stats.frame_status = {
         names[int(k)]: int(v) for k, v in zip(values, counts, strict=True)
     }
-    stats.num_keyframes = int(tracks.keyframe.sum())
-    left = tracks.cameras() == 0
-    per_frame = np.bincount(tracks.frame_idx[left], minlength=len(status))
+    stats.num_keyframes = int(keyframe.sum())
+    per_frame = table.cam0_per_frame
     ok = status == int(FrameStatus.OK)
     stats.mean_features_per_frame = float(per_frame[ok].mean()) if ok.any() else 0.0
     stats.mean_stereo_matches_per_frame = (
         float(np.mean(stereo_counts)) if stereo_counts else 0.0
     )
-    _, lengths = np.unique(tracks.track_id[left], return_counts=True)
+    lengths = np.array(list(table.cam0_track_length.values()))
     stats.median_track_length = float(np.median(lengths)) if len(lengths) else 0.0
     stats.mean_track_length = float(np.mean(lengths)) if len(lengths) else 0.0
     stats.essential = dict(fe.ess)

@@ -57,6 +57,19 @@ def frontend_run(sim_stereo_seq):
     return seq, tracks, stats
 
 
+def test_streamed_track_table_equals_in_memory(frontend_run, tmp_path):
+    """tracks_file= spills rows to disk as they come; the file holds the same table."""
+    seq, tracks, stats = frontend_run
+    path = tmp_path / "tracks.npz"
+    none, streamed_stats = run_frontend(FrontendConfig(), seq, tracks_file=path)
+    assert none is None and not (tmp_path / "tracks.npz.rows").exists()
+    loaded = Tracks.load(path)
+    for name, value in tracks.__dict__.items():
+        np.testing.assert_array_equal(getattr(loaded, name), value, err_msg=name)
+    assert streamed_stats.median_track_length == stats.median_track_length
+    assert streamed_stats.mean_features_per_frame == stats.mean_features_per_frame
+
+
 def test_tracks_follow_the_true_image_motion(sim_stereo_seq, frontend_run):
     from frontend.sim.oracle import SimulationOracle, track_accuracy
 
