@@ -1,12 +1,20 @@
 """Why short windows: preintegration error on real EuRoC data against window length,
 with the 3-sigma the noise model predicts (ground-truth biases, V1_01 full IMU).
 
+Two noise models: the ADIS16448 datasheet values EuRoC ships, and the one measured the
+study's way on this vehicle itself, at rest with its rotors running (the first seconds
+of the recording, before it takes off): white-noise density from the Allan deviation
+at `--allan-tau` (rotor vibration is far above the datasheet's noise and not white:
+its Allan deviation falls faster than tau^-1/2, so the density is read at the time
+scale of the windows, not from the per-sample sigma).
+
     .venv/bin/python scripts/fig_preintegration_windows.py [--out docs/figures/preintegration_windows.png]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import gtsam
@@ -24,6 +32,8 @@ from backend.resources import device_path  # noqa: E402
 from frontend.datasets import load_sequence  # noqa: E402
 from frontend.datasets.device import load_device  # noqa: E402
 from frontend.geometry import log_so3  # noqa: E402
+from frontend.imu_noise.allan import overlapping_adev  # noqa: E402
+from frontend.noise import ImuNoiseModel  # noqa: E402
 
 DEFAULT = Path(__file__).resolve().parents[2] / "shared/data/euroc/V1_01_micro"
 WINDOWS_S = (0.25, 0.5, 1.0, 2.0, 3.0, 5.0)
@@ -38,7 +48,7 @@ def window_stats(
         T0, v0, bg, ba = _interpolate_truth(gt, t0)
         T1, _, _, _ = _interpolate_truth(gt, t0 + length)
         bias = gtsam.imuBias.ConstantBias(ba, bg)
-        pim = preintegrate(params, seq.imu, t0, t0 + length, bias, substeps=1)
+        pim = preintegrate(params, seq.imu, t0, t0 + length, bias, substeps=4)
         pred = pim.predict(gtsam.NavState(gtsam.Pose3(T0), v0), bias)
         dp.append(np.linalg.norm(pred.pose().translation() - T1[:3, 3]))
         dr.append(
@@ -52,6 +62,29 @@ def window_stats(
     return np.array(dp), np.array(dr), np.array(sp), np.array(sr)
 
 
+def rest_noise_model(
+    seq, base: ImuNoiseModel, tau_s: float
+) -> tuple[ImuNoiseModel, float]:
+    """White noise measured while the vehicle rests (ground-truth speed < 2 cm/s)."""
+    gt, imu = seq.ground_truth, seq.imu
+    moving = gt.timestamps[np.linalg.norm(gt.velocity, axis=1) > 0.02]
+    t0, t1 = imu.timestamps[0] + 0.5, moving[0] - 0.5  # away from start-up and take-off
+    rest = imu.slice(t0, t1)
+    m = np.array([max(1, int(round(tau_s * rest.rate_hz)))])
+    dens = []
+    for data in (rest.accel, rest.gyro):
+        adev = overlapping_adev(data - data.mean(0), 1 / rest.rate_hz, m).adev[0]
+        dens.append(adev * np.sqrt(tau_s))  # white noise: adev(tau) = N / sqrt(tau)
+    rate = base.rate_hz
+    model = dataclasses.replace(
+        base,
+        name=f"measured at rest, rotors running ({t1 - t0:.1f} s)",
+        accel_sigma=dens[0] * np.sqrt(rate),
+        gyro_sigma=dens[1] * np.sqrt(rate),
+    )
+    return model, float(t1 - t0)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -60,65 +93,74 @@ def main() -> None:
     parser.add_argument(
         "--out", type=Path, default=Path("docs/figures/preintegration_windows.png")
     )
+    parser.add_argument("--allan-tau", type=float, default=0.25, help="seconds")
     args = parser.parse_args()
     seq = load_sequence(args.sequence)
-    noise = load_device(device_path("euroc_adis16448"))
+    datasheet = load_device(device_path("euroc_adis16448"))
+    measured, rest_s = rest_noise_model(seq, datasheet, args.allan_tau)
+    print(
+        f"datasheet: accel {datasheet.accel_sigma.round(4)} m/s^2, gyro "
+        f"{datasheet.gyro_sigma.round(5)} rad/s per sample at {datasheet.rate_hz:g} Hz"
+    )
+    print(
+        f"{measured.name}: accel {measured.accel_sigma.round(4)}, gyro "
+        f"{measured.gyro_sigma.round(5)} (white-equivalent at tau = {args.allan_tau} s)"
+    )
     gt = seq.ground_truth
     starts = np.arange(
         gt.timestamps[0] + 1.0, gt.timestamps[-1] - max(WINDOWS_S) - 1.0, 1.5
     )
     fig, axs = plt.subplots(1, 2, figsize=(12, 4.8))
-    print(
-        f"{'window s':>8} {'pos err med (m)':>16} {'3 sigma (m)':>12} {'inside %':>9} {'rot err med (rad)':>18} {'3 sigma':>9}"
+    curves = (  # (model, inflation, colour, style)
+        (datasheet, 1.0, "tab:red", ":"),
+        (measured, 1.0, "tab:blue", "-"),
+        (measured, 0.1, "tab:blue", (0, (1, 3))),
+        (measured, 10.0, "tab:blue", "--"),
     )
-    for inflation, style in ((1.0, "-"), (0.1, ":"), (10.0, "--")):
-        params = preintegration_params(NoiseConfig(inflation=inflation), noise)
+    print(
+        f"{'noise model':44} {'x':>4} {'window s':>8} {'pos err med m':>13} "
+        f"{'3 sigma m':>9} {'pos in %':>8} {'rot err med':>11} {'3 sigma':>8} {'rot in %':>8}"
+    )
+    for c, (model, inflation, colour, style) in enumerate(curves):
+        params = preintegration_params(NoiseConfig(inflation=inflation), model)
         rows = [window_stats(seq, params, L, starts) for L in WINDOWS_S]
-        if inflation == 1.0:
-            axs[0].plot(
-                WINDOWS_S,
-                [np.median(r[0]) for r in rows],
-                "ko-",
-                label="measured error (median)",
-            )
-            axs[0].fill_between(
-                WINDOWS_S,
-                [np.percentile(r[0], 10) for r in rows],
-                [np.percentile(r[0], 90) for r in rows],
-                color="k",
-                alpha=0.15,
-                label="10-90 %",
-            )
-            axs[1].plot(
-                WINDOWS_S,
-                [np.median(r[1]) for r in rows],
-                "ko-",
-                label="measured error (median)",
-            )
-            axs[1].fill_between(
-                WINDOWS_S,
-                [np.percentile(r[1], 10) for r in rows],
-                [np.percentile(r[1], 90) for r in rows],
-                color="k",
-                alpha=0.15,
-            )
-            for L, r in zip(WINDOWS_S, rows, strict=True):
-                print(
-                    f"{L:8.2f} {np.median(r[0]):16.4f} {np.median(3 * r[2]):12.4f} {100 * np.mean(r[0] < 3 * r[2]):9.1f}"
-                    f" {np.median(r[1]):18.5f} {np.median(3 * r[3]):9.5f}"
+        if c == 0:  # the errors do not depend on the noise model
+            for ax, i in ((axs[0], 0), (axs[1], 1)):
+                ax.plot(
+                    WINDOWS_S,
+                    [np.median(r[i]) for r in rows],
+                    "ko-",
+                    label="measured error (median)",
                 )
-        axs[0].plot(
-            WINDOWS_S,
-            [np.median(3 * r[2]) for r in rows],
-            "r" + style,
-            label=f"3σ predicted, noise ×{inflation:g}",
+                ax.fill_between(
+                    WINDOWS_S,
+                    [np.percentile(r[i], 10) for r in rows],
+                    [np.percentile(r[i], 90) for r in rows],
+                    color="k",
+                    alpha=0.15,
+                    label="10-90 %",
+                )
+        for L, r in zip(WINDOWS_S, rows, strict=True):
+            print(
+                f"{model.name[:44]:44} {inflation:4g} {L:8.2f} {np.median(r[0]):13.4f} "
+                f"{np.median(3 * r[2]):9.4f} {100 * np.mean(r[0] < 3 * r[2]):8.0f} "
+                f"{np.median(r[1]):11.5f} {np.median(3 * r[3]):8.5f} "
+                f"{100 * np.mean(r[1] < 3 * r[3]):8.0f}"
+            )
+        label = (
+            "3σ, ADIS16448 datasheet"
+            if model is datasheet
+            else f"3σ, measured at rest (rotors on) ×{inflation:g}"
         )
-        axs[1].plot(
-            WINDOWS_S,
-            [np.median(3 * r[3]) for r in rows],
-            "r" + style,
-            label=f"3σ predicted, noise ×{inflation:g}",
-        )
+        for ax, i in ((axs[0], 2), (axs[1], 3)):
+            ax.plot(
+                WINDOWS_S,
+                [np.median(3 * r[i]) for r in rows],
+                color=colour,
+                ls=style,
+                lw=1.8 if inflation == 1.0 else 1.0,
+                label=label,
+            )
     for ax, what in ((axs[0], "position error (m)"), (axs[1], "rotation error (rad)")):
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -129,7 +171,9 @@ def main() -> None:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
     fig.suptitle(
-        f"EuRoC V1_01 IMU ({len(starts)} windows each), ground-truth biases, ADIS16448 noise model"
+        f"EuRoC V1_01 in flight ({len(starts)} windows each, ground-truth biases): error vs 3σ"
+        f" of the datasheet noise\nand of the noise measured on the vehicle at rest with its"
+        f" rotors running ({rest_s:.1f} s, Allan density at τ = {args.allan_tau:g} s)"
     )
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
