@@ -15,8 +15,9 @@ Shen, 2018) and ORB-SLAM-VI (Mur-Artal and Tardos, 2017):
    accelerometer bias, which gives roll and pitch; yaw stays free (unobservable).
 
 The accelerometer bias is estimated in step 4 under a weak prior (over 1-2 s it is
-separable from gravity only through rotation). Every check that fails returns None with the reason logged, and the
-caller waits for more keyframes or falls back to the approximate start.
+separable from gravity only through rotation). Every check that fails returns None
+with the reason logged, and the caller waits for more keyframes or falls back to the
+approximate start.
 """
 
 from __future__ import annotations
@@ -132,6 +133,7 @@ def _bootstrap_mono(conf, obs, f_px) -> tuple[int, np.ndarray, dict] | None:
             continue
         x0 = np.array([obs[0][t][0] for t in common])
         xj = np.array([obs[j][t][0] for t in common])
+        cv2.setRNGSeed(0)  # repeatable RANSAC (OpenCV's global RNG)
         E, mask = cv2.findEssentialMat(
             x0, xj, np.eye(3), method=cv2.RANSAC, prob=0.999, threshold=thr
         )
@@ -181,6 +183,7 @@ def _pnp(conf, points, frame_obs, guess, f_px) -> np.ndarray | None:
     obj = np.array([points[t] for t in tids])
     img = np.array([frame_obs[t][0] for t in tids])
     rvec, _ = cv2.Rodrigues(guess[:3, :3])
+    cv2.setRNGSeed(0)  # OpenCV's RANSAC samples from the global RNG: repeatable runs
     ok, rvec, tvec, inliers = cv2.solvePnPRansac(
         obj,
         img,
@@ -238,7 +241,11 @@ def _bundle_adjust(
                 continue
             px = xy * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
             graph.add(gtsam.GenericProjectionFactorCal3_S2(px, noise, X(i), L(t), cal))
-            if stereo and np.all(np.isfinite(xr)):
+            if (
+                cal1 is not None
+                and cam0_from_cam1 is not None
+                and np.all(np.isfinite(xr))
+            ):
                 K1 = cams[1].model.K
                 pr = xr * [K1[0, 0], K1[1, 1]] + [K1[0, 2], K1[1, 2]]
                 graph.add(
@@ -340,11 +347,14 @@ def visual_structure(
             p = _triangulate_two(
                 poses[a], poses[i], obs[a][t][0][None], obs[i][t][0][None]
             )[0]
+            if not np.all(np.isfinite(p)):  # at infinity (no baseline)
+                continue
             ea, da = _reprojection(poses[a], p[None], obs[a][t][0][None])
             ei, di = _reprojection(poses[i], p[None], obs[i][t][0][None])
             ray_a = p - inverse(poses[a])[:3, 3]
             ray_i = p - inverse(poses[i])[:3, 3]
-            cos = ray_a @ ray_i / (np.linalg.norm(ray_a) * np.linalg.norm(ray_i))
+            norms = np.linalg.norm(ray_a) * np.linalg.norm(ray_i)
+            cos = ray_a @ ray_i / norms if norms > 0 else 1.0
             if (
                 da[0] > 0
                 and di[0] > 0
@@ -455,7 +465,8 @@ def align(
     params,
     substeps: int,
 ) -> AlignmentResult | None:
-    """Gravity, velocity, gyro bias and scale from the structure and the IMU, or None."""
+    """Gravity, velocity, gyro bias and scale from the structure and the IMU, or
+    None."""
     from .initialization import gravity_aligned_rotation
 
     bg = estimate_gyro_bias(structure, body_from_cam, imu, params, substeps)
@@ -536,7 +547,7 @@ def align(
         scale=scale,
         velocity_sigma=velocity_sigma,
         tilt_sigma=tilt_sigma,
-        gravity_error=gravity_error,
+        gravity_error=float(gravity_error),
         structure=structure,
     )
 

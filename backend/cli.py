@@ -1,4 +1,5 @@
-"""mobivio: visual-inertial odometry toolkit (simulate, characterize IMUs, run, compare).
+"""mobivio: visual-inertial odometry toolkit (simulate, characterize IMUs, run,
+compare).
 
 Each subcommand prints one line and exits with code 2 on bad input.
 """

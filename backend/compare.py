@@ -162,8 +162,8 @@ def _clouds(
 ):
     import open3d as o3d
 
-    vio_pts = np.asarray(o3d.io.read_point_cloud(str(run_dir / "landmarks.ply")).points)
-    col_pts = np.asarray(o3d.io.read_point_cloud(str(sfm_dir / "points.ply")).points)
+    vio_pts = np.asarray(o3d.io.read_point_cloud(run_dir / "landmarks.ply").points)
+    col_pts = np.asarray(o3d.io.read_point_cloud(sfm_dir / "points.ply").points)
     # evo scales first, then rotates and translates: p' = R (s p) + t
     vio_gt = _transform_points(vio_pts, vio.aligned_from_est, vio.scale)
     col_gt = _transform_points(col_pts, col.aligned_from_est, col.scale)
@@ -249,17 +249,29 @@ def report_markdown(n: dict[str, Any]) -> str:
     lines = [
         f"# VIO vs COLMAP: {n['sequence']}",
         "",
-        f"Camera trajectories (ground-truth camera = world_from_body @ body_from_cam), path {n['path_length_m']:.2f} m.",
-        "VIO is aligned with SE(3) (it is metric); COLMAP with Sim(3) (its scale is arbitrary).",
+        "Camera trajectories (ground-truth camera = world_from_body @ body_from_cam),"
+        " path"
+        f" {n['path_length_m']:.2f} m.",
+        "VIO is aligned with SE(3) (it is metric); COLMAP with Sim(3) (its scale is"
+        " arbitrary).",
         "",
-        "| method | alignment | poses | ATE RMSE (m) | ATE max (m) | rot. RMSE (deg) | RPE 1 m RMSE (m) | scale | run time (s) |",
+        "| method | alignment | poses | ATE RMSE (m) | ATE max (m) | rot. RMSE (deg)"
+        " | RPE 1 m"
+        " RMSE (m) | scale | run time (s) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-        f"| VIO | SE(3) | {v['num_poses']} | {v['ate_rmse_m']:.4f} | {v['ate_stats_m']['max']:.4f} | {v['rot_rmse_deg']:.3f} |"
-        f" {rpe_text(v['rpe_1m'])} | {v['sim3_scale']:.4f} (error {v['scale_error_percent']:.2f} %) | {v['run_time_s']:.1f} |",
-        f"| COLMAP | Sim(3) | {c['num_poses']} | {c['ate_rmse_m']:.4f} | {c['ate_stats_m']['max']:.4f} | {c['rot_rmse_deg']:.3f} |"
-        f" {rpe_text(c['rpe_1m'])} | {c['sim3_scale']:.4f} (recovered) | {c['run_time_s']:.1f} |",
+        f"| VIO | SE(3) | {v['num_poses']} | {v['ate_rmse_m']:.4f} |"
+        f" {v['ate_stats_m']['max']:.4f}"
+        f" | {v['rot_rmse_deg']:.3f} |"
+        f" {rpe_text(v['rpe_1m'])} | {v['sim3_scale']:.4f} (error"
+        f" {v['scale_error_percent']:.2f}"
+        f" %) | {v['run_time_s']:.1f} |",
+        f"| COLMAP | Sim(3) | {c['num_poses']} | {c['ate_rmse_m']:.4f} |"
+        f" {c['ate_stats_m']['max']:.4f} | {c['rot_rmse_deg']:.3f} |"
+        f" {rpe_text(c['rpe_1m'])} | {c['sim3_scale']:.4f} (recovered) |"
+        f" {c['run_time_s']:.1f} |",
         "",
-        f"COLMAP registered {c['registered']}/{c['num_images']} images ({c['registered_percent']:.1f} %)"
+        f"COLMAP registered {c['registered']}/{c['num_images']} images"
+        f" ({c['registered_percent']:.1f} %)"
         + (f"; lost: {', '.join(c['lost_images'][:10])}" if c["lost_images"] else "")
         + ".",
         "COLMAP stages (s): "
@@ -273,12 +285,20 @@ def report_markdown(n: dict[str, Any]) -> str:
     pc = n["point_clouds"]
     if "nn_distance_m" in pc:
         lines += [
-            "## Point clouds (both mapped into the ground-truth frame by their trajectory alignment)",
+            "## Point clouds (both mapped into the ground-truth frame by their"
+            " trajectory"
+            " alignment)",
             "",
-            f"{pc['num_vio']} VIO landmarks, {pc['num_colmap']} COLMAP points. VIO -> nearest COLMAP point:"
-            f" median {pc['nn_distance_m']['median'] * 100:.2f} cm, mean {pc['nn_distance_m']['mean'] * 100:.2f} cm,"
-            f" p90 {pc['nn_distance_m']['p90'] * 100:.2f} cm. ICP (point-to-point, 5 cm): fitness"
-            f" {pc['icp']['fitness']:.3f}, inlier RMSE {pc['icp']['inlier_rmse_m'] * 100:.2f} cm, correction"
+            f"{pc['num_vio']} VIO landmarks, {pc['num_colmap']} COLMAP points. VIO ->"
+            " nearest"
+            " COLMAP point:"
+            f" median {pc['nn_distance_m']['median'] * 100:.2f} cm, mean"
+            f" {pc['nn_distance_m']['mean'] * 100:.2f} cm,"
+            f" p90 {pc['nn_distance_m']['p90'] * 100:.2f} cm. ICP (point-to-point, 5"
+            " cm): fitness"
+            f" {pc['icp']['fitness']:.3f}, inlier RMSE"
+            f" {pc['icp']['inlier_rmse_m'] * 100:.2f} cm,"
+            " correction"
             f" {pc['icp']['correction_translation_m'] * 100:.2f} cm.",
             "",
         ]

@@ -1,4 +1,5 @@
-"""Pipeline configuration: nested frozen dataclasses, loaded from YAML with strict keys."""
+"""Pipeline configuration: nested frozen dataclasses, loaded from YAML with strict
+keys."""
 
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ class PipelineConfig:
     max_duration_s: float | None = None
     """Process only this many seconds from the start (None: all)."""
     parallel_frontend: bool = True
-    """Run the frontend in its own process, streaming frames to the smoother (2 cores)."""
+    """Run the frontend in its own process, streaming frames to the smoother (2
+    cores)."""
 
 
 def load_pipeline_config(

@@ -1,10 +1,12 @@
-"""Trajectory metrics through evo: association, alignment (SE(3), Sim(3), pos+yaw, none),
+"""Trajectory metrics through evo: association, alignment (SE(3), Sim(3), pos+yaw,
+none),
 ATE and RPE with evo's statistics."""
 
 from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 from evo.core import filters, metrics, sync
@@ -45,7 +47,8 @@ class AteResult:
 
 
 def _posyaw_align(ref: PoseTrajectory3D, est: PoseTrajectory3D) -> np.ndarray:
-    """Rotation about z and translation minimizing position error (4-DoF, Horn on xy)."""
+    """Rotation about z and translation minimizing position error (4-DoF, Horn on
+    xy)."""
     p_ref, p_est = ref.positions_xyz, est.positions_xyz
     mu_r, mu_e = p_ref.mean(0), p_est.mean(0)
     a, b = (p_est - mu_e)[:, :2], (p_ref - mu_r)[:, :2]
@@ -80,7 +83,7 @@ def interpolate(traj: Trajectory, t: np.ndarray) -> Trajectory:
     return Trajectory(t, make_pose(R, p))
 
 
-AnyTrajectory = Trajectory | PoseTrajectory3D | PosePath3D
+AnyTrajectory: TypeAlias = Trajectory | PoseTrajectory3D | PosePath3D
 
 
 def _as_evo(traj: AnyTrajectory) -> PosePath3D:
@@ -90,18 +93,21 @@ def _as_evo(traj: AnyTrajectory) -> PosePath3D:
 def associate(
     ref: AnyTrajectory, est: AnyTrajectory, max_diff_s: float = 0.01
 ) -> tuple[PosePath3D, PosePath3D]:
-    """Pairs by nearest time stamp (evo's association); time-less paths pair by index."""
+    """Pairs by nearest time stamp (evo's association); time-less paths pair by
+    index."""
     r, e = _as_evo(ref), _as_evo(est)
     if not isinstance(r, PoseTrajectory3D) or not isinstance(e, PoseTrajectory3D):
         if r.num_poses != e.num_poses:
             raise InputError(
-                f"paths without time stamps need equal lengths ({r.num_poses} vs {e.num_poses})"
+                f"paths without time stamps need equal lengths ({r.num_poses} vs"
+                f" {e.num_poses})"
             )
         return r, e
     r, e = sync.associate_trajectories(r, e, max_diff=max_diff_s)
     if r.num_poses < 3:
         raise InputError(
-            f"only {r.num_poses} poses associated within {max_diff_s} s: check the time stamps"
+            f"only {r.num_poses} poses associated within {max_diff_s} s: check the"
+            " time stamps"
         )
     return r, e
 
@@ -113,7 +119,8 @@ def ate(
     max_diff_s: float = 0.01,
     interpolate_reference: bool = False,
 ) -> AteResult:
-    """Absolute trajectory error (translation and rotation parts), as evo_ape computes it.
+    """Absolute trajectory error (translation and rotation parts), as evo_ape computes
+    it.
 
     With `interpolate_reference` the reference is first interpolated at the estimate's
     times: nearest-stamp association against a 48.53 Hz ground truth would otherwise
@@ -158,7 +165,8 @@ def rpe(
     max_diff_s: float = 0.01,
     interpolate_reference: bool = False,
 ) -> dict[str, float] | None:
-    """Relative pose error (translation, m) over segments of `delta_m` metres of path."""
+    """Relative pose error (translation, m) over segments of `delta_m` metres of
+    path."""
     if (
         interpolate_reference
         and isinstance(ref, Trajectory)

@@ -30,7 +30,9 @@ def plot_results(
         for r in done:
             if r.get(y) is None or r.get(x) is None:
                 continue
-            key = ("all sequences",) if x == "sequence" else (r["sequence"],)
+            key: tuple[str, ...] = (
+                ("all sequences",) if x == "sequence" else (r["sequence"],)
+            )
             key += (f"{hue}={r.get(hue)}",) if hue else ()
             groups.setdefault(key, []).append((r[x], float(r[y])))
         fig, ax = plt.subplots(figsize=(7.5, 4.5))
@@ -53,7 +55,8 @@ def plot_results(
         if groups:
             ax.legend(fontsize=8)
         fig.tight_layout()
-        name = f"{y.replace('.', '_')}_vs_{x.replace('.', '_')}{'_by_' + hue.replace('.', '_') if hue else ''}.png"
+        by = f"_by_{hue.replace('.', '_')}" if hue else ""
+        name = f"{y.replace('.', '_')}_vs_{x.replace('.', '_')}{by}.png"
         fig.savefig(fig_dir / name, dpi=110)
         plt.close(fig)
         names.append(name)

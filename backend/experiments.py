@@ -110,13 +110,16 @@ def _sequences(path: Path, items: Any) -> tuple[SequenceSpec, ...]:
         unknown = set(item) - {"path", "simulate", "label"}
         if unknown:
             raise InputError(
-                f"{path}: unknown key sequences[{i}].{sorted(unknown)[0]}; use path, simulate, label"
+                f"{path}: unknown key sequences[{i}].{sorted(unknown)[0]}; use path,"
+                " simulate,"
+                " label"
             )
         if "path" in item:
             p = (path.parent / item["path"]).resolve()
             if not (p / "mav0").is_dir():
                 raise InputError(
-                    f"{path}: sequences[{i}].path {p} is not an ASL sequence folder (no mav0/)"
+                    f"{path}: sequences[{i}].path {p} is not an ASL sequence folder"
+                    " (no mav0/)"
                 )
             out.append(SequenceSpec(item.get("label", p.name), path=p))
         elif "simulate" in item:
@@ -128,7 +131,9 @@ def _sequences(path: Path, items: Any) -> tuple[SequenceSpec, ...]:
             bad = set(sim) - {"preset", "seed", "set"}
             if bad:
                 raise InputError(
-                    f"{path}: unknown key sequences[{i}].simulate.{sorted(bad)[0]}; use preset, seed, set"
+                    f"{path}: unknown key sequences[{i}].simulate.{sorted(bad)[0]};"
+                    " use preset,"
+                    " seed, set"
                 )
             try:
                 sim_preset_path(str(sim["preset"]))
@@ -155,7 +160,8 @@ def _override_sets(path: Path, data: dict[str, Any]) -> list[dict[str, Any]]:
     runs = data.get("runs") or []
     if not isinstance(grid, dict) or not isinstance(runs, list):
         raise InputError(
-            f"{path}: 'grid' must map dotted keys to lists; 'runs' must be a list of mappings"
+            f"{path}: 'grid' must map dotted keys to lists; 'runs' must be a list of"
+            " mappings"
         )
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
@@ -186,7 +192,8 @@ def load_experiment(path: Path, quick: bool = False) -> Experiment:
     unknown = set(data) - TOP_KEYS
     if unknown:
         raise InputError(
-            f"{path}: unknown key {sorted(unknown)[0]!r}; allowed: {', '.join(sorted(TOP_KEYS))}"
+            f"{path}: unknown key {sorted(unknown)[0]!r}; allowed:"
+            f" {', '.join(sorted(TOP_KEYS))}"
         )
     if quick and isinstance(data.get("quick"), dict):
         data = {**data, **data["quick"]}

@@ -38,7 +38,8 @@ def imu_factor(
 
 
 def bias_between(i: int, j: int, sigmas: np.ndarray) -> gtsam.BetweenFactorConstantBias:
-    """Bias random walk from B(i) to B(j); sigmas (6,) accel then gyro, over the span."""
+    """Bias random walk from B(i) to B(j); sigmas (6,) accel then gyro, over the
+    span."""
     return gtsam.BetweenFactorConstantBias(
         B(i),
         B(j),
@@ -56,7 +57,8 @@ def state_priors(
     vel_sigma: float,
     bias_sigma: np.ndarray,
 ) -> list[gtsam.NonlinearFactor]:
-    """Priors on X(i) ((6, 6) tangent covariance), V(i) (m/s) and B(i) ((6,) acc, gyro)."""
+    """Priors on X(i) ((6, 6) tangent covariance), V(i) (m/s) and B(i) ((6,) acc,
+    gyro)."""
     return [
         gtsam.PriorFactorPose3(
             X(i),
@@ -93,7 +95,8 @@ def projection_factor(
     K: gtsam.Cal3_S2,
     body_from_cam: gtsam.Pose3,
 ) -> gtsam.GenericProjectionFactorCal3_S2:
-    """Undistorted pixel of landmark j seen from keyframe i's camera at body_from_cam."""
+    """Undistorted pixel of landmark j seen from keyframe i's camera at
+    body_from_cam."""
     return gtsam.GenericProjectionFactorCal3_S2(
         pixel, noise, X(i), L(j), K, body_from_cam
     )

@@ -41,7 +41,8 @@ class InitConfig:
     max_accel_std: float = 0.15
     """At rest the std of 0.1 s accelerometer means is below this, m/s^2."""
     block_s: float = 0.1
-    """Block length whose means are compared: averages out vibration (rotors), seconds."""
+    """Block length whose means are compared: averages out vibration (rotors),
+    seconds."""
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
     """Moving start: visual-inertial alignment of the first keyframes."""
 
@@ -60,7 +61,8 @@ class InitialState:
 
 
 def is_static(conf: InitConfig, imu: ImuSamples, t0: float, t1: float) -> bool:
-    """Rest: means over short blocks stay put (white noise and vibration average out)."""
+    """Rest: means over short blocks stay put (white noise and vibration average
+    out)."""
     w = imu.slice(t0, t1)
     per_block = max(1, int(round(conf.block_s * w.rate_hz))) if len(w) > 1 else 1
     num_blocks = len(w) // per_block
@@ -92,7 +94,8 @@ def pose_covariance(
     yaw_sigma: float,
     position_sigma: float,
 ) -> np.ndarray:
-    """(6, 6) covariance loose about world z (yaw), expressed in the body-local tangent."""
+    """(6, 6) covariance loose about world z (yaw), expressed in the body-local
+    tangent."""
     R = world_from_body[:3, :3]
     cov = np.zeros((6, 6))
     cov[:3, :3] = R.T @ np.diag([tilt_sigma**2, tilt_sigma**2, yaw_sigma**2]) @ R
@@ -164,7 +167,8 @@ def initialize(
         from frontend.errors import InputError
 
         raise InputError(
-            f"init.mode is static but the device moves at t={t:.3f} s; use init.mode=auto"
+            f"init.mode is static but the device moves at t={t:.3f} s; use"
+            " init.mode=auto"
         )
     f = window.accel.mean(0)
     R = gravity_aligned_rotation(f) if not imu.gravity_removed else np.eye(3)

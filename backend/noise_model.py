@@ -28,7 +28,8 @@ class NoiseConfig:
     integration_sigma: float = 1e-4
     """Position integration noise, m/s^2/sqrt(Hz) (GTSAM's integration covariance)."""
     min_random_walk_accel: float = 1e-4
-    """Floor on the accelerometer bias random walk, m/s^3/sqrt(Hz) (keeps B(k) observable)."""
+    """Floor on the accelerometer bias random walk, m/s^3/sqrt(Hz) (keeps B(k)
+    observable)."""
     min_random_walk_gyro: float = 1e-6
     """Floor on the gyroscope bias random walk, rad/s^2/sqrt(Hz)."""
 
@@ -44,7 +45,8 @@ def continuous_covariances(
 def preintegration_params(
     conf: NoiseConfig, noise: ImuNoiseModel
 ) -> gtsam.PreintegrationCombinedParams:
-    """`PreintegrationCombinedParams` from a device model (z-up world, or no gravity)."""
+    """`PreintegrationCombinedParams` from a device model (z-up world, or no
+    gravity)."""
     gravity = 0.0 if noise.gravity_removed else GRAVITY_M_S2
     params = gtsam.PreintegrationCombinedParams.MakeSharedU(gravity)
     acc_cov, gyro_cov = continuous_covariances(noise, conf.inflation)

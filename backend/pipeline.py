@@ -1,4 +1,5 @@
-"""`Sequence` + `PipelineConfig` -> estimated trajectory (frontend, initialization, smoother)."""
+"""`Sequence` + `PipelineConfig` -> estimated trajectory (frontend, initialization,
+smoother)."""
 
 from __future__ import annotations
 
@@ -26,7 +27,13 @@ from .factors import to_pose3
 from .initialization import InitialState, InitMode, aligned_state, initialize
 from .noise_model import preintegration_params
 from .preintegration import preintegrate
-from .smoother import KeyframeObservations, SmootherMode, SmootherStats, VioSmoother
+from .smoother import (
+    KeyframeObservations,
+    SmootherMode,
+    SmootherStats,
+    State,
+    VioSmoother,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -186,7 +193,7 @@ class _Estimator:
         self.out_states: list = []
         self.kf_t: list[float] = []
         self.kf_states: list = []
-        self.last = None  # (time, state) of the newest keyframe
+        self.last: tuple[float, State] | None = None  # newest keyframe (time, state)
         self.prev_obs: KeyframeObservations | None = None
         self.use_stereo = (
             len(seq.cameras) > 1
@@ -250,8 +257,8 @@ class _Estimator:
             self._begin(aligned_state(keyframes[0][0], result))
         elif keyframes[-1][0] - keyframes[0][0] > conf.alignment.max_window_s:
             logger.warning(
-                "moving start: no visual-inertial alignment within %.1f s; "
-                "approximate start",
+                "moving start: no visual-inertial alignment within %.1f s;"
+                " approximate start",
                 conf.alignment.max_window_s,
             )
             self._begin(self.fallback)

@@ -21,7 +21,8 @@ from .pipeline import RunResult  # noqa: E402
 def plot_top_and_side(
     path: Path, series: list[tuple[str, np.ndarray, dict[str, Any]]]
 ) -> None:
-    """Top (x-y) and side (x-z) views of trajectories: (label, (N, 3) metres, plot style)."""
+    """Top (x-y) and side (x-z) views of trajectories: (label, (N, 3) metres, plot
+    style)."""
     fig, axs = plt.subplots(1, 2, figsize=(12.5, 5))
     for ax, (i, j, title) in zip(
         axs, ((0, 1, "top view (x-y)"), (0, 2, "side view (x-z)")), strict=True
@@ -57,6 +58,7 @@ def _error_figure(path: Path, t: np.ndarray, err: np.ndarray) -> None:
 
 def _bias_figure(path: Path, seq: Sequence, result: RunResult) -> None:
     kf, gt = result.keyframes, seq.ground_truth
+    assert kf.gyro_bias is not None and kf.accel_bias is not None
     fig, axs = plt.subplots(1, 2, figsize=(12, 4))
     t0 = kf.timestamps[0]
     for ax, name, est, ref, unit in (
@@ -128,13 +130,20 @@ def write_report(
     lines = [
         f"# mobivio run: {seq.name}",
         "",
-        f"- {metrics['num_frames']} frames, {metrics['num_keyframes']} keyframes, {metrics['num_landmarks']} landmarks;"
-        f" initialization: **{metrics['init_method']}**; window {metrics['lag_s']:.3g} s",
-        f"- Time: {t['total_s']:.1f} s for {t['sequence_s']:.1f} s of data (real-time factor {t['real_time_factor']:.2f});"
-        f" frontend {t['frontend_ms_per_frame']:.1f} ms/frame; smoother update p50 {t['update_ms_p50']:.1f} ms,"
+        f"- {metrics['num_frames']} frames, {metrics['num_keyframes']} keyframes,"
+        f" {metrics['num_landmarks']} landmarks;"
+        f" initialization: **{metrics['init_method']}**; window {metrics['lag_s']:.3g}"
+        " s",
+        f"- Time: {t['total_s']:.1f} s for {t['sequence_s']:.1f} s of data (real-time"
+        " factor"
+        f" {t['real_time_factor']:.2f});"
+        f" frontend {t['frontend_ms_per_frame']:.1f} ms/frame; smoother update p50"
+        f" {t['update_ms_p50']:.1f} ms,"
         f" p95 {t['update_ms_p95']:.1f} ms",
-        f"- Recoveries: {metrics['num_recoveries']} {metrics['recoveries'] or ''}; dropped frames:"
-        f" {metrics['dropped_frames'] or 'none'}; zero-velocity keyframes: {metrics['zupt_keyframes']}",
+        f"- Recoveries: {metrics['num_recoveries']} {metrics['recoveries'] or ''};"
+        " dropped frames:"
+        f" {metrics['dropped_frames'] or 'none'}; zero-velocity keyframes:"
+        f" {metrics['zupt_keyframes']}",
         "",
     ]
     if "ate" in metrics:
@@ -142,9 +151,12 @@ def write_report(
         lines += [
             "## Accuracy (evo, SE(3) alignment)",
             "",
-            "| ATE RMSE (m) | % of path | mean (m) | max (m) | rotation RMSE (deg) | path (m) |",
+            "| ATE RMSE (m) | % of path | mean (m) | max (m) | rotation RMSE (deg) |"
+            " path (m) |",
             "| --- | --- | --- | --- | --- | --- |",
-            f"| {m['rmse_m']:.4f} | {m['rmse_percent_of_path']:.3f} | {m['mean_m']:.4f} | {m['max_m']:.4f} |"
+            f"| {m['rmse_m']:.4f} | {m['rmse_percent_of_path']:.3f} |"
+            f" {m['mean_m']:.4f} |"
+            f" {m['max_m']:.4f} |"
             f" {m['rot_rmse_deg']:.3f} | {m['path_length_m']:.2f} |",
             "",
         ]

@@ -19,7 +19,8 @@ def _named(kind: str, name_or_path: str) -> Path:
     if not candidate.is_file():
         known = sorted(p.stem for p in (CONFIGS_DIR / kind).glob("*.yaml"))
         raise MissingInputError(
-            f"{kind} {name_or_path!r} not found; use a file path or one of: {', '.join(known)}"
+            f"{kind} {name_or_path!r} not found; use a file path or one of:"
+            f" {', '.join(known)}"
         )
     return candidate
 

@@ -1,4 +1,5 @@
-"""The run folder: config, trajectory (TUM), states, landmarks (PLY), metrics, report."""
+"""The run folder: config, trajectory (TUM), states, landmarks (PLY), metrics,
+report."""
 
 from __future__ import annotations
 
@@ -41,9 +42,19 @@ def states_csv(traj: Trajectory) -> str:
 
 
 def write_ply(path: Path, points: np.ndarray) -> None:
-    """Points (N, 3) as PLY (open3d; it refuses empty clouds, which get a bare header)."""
+    """Points (N, 3) as PLY (open3d; it refuses empty clouds, which get a bare
+    header)."""
     if len(points) == 0:
-        header = "ply\nformat ascii 1.0\nelement vertex 0\nproperty double x\nproperty double y\nproperty double z\nend_header\n"
+        header = "".join(
+            f"{line}\n"
+            for line in (
+                "ply",
+                "format ascii 1.0",
+                "element vertex 0",
+                *(f"property double {c}" for c in "xyz"),
+                "end_header",
+            )
+        )
         write_text_atomic(path, header)
         return
     import open3d as o3d
@@ -52,7 +63,7 @@ def write_ply(path: Path, points: np.ndarray) -> None:
         o3d.utility.Vector3dVector(points.astype(np.float64))
     )
     tmp = path.with_name(path.name + ".tmp.ply")
-    if not o3d.io.write_point_cloud(str(tmp), cloud):
+    if not o3d.io.write_point_cloud(tmp, cloud):
         raise OSError(f"{path}: could not write point cloud")
     tmp.replace(path)
 

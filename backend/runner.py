@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import logging
+import multiprocessing
 import os
 import platform
 import shutil
@@ -172,12 +174,32 @@ def _ray_run(runs: list[tuple[RunSpec, str, str]], address: str | None, jobs: in
             yield r, ray.get(ref)
 
 
+@contextlib.contextmanager
+def _one_math_thread_per_process():
+    """Environment for worker processes: one BLAS/OpenMP thread each (as Ray gives its
+    1-CPU tasks), so `jobs` runs share the cores without oversubscription and the
+    numbers equal Ray's to the last digit (threaded BLAS reorders sums)."""
+    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {k: os.environ.get(k) for k in names}
+    os.environ.update({k: "1" for k in names if saved[k] is None})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+
+
 def _local_run(runs: list[tuple[RunSpec, str, str]], jobs: int):
     if jobs <= 1:
         for r in runs:
             yield r, execute_run(*r)
         return
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    spawn = multiprocessing.get_context("spawn")  # fresh interpreters see the env
+    with (
+        _one_math_thread_per_process(),
+        ProcessPoolExecutor(max_workers=jobs, mp_context=spawn) as pool,
+    ):
         futures = {pool.submit(execute_run, *r): r for r in runs}
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
@@ -317,10 +339,8 @@ def metadata(exp: Experiment) -> dict[str, Any]:
         "scipy",
         "ray",
     ):
-        try:
+        with contextlib.suppress(md.PackageNotFoundError):
             versions[pkg] = md.version(pkg)
-        except md.PackageNotFoundError:
-            pass
     try:
         commit = (
             subprocess.run(

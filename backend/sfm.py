@@ -47,7 +47,8 @@ class SfmConfig:
     """Triangulation angle the initial pair needs, degrees (COLMAP's 16 fails on short
     hand-held clips whose matched frames are close together)."""
     loop_detection: bool = False
-    """Vocabulary-tree loop detection in sequential matching (needs a vocabulary file)."""
+    """Vocabulary-tree loop detection in sequential matching (needs a vocabulary
+    file)."""
     refine_focal_length: bool = False
     """Bundle adjustment refines the focal length."""
     refine_extra_params: bool = False

@@ -29,6 +29,9 @@ from .preintegration import largest_gap_s, preintegrate
 
 logger = logging.getLogger(__name__)
 
+State = tuple[np.ndarray, np.ndarray, gtsam.imuBias.ConstantBias]
+"""A keyframe's (world_from_body (4, 4), velocity (3,) m/s, bias)."""
+
 
 class BiasModel(StrEnum):
     RANDOM_WALK = "random_walk"
@@ -89,7 +92,8 @@ class VisionConfig:
     max_depth_m: float = 30.0
     """Landmarks triangulated farther are rejected, metres."""
     min_parallax_deg: float = 2.0
-    """Mono landmarks need this much angle between their first and last rays, degrees."""
+    """Mono landmarks need this much angle between their first and last rays,
+    degrees."""
     min_mono_observations: int = 3
     """Keyframes a mono track needs before it becomes a landmark."""
     use_stereo: bool = True
@@ -103,7 +107,8 @@ class ZuptConfig:
     enabled: bool = True
     """Zero-velocity factors while the device rests."""
     max_flow_px: float = 0.3
-    """Median feature motion between keyframes below which the camera is still, pixels."""
+    """Median feature motion between keyframes below which the camera is still,
+    pixels."""
     max_gyro_std: float = 0.01
     """and the gyro std below this, rad/s."""
     sigma_velocity: float = 0.005
@@ -226,7 +231,8 @@ class VioSmoother:
 
         start = time.perf_counter()
         try:
-            self.smoother.update(graph, values, stamps)
+            # gtsam's stub wants Mapping[SupportsInt, ...]: dict keys are invariant
+            self.smoother.update(graph, values, stamps)  # type: ignore[arg-type]
             for _ in range(self.conf.extra_iterations):
                 self.smoother.update()
         except RuntimeError as exc:  # GTSAM's indeterminant system and friends
@@ -313,7 +319,8 @@ class VioSmoother:
         return world_from_cam[:3, :3] @ p + world_from_cam[:3, 3]
 
     def _mono_point(self, buffer: list[tuple[int, np.ndarray]]) -> np.ndarray | None:
-        """Multi-view DLT from buffered keyframe observations and current pose estimates."""
+        """Multi-view DLT from buffered keyframe observations and current pose
+        estimates."""
         rows, rays = [], []
         for k, xy in buffer:
             cam_from_world = np.linalg.inv(
@@ -521,9 +528,10 @@ class VioSmoother:
     def batch_solution(
         self,
     ) -> dict[int, tuple[np.ndarray, np.ndarray, gtsam.imuBias.ConstantBias]]:
-        """Levenberg-Marquardt over every factor added, started at the causal estimates."""
+        """Levenberg-Marquardt over every factor added, started at the causal
+        estimates."""
         initial = gtsam.Values()
-        for key in self.full_values.keys():
+        for key in self.full_values.keys():  # noqa: SIM118 (gtsam.Values is not iterable)
             sym = gtsam.Symbol(key)
             c, i = chr(sym.chr()), sym.index()
             if c == "x" and i in self.estimates:

@@ -1,4 +1,5 @@
-"""Load a trajectory from what users have: TUM, KITTI, EuRoC CSV, run and SfM folders."""
+"""Load a trajectory from what users have: TUM, KITTI, EuRoC CSV, run and SfM
+folders."""
 
 from __future__ import annotations
 
@@ -22,7 +23,8 @@ RUN_FILES = (
 
 
 def read_kitti(path: Path) -> Trajectory:
-    """KITTI poses (12 numbers per line, row-major 3x4); timestamps are the row index."""
+    """KITTI poses (12 numbers per line, row-major 3x4); timestamps are the row
+    index."""
     first, rest = read_numeric_csv(path, 12, delimiter=None)
     values = np.column_stack([first, rest]).reshape(-1, 3, 4)
     return Trajectory(
@@ -32,7 +34,8 @@ def read_kitti(path: Path) -> Trajectory:
 
 
 def load_for_evaluation(path: Path):  # -> PoseTrajectory3D | PosePath3D
-    """Files through evo's own readers (so numbers equal evo_ape's), folders through ours.
+    """Files through evo's own readers (so numbers equal evo_ape's), folders through
+    ours.
 
     evo keeps what real files contain (repeated stamps, KITTI paths without time);
     our `Trajectory` contract does not allow those, so files stay evo objects here.

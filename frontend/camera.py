@@ -1,4 +1,5 @@
-"""Camera projection with lens distortion (OpenCV conventions, pixel centres at integers)."""
+"""Camera projection with lens distortion (OpenCV conventions, pixel centres at
+integers)."""
 
 from __future__ import annotations
 

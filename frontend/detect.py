@@ -1,4 +1,5 @@
-"""Corner detection spread over the image: Shi-Tomasi, a grid cap and a minimum distance."""
+"""Corner detection spread over the image: Shi-Tomasi, a grid cap and a minimum
+distance."""
 
 from __future__ import annotations
 
@@ -31,7 +32,8 @@ class DetectorConfig:
 def detect(
     conf: DetectorConfig, image: np.ndarray, existing: np.ndarray, num_wanted: int
 ) -> np.ndarray:
-    """Up to `num_wanted` new corners (K, 2), away from `existing` (N, 2) and evenly spread."""
+    """Up to `num_wanted` new corners (K, 2), away from `existing` (N, 2) and evenly
+    spread."""
     if num_wanted <= 0:
         return np.empty((0, 2))
     h, w = image.shape
@@ -52,7 +54,8 @@ def detect(
     if corners is None:
         return np.empty((0, 2))
     corners = corners.reshape(-1, 2).astype(np.float64)
-    # bucketing: each grid cell holds at most its share of max_features (existing included)
+    # bucketing: each grid cell holds at most its share of max_features (existing
+    # included)
     cell_h, cell_w = h / conf.grid_rows, w / conf.grid_cols
     cap = int(np.ceil(conf.max_features / (conf.grid_rows * conf.grid_cols)))
 

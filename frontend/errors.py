@@ -2,7 +2,8 @@
 
 
 class InputError(ValueError):
-    """A file, value or setting given by the user is wrong; the message says how to fix it."""
+    """A file, value or setting given by the user is wrong; the message says how to fix
+    it."""
 
 
 class MissingInputError(InputError, FileNotFoundError):

@@ -11,7 +11,8 @@ from .types import ImuSamples
 def body_rotation(
     imu: ImuSamples, t0: float, t1: float, gyro_bias: np.ndarray | None = None
 ) -> np.ndarray:
-    """(3, 3) body_t0_from_body_t1, integrating linearly interpolated gyro over [t0, t1]."""
+    """(3, 3) body_t0_from_body_t1, integrating linearly interpolated gyro over [t0,
+    t1]."""
     if t1 <= t0 or len(imu) < 2:
         return np.eye(3)
     t = imu.timestamps

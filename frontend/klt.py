@@ -34,7 +34,8 @@ def track(
     image_size: tuple[int, int] | None = None,
     check_backward: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Track (N, 2) points from image image0 to image image1; returns (positions (N, 2), ok (N,) bool)."""
+    """Track (N, 2) points from image0 to image1; returns (positions (N, 2), ok (N,)
+    bool)."""
     if len(points) == 0:
         return np.empty((0, 2)), np.zeros(0, bool)
     p0 = points.astype(np.float32).reshape(-1, 1, 2)
@@ -45,15 +46,15 @@ def track(
     )
     win = (conf.window_px, conf.window_px)
     flags = 0
-    p1 = None
+    start = p0.copy()  # ignored unless flags says otherwise
     if guess is not None:
-        p1 = guess.astype(np.float32).reshape(-1, 1, 2).copy()
+        start = guess.astype(np.float32).reshape(-1, 1, 2).copy()
         flags = cv2.OPTFLOW_USE_INITIAL_FLOW
     p1, st1, _ = cv2.calcOpticalFlowPyrLK(
         image0,
         image1,
         p0,
-        p1,
+        start,
         winSize=win,
         maxLevel=conf.levels,
         criteria=criteria,
@@ -74,13 +75,13 @@ def track(
         )
         fb = np.linalg.norm((pb - p0).reshape(-1, 2), axis=1)
         ok &= (st2.ravel() == 1) & (fb < conf.max_fb_error_px)
-    p1 = p1.reshape(-1, 2).astype(np.float64)
+    out = np.asarray(p1).reshape(-1, 2).astype(np.float64)
     if image_size is not None:
         w, h = image_size
         ok &= (
-            (p1[:, 0] >= 0)
-            & (p1[:, 0] <= w - 1)
-            & (p1[:, 1] >= 0)
-            & (p1[:, 1] <= h - 1)
+            (out[:, 0] >= 0)
+            & (out[:, 0] <= w - 1)
+            & (out[:, 1] >= 0)
+            & (out[:, 1] <= h - 1)
         )
-    return p1, ok
+    return out, ok

@@ -37,7 +37,8 @@ def _vec3(name: str, value: object) -> np.ndarray:
 
 @dataclass(frozen=True, kw_only=True)
 class ImuNoiseModel:
-    """Noise of one IMU: white noise per sample (A, Omega), bias random walk, turn-on bias."""
+    """Noise of one IMU: white noise per sample (A, Omega), bias random walk, turn-on
+    bias."""
 
     name: str = "unnamed"
     """Human-readable device name."""
@@ -62,7 +63,8 @@ class ImuNoiseModel:
     suggested_lag_s: float | None = None
     """Smoother window suggested by the Allan analysis, seconds."""
     gravity_removed: bool = False
-    """True when the accelerometer stream has gravity subtracted (phone linear accel)."""
+    """True when the accelerometer stream has gravity subtracted (phone linear
+    accel)."""
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.rate_hz) and self.rate_hz > 0):

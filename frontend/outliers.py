@@ -1,4 +1,5 @@
-"""Geometric outlier rejection between two views: essential matrix with USAC, gyro check."""
+"""Geometric outlier rejection between two views: essential matrix with USAC, gyro
+check."""
 
 from __future__ import annotations
 
@@ -19,9 +20,11 @@ class OutlierConfig:
     confidence: float = 0.999
     """RANSAC confidence."""
     min_parallax_px: float = 1.5
-    """Below this median rotation-compensated flow the essential matrix is ill-posed: skip it."""
+    """Below this median rotation-compensated flow the essential matrix is ill-posed:
+    skip it."""
     max_gyro_disagreement_deg: float = 5.0
-    """An essential matrix whose rotation differs more from the gyro is rejected (flips)."""
+    """An essential matrix whose rotation differs more from the gyro is rejected
+    (flips)."""
     min_points: int = 12
     """Fewer tracks than this: no geometric check."""
 

@@ -27,7 +27,8 @@ def _trails(tracks: Tracks, frame: int, history: int) -> dict[int, np.ndarray]:
 def draw_tracks(
     seq: Sequence, tracks: Tracks, frame: int, history: int = 10
 ) -> np.ndarray:
-    """BGR image: cam0 with track trails (colour = age), and cam1 matches beside it if any."""
+    """BGR image: cam0 with track trails (colour = age), and cam1 matches beside it if
+    any."""
     left = cv2.cvtColor(seq.images[0].load(frame), cv2.COLOR_GRAY2BGR)
     for trail in _trails(tracks, frame, history).values():
         age = min(len(trail), history) / history
@@ -63,13 +64,14 @@ def draw_tracks(
     canvas = np.hstack([left, right])
     width = left.shape[1]
     left_rows = (tracks.frame_idx == frame) & (tracks.cameras() == 0)
-    pos = dict(
+    pos: dict[int, np.ndarray] = dict(
         zip(tracks.track_id[left_rows].tolist(), tracks.uv[left_rows], strict=True)
     )
     for tid, uv_r in zip(
         tracks.track_id[right_rows], tracks.uv[right_rows], strict=True
     ):
-        a = tuple(int(v) for v in np.round(pos[int(tid)]))
+        uv_l = np.round(pos[int(tid)])
+        a = (int(uv_l[0]), int(uv_l[1]))
         b = (int(round(uv_r[0])) + width, int(round(uv_r[1])))
         cv2.line(canvas, a, b, (0, 200, 0), 1, cv2.LINE_AA)
         cv2.circle(canvas, b, 2, (0, 0, 255), -1, cv2.LINE_AA)

@@ -35,7 +35,8 @@ def _homography(
 def local_affines(
     model: CameraModel, uv_anchor: np.ndarray, H: np.ndarray
 ) -> np.ndarray:
-    """(N, 2, 2) Jacobians of anchor pixel -> current pixel through undistort, H, distort."""
+    """(N, 2, 2) Jacobians of anchor pixel -> current pixel through undistort, H,
+    distort."""
     n = len(uv_anchor)
     probes = np.concatenate(
         [uv_anchor, uv_anchor + [STEP_PX, 0], uv_anchor + [0, STEP_PX]]
@@ -53,7 +54,8 @@ def neighbour_affines(
     num_neighbours: int = 10,
     groups: np.ndarray | None = None,
 ) -> np.ndarray | None:
-    """(N, 2, 2) local affines from each point's nearest neighbours (robust reweighting).
+    """(N, 2, 2) local affines from each point's nearest neighbours (robust
+    reweighting).
 
     With `groups`, neighbours come from the same group only (each group needs more than
     `num_neighbours` points): groups sit 1e6 px apart along a third KD-tree axis.
@@ -131,7 +133,8 @@ def refine(
     uv_now: np.ndarray,
     window_px: int = 11,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Refined positions (N, 2), success (N,) and KLT residual (N,) of points in `image`.
+    """Refined positions (N, 2), success (N,) and KLT residual (N,) of points in
+    `image`.
 
     A small window (11 px) keeps patches off nearby occlusion edges, which pull them.
     """
@@ -173,12 +176,12 @@ def refine(
         mosaic, centres = _mosaic(
             images, anchors[s], uv_anchor[s], affines[s], image.shape
         )
-        p1 = uv_now[s].astype(np.float32).reshape(-1, 1, 2).copy()
+        start_px = uv_now[s].astype(np.float32).reshape(-1, 1, 2).copy()
         p1, st, err = cv2.calcOpticalFlowPyrLK(
             mosaic,
             image,
             centres.astype(np.float32).reshape(-1, 1, 2),
-            p1,
+            start_px,
             winSize=(window, window),
             maxLevel=0,
             criteria=criteria,

@@ -1,4 +1,5 @@
-"""Stereo matching of left features into the right image: KLT + epipolar check + depth."""
+"""Stereo matching of left features into the right image: KLT + epipolar check +
+depth."""
 
 from __future__ import annotations
 

@@ -39,8 +39,10 @@ class TrackTableBuilder:
         self._files = None
         if self.spill_dir is not None:
             self.spill_dir.mkdir(parents=True, exist_ok=True)
+            # kept open while rows arrive, closed by save()
             self._files = {
-                k: open(self.spill_dir / f"{k}.raw", "wb") for k in ROW_FIELDS
+                k: open(self.spill_dir / f"{k}.raw", "wb")  # noqa: SIM115
+                for k in ROW_FIELDS
             }
 
     def add(
@@ -94,7 +96,7 @@ class TrackTableBuilder:
 
     def save(self, path: Path, frame_timestamps, keyframe, frame_status) -> None:
         """Write `tracks.npz` (the format of `Tracks.save`) atomically."""
-        if self._files is None:
+        if self._files is None or self.spill_dir is None:
             self.build(frame_timestamps, keyframe, frame_status).save(path)
             return
         for f in self._files.values():

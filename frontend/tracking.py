@@ -47,13 +47,16 @@ class FrontendConfig:
     use_anchor_refinement: bool = True
     """Re-track each feature from its anchor image to stop frame-to-frame drift."""
     refine_window_px: int = 11
-    """KLT window of the anchor refinement, pixels (small: keeps off occlusion edges)."""
+    """KLT window of the anchor refinement, pixels (small: keeps off occlusion
+    edges)."""
     max_anchor_disagreement_px: float = 1.0
     """Drop a track whose anchor refinement moves it more than this, pixels."""
     keyframe_threshold_px: float = 0.5
-    """Epipolar threshold of the keyframe checks, pixels (tracks are refined, so tight)."""
+    """Epipolar threshold of the keyframe checks, pixels (tracks are refined, so
+    tight)."""
     num_check_keyframes: int = 3
-    """At a keyframe, tracks are checked against this many recent keyframes' positions."""
+    """At a keyframe, tracks are checked against this many recent keyframes'
+    positions."""
     blank_max_std: float = 2.0
     """An image whose intensity std is below this is blank (grey levels)."""
     saturated_fraction: float = 0.8
@@ -197,7 +200,8 @@ class _Frontend:
         )
 
     def step(self, i: int, t: float, image: np.ndarray) -> tuple[_Live, bool]:
-        """Process one good frame; returns the live tracks and whether it is a keyframe."""
+        """Process one good frame; returns the live tracks and whether it is a
+        keyframe."""
         self._t = time.perf_counter()
         live = self.live
         if self.prev is not None and len(live):
@@ -248,7 +252,8 @@ class _Frontend:
         return live.keep(res.inliers)
 
     def _refine(self, image: np.ndarray, live: _Live, uv: np.ndarray, ok: np.ndarray):
-        """Align each track's warped birth patch with the current image (see refine.py)."""
+        """Align each track's warped birth patch with the current image (see
+        refine.py)."""
         out, good = uv.copy(), ok.copy()
         sel = np.flatnonzero(ok)
         ref, ref_ok, _ = refine(
@@ -291,7 +296,8 @@ class _Frontend:
         )
 
     def _check_against_keyframes(self, t: float, live: _Live) -> _Live:
-        """Epipolar tests over the longer baselines to recent keyframes: catch slow slides
+        """Epipolar tests over the longer baselines to recent keyframes: catch slow
+        slides
         (features on occlusion boundaries) that no single frame-to-frame test sees."""
         keep = np.ones(len(live), bool)
         for t_kf, ids_kf, xy_kf in self.kfs:

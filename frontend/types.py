@@ -163,7 +163,8 @@ class ImageStream:
         _check_timestamps(f"{self.camera} image timestamps", self.timestamps)
         if len(self.paths) != len(self.timestamps):
             raise InputError(
-                f"{self.camera}: {len(self.paths)} paths for {len(self.timestamps)} timestamps"
+                f"{self.camera}: {len(self.paths)} paths for {len(self.timestamps)}"
+                " timestamps"
             )
 
     def __len__(self) -> int:

@@ -34,11 +34,15 @@ def speed(seq_dir: Path) -> None:
         wall = (time.perf_counter() - start) * 1e3 / stats.num_frames
         stages = " ".join(f"{k} {v:.2f}" for k, v in sorted(stats.timing_ms.items()))
         print(
-            f"{seq.name} {name}: {wall:.1f} ms/frame wall (incl. PNG decoding) | stages ms: {stages}"
+            f"{seq.name} {name}: {wall:.1f} ms/frame wall (incl. PNG decoding) |"
+            " stages ms:"
+            f" {stages}"
         )
         print(
-            f"  {stats.mean_features_per_frame:.0f} features/frame, {stats.mean_stereo_matches_per_frame:.0f}"
-            f" stereo matches/frame, median track {stats.median_track_length:.0f} frames"
+            f"  {stats.mean_features_per_frame:.0f} features/frame,"
+            f" {stats.mean_stereo_matches_per_frame:.0f}"
+            f" stereo matches/frame, median track {stats.median_track_length:.0f}"
+            " frames"
         )
 
 
@@ -56,17 +60,23 @@ def accuracy(seq_dir: Path) -> None:
     rate = 1.0 / float(seq.images[0].timestamps[1] - seq.images[0].timestamps[0])
     print(
         f"{seq_dir.name} ({rate:.0f} Hz, {'stereo' if seq.is_stereo else 'mono'}): "
-        f"{stats.mean_features_per_frame:.0f} features/frame, median track length {acc.median_track_length:.0f} frames, "
-        f"observations > 2 px off: {100 * acc.fraction_observations_off:.2f} %, tracks ever > 2 px off: "
-        f"{100 * acc.fraction_tracks_off:.1f} %, median error {acc.median_error_px:.3f} px"
+        f"{stats.mean_features_per_frame:.0f} features/frame, median track length"
+        f" {acc.median_track_length:.0f} frames, "
+        f"observations > 2 px off: {100 * acc.fraction_observations_off:.2f} %, tracks"
+        " ever > 2 px"
+        " off: "
+        f"{100 * acc.fraction_tracks_off:.1f} %, median error"
+        f" {acc.median_error_px:.3f} px"
     )
     if seq.is_stereo:
         st = stereo_depth_accuracy(
             oracle, tracks, StereoRig.from_calibrations(seq.cameras[0], seq.cameras[1])
         )
         print(
-            f"  stereo depth at 2.5-3.5 m ({st.num_near} matches): median error {100 * st.median_relative_error:.2f} %,"
-            f" p95 {100 * st.p95_relative_error:.1f} %, within 5 %: {100 * st.fraction_within_5pct:.1f} %"
+            f"  stereo depth at 2.5-3.5 m ({st.num_near} matches): median error"
+            f" {100 * st.median_relative_error:.2f} %,"
+            f" p95 {100 * st.p95_relative_error:.1f} %, within 5 %:"
+            f" {100 * st.fraction_within_5pct:.1f} %"
         )
     print(
         "  "

@@ -62,7 +62,9 @@ def main() -> None:
     print(f"log: {log_path.name}, {len(log.samples)} samples x 6 axes")
     print(
         f"read {t1 - t0:.2f} s | analysis {t2 - t1:.2f} s | figures {t3 - t2:.2f} s | "
-        f"exports {t4 - t3:.2f} s | analysis+figures+exports {t4 - t1:.2f} s | total {t4 - t0:.2f} s"
+        f"exports {t4 - t3:.2f} s | analysis+figures+exports {t4 - t1:.2f} s | total"
+        f" {t4 - t0:.2f}"
+        " s"
     )
 
 

@@ -73,7 +73,8 @@ def main() -> None:
     noise = load_device(device_path("asus_tf201"))
     print(f"window {args.window_s:g} s, hand-held tablet motion, noise-free IMU")
     print(
-        f"{'rate Hz':>8} {'substeps':>8} {'pos mm (median / max)':>24} {'rot mrad (median / max)':>26}"
+        f"{'rate Hz':>8} {'substeps':>8} {'pos mm (median / max)':>24}"
+        f" {'rot mrad (median / max)':>26}"
     )
     for rate in (48.53, 100.0, 200.0):
         errs = {n: [] for n in (1, 4, 16)}

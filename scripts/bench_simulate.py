@@ -39,7 +39,8 @@ def main() -> None:
             sum(p.stat().st_size for p in Path(tmp).rglob("*") if p.is_file()) / 1e6
         )
     print(
-        f"preset {args.preset}: {elapsed:.1f} s wall (including start-up), {size_mb:.0f} MB written"
+        f"preset {args.preset}: {elapsed:.1f} s wall (including start-up),"
+        f" {size_mb:.0f} MB written"
     )
 
 

@@ -4,7 +4,8 @@ Simulates (into --work, reused when present) the stereo `euroc` preset (60 s) an
 mono `tablet` preset (30 s) for several seeds, runs the fixed-lag smoother (and the
 batch solution on the same tracks) and prints ATE (SE(3), evo) of the causal per-frame
 trajectory as % of path length, keyframe ATE as first estimated (causal), as smoothed
-by the fixed-lag window and by batch smoothing, the fixed-lag/batch ratio, real-time factor, update p50/p95 and recoveries.
+by the fixed-lag window and by batch smoothing, the fixed-lag/batch ratio, real-time
+factor, update p50/p95 and recoveries.
 
     .venv/bin/python scripts/bench_vio.py [--seeds 0 1 2 3 4] [--presets euroc tablet]
 """
@@ -78,7 +79,8 @@ def main() -> None:
             rows.append((preset, seed, m))
     print(
         f"\n{'preset':8} {'seed':>4} {'path m':>7} {'ATE cm':>7} {'% path':>7} "
-        f"{'kf causal':>9} {'kf FL':>7} {'kf batch':>8} {'FL/batch':>8} {'causal/b':>8} "
+        f"{'kf causal':>9} {'kf FL':>7} {'kf batch':>8} {'FL/batch':>8}"
+        f" {'causal/b':>8} "
         f"{'RTF':>5} {'upd p50':>7} {'upd p95':>7} {'recov':>5}"
     )
     for preset, seed, m in rows:

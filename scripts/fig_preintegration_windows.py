@@ -8,7 +8,7 @@ at `--allan-tau` (rotor vibration is far above the datasheet's noise and not whi
 its Allan deviation falls faster than tau^-1/2, so the density is read at the time
 scale of the windows, not from the per-sample sigma).
 
-    .venv/bin/python scripts/fig_preintegration_windows.py [--out docs/figures/preintegration_windows.png]
+    .venv/bin/python scripts/fig_preintegration_windows.py [--out PNG] [--allan-tau S]
 """
 
 from __future__ import annotations
@@ -119,7 +119,8 @@ def main() -> None:
     )
     print(
         f"{'noise model':44} {'x':>4} {'window s':>8} {'pos err med m':>13} "
-        f"{'3 sigma m':>9} {'pos in %':>8} {'rot err med':>11} {'3 sigma':>8} {'rot in %':>8}"
+        f"{'3 sigma m':>9} {'pos in %':>8} {'rot err med':>11} {'3 sigma':>8}"
+        f" {'rot in %':>8}"
     )
     for c, (model, inflation, colour, style) in enumerate(curves):
         params = preintegration_params(NoiseConfig(inflation=inflation), model)
@@ -171,8 +172,10 @@ def main() -> None:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
     fig.suptitle(
-        f"EuRoC V1_01 in flight ({len(starts)} windows each, ground-truth biases): error vs 3σ"
-        f" of the datasheet noise\nand of the noise measured on the vehicle at rest with its"
+        f"EuRoC V1_01 in flight ({len(starts)} windows each, ground-truth biases):"
+        " error vs 3σ"
+        " of the datasheet noise\nand of the noise measured on the vehicle at rest"
+        " with its"
         f" rotors running ({rest_s:.1f} s, Allan density at τ = {args.allan_tau:g} s)"
     )
     fig.tight_layout()

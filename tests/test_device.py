@@ -58,23 +58,28 @@ def test_save_load_round_trip(tmp_path, tablet_noise):
             "missing 'gyroscope:'",
         ),
         (
-            "rate_hz: 50\naccelerometer: {sigma: 0.02}\ngyroscope: {sigma_per_sample: 0.001}\n",
+            "rate_hz: 50\naccelerometer: {sigma: 0.02}\ngyroscope:"
+            " {sigma_per_sample: 0.001}\n",
             "unknown key accelerometer.sigma",
         ),
         (
-            "rate_hz: -1\naccelerometer: {sigma_per_sample: 0.02}\ngyroscope: {sigma_per_sample: 0.001}\n",
+            "rate_hz: -1\naccelerometer: {sigma_per_sample: 0.02}\ngyroscope:"
+            " {sigma_per_sample: 0.001}\n",
             "rate_hz must be a positive",
         ),
         (
-            "rate_hz: 50\naccelerometer: {sigma_per_sample: 0.02}\ngyroscope: {sigma_per_sample: 0.9}\n",
+            "rate_hz: 50\naccelerometer: {sigma_per_sample: 0.02}\ngyroscope:"
+            " {sigma_per_sample: 0.9}\n",
             "rad/s",
         ),
         (
-            "rate_hz: 50\naccelerometer: {sigma_per_sample: [0.02, 0.03]}\ngyroscope: {sigma_per_sample: 0.001}\n",
+            "rate_hz: 50\naccelerometer: {sigma_per_sample: [0.02, 0.03]}\ngyroscope:"
+            " {sigma_per_sample: 0.001}\n",
             "3 numbers",
         ),
         (
-            "rate_hz: 100\naccelerometer: {sigma_per_sample: 0.02, noise_density: 0.02}\n"
+            "rate_hz: 100\naccelerometer:"
+            " {sigma_per_sample: 0.02, noise_density: 0.02}\n"
             "gyroscope: {sigma_per_sample: 0.001}\n",
             "disagrees",
         ),

@@ -12,7 +12,10 @@ from frontend.errors import InputError
 
 from .conftest import ROOT, run_cli
 
-TINY_SIM = "{duration_s: 2.0, camera.rate_hz: 15, motion.handheld.static_start_s: 0.5, scene.num_boxes: 4}"
+TINY_SIM = (
+    "{duration_s: 2.0, camera.rate_hz: 15, motion.handheld.static_start_s: 0.5,"
+    " scene.num_boxes: 4}"
+)
 TIMING = ("timing.real_time_factor",)
 
 
@@ -38,12 +41,27 @@ def table(out):
     )
 
 
+def assert_same_tables(a: list[dict], b: list[dict]) -> None:
+    """Equal, numbers to 1e-9 relative: GTSAM's multithreaded (TBB) sums in the
+    moving-start bundle adjustment vary in their last bits from run to run."""
+    assert [r.keys() for r in a] == [r.keys() for r in b]
+    for ra, rb in zip(a, b, strict=True):
+        for k in ra:
+            try:
+                x, y = float(ra[k]), float(rb[k])
+            except ValueError:
+                assert ra[k] == rb[k], (k, ra, rb)
+                continue
+            assert x == pytest.approx(y, rel=1e-9, abs=1e-15), (k, ra, rb)
+
+
 @pytest.mark.parametrize(
     "text, message",
     [
         ("name: x\nsequence: []\n", "unknown key 'sequence'"),
         (
-            "sequences:\n  - simulate: {preset: tablet}\ngrid:\n  smoother.lagg_s: [1]\n",
+            "sequences:\n  - simulate: {preset: tablet}\ngrid:\n  smoother.lagg_s:"
+            " [1]\n",
             "unknown key 'lagg_s'",
         ),
         ("sequences:\n  - path: nowhere\n", "not an ASL sequence folder"),
@@ -91,7 +109,7 @@ def test_local_and_ray_give_identical_tables(tmp_path):
         "2",
     )
     assert ray.returncode == 0, ray.stderr
-    assert table(tmp_path / "ray") == rows
+    assert_same_tables(table(tmp_path / "ray"), rows)
     again = run_cli("experiment", str(exp), "--out", str(tmp_path / "local"))
     assert again.returncode == 2 and "--resume" in again.stderr
 

@@ -38,7 +38,8 @@ def pose_error(pred: gtsam.NavState, truth: gtsam.NavState) -> tuple[float, floa
 
 
 def test_matches_gtsam_scenario_runner():
-    """Our interval preintegration equals GTSAM's own ScenarioRunner on a constant twist."""
+    """Our interval preintegration equals GTSAM's own ScenarioRunner on a constant
+    twist."""
     scenario, imu = scenario_samples(200.0, 2.0)
     zero = gtsam.imuBias.ConstantBias()
     runner = gtsam.ScenarioRunner(

@@ -27,7 +27,8 @@ def test_middlebury_temple_camera_centres():
     for r in rows:
         R, t = np.array(r[10:19], float).reshape(3, 3), np.array(r[19:22], float)
         centres[r[0]] = -R.T @ t  # P = K [R | t], world to camera
-    params = f"{K[0, 0]},{K[1, 1]},{K[0, 2] + 0.5},{K[1, 2] + 0.5}"  # COLMAP: pixel origin at the corner
+    # COLMAP: pixel origin at the corner
+    params = f"{K[0, 0]},{K[1, 1]},{K[0, 2] + 0.5},{K[1, 2] + 0.5}"
     import tempfile
     from pathlib import Path
 

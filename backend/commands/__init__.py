@@ -1,4 +1,5 @@
-"""One module per `mobivio` subcommand: parse arguments, call the stages, write outputs."""
+"""One module per `mobivio` subcommand: parse arguments, call the stages, write
+outputs."""
 
 from .compare import add_compare
 from .eval import add_eval

@@ -16,7 +16,8 @@ def add_config_options(
     example: str,
     overwrite_help: str = "replace the output folder if it exists",
 ) -> None:
-    """The options every configurable subcommand shares: --config, --set, --overwrite."""
+    """The options every configurable subcommand shares: --config, --set,
+    --overwrite."""
     parser.add_argument("--config", type=Path, help=f"YAML of {what} keys")
     parser.add_argument(
         "--set",

@@ -1,4 +1,5 @@
-"""`mobivio compare RUN_DIR SFM_DIR` (or `mobivio compare SEQUENCE`): VIO vs COLMAP vs GT."""
+"""`mobivio compare RUN_DIR SFM_DIR` (or `mobivio compare SEQUENCE`): VIO vs COLMAP vs
+GT."""
 
 from __future__ import annotations
 
@@ -17,8 +18,10 @@ def add_compare(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "compare",
         help="VIO vs COLMAP vs ground truth -> report",
-        description="Given RUN_DIR and SFM_DIR: compare them. Given one SEQUENCE folder: run "
-        "the VIO and the COLMAP baseline first (into OUT/run and OUT/sfm), then compare.",
+        description="Given RUN_DIR and SFM_DIR: compare them. Given one SEQUENCE"
+        " folder: run "
+        "the VIO and the COLMAP baseline first (into OUT/run and OUT/sfm), then"
+        " compare.",
     )
     p.add_argument("inputs", type=Path, nargs="+", metavar="RUN_DIR SFM_DIR | SEQUENCE")
     p.add_argument(
@@ -68,9 +71,13 @@ def run_compare(args: argparse.Namespace) -> int:
     write_comparison(report_dir, numbers, arrays)
     v, c = numbers["vio"], numbers["colmap"]
     print(
-        f"wrote {report_dir}: VIO ATE {v['ate_rmse_m'] * 100:.2f} cm (SE(3), scale error "
-        f"{v['scale_error_percent']:.2f} %), COLMAP ATE {c['ate_rmse_m'] * 100:.2f} cm (Sim(3)), "
-        f"registered {c['registered_percent']:.0f} %, time VIO {v['run_time_s']:.1f} s vs COLMAP {c['run_time_s']:.1f} s"
+        f"wrote {report_dir}: VIO ATE {v['ate_rmse_m'] * 100:.2f} cm (SE(3), scale"
+        " error "
+        f"{v['scale_error_percent']:.2f} %), COLMAP ATE {c['ate_rmse_m'] * 100:.2f} cm"
+        " (Sim(3)), "
+        f"registered {c['registered_percent']:.0f} %, time VIO {v['run_time_s']:.1f} s"
+        " vs COLMAP"
+        f" {c['run_time_s']:.1f} s"
     )
     return 0
 
@@ -96,9 +103,11 @@ def _run_both(
         run_dir, conf, seq, run(conf, seq, resolve_noise(conf, seq_dir))
     )
     print(
-        f"wrote {run_dir}: ATE {metrics.get('ate', {}).get('rmse_m', float('nan')) * 100:.2f} cm"
+        f"wrote {run_dir}: ATE "
+        f"{metrics.get('ate', {}).get('rmse_m', float('nan')) * 100:.2f} cm"
     )
     info = sfm_to_folder(sfm_conf, seq_dir, sfm_dir)
     print(
-        f"wrote {sfm_dir}: {info['num_registered']}/{info['num_images']} images registered"
+        f"wrote {sfm_dir}: {info['num_registered']}/{info['num_images']} images"
+        " registered"
     )

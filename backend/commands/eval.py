@@ -16,8 +16,10 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval",
         help="ATE / RPE of an estimate against ground truth (evo)",
-        description="Inputs: TUM or KITTI files, EuRoC ground-truth CSV, sequence folders, "
-        "run folders (trajectory.txt) and SfM folders (camera_trajectory.txt). Numbers are "
+        description="Inputs: TUM or KITTI files, EuRoC ground-truth CSV, sequence"
+        " folders, "
+        "run folders (trajectory.txt) and SfM folders (camera_trajectory.txt)."
+        " Numbers are "
         "those of evo_ape / evo_rpe with the same options.",
     )
     p.add_argument("gt", type=Path, metavar="GT", help="reference trajectory")
@@ -55,16 +57,17 @@ def run_eval(args: argparse.Namespace) -> int:
     gt, est = load_for_evaluation(args.gt), load_for_evaluation(args.est)
     align = Alignment(args.align)
     a = ate(gt, est, align, args.max_diff, args.interpolate_gt)
+    rpe_m = {
+        f"{d:g}m": rpe(gt, est, d, args.max_diff, args.interpolate_gt)
+        for d in args.delta
+    }
     out = {
         "alignment": align.value,
         "num_pairs": a.num_pairs,
         "scale": a.scale,
         "ate_translation_m": a.trans_stats,
         "ate_rotation_deg": a.rot_stats,
-        "rpe_translation_m": {
-            f"{d:g}m": rpe(gt, est, d, args.max_diff, args.interpolate_gt)
-            for d in args.delta
-        },
+        "rpe_translation_m": rpe_m,
     }
     print(
         f"{args.est} vs {args.gt}: {a.num_pairs} pairs, alignment {align.value}"
@@ -79,7 +82,7 @@ def run_eval(args: argparse.Namespace) -> int:
     print(
         f"{'ATE rotation (deg)':22}" + "".join(f"{a.rot_stats[k]:12.6f}" for k in keys)
     )
-    for name, stats in out["rpe_translation_m"].items():
+    for name, stats in rpe_m.items():
         if stats is not None:
             print(
                 f"{'RPE ' + name + ' (m)':22}"

@@ -14,7 +14,8 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "experiment",
         help="config-driven grid of runs -> results table + plots",
-        description=f"Run every (sequence x override) combination of an experiment file "
+        description="Run every (sequence x override) combination of an experiment"
+        " file "
         f"(see {CONFIGS_DIR / 'experiments'}), locally or on Ray; writes results.csv, "
         "results.md, figures/ and metadata.json.",
     )
@@ -59,7 +60,8 @@ def run_experiment_command(args: argparse.Namespace) -> int:
             shutil.rmtree(out)
         elif not args.resume:
             raise InputError(
-                f"{out}: already exists; pass --resume to continue it or --overwrite to restart"
+                f"{out}: already exists; pass --resume to continue it or --overwrite"
+                " to restart"
             )
     if args.jobs < 1:
         raise InputError(f"--jobs {args.jobs}: must be at least 1")

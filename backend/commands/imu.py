@@ -97,7 +97,8 @@ def run_characterize(args: argparse.Namespace) -> int:
         write_outputs(tmp, log, result, numbers, args.name or stem)
     sig = result.white_sigma()
     print(
-        f"wrote {out_dir}: {result.timing.num_samples} samples at {result.rate_hz:.4f} Hz; "
+        f"wrote {out_dir}: {result.timing.num_samples} samples at {result.rate_hz:.4f}"
+        " Hz; "
         f"accel sigma {np.array2string(sig[3:], precision=4)} m/s^2, gyro sigma "
         f"{np.array2string(sig[:3], precision=4)} rad/s"
         + (

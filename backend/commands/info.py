@@ -29,7 +29,8 @@ def summarize(seq: Sequence) -> str:
         m = cam.model
         span = stream.timestamps[-1] - stream.timestamps[0] if len(stream) else 0.0
         lines.append(
-            f"  {cam.name}: {len(stream)} frames over {span:.1f} s, {m.width}x{m.height}, "
+            f"  {cam.name}: {len(stream)} frames over {span:.1f} s,"
+            f" {m.width}x{m.height}, "
             f"f=({m.K[0, 0]:.1f}, {m.K[1, 1]:.1f}), {m.distortion_model.value}, "
             f"lever arm {np.linalg.norm(cam.body_from_cam[:3, 3]) * 100:.1f} cm"
         )
@@ -43,7 +44,8 @@ def summarize(seq: Sequence) -> str:
             if getattr(gt, n) is not None
         ]
         lines.append(
-            f"  ground truth: {len(gt)} poses over {gt.timestamps[-1] - gt.timestamps[0]:.1f} s, "
+            f"  ground truth: {len(gt)} poses over"
+            f" {gt.timestamps[-1] - gt.timestamps[0]:.1f} s, "
             f"path {gt.path_length_m:.2f} m"
             + (f", with {', '.join(extra)}" if extra else "")
         )

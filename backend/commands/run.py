@@ -6,6 +6,8 @@ import argparse
 import logging
 from pathlib import Path
 
+import numpy as np
+
 from frontend.datasets import load_sequence
 from frontend.datasets.device import load_device
 from frontend.datasets.euroc import read_sensor_yaml
@@ -23,8 +25,10 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run",
         help="VIO on a sequence (or several) -> run folder",
-        description="Frontend, initialization and the GTSAM fixed-lag smoother on EuRoC ASL "
-        "folders; writes trajectory.txt (TUM), states.csv, landmarks.ply, metrics.json, "
+        description="Frontend, initialization and the GTSAM fixed-lag smoother on"
+        " EuRoC ASL "
+        "folders; writes trajectory.txt (TUM), states.csv, landmarks.ply,"
+        " metrics.json, "
         "report.md and figures/ per sequence.",
     )
     p.add_argument(
@@ -72,8 +76,8 @@ def resolve_noise(conf: PipelineConfig, seq_root: Path) -> ImuNoiseModel:
                 float(data["accelerometer_noise_density"]), rate
             ),
             gyro_sigma=sigma_from_density(float(data["gyroscope_noise_density"]), rate),
-            accel_random_walk=float(data["accelerometer_random_walk"]),
-            gyro_random_walk=float(data["gyroscope_random_walk"]),
+            accel_random_walk=np.full(3, float(data["accelerometer_random_walk"])),
+            gyro_random_walk=np.full(3, float(data["gyroscope_random_walk"])),
         )
     except KeyError as exc:
         raise InputError(
@@ -99,9 +103,14 @@ def run_run(args: argparse.Namespace) -> int:
         ate_text = ""
         if "ate" in metrics:
             a = metrics["ate"]
-            ate_text = f", ATE {a['rmse_m'] * 100:.2f} cm ({a['rmse_percent_of_path']:.2f} % of {a['path_length_m']:.1f} m)"
+            ate_text = (
+                f", ATE {a['rmse_m'] * 100:.2f} cm "
+                f"({a['rmse_percent_of_path']:.2f} % of {a['path_length_m']:.1f} m)"
+            )
         print(
-            f"wrote {out}: {metrics['num_keyframes']} keyframes, init {metrics['init_method']}{ate_text}, "
-            f"real-time factor {metrics['timing']['real_time_factor']:.2f}, recoveries {metrics['num_recoveries']}"
+            f"wrote {out}: {metrics['num_keyframes']} keyframes, init"
+            f" {metrics['init_method']}{ate_text}, "
+            f"real-time factor {metrics['timing']['real_time_factor']:.2f}, recoveries"
+            f" {metrics['num_recoveries']}"
         )
     return 0

@@ -22,7 +22,8 @@ def add_sfm(sub: argparse._SubParsersAction) -> None:
         help="COLMAP baseline on the same images (pycolmap)",
         description="SIFT on CPU, sequential matching, incremental mapping with the "
         "calibration's intrinsics (fixed). Writes the COLMAP model (sparse/), "
-        "camera_trajectory.txt (TUM, world_from_cam, COLMAP scale), points.ply, sfm.json.",
+        "camera_trajectory.txt (TUM, world_from_cam, COLMAP scale), points.ply,"
+        " sfm.json.",
     )
     p.add_argument("sequence", type=Path, metavar="SEQUENCE", help="EuRoC ASL folder")
     p.add_argument("--out", type=Path, help="output folder [<SEQUENCE>_sfm]")
@@ -66,7 +67,8 @@ def run_sfm_command(args: argparse.Namespace) -> int:
     )
     info = sfm_to_folder(conf, args.sequence, out_dir)
     print(
-        f"wrote {out_dir}: {info['num_registered']}/{info['num_images']} images registered, "
+        f"wrote {out_dir}: {info['num_registered']}/{info['num_images']} images"
+        " registered, "
         f"{info['num_points']} points, {info['timings_s']['total_s']:.1f} s"
     )
     return 0

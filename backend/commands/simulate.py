@@ -33,7 +33,8 @@ def add_simulate(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--preset",
         default="tablet",
-        help=f"preset in configs/sim ({', '.join(sim_presets())}) or a YAML path [tablet]",
+        help=f"preset in configs/sim ({', '.join(sim_presets())}) "
+        "or a YAML path [tablet]",
     )
     p.add_argument(
         "--config", type=Path, help="YAML with SimulatorConfig keys over the preset"
@@ -70,9 +71,12 @@ def run_simulate(args: argparse.Namespace) -> int:
     stats = write_sequence(args.out_dir, conf, sim, noise)
     elapsed = time.perf_counter() - start
     print(
-        f"wrote {args.out_dir}: {conf.duration_s:g} s, {len(sim.imu.samples)} IMU samples at "
-        f"{sim.imu.samples.rate_hz:.2f} Hz, {len(sim.frame_t)} frames x {len(sim.cameras)} "
-        f"camera(s) at {conf.camera.rate_hz:g} Hz, path {sim.ground_truth.path_length_m:.2f} m "
+        f"wrote {args.out_dir}: {conf.duration_s:g} s, {len(sim.imu.samples)} IMU"
+        " samples at "
+        f"{sim.imu.samples.rate_hz:.2f} Hz, {len(sim.frame_t)} frames x"
+        f" {len(sim.cameras)} "
+        f"camera(s) at {conf.camera.rate_hz:g} Hz, path"
+        f" {sim.ground_truth.path_length_m:.2f} m "
         f"({elapsed:.1f} s, rendering {stats['render_s']:.1f} s)"
     )
     return 0

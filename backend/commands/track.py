@@ -23,8 +23,10 @@ def add_track(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "track",
         help="visual frontend only: feature tracks, statistics, overlay",
-        description="Track features through cam0 (KLT, anchor refinement, essential-matrix "
-        "checks) and match them into cam1. Writes tracks.npz (see frontend.types.Tracks), "
+        description="Track features through cam0 (KLT, anchor refinement,"
+        " essential-matrix "
+        "checks) and match them into cam1. Writes tracks.npz (see"
+        " frontend.types.Tracks), "
         "frontend_stats.json, config.yaml and overlay.png.",
     )
     p.add_argument("sequence", type=Path, metavar="SEQUENCE", help="EuRoC ASL folder")
@@ -41,6 +43,7 @@ def run_track(args: argparse.Namespace) -> int:
     seq = load_sequence(args.sequence)
     start = time.perf_counter()
     tracks, stats = run_frontend(conf, seq)
+    assert tracks is not None  # in memory: no tracks_file given
     elapsed = time.perf_counter() - start
     with atomic_dir(out_dir) as tmp:
         tracks.save(tmp / "tracks.npz")
@@ -48,14 +51,19 @@ def run_track(args: argparse.Namespace) -> int:
             tmp / "frontend_stats.json", json.dumps(dataclasses.asdict(stats), indent=1)
         )
         write_text_atomic(tmp / "config.yaml", dump_yaml(conf))
-        ok_frames = [i for i, s in enumerate(tracks.frame_status) if s == 0]  # type: ignore[union-attr]
+        status = tracks.frame_status
+        ok_frames = (
+            [] if status is None else [i for i, s in enumerate(status) if s == 0]
+        )
         if ok_frames:
             cv2.imwrite(
                 str(tmp / "overlay.png"),
                 draw_tracks(seq, tracks, ok_frames[len(ok_frames) // 2]),
             )
     print(
-        f"wrote {out_dir}: {stats.num_frames} frames, {stats.mean_features_per_frame:.0f} features/frame, "
+        f"wrote {out_dir}: {stats.num_frames} frames,"
+        f" {stats.mean_features_per_frame:.0f}"
+        " features/frame, "
         f"{stats.mean_stereo_matches_per_frame:.0f} stereo matches/frame, median track "
         f"{stats.median_track_length:.0f} frames, {stats.num_keyframes} keyframes, "
         f"{stats.ms_per_frame:.1f} ms/frame ({elapsed:.1f} s)"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import gzip
 import io
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -55,7 +56,7 @@ def read_numeric_csv(
             text = f.read()
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not a text file ({exc.reason})") from None
-    kwargs = {
+    kwargs: dict[str, Any] = {
         "delimiter": delimiter,
         "comments": "#",
         "skiprows": skip_rows,

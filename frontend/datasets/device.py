@@ -41,7 +41,8 @@ def _sensor(path: Path, data: dict, which: str, rate_hz: float) -> dict:
     unknown = set(block) - _SENSOR_KEYS
     if unknown:
         raise InputError(
-            f"{path}: unknown key {which}.{sorted(unknown)[0]}; allowed: {sorted(_SENSOR_KEYS)}"
+            f"{path}: unknown key {which}.{sorted(unknown)[0]}; allowed:"
+            f" {sorted(_SENSOR_KEYS)}"
         )
 
     def vec(key: str) -> np.ndarray | None:
@@ -54,7 +55,8 @@ def _sensor(path: Path, data: dict, which: str, rate_hz: float) -> dict:
             arr = np.empty(0)
         if arr.shape != (3,) or np.any(~np.isfinite(arr)) or np.any(arr < 0):
             raise InputError(
-                f"{path}: {which}.{key} must be a number or 3 numbers >= 0, got {block[key]!r}"
+                f"{path}: {which}.{key} must be a number or 3 numbers >= 0, got"
+                f" {block[key]!r}"
             )
         return arr
 
@@ -66,7 +68,8 @@ def _sensor(path: Path, data: dict, which: str, rate_hz: float) -> dict:
         if sigma is not None and not np.allclose(sigma, from_density, rtol=0.01):
             raise InputError(
                 f"{path}: {which}.sigma_per_sample {sigma.tolist()} disagrees with "
-                f"noise_density*sqrt(rate_hz) = {from_density.tolist()}; give one of them"
+                f"noise_density*sqrt(rate_hz) = {from_density.tolist()}; give one of"
+                " them"
             )
         sigma = from_density if sigma is None else sigma
     assert sigma is not None
@@ -134,7 +137,8 @@ def load_device(path: Path) -> ImuNoiseModel:
 
 
 def device_to_dict(noise: ImuNoiseModel) -> dict:
-    """The YAML mapping of a noise model (per-sample sigmas and densities both given)."""
+    """The YAML mapping of a noise model (per-sample sigmas and densities both
+    given)."""
 
     def block(sigma, density, rw, turn_on, cov) -> dict:  # type: ignore[no-untyped-def]
         out = {

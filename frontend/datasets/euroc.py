@@ -223,7 +223,9 @@ def write_ground_truth(
     n = len(traj)
     quat_wxyz = quat_wxyz_from_matrix(traj.world_from_body[:, :3, :3])
     cols = [traj.positions, quat_wxyz]
-    header = "#timestamp,p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []"
+    header = "#timestamp," + ",".join(
+        [f"p_RS_R_{c} [m]" for c in "xyz"] + [f"q_RS_{c} []" for c in "wxyz"]
+    )
     if traj.velocity is not None:
         cols.append(traj.velocity)
         header += ",v_RS_R_x [m s^-1],v_RS_R_y [m s^-1],v_RS_R_z [m s^-1]"

@@ -44,7 +44,8 @@ class LogConfig:
     """How to read a static IMU log."""
 
     format: LogFormat = LogFormat.AUTO
-    """File layout: euroc (ns, gyro, accel), csv (header; t in s + 6 columns), mpu6050."""
+    """File layout: euroc (ns, gyro, accel), csv (header; t in s + 6 columns),
+    mpu6050."""
     rate_hz: float | None = None
     """Sample rate for logs without usable timestamps, Hz (overrides the file's)."""
     gyro_unit: GyroUnit = GyroUnit.AUTO
@@ -108,7 +109,8 @@ def _header_units(header: str, conf: LogConfig) -> tuple[float, float, str]:
 
 
 def _column_order(path: Path, header: str) -> tuple[list[int], list[int]]:
-    """Indices of gyro and accel columns among the 6 data columns (default: gyro first)."""
+    """Indices of gyro and accel columns among the 6 data columns (default: gyro
+    first)."""
     names = [c.strip().lower() for c in header.lstrip("#").split(",")][1:]
     if len(names) != 6:
         return [0, 1, 2], [3, 4, 5]
@@ -128,7 +130,8 @@ def _finish(
         i = int(back[0]) + 1
         line = line_of_data_row(path, i, skip_rows)
         raise InputError(
-            f"{path}: line {line}: timestamp goes backwards ({t[i - 1]:.9f} then {t[i]:.9f});"
+            f"{path}: line {line}: timestamp goes backwards ({t[i - 1]:.9f} then"
+            f" {t[i]:.9f});"
             " sort the log by time"
         )
     dup = np.concatenate([[False], dt == 0])
@@ -170,7 +173,8 @@ def read_imu_log(path: Path, conf: LogConfig = LogConfig()) -> ImuLog:
         t = t - t[0]
         if t[-1] > 1e6:  # looks like nanoseconds or microseconds
             raise InputError(
-                f"{path}: first column spans {t[-1]:.3g}; a plain CSV needs time in seconds"
+                f"{path}: first column spans {t[-1]:.3g}; a plain CSV needs time in"
+                " seconds"
                 " (use --format euroc for nanoseconds)"
             )
     synthesized = False

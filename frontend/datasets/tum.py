@@ -36,7 +36,8 @@ def read_tum(path: Path) -> Trajectory:
 
 
 def format_tum(traj: Trajectory) -> str:
-    """TUM text for `traj` (full float precision, so a write-read round trip is exact)."""
+    """TUM text for `traj` (full float precision, so a write-read round trip is
+    exact)."""
     quat_xyzw = quat_wxyz_from_matrix(traj.world_from_body[:, :3, :3])[:, [1, 2, 3, 0]]
     rows = np.hstack([traj.timestamps[:, None], traj.positions, quat_xyzw])
     lines = ["# timestamp tx ty tz qx qy qz qw"]

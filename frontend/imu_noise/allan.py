@@ -39,7 +39,8 @@ def cluster_sizes(
 
 
 def edf_white(num_samples: int, m: np.ndarray) -> np.ndarray:
-    """Equivalent degrees of freedom of the overlapping estimator for white noise (Howe)."""
+    """Equivalent degrees of freedom of the overlapping estimator for white noise
+    (Howe)."""
     n = float(num_samples)
     m = np.asarray(m, float)
     return (3 * (n - 1) / (2 * m) - 2 * (n - 2) / n) * 4 * m**2 / (4 * m**2 + 5)
@@ -48,7 +49,8 @@ def edf_white(num_samples: int, m: np.ndarray) -> np.ndarray:
 def overlapping_adev(
     y: np.ndarray, tau0_s: float, m: np.ndarray | None = None, confidence: float = 0.683
 ) -> AllanResult:
-    """Overlapping Allan deviation of rate samples y (N,) or (N, C) at interval tau0_s."""
+    """Overlapping Allan deviation of rate samples y (N,) or (N, C) at interval
+    tau0_s."""
     y = np.asarray(y, float)
     y2 = y[:, None] if y.ndim == 1 else y
     n = len(y2)
@@ -105,7 +107,8 @@ def fit_allan(tau: np.ndarray, adev: np.ndarray, edf: np.ndarray) -> AllanFit:
         white[: max(2, min(3, i_min))] = True
     n_density = _fit_fixed_slope(tau[white], adev[white], -0.5, 1.0)
     b = float(adev[i_min] / BIAS_INSTABILITY_FACTOR)
-    # rate random walk: the +1/2 region after the minimum, with enough degrees of freedom
+    # rate random walk: the +1/2 region after the minimum, with enough degrees of
+    # freedom
     rw = (tau >= 3 * tau_min) & (np.abs(slope - 0.5) < 0.2) & (edf >= 5)
     k, k_range = None, None
     if rw.sum() >= 2:

@@ -1,4 +1,5 @@
-"""Static recording -> noise model: the reference study's procedure, then Allan and more."""
+"""Static recording -> noise model: the reference study's procedure, then Allan and
+more."""
 
 from __future__ import annotations
 
@@ -80,7 +81,8 @@ class NoiseCharacterization:
         return np.array([self.axes[a].white_std for a in AXES])
 
     def suggested_lag_s(self) -> float | None:
-        """Where the slowest-falling Allan curve stops falling: bias drift dominates beyond."""
+        """Where the slowest-falling Allan curve stops falling: bias drift dominates
+        beyond."""
         if not self.allan_fits:
             return None
         return float(min(f.tau_min_s for f in self.allan_fits.values()))
@@ -147,8 +149,10 @@ def characterize(conf: CharacterizeConfig, log: ImuLog) -> NoiseCharacterization
     limitations: list[str] = list(log.notes)
     if timing.gaps:
         limitations.append(
-            f"{len(timing.gaps)} gap(s) in the timestamps (longest {max(g[1] for g in timing.gaps):.3f} s);"
-            f" statistics use the longest gap-free segment, samples {a}..{b} ({n / rate:.1f} s)"
+            f"{len(timing.gaps)} gap(s) in the timestamps (longest"
+            f" {max(g[1] for g in timing.gaps):.3f} s);"
+            f" statistics use the longest gap-free segment, samples {a}..{b}"
+            f" ({n / rate:.1f} s)"
         )
     if n < 100:
         raise InputError(
@@ -192,7 +196,8 @@ def characterize(conf: CharacterizeConfig, log: ImuLog) -> NoiseCharacterization
         }
     else:
         limitations.append(
-            f"log is {n / rate:.1f} s long; an Allan fit needs at least {conf.min_duration_s:g} s"
+            f"log is {n / rate:.1f} s long; an Allan fit needs at least"
+            f" {conf.min_duration_s:g} s"
             " (white noise from the sample statistics only)"
         )
     result = NoiseCharacterization(
@@ -219,7 +224,9 @@ def characterize(conf: CharacterizeConfig, log: ImuLog) -> NoiseCharacterization
         ):
             warnings.append(
                 f"{s_name}: quantized with step {st.quantization_step:.3g} = "
-                f"{st.quantization_step / st.white_std:.2f} sigma; noise figures near one LSB are coarse"
+                f"{st.quantization_step / st.white_std:.2f} sigma; noise figures near"
+                " one LSB are"
+                " coarse"
             )
     for w_ in warnings:
         logger.warning(w_)
@@ -233,7 +240,8 @@ def _replace(result: NoiseCharacterization, **changes) -> NoiseCharacterization:
 
 
 def white_noise_views(result: NoiseCharacterization) -> np.ndarray:
-    """(6, 3) densities: sigma_d / sqrt(f), sqrt(S/2) from Welch, Allan N (NaN if none)."""
+    """(6, 3) densities: sigma_d / sqrt(f), sqrt(S/2) from Welch, Allan N (NaN if
+    none)."""
     rate = result.rate_hz
     allan_n = np.array(
         [
@@ -254,8 +262,10 @@ def _cross_check(result: NoiseCharacterization, tol: float) -> list[str]:
         spread = finite.max() / finite.min() - 1
         if spread > tol:
             out.append(
-                f"{name}: white-noise density disagrees between estimates by {spread:.0%} "
-                f"(sigma/sqrt(f) {row[0]:.3g}, Welch {row[1]:.3g}, Allan {row[2]:.3g}); "
+                f"{name}: white-noise density disagrees between estimates by"
+                f" {spread:.0%} "
+                f"(sigma/sqrt(f) {row[0]:.3g}, Welch {row[1]:.3g}, Allan"
+                f" {row[2]:.3g}); "
                 "the stream may be low-pass filtered or not white"
             )
     return out

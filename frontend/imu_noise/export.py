@@ -1,4 +1,5 @@
-"""Exports of a characterization: device YAML, Kalibr imu.yaml, JSON, Markdown report."""
+"""Exports of a characterization: device YAML, Kalibr imu.yaml, JSON, Markdown
+report."""
 
 from __future__ import annotations
 
@@ -131,7 +132,8 @@ def report_markdown(
         f"{t.duration_s:.1f} s ({t.duration_s / 60:.1f} min)",
         f"- Rate: **{t.rate_hz:.4f} Hz** (mean interval without gaps); overall "
         f"{t.mean_rate_hz:.4f} Hz; jitter {t.jitter_s * 1e3:.3f} ms; "
-        f"{len(t.gaps)} gap(s); {log.num_duplicates_dropped} duplicate timestamp(s) dropped",
+        f"{len(t.gaps)} gap(s); {log.num_duplicates_dropped} duplicate timestamp(s)"
+        " dropped",
         "- Gravity: "
         + (
             "removed from the stream (mean |accel| < 0.5 m/s²)"
@@ -242,9 +244,12 @@ def report_markdown(
         lag = result.suggested_lag_s()
         lines += [
             "",
-            f"Suggested smoother window: **{lag:.3g} s** — the shortest averaging time at which an "
-            "Allan curve stops falling; beyond it bias drift dominates, so inertial data should be "
-            "trusted only over shorter windows (written to the device file as `suggested_lag_s`).",
+            f"Suggested smoother window: **{lag:.3g} s** — the shortest averaging time"
+            " at which an "
+            "Allan curve stops falling; beyond it bias drift dominates, so inertial"
+            " data should be "
+            "trusted only over shorter windows (written to the device file as"
+            " `suggested_lag_s`).",
             "",
         ]
     lines += [
@@ -288,7 +293,9 @@ def report_markdown(
         )
     lines += [
         "",
-        "Effect sizes (skew, kurtosis, |ρ|) matter more than p-values on long logs: with 10⁶ samples "
+        "Effect sizes (skew, kurtosis, |ρ|) matter more than p-values on long logs:"
+        " with 10⁶"
+        " samples "
         "a negligible deviation is 'significant'.",
         "",
     ]
@@ -312,7 +319,8 @@ def write_outputs(
     figure_numbers: dict,
     name: str,
 ) -> None:
-    """device.yaml, imu.yaml, characterization.json, figures.json, report.md into out_dir."""
+    """device.yaml, imu.yaml, characterization.json, figures.json, report.md into
+    out_dir."""
     figures = {p.name for p in (out_dir / "figures").glob("*.png")}
     save_device(
         out_dir / "device.yaml",

@@ -9,7 +9,8 @@ from scipy import signal
 def welch_psd(
     x: np.ndarray, rate_hz: float, segment_s: float = 60.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided PSD (unit^2/Hz) of each column of x (N, C): (freqs (F,), psd (F, C))."""
+    """One-sided PSD (unit^2/Hz) of each column of x (N, C): (freqs (F,), psd (F,
+    C))."""
     nperseg = int(min(len(x), max(256, round(segment_s * rate_hz))))
     freqs, psd = signal.welch(
         x, fs=rate_hz, nperseg=nperseg, axis=0, detrend="constant"
@@ -28,5 +29,6 @@ def white_level(freqs: np.ndarray, psd: np.ndarray, rate_hz: float) -> np.ndarra
 
 
 def density_from_psd(level: np.ndarray) -> np.ndarray:
-    """Noise density sigma_c (unit/sqrt(Hz)) from a one-sided PSD level S = 2 sigma_c^2."""
+    """Noise density sigma_c (unit/sqrt(Hz)) from a one-sided PSD level S = 2
+    sigma_c^2."""
     return np.sqrt(level / 2)

@@ -125,6 +125,7 @@ def _anderson(z: np.ndarray) -> tuple[float, float]:
 
 
 def block_means(x: np.ndarray, block: int) -> np.ndarray:
-    """Means of consecutive blocks of `block` samples (the study's bias-over-time plot)."""
+    """Means of consecutive blocks of `block` samples (the study's bias-over-time
+    plot)."""
     k = len(x) // block
     return x[: k * block].reshape(k, block, *x.shape[1:]).mean(axis=1)

@@ -15,7 +15,8 @@ class HandheldConfig:
     """Sum-of-sinusoids device path looking at a wandering target point."""
 
     center_m: tuple[float, ...] = (0.0, 0.0, 1.4)
-    """Mean device position, metres in the room frame (x, y, z up); (0, 0) = room centre."""
+    """Mean device position, metres in the room frame (x, y, z up); (0, 0) = room
+    centre."""
     amplitude_m: tuple[float, ...] = (0.6, 0.4, 0.15)
     """Per-axis amplitude of the slow device motion, metres."""
     target_distance_m: float = 2.2
@@ -61,7 +62,8 @@ def _ramp(t: np.ndarray, start: float, length: float) -> np.ndarray:
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, roll: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) world_from_cam rotations, OpenCV camera (x right, y down, z forward)."""
+    """(N, 3, 3) world_from_cam rotations, OpenCV camera (x right, y down, z
+    forward)."""
     z = target - eye
     z /= np.linalg.norm(z, axis=1, keepdims=True)
     x = np.cross(z, np.array([0.0, 0.0, 1.0]))

@@ -27,7 +27,8 @@ def integrate_rk4(
     step_s: float = 1e-3,
     gravity_w: np.ndarray = GRAVITY_W,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Strapdown integration from t0 to t1: returns (world_from_body (4, 4), velocity (3,))."""
+    """Strapdown integration from t0 to t1: returns (world_from_body (4, 4), velocity
+    (3,))."""
     q = quat_wxyz_from_matrix(world_from_body0[None, :3, :3])[0]
     x = np.concatenate([q, velocity0, world_from_body0[:3, 3]])
 

@@ -60,7 +60,8 @@ class SplineMotion:
     def moved(
         self, shift_s: float = 0.0, offset_m: np.ndarray | None = None
     ) -> SplineMotion:
-        """The same motion starting `shift_s` later on its clock, translated by `offset_m`."""
+        """The same motion starting `shift_s` later on its clock, translated by
+        `offset_m`."""
         out = copy.copy(self)
         out._shift = self._shift + shift_s
         out._offset = self._offset + (np.zeros(3) if offset_m is None else offset_m)

@@ -1,4 +1,5 @@
-"""Ground truth of a simulated sequence folder: camera poses, scene depth, correspondences.
+"""Ground truth of a simulated sequence folder: camera poses, scene depth,
+correspondences.
 
 The simulator is deterministic, so the motion and the room are rebuilt exactly from
 `simulation.yaml` and `device.yaml`; rays are cast on demand.
@@ -53,7 +54,8 @@ class SimulationOracle:
         return self._world_from_cam[cam][frame]
 
     def ray_distance(self, cam: int, frame: int, uv: np.ndarray) -> np.ndarray:
-        """(N,) distance along the unit bearing of pixels uv (N, 2) to the first surface."""
+        """(N,) distance along the unit bearing of pixels uv (N, 2) to the first
+        surface."""
         model = self.sim.cameras[cam].model
         return self.renderer.cast(self.world_from_cam(cam, frame), unproject(model, uv))
 
@@ -68,7 +70,8 @@ class SimulationOracle:
     def project(
         self, cam: int, frame: int, points_world: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Pixels (N, 2) of world points and whether each is visible (in front, unoccluded)."""
+        """Pixels (N, 2) of world points and whether each is visible (in front,
+        unoccluded)."""
         model = self.sim.cameras[cam].model
         cam_from_world = inverse(self.world_from_cam(cam, frame))
         pc = points_world @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
@@ -107,7 +110,8 @@ class TrackAccuracy:
 def track_accuracy(
     oracle: SimulationOracle, tracks: Tracks, max_error_px: float = 2.0
 ) -> TrackAccuracy:
-    """Compare cam0 tracks with the true image motion of the point each one started on."""
+    """Compare cam0 tracks with the true image motion of the point each one started
+    on."""
     left = tracks.cameras() == 0
     fid, tid, uv = tracks.frame_idx[left], tracks.track_id[left], tracks.uv[left]
     order = np.lexsort((fid, tid))

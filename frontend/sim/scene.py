@@ -74,8 +74,8 @@ def make_texture(height: int, width: int, rng: np.random.Generator) -> np.ndarra
         else:
             x2, y2 = x + int(rng.integers(-60, 60)), y + int(rng.integers(-60, 60))
             cv2.line(tex, (x, y), (x2, y2), colour, int(rng.integers(2, 6)))
-    tex = cv2.GaussianBlur(tex, (0, 0), 0.8)
-    return np.clip(tex, 0, 255)
+    blurred = cv2.GaussianBlur(tex, (0, 0), 0.8)
+    return np.clip(blurred, 0, 255)
 
 
 def _box_faces(center, size, yaw, rng, texel_m, inward: bool) -> list[Face]:
@@ -153,7 +153,8 @@ class Renderer:
 
         self._o3d = o3d
         self.faces = faces
-        verts, tris = [], []
+        verts: list[np.ndarray] = []
+        tris: list[list[int]] = []
         for f in faces:
             a = f.origin
             b, c = a + f.u_axis * f.size_m[0], a + f.v_axis * f.size_m[1]
@@ -163,8 +164,8 @@ class Renderer:
             tris += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
         self._scene = o3d.t.geometry.RaycastingScene()
         self._scene.add_triangles(
-            o3d.core.Tensor(np.asarray(verts, np.float32)),
-            o3d.core.Tensor(np.asarray(tris, np.uint32)),
+            o3d.core.Tensor.from_numpy(np.asarray(verts, np.float32)),
+            o3d.core.Tensor.from_numpy(np.asarray(tris, np.uint32)),
         )
         # one atlas, faces stacked vertically, each padded by a replicated border so
         # that bilinear lookups at a face's edge never read its neighbour
@@ -194,7 +195,8 @@ class Renderer:
                 f"texture atlas {atlas.shape} too large: raise SceneConfig.texel_m"
             )
         self._atlas = atlas
-        # atlas coordinates of each triangle's three vertices (texel centres at integers)
+        # atlas coordinates of each triangle's three vertices (texel centres at
+        # integers)
         corners = []
         for f, r0 in zip(faces, self._row0, strict=True):
             h, w = f.texture.shape
@@ -253,7 +255,8 @@ class Renderer:
         return self._bearings[key]
 
     def cast(self, world_from_cam: np.ndarray, bearings_cam: np.ndarray) -> np.ndarray:
-        """(N,) distance along unit bearings (N, 3) from the camera to the first surface."""
+        """(N,) distance along unit bearings (N, 3) from the camera to the first
+        surface."""
         rays = np.empty((len(bearings_cam), 6), np.float32)
         rays[:, :3] = world_from_cam[:3, 3]
         rays[:, 3:] = bearings_cam @ world_from_cam[:3, :3].T
@@ -295,7 +298,8 @@ class Renderer:
     def render(
         self, model: CameraModel, world_from_cam: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Noise-free intensity (H, W) float32 and ray depth along the bearing (H, W), metres.
+        """Noise-free intensity (H, W) float32 and ray depth along the bearing (H, W),
+        metres.
 
         One ray per pixel centre; pixels on silhouettes (where the face changes) are
         re-rendered as the mean of 4 sub-pixel rays, as a lens and a sensor pixel's area
@@ -309,13 +313,13 @@ class Renderer:
         edge = np.zeros(shape, bool)
         edge[:, :-1] |= face[:, :-1] != face[:, 1:]
         edge[:-1, :] |= face[:-1, :] != face[1:, :]
-        edge = (
+        near_edge = (
             cv2.dilate(edge.astype(np.uint8), np.ones((3, 3), np.uint8))
             .astype(bool)
             .ravel()
         )
-        if edge.any():
-            idx = np.flatnonzero(edge)
+        if near_edge.any():
+            idx = np.flatnonzero(near_edge)
             sub = self._sub_bearings_of(model)[:, idx].reshape(-1, 3)
             samples = self._shade(self._rays(world_from_cam, sub))[0]
             value[idx] = samples.reshape(4, -1).mean(axis=0)

@@ -58,7 +58,8 @@ class MotionConfig:
     source: MotionSource = MotionSource.HANDHELD
     """`handheld` (procedural) or `file` (a real trajectory, smoothed)."""
     trajectory_path: str = ""
-    """TUM `.txt` or EuRoC ground-truth `.csv`, for source `file` (relative: to the config)."""
+    """TUM `.txt` or EuRoC ground-truth `.csv`, for source `file` (relative: to the
+    config)."""
     start_s: float = 0.0
     """Seconds into the trajectory file where the sequence starts."""
     smoothing_s: float = 0.1
@@ -143,9 +144,9 @@ def _cameras(conf: CameraSimConfig) -> tuple[CameraCalibration, ...]:
     model = CameraModel.from_intrinsics(
         conf.width,
         conf.height,
-        conf.intrinsics,
+        list(conf.intrinsics),
         DistortionModel.RADTAN,
-        conf.distortion_coeffs,
+        list(conf.distortion_coeffs),
     )
     body_from_cam0 = _pose16(conf.body_from_cam, "body_from_cam")
     cams = [CameraCalibration("cam0", model, body_from_cam0, conf.rate_hz)]
@@ -154,7 +155,7 @@ def _cameras(conf: CameraSimConfig) -> tuple[CameraCalibration, ...]:
             body_from_cam1 = _pose16(conf.body_from_cam1, "body_from_cam1")
         else:
             body_from_cam1 = body_from_cam0 @ make_pose(
-                np.eye(3), [conf.baseline_m, 0, 0]
+                np.eye(3), np.array([conf.baseline_m, 0.0, 0.0])
             )
         cams.append(CameraCalibration("cam1", model, body_from_cam1, conf.rate_hz))
     return tuple(cams)
@@ -168,8 +169,10 @@ def _file_motion(
     if t0 < trajectory.timestamps[0] or t1 > trajectory.timestamps[-1]:
         span = trajectory.timestamps[-1] - trajectory.timestamps[0]
         raise InputError(
-            f"{conf.trajectory_path}: needs {conf.start_s - 1.0:.1f}..{conf.start_s + duration_s + 1:.1f}"
-            f" s but the trajectory spans 0..{span:.1f} s; lower duration_s or motion.start_s"
+            f"{conf.trajectory_path}: needs"
+            f" {conf.start_s - 1.0:.1f}..{conf.start_s + duration_s + 1:.1f}"
+            f" s but the trajectory spans 0..{span:.1f} s; lower duration_s or"
+            " motion.start_s"
         )
     keep = (trajectory.timestamps >= t0 - 0.5) & (trajectory.timestamps <= t1 + 0.5)
     motion = motion_from_poses(
@@ -285,7 +288,8 @@ def render_frames(
 def write_sequence(
     out_dir: Path, conf: SimulatorConfig, sim: Simulation, noise: ImuNoiseModel
 ) -> dict[str, float]:
-    """Write the ASL folder atomically: built beside `out_dir`, renamed when complete."""
+    """Write the ASL folder atomically: built beside `out_dir`, renamed when
+    complete."""
     with atomic_dir(Path(out_dir)) as tmp:
         mav0 = tmp / "mav0"
         euroc.write_imu(mav0 / "imu0" / "data.csv", sim.imu.samples, sim.imu_ns)
@@ -313,7 +317,8 @@ def write_sequence(
             sim.imu_ns,
         )
         (mav0 / "body.yaml").write_text("%YAML:1.0\ncomment: mobivio simulation\n")
-        # the resolved config, with the room as built (it grows around file trajectories)
+        # the resolved config, with the room as built (it grows around file
+        # trajectories)
         room = tuple(float(x) for x in sim.room_size_m)
         conf = replace(conf, scene=replace(conf.scene, room_size_m=room))
         (tmp / "simulation.yaml").write_text(dump_yaml(conf), encoding="utf-8")
