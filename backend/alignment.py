@@ -109,18 +109,20 @@ def _triangulate_two(
     X = cv2.triangulatePoints(
         cam_from_c0_a[:3], cam_from_c0_b[:3], xa.T.astype(float), xb.T.astype(float)
     )
-    return (X[:3] / X[3]).T
+    with np.errstate(divide="ignore", invalid="ignore"):  # inf: points at infinity
+        return (X[:3] / X[3]).T
 
 
 def _reprojection(
     cam_from_c0: np.ndarray, points: np.ndarray, xy: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """(errors in normalized units, depths) of c0 points seen at xy."""
-    pc = points @ cam_from_c0[:3, :3].T + cam_from_c0[:3, 3]
-    depth = pc[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        pc = points @ cam_from_c0[:3, :3].T + cam_from_c0[:3, 3]
+        depth = pc[:, 2]
         err = np.linalg.norm(pc[:, :2] / depth[:, None] - xy, axis=1)
-    return np.where(depth > 1e-6, err, np.inf), depth
+    good = np.isfinite(err) & (depth > 1e-6)
+    return np.where(good, err, np.inf), np.where(np.isfinite(depth), depth, -1.0)
 
 
 def _bootstrap_mono(conf, obs, f_px) -> tuple[int, np.ndarray, dict] | None:

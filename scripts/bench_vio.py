@@ -28,6 +28,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--presets", nargs="+", default=["euroc", "tablet"])
     parser.add_argument("--work", type=Path, default=Path("out/bench_vio"))
+    parser.add_argument(
+        "--tag", default="", help="suffix of the run folders (e.g. for --set variants)"
+    )
     parser.add_argument("--set", action="append", default=[], help="pipeline override")
     parser.add_argument(
         "--reuse-runs",
@@ -56,7 +59,7 @@ def main() -> None:
                     ],
                     check=True,
                 )
-            run_dir = args.work / f"run_{preset}_s{seed}"
+            run_dir = args.work / f"run_{preset}_s{seed}{args.tag}"
             if args.reuse_runs and (run_dir / "metrics.json").is_file():
                 rows.append(
                     (preset, seed, json.loads((run_dir / "metrics.json").read_text()))
@@ -81,7 +84,7 @@ def main() -> None:
         f"\n{'preset':8} {'seed':>4} {'path m':>7} {'ATE cm':>7} {'% path':>7} "
         f"{'kf causal':>9} {'kf FL':>7} {'kf batch':>8} {'FL/batch':>8}"
         f" {'causal/b':>8} "
-        f"{'RTF':>5} {'upd p50':>7} {'upd p95':>7} {'recov':>5}"
+        f"{'RTF':>5} {'upd p50':>7} {'upd p95':>7} {'recov':>5} init"
     )
     for preset, seed, m in rows:
         a, kf, t = m["ate"], m["ate_keyframes"], m["timing"]
@@ -91,7 +94,7 @@ def main() -> None:
             f"{a['rmse_percent_of_path']:7.3f} {c:9.2f} {f:7.2f} {b:8.2f} "
             f"{f / max(b, 1e-9):8.2f} {c / max(b, 1e-9):8.2f} "
             f"{t['real_time_factor']:5.2f} {t['update_ms_p50']:7.1f} "
-            f"{t['update_ms_p95']:7.1f} {m['num_recoveries']:5d}"
+            f"{t['update_ms_p95']:7.1f} {m['num_recoveries']:5d} {m['init_method']}"
         )
 
 
