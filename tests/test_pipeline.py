@@ -93,6 +93,17 @@ def test_mono_moving_start(sim_stereo_seq):
     assert errors["aligned"] < 0.5 * errors["approximate"]
 
 
+def test_stereo_moving_start(sim_stereo_seq):
+    """Started 0.5 s in (moving), stereo VIO aligns metrically and stays accurate."""
+    seq = load_sequence(sim_stereo_seq)
+    noise = load_device(sim_stereo_seq / "device.yaml")
+    res = run(load_pipeline_config([DEFAULT], ["start_s=0.5"]), seq, noise)
+    assert res.init_method == "visual_inertial"
+    a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
+    assert a.trans_stats["rmse"] < 0.01 * seq.ground_truth.path_length_m
+    assert res.trajectory.timestamps[0] >= seq.images[0].timestamps[0] + 0.5
+
+
 def test_alignment_recovers_gravity_velocity_scale(sim_stereo_seq):
     """Alignment of a ground-truth camera structure at an unknown scale with the IMU."""
     import dataclasses
