@@ -22,7 +22,7 @@ from frontend.config import dump_yaml, from_dict, load_yaml, merge
 from frontend.errors import InputError
 
 from .config import PipelineConfig
-from .resources import sim_preset_path
+from .resources import DEFAULT_PIPELINE, sim_preset_path
 
 logger = logging.getLogger(__name__)
 
@@ -207,8 +207,9 @@ def load_experiment(path: Path, quick: bool = False) -> Experiment:
 
     from_dict(SfmConfig, sfm_config, where=f"{path}: sfm_config")
     runs = []
+    preset = load_yaml(DEFAULT_PIPELINE)  # what `mobivio run` uses, then base
     for overrides in _override_sets(path, data):
-        nested = merge(base, dotted_to_nested(overrides))
+        nested = merge(merge(preset, base), dotted_to_nested(overrides))
         try:
             conf = from_dict(
                 PipelineConfig, nested, where=f"{path} (overrides {overrides})"

@@ -7,6 +7,8 @@ from pathlib import Path
 from frontend.errors import MissingInputError
 
 CONFIGS_DIR = Path(__file__).resolve().parent.parent / "configs"
+DEFAULT_PIPELINE = CONFIGS_DIR / "pipeline" / "default.yaml"
+"""The pipeline preset `mobivio run`, `compare` and experiments start from."""
 
 
 def _named(kind: str, name_or_path: str) -> Path:

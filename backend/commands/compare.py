@@ -9,7 +9,7 @@ from pathlib import Path
 from frontend.config import from_dict
 
 from ..config import load_pipeline_config
-from ..resources import CONFIGS_DIR
+from ..resources import DEFAULT_PIPELINE
 from ..sfm import SfmConfig
 from .common import check_output_dir, layered_config
 
@@ -93,7 +93,7 @@ def _run_both(
     from .sfm import sfm_to_folder
 
     conf = load_pipeline_config(
-        [args.config or CONFIGS_DIR / "pipeline" / "default.yaml"], args.set
+        [DEFAULT_PIPELINE] + ([args.config] if args.config else []), args.set
     )
     sfm_conf = from_dict(
         SfmConfig, layered_config([], args.sfm_set, set()), where="sfm config"

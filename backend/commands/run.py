@@ -15,7 +15,7 @@ from frontend.errors import InputError
 from frontend.noise import ImuNoiseModel, sigma_from_density
 
 from ..config import PipelineConfig, load_pipeline_config
-from ..resources import CONFIGS_DIR, device_path
+from ..resources import DEFAULT_PIPELINE, device_path
 from .common import check_output_dir
 
 logger = logging.getLogger("mobivio")
@@ -39,7 +39,9 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         help="EuRoC ASL folder(s)",
     )
     p.add_argument(
-        "--config", type=Path, help=f"pipeline YAML (see {CONFIGS_DIR / 'pipeline'})"
+        "--config",
+        type=Path,
+        help=f"pipeline YAML applied over the preset {DEFAULT_PIPELINE.name}",
     )
     p.add_argument(
         "--set",
@@ -89,7 +91,8 @@ def run_run(args: argparse.Namespace) -> int:
     from ..pipeline import run
     from ..run_io import write_run
 
-    conf = load_pipeline_config([args.config] if args.config else [], args.set)
+    files = [DEFAULT_PIPELINE] + ([args.config] if args.config else [])
+    conf = load_pipeline_config(files, args.set)
     many = len(args.sequences) > 1
     base = args.out or Path("runs")
     outs = [base / s.name if many or args.out is None else base for s in args.sequences]

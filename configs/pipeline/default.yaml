@@ -1,5 +1,6 @@
-# The pipeline as `mobivio run` uses it unless --config is given. Every key is
-# optional: defaults live in the code (backend/config.py and the *Config classes).
+# The pipeline preset: `mobivio run`, `mobivio compare` and experiments start from it,
+# then apply --config, an experiment's base and --set. Every key is optional: defaults
+# live in the code (backend/config.py and the *Config classes).
 frontend:
   detector:
     max_features: 180        # 250 (the frontend's default) costs ~25 % more time for no accuracy
