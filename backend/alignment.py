@@ -591,7 +591,15 @@ def visual_inertial_alignment(
     span = keyframes[-1][0] - keyframes[0][0] if keyframes else 0.0
     if len(keyframes) < conf.min_keyframes or span < conf.min_window_s:
         return None
-    structure = visual_structure(conf, keyframes, cams, use_stereo)
+    # OpenCV's RANSAC spreads hypotheses over its thread pool with per-thread random
+    # generators: under load the result changed from run to run (measured), and with
+    # it the accept/reject decision. One thread here: repeatable, and cheap.
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        structure = visual_structure(conf, keyframes, cams, use_stereo)
+    finally:
+        cv2.setNumThreads(threads)
     if structure is None:
         return None
     return align(conf, structure, cams[0].body_from_cam, imu, params, substeps)

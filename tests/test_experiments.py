@@ -25,8 +25,12 @@ def write_grid(
     seqs = "\n".join(
         f"  - simulate: {{preset: tablet, seed: {s}, set: {TINY_SIM}}}" for s in seeds
     )
+    # base: detect the 0.5 s of rest (static start, bit-repeatable). A moving start on
+    # these 2 s clips is borderline for the alignment, and last-bit differences between
+    # processes (OpenCV SIMD, GTSAM's threads) could flip its accept decision.
     path.write_text(
-        f"name: tiny\nsequences:\n{seqs}\ngrid:\n  {grid}\n"
+        f"name: tiny\nsequences:\n{seqs}\nbase: {{init: {{window_s: 0.4}}}}\n"
+        f"grid:\n  {grid}\n"
         "metrics: [ate.rmse_m, num_keyframes, timing.real_time_factor]\n"
     )
     return path
