@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from frontend.config import from_dict, load_yaml, merge, parse_overrides
+from frontend.errors import InputError
 from frontend.tracking import FrontendConfig
 
 from .initialization import InitConfig
@@ -37,14 +38,24 @@ def load_pipeline_config(
     overrides: list[str] | None = None,
     extra: dict[str, Any] | None = None,
 ) -> PipelineConfig:
-    """Defaults <- each YAML file in order <- `extra` <- `--set` overrides."""
-    data: dict[str, Any] = {}
-    where = "pipeline config"
-    for path in files:
-        data = merge(data, load_yaml(path))
-        where = f"{path}"
+    """Defaults <- each YAML file in order <- `extra` <- `--set` overrides.
+
+    Each layer is checked on its own first (every key is optional), so an error names
+    the file or the --set that holds the bad key.
+    """
+    layers: list[tuple[str, dict[str, Any]]] = [(f"{p}", load_yaml(p)) for p in files]
     if extra:
-        data = merge(data, extra)
+        layers.append(("pipeline config", extra))
     if overrides:
-        data = merge(data, parse_overrides(overrides))
-    return from_dict(PipelineConfig, data, where=where)
+        layers.append(("--set", parse_overrides(overrides)))
+    data: dict[str, Any] = {}
+    for where, layer in layers:
+        try:
+            from_dict(PipelineConfig, layer, where=where)
+        except InputError as exc:  # "FILE.a.b: msg" -> "FILE: a.b: msg"
+            text = str(exc)
+            if text.startswith(where + "."):
+                text = f"{where}: {text[len(where) + 1 :]}"
+            raise InputError(text) from None
+        data = merge(data, layer)
+    return from_dict(PipelineConfig, data, where="pipeline config")
