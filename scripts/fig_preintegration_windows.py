@@ -17,7 +17,6 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-import gtsam
 import matplotlib
 
 matplotlib.use("Agg")
@@ -25,64 +24,20 @@ import matplotlib.pyplot as plt  # noqa: E402
 import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
-from backend.initialization import _interpolate_truth  # noqa: E402
+from backend.consistency import rest_noise_model, window_errors  # noqa: E402
 from backend.noise_model import NoiseConfig, preintegration_params  # noqa: E402
-from backend.preintegration import preintegrate  # noqa: E402
 from backend.resources import device_path  # noqa: E402
 from frontend.datasets import load_sequence  # noqa: E402
 from frontend.datasets.device import load_device  # noqa: E402
-from frontend.geometry import log_so3  # noqa: E402
-from frontend.imu_noise.allan import overlapping_adev  # noqa: E402
-from frontend.noise import ImuNoiseModel  # noqa: E402
 
 DEFAULT = Path(__file__).resolve().parents[2] / "shared/data/euroc/V1_01_micro"
 WINDOWS_S = (0.25, 0.5, 1.0, 2.0, 3.0, 5.0)
 
 
-def window_stats(
-    seq, params, length: float, starts: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    dp, dr, sp, sr = [], [], [], []
-    gt = seq.ground_truth
-    for t0 in starts:
-        T0, v0, bg, ba = _interpolate_truth(gt, t0)
-        T1, _, _, _ = _interpolate_truth(gt, t0 + length)
-        bias = gtsam.imuBias.ConstantBias(ba, bg)
-        pim = preintegrate(params, seq.imu, t0, t0 + length, bias, substeps=4)
-        pred = pim.predict(gtsam.NavState(gtsam.Pose3(T0), v0), bias)
-        dp.append(np.linalg.norm(pred.pose().translation() - T1[:3, 3]))
-        dr.append(
-            np.linalg.norm(log_so3(pred.pose().rotation().matrix().T @ T1[:3, :3]))
-        )
-        cov = (
-            pim.preintMeasCov()
-        )  # (9, 9): rotation, position, velocity (tangent at t0)
-        sr.append(np.sqrt(np.trace(cov[:3, :3])))
-        sp.append(np.sqrt(np.trace(cov[3:6, 3:6])))
-    return np.array(dp), np.array(dr), np.array(sp), np.array(sr)
-
-
-def rest_noise_model(
-    seq, base: ImuNoiseModel, tau_s: float
-) -> tuple[ImuNoiseModel, float]:
-    """White noise measured while the vehicle rests (ground-truth speed < 2 cm/s)."""
-    gt, imu = seq.ground_truth, seq.imu
-    moving = gt.timestamps[np.linalg.norm(gt.velocity, axis=1) > 0.02]
-    t0, t1 = imu.timestamps[0] + 0.5, moving[0] - 0.5  # away from start-up and take-off
-    rest = imu.slice(t0, t1)
-    m = np.array([max(1, int(round(tau_s * rest.rate_hz)))])
-    dens = []
-    for data in (rest.accel, rest.gyro):
-        adev = overlapping_adev(data - data.mean(0), 1 / rest.rate_hz, m).adev[0]
-        dens.append(adev * np.sqrt(tau_s))  # white noise: adev(tau) = N / sqrt(tau)
-    rate = base.rate_hz
-    model = dataclasses.replace(
-        base,
-        name=f"measured at rest, rotors running ({t1 - t0:.1f} s)",
-        accel_sigma=dens[0] * np.sqrt(rate),
-        gyro_sigma=dens[1] * np.sqrt(rate),
-    )
-    return model, float(t1 - t0)
+def window_stats(seq, params, length: float, starts: np.ndarray) -> tuple:
+    """(position errors, rotation errors, position sigmas, rotation sigmas)."""
+    e = window_errors(seq, params, length, starts)
+    return e.position_m, e.rotation_rad, e.position_sigma_m, e.rotation_sigma_rad
 
 
 def main() -> None:
@@ -98,6 +53,9 @@ def main() -> None:
     seq = load_sequence(args.sequence)
     datasheet = load_device(device_path("euroc_adis16448"))
     measured, rest_s = rest_noise_model(seq, datasheet, args.allan_tau)
+    measured = dataclasses.replace(
+        measured, name=f"measured at rest, rotors running ({rest_s:.1f} s)"
+    )
     print(
         f"datasheet: accel {datasheet.accel_sigma.round(4)} m/s^2, gyro "
         f"{datasheet.gyro_sigma.round(5)} rad/s per sample at {datasheet.rate_hz:g} Hz"

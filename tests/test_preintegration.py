@@ -95,3 +95,36 @@ def test_substeps_reduce_first_order_error_on_handheld_motion(tablet_noise):
         errors[substeps] = np.mean(errs)
     assert errors[8] < 0.5 * errors[1]
     assert errors[8] < 5e-3
+
+
+def test_noise_model_consistency_on_real_data():
+    """EuRoC V1_01 in flight, ground-truth biases: the noise measured on the vehicle at
+    rest (rotors on) predicts the preintegration error; 10x too small or the datasheet
+    is overconfident, 10x too large is underconfident (the sweep of issue #5)."""
+    from backend.consistency import rest_noise_model, window_errors
+    from backend.resources import device_path
+    from frontend.datasets import load_sequence
+    from frontend.datasets.device import load_device
+
+    from .conftest import shared
+
+    seq = load_sequence(shared("euroc/V1_01_micro"))
+    datasheet = load_device(device_path("euroc_adis16448"))
+    measured, rest_s = rest_noise_model(seq, datasheet, tau_s=0.25)
+    assert rest_s > 3.0
+    # rotor vibration: far above the datasheet's white noise
+    assert np.all(measured.accel_sigma > 3 * datasheet.accel_sigma)
+    gt = seq.ground_truth
+    starts = np.linspace(gt.timestamps[0] + 6, gt.timestamps[-1] - 6, 25)
+
+    def errors(model, inflation, length):
+        params = preintegration_params(NoiseConfig(inflation=inflation), model)
+        return window_errors(seq, params, length, starts)
+
+    for length in (0.5, 2.0):
+        right = errors(measured, 1.0, length)
+        assert min(right.fraction_inside()) >= 0.9
+        assert max(errors(measured, 0.1, length).fraction_inside()) <= 0.3
+        assert max(errors(datasheet, 1.0, length).fraction_inside()) <= 0.5
+        wide = errors(measured, 10.0, length)
+        assert np.median(3 * wide.position_sigma_m) > 5 * np.median(wide.position_m)
