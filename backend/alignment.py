@@ -392,6 +392,13 @@ def _tangent_basis(g: np.ndarray) -> np.ndarray:
     return np.column_stack([b1, np.cross(a, b1)])
 
 
+def _body_rotations(
+    structure: VisualStructure, body_from_cam: np.ndarray
+) -> np.ndarray:
+    """(n, 3, 3) body orientations in the first camera's frame c0 (R_c0_body)."""
+    return structure.c0_from_cam[:, :3, :3] @ inverse(body_from_cam)[:3, :3]
+
+
 def estimate_gyro_bias(
     structure: VisualStructure,
     body_from_cam: np.ndarray,
@@ -401,15 +408,14 @@ def estimate_gyro_bias(
     iterations: int = 3,
 ) -> np.ndarray:
     """Gyro bias making preintegrated rotations match the visual ones (Gauss-Newton)."""
-    R_cb = body_from_cam[:3, :3].T
-    R_vb = structure.c0_from_cam[:, :3, :3] @ R_cb
+    R_c0_b = _body_rotations(structure, body_from_cam)
     bg = np.zeros(3)
     eps = 1e-4
     for _ in range(iterations):
         H, g = np.zeros((3, 3)), np.zeros(3)
-        for i in range(len(R_vb) - 1):
+        for i in range(len(R_c0_b) - 1):
             t0, t1 = structure.times[i], structure.times[i + 1]
-            dR_vis = R_vb[i].T @ R_vb[i + 1]
+            dR_vis = R_c0_b[i].T @ R_c0_b[i + 1]
 
             def residual(b: np.ndarray, t0=t0, t1=t1, dR_vis=dR_vis) -> np.ndarray:
                 bias = gtsam.imuBias.ConstantBias(np.zeros(3), b)
@@ -427,22 +433,21 @@ def estimate_gyro_bias(
 def _linear_rows(structure, body_from_cam, pims, scale_known: bool):
     """Rows of the alignment system for unknowns [v_0..v_{n-1}, g (3), s (mono)]."""
     n = len(structure.times)
-    R_vc = structure.c0_from_cam[:, :3, :3]
+    R_c0_c = structure.c0_from_cam[:, :3, :3]
     p_c = structure.c0_from_cam[:, :3, 3]
-    cam_from_body = inverse(body_from_cam)
-    R_vb = R_vc @ cam_from_body[:3, :3]
-    p_cb = cam_from_body[:3, 3]  # body origin in camera coordinates
+    R_c0_b = _body_rotations(structure, body_from_cam)
+    p_cb = inverse(body_from_cam)[:3, 3]  # body origin in camera coordinates
     nx = 3 * n + 3 + (0 if scale_known else 1)
     A, b, w = [], [], []
     for i, pim in enumerate(pims):
         dt = pim.deltaTij()
         alpha, beta = pim.deltaPij(), pim.deltaVij()
         cov = np.diag(pim.preintMeasCov())
-        lever = (R_vc[i + 1] - R_vc[i]) @ p_cb
+        lever = (R_c0_c[i + 1] - R_c0_c[i]) @ p_cb
         Ap = np.zeros((3, nx))
         Ap[:, 3 * i : 3 * i + 3] = -dt * np.eye(3)
         Ap[:, 3 * n : 3 * n + 3] = -0.5 * dt * dt * np.eye(3)
-        bp = R_vb[i] @ alpha + lever
+        bp = R_c0_b[i] @ alpha + lever
         if scale_known:
             bp = bp - (p_c[i + 1] - p_c[i])
         else:
@@ -451,12 +456,12 @@ def _linear_rows(structure, body_from_cam, pims, scale_known: bool):
         Av[:, 3 * i : 3 * i + 3] = -np.eye(3)
         Av[:, 3 * (i + 1) : 3 * (i + 1) + 3] = np.eye(3)
         Av[:, 3 * n : 3 * n + 3] = -dt * np.eye(3)
-        bv = R_vb[i] @ beta
+        bv = R_c0_b[i] @ beta
         A += [Ap, Av]
         b += [bp, bv]
         # preintegration noise plus a floor for the visual positions (~5 mm, ~1 cm/s)
         w += [1 / np.sqrt(cov[3:6] + 0.005**2), 1 / np.sqrt(cov[6:9] + 0.01**2)]
-    return np.vstack(A), np.concatenate(b), np.concatenate(w), R_vb
+    return np.vstack(A), np.concatenate(b), np.concatenate(w), R_c0_b
 
 
 def align(
@@ -467,8 +472,7 @@ def align(
     params,
     substeps: int,
 ) -> AlignmentResult | None:
-    """Gravity, velocity, gyro bias and scale from the structure and the IMU, or
-    None."""
+    """Gravity, velocity, gyro bias and scale from structure and IMU, or None."""
     from .initialization import gravity_aligned_rotation
 
     bg = estimate_gyro_bias(structure, body_from_cam, imu, params, substeps)
@@ -480,7 +484,7 @@ def align(
     ]
     n = len(t)
     scale_known = structure.metric
-    A, b, w, R_vb = _linear_rows(structure, body_from_cam, pims, scale_known)
+    A, b, w, R_c0_b = _linear_rows(structure, body_from_cam, pims, scale_known)
     Aw, bw = A * w[:, None], b * w
     x, *_ = np.linalg.lstsq(Aw, bw, rcond=None)
     g = x[3 * n : 3 * n + 3]
@@ -499,7 +503,7 @@ def align(
     # refine gravity on the sphere (g = 9.81 * g_dir + B dg) together with the
     # accelerometer bias (linearized preintegration, weak prior: separable from
     # gravity only through rotation, so it must not be left free)
-    J_ba = _accel_bias_rows(structure, imu, params, substeps, bg, pims, R_vb)
+    J_ba = _accel_bias_rows(structure, imu, params, substeps, bg, pims, R_c0_b)
     sigma_ba = conf.accel_bias_sigma
 
     def system(g_dir: np.ndarray, with_ba: bool):
@@ -535,15 +539,15 @@ def align(
     scale = 1.0 if scale_known else float(y[3 * n + 2])
     if scale <= 0:
         return None
-    R_wv = gravity_aligned_rotation(-g)  # c0 frame -> world, gravity along -z
-    T = make_pose(R_wv @ R_vb[0], np.zeros(3))
+    R_w_c0 = gravity_aligned_rotation(-g)  # c0 frame -> world, gravity along -z
+    T = make_pose(R_w_c0 @ R_c0_b[0], np.zeros(3))
     velocity_sigma = float(np.sqrt(np.trace(cov[:3, :3]) / 3))
     tilt_sigma = float(
         np.sqrt(np.trace(cov[3 * n : 3 * n + 2, 3 * n : 3 * n + 2]) / 2) / GRAVITY
     )
     return AlignmentResult(
         world_from_body=T,
-        velocity=R_wv @ v0,
+        velocity=R_w_c0 @ v0,
         gyro_bias=bg,
         accel_bias=ba,
         scale=scale,
@@ -554,7 +558,7 @@ def align(
     )
 
 
-def _accel_bias_rows(structure, imu, params, substeps, bg, pims, R_vb) -> np.ndarray:
+def _accel_bias_rows(structure, imu, params, substeps, bg, pims, R_c0_b) -> np.ndarray:
     """(rows, 3) columns of the alignment system for an accelerometer bias change."""
     t, eps = structure.times, 1e-3
     blocks = []
@@ -565,8 +569,8 @@ def _accel_bias_rows(structure, imu, params, substeps, bg, pims, R_vb) -> np.nda
             p = preintegrate(
                 params, imu, t[i], t[i + 1], bias, substeps, combined=False
             )
-            J[:3, a] = -R_vb[i] @ (p.deltaPij() - pim.deltaPij()) / eps
-            J[3:, a] = -R_vb[i] @ (p.deltaVij() - pim.deltaVij()) / eps
+            J[:3, a] = -R_c0_b[i] @ (p.deltaPij() - pim.deltaPij()) / eps
+            J[3:, a] = -R_c0_b[i] @ (p.deltaVij() - pim.deltaVij()) / eps
         blocks.append(J)
     return np.vstack(blocks)
 

@@ -62,14 +62,3 @@ def preintegration_params(
     params.setBiasAccCovariance(np.diag(rw_acc**2))
     params.setBiasOmegaCovariance(np.diag(rw_gyro**2))
     return params
-
-
-def bias_random_walk_sigmas(conf: NoiseConfig, noise: ImuNoiseModel) -> np.ndarray:
-    """(6,) accel then gyro random-walk densities used for a bias between-factor."""
-    rw_acc = (
-        np.maximum(noise.accel_random_walk, conf.min_random_walk_accel) * conf.inflation
-    )
-    rw_gyro = (
-        np.maximum(noise.gyro_random_walk, conf.min_random_walk_gyro) * conf.inflation
-    )
-    return np.concatenate([rw_acc, rw_gyro])

@@ -1,5 +1,4 @@
-"""`Sequence` + `PipelineConfig` -> estimated trajectory (frontend, initialization,
-smoother)."""
+"""`Sequence` + `PipelineConfig` -> trajectory (frontend, initialization, smoother)."""
 
 from __future__ import annotations
 
@@ -19,7 +18,7 @@ from tqdm import tqdm
 
 from frontend.noise import ImuNoiseModel
 from frontend.tracking import FrameResult, FrontendStats, run_frontend
-from frontend.types import FrameStatus, Sequence, Tracks, Trajectory
+from frontend.types import FrameStatus, Sequence, Trajectory
 
 from .alignment import visual_inertial_alignment
 from .config import PipelineConfig
@@ -42,9 +41,8 @@ logger = logging.getLogger(__name__)
 class RunResult:
     trajectory: Trajectory  # causal estimate at every processed frame
     keyframes: Trajectory  # causal keyframe states with velocity and biases
-    smoothed: (
-        Trajectory  # fixed-lag smoothed keyframe states (each as it left the window)
-    )
+    # fixed-lag smoothed keyframe states (each as it left the window)
+    smoothed: Trajectory
     batch: Trajectory | None  # batch (full smoothing) keyframe states, when computed
     landmarks: np.ndarray  # (N, 3) world points
     tracks_dir: tempfile.TemporaryDirectory  # holds tracks.npz until the run is written
@@ -58,9 +56,6 @@ class RunResult:
     def tracks_file(self) -> Path:
         """The frontend's `tracks.npz` (written by the frontend, never held here)."""
         return Path(self.tracks_dir.name) / "tracks.npz"
-
-    def tracks(self) -> Tracks:
-        return Tracks.load(self.tracks_file)
 
 
 def _trim(seq: Sequence, start_s: float, max_duration_s: float | None) -> Sequence:
@@ -186,13 +181,11 @@ class _Estimator:
         self.smoother: VioSmoother | None = None
         self.init: InitialState | None = None
         self.pending: list[FrameResult] = []
-        self.fallback: InitialState | None = (
-            None  # approximate start, if alignment fails
-        )
+        self.fallback: InitialState | None = None  # if the alignment fails
         self.out_t: list[float] = []
-        self.out_states: list = []
+        self.out_states: list[State] = []
         self.kf_t: list[float] = []
-        self.kf_states: list = []
+        self.kf_states: list[State] = []
         self.last: tuple[float, State] | None = None  # newest keyframe (time, state)
         self.prev_obs: KeyframeObservations | None = None
         self.use_stereo = (
@@ -341,13 +334,7 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
     tick = time.perf_counter()
     est.finish()
     backend_s += time.perf_counter() - tick
-    smoother, init = est.smoother, est.init
-    out_t, out_states, kf_t, kf_states = (
-        est.out_t,
-        est.out_states,
-        est.kf_t,
-        est.kf_states,
-    )
+    smoother, init, kf_t = est.smoother, est.init, est.kf_t
     assert fstats is not None
     if smoother is None or len(kf_t) < 2:
         from frontend.errors import InputError
@@ -364,7 +351,7 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
         ks = sorted(solution)
         batch = _stack([smoother.times[k] for k in ks], [solution[k] for k in ks])
     backend_s += time.perf_counter() - backend_start
-    trajectory = _stack(out_t, out_states)
+    trajectory = _stack(est.out_t, est.out_states)
     if conf.smoother.mode is SmootherMode.BATCH and batch is not None:
         trajectory = batch  # offline: the smoothed keyframe trajectory is the product
     landmarks = (
@@ -384,7 +371,7 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
     }
     return RunResult(
         trajectory,
-        _stack(kf_t, kf_states),
+        _stack(kf_t, est.kf_states),
         _stack(kf_t, [smoother.state(k) for k in range(len(kf_t))]),
         batch,
         landmarks,
