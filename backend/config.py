@@ -11,6 +11,7 @@ from frontend.config import from_dict, load_yaml, merge, parse_overrides
 from frontend.errors import InputError
 from frontend.tracking import FrontendConfig
 
+from .health import RecoveryConfig
 from .initialization import InitConfig
 from .noise_model import NoiseConfig
 from .smoother import SmootherConfig, VisionConfig, ZuptConfig
@@ -24,6 +25,7 @@ class PipelineConfig:
     vision: VisionConfig = field(default_factory=VisionConfig)
     init: InitConfig = field(default_factory=InitConfig)
     zupt: ZuptConfig = field(default_factory=ZuptConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     start_s: float = 0.0
     """Skip this many seconds from the first image (e.g. to start while moving)."""
     max_duration_s: float | None = None

@@ -10,6 +10,7 @@ import numpy as np
 
 from frontend.config import StrEnum
 from frontend.geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
+from frontend.noise import ImuNoiseModel
 from frontend.types import ImuSamples, Trajectory
 
 from .alignment import AlignmentConfig, AlignmentResult
@@ -25,6 +26,45 @@ class InitMode(StrEnum):
     STATIC = "static"
     VISUAL_INERTIAL = "visual_inertial"
     GROUND_TRUTH = "ground_truth"
+
+
+@dataclass(frozen=True, kw_only=True)
+class BiasPriorConfig:
+    """Priors on the biases of a segment's first state."""
+
+    accel_sigma_m_s2: float | None = None
+    """Accelerometer bias (not estimated at start), m/s^2; None: the device file's
+    `turn_on_bias_sigma` per axis, else 0.2."""
+    gyro_sigma_rad_s: float | None = None
+    """Gyro bias when it is not estimated (approximate start), rad/s; None: the
+    device file's `turn_on_bias_sigma` per axis, else 0.05."""
+    estimated_gyro_sigma_rad_s: float = 0.005
+    """Gyro bias estimated at start (mean at rest, or from the visual rotations),
+    rad/s."""
+
+
+def bias_sigmas(
+    conf: BiasPriorConfig, noise: ImuNoiseModel | None, gyro_estimated: bool
+) -> np.ndarray:
+    """(6,) prior sigmas, accelerometer then gyro."""
+
+    def pick(
+        value: float | None, device: np.ndarray | None, default: float
+    ) -> np.ndarray:
+        if value is not None:
+            return np.full(3, value)
+        if device is not None and np.all(device > 0):
+            return np.asarray(device, float)
+        return np.full(3, default)
+
+    acc_device = None if noise is None else noise.accel_turn_on_bias
+    gyro_device = None if noise is None else noise.gyro_turn_on_bias
+    acc = pick(conf.accel_sigma_m_s2, acc_device, 0.2)
+    if gyro_estimated:
+        gyro = np.full(3, conf.estimated_gyro_sigma_rad_s)
+    else:
+        gyro = pick(conf.gyro_sigma_rad_s, gyro_device, 0.05)
+    return np.concatenate([acc, gyro])
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -45,6 +85,8 @@ class InitConfig:
     seconds."""
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
     """Moving start: visual-inertial alignment of the first keyframes."""
+    bias_prior: BiasPriorConfig = field(default_factory=BiasPriorConfig)
+    """Bias priors of the first state (from the device file by default)."""
 
 
 @dataclass(frozen=True)
@@ -120,7 +162,7 @@ def _interpolate_truth(
     return make_pose(R, p), lerp(gt.velocity), lerp(gt.gyro_bias), lerp(gt.accel_bias)
 
 
-def aligned_state(t: float, a: AlignmentResult) -> InitialState:
+def aligned_state(t: float, a: AlignmentResult, bias_sigma: np.ndarray) -> InitialState:
     """The first keyframe's state from a visual-inertial alignment."""
     tilt = max(a.tilt_sigma, 0.01)  # floors: the alignment's own covariance is small
     return InitialState(
@@ -132,14 +174,19 @@ def aligned_state(t: float, a: AlignmentResult) -> InitialState:
         "visual_inertial",
         pose_covariance(a.world_from_body, tilt, YAW_SIGMA, 1e-3),
         max(a.velocity_sigma, 0.05),
-        np.array([0.2] * 3 + [0.005] * 3),
+        bias_sigma,
     )
 
 
 def initialize(
-    conf: InitConfig, imu: ImuSamples, t: float, ground_truth: Trajectory | None
+    conf: InitConfig,
+    imu: ImuSamples,
+    t: float,
+    ground_truth: Trajectory | None,
+    noise: ImuNoiseModel | None = None,
 ) -> InitialState:
-    """The state at time t (the first keyframe) and how certain it is."""
+    """The state at time t (the first keyframe) and how certain it is; bias priors
+    from `conf.bias_prior`, defaulting to the device's turn-on bias sigmas."""
     if conf.mode is InitMode.GROUND_TRUTH:
         if ground_truth is None:
             from frontend.errors import InputError
@@ -157,7 +204,7 @@ def initialize(
             "ground_truth",
             pose_covariance(T, 1e-3, 1e-3, 1e-3),
             0.01,
-            np.array([0.02] * 3 + [2e-3] * 3),
+            np.array([0.02] * 3 + [2e-3] * 3),  # the truth's biases: known well
         )
     window = imu.slice(t - conf.window_s, t)
     if len(window) < 5:
@@ -185,7 +232,7 @@ def initialize(
             "static",
             pose_covariance(T, 0.01, YAW_SIGMA, 1e-3),
             0.01,
-            np.array([0.1] * 3 + [0.005] * 3),
+            bias_sigmas(conf.bias_prior, noise, gyro_estimated=True),
         )
     # moving: gravity from the mean specific force is only approximate (the device
     # accelerates); loose priors let vision and the IMU factors pull the state in
@@ -198,5 +245,5 @@ def initialize(
         "moving_approximate",
         pose_covariance(T, 0.1, YAW_SIGMA, 1e-3),
         1.0,
-        np.array([0.2] * 3 + [0.05] * 3),
+        bias_sigmas(conf.bias_prior, noise, gyro_estimated=False),
     )

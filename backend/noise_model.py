@@ -62,3 +62,19 @@ def preintegration_params(
     params.setBiasAccCovariance(np.diag(rw_acc**2))
     params.setBiasOmegaCovariance(np.diag(rw_gyro**2))
     return params
+
+
+def inflated_params(
+    params: gtsam.PreintegrationCombinedParams, variance_factor: float
+) -> gtsam.PreintegrationCombinedParams:
+    """A copy whose white-noise covariances are `variance_factor` times larger (an
+    IMU interval bridged across missing samples is known less well)."""
+    out = gtsam.PreintegrationCombinedParams(params.n_gravity)
+    out.setAccelerometerCovariance(
+        params.getAccelerometerCovariance() * variance_factor
+    )
+    out.setGyroscopeCovariance(params.getGyroscopeCovariance() * variance_factor)
+    out.setIntegrationCovariance(params.getIntegrationCovariance())
+    out.setBiasAccCovariance(params.getBiasAccCovariance())
+    out.setBiasOmegaCovariance(params.getBiasOmegaCovariance())
+    return out

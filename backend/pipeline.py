@@ -20,19 +20,12 @@ from frontend.noise import ImuNoiseModel
 from frontend.tracking import FrameResult, FrontendStats, run_frontend
 from frontend.types import FrameStatus, Sequence, Trajectory
 
-from .alignment import visual_inertial_alignment
 from .config import PipelineConfig
-from .factors import to_pose3
-from .initialization import InitialState, InitMode, aligned_state, initialize
+from .estimator import Estimator, Segment
 from .noise_model import preintegration_params
-from .preintegration import preintegrate
-from .smoother import (
-    KeyframeObservations,
-    SmootherMode,
-    SmootherStats,
-    State,
-    VioSmoother,
-)
+from .smoother import SmootherMode, SmootherStats, VioSmoother
+
+__all__ = ["RunResult", "run"]
 
 logger = logging.getLogger(__name__)
 
@@ -48,9 +41,16 @@ class RunResult:
     tracks_dir: tempfile.TemporaryDirectory  # holds tracks.npz until the run is written
     frontend: FrontendStats
     smoother: SmootherStats
-    init_method: str
+    init_method: str  # of the first segment
     lag_s: float
     timings_s: dict[str, float]
+    segments: list[Segment]  # continuous tracking stretches, in order
+    # segment id of each row of `trajectory` and of `keyframes`/`smoothed`
+    trajectory_segment: np.ndarray  # (N,) int
+    keyframe_segment: np.ndarray  # (K,) int
+    # every frame the frontend delivered: time, segment (-1: none) and status
+    # (tracking, initializing, reinitializing, no_image, no_imu)
+    frame_log: list[tuple[float, int, str]]
 
     @property
     def tracks_file(self) -> Path:
@@ -79,31 +79,6 @@ def _trim(seq: Sequence, start_s: float, max_duration_s: float | None) -> Sequen
             f"{seq.root}: no images after start_s={start_s:g} s; use a smaller start_s"
         )
     return dataclasses.replace(seq, images=images)
-
-
-def _is_still(
-    conf: PipelineConfig,
-    seq: Sequence,
-    prev: KeyframeObservations,
-    now: KeyframeObservations,
-    t0: float,
-    t1: float,
-) -> bool:
-    if not conf.zupt.enabled:
-        return False
-    _, a, b = np.intersect1d(prev.ids, now.ids, return_indices=True)
-    if len(a) < 10:
-        return False
-    flow = (
-        np.median(np.linalg.norm(prev.xy[a] - now.xy[b], axis=1))
-        * seq.cameras[0].model.K[0, 0]
-    )
-    window = seq.imu.slice(t0, t1)
-    return bool(
-        flow < conf.zupt.max_flow_px
-        and len(window) > 2
-        and window.gyro.std(0).max() < conf.zupt.max_gyro_std
-    )
 
 
 def _stack(
@@ -168,142 +143,22 @@ def _frames(
             proc.terminate()
 
 
-class _Estimator:
-    """Feeds usable frames to the smoother and keeps the causal outputs.
+def _merged_stats(smoothers: list[VioSmoother]) -> SmootherStats:
+    out = SmootherStats()
+    for sm in smoothers:
+        st = sm.stats
+        out.num_keyframes += st.num_keyframes
+        out.num_landmarks += st.num_landmarks
+        out.num_vision_factors += st.num_vision_factors
+        out.recoveries.update(st.recoveries)
+        out.zupt_keyframes += st.zupt_keyframes
+        out.update_ms.extend(st.update_ms)
+    return out
 
-    A moving start (no rest at the first keyframe) buffers frames until the
-    visual-inertial alignment of the buffered keyframes succeeds, then replays them:
-    the first window's states are output once aligned (latency of that window only).
-    """
 
-    def __init__(self, conf: PipelineConfig, seq: Sequence, params, lag: float):
-        self.conf, self.seq, self.params, self.lag = conf, seq, params, lag
-        self.smoother: VioSmoother | None = None
-        self.init: InitialState | None = None
-        self.pending: list[FrameResult] = []
-        self.fallback: InitialState | None = None  # if the alignment fails
-        self.out_t: list[float] = []
-        self.out_states: list[State] = []
-        self.kf_t: list[float] = []
-        self.kf_states: list[State] = []
-        self.last: tuple[float, State] | None = None  # newest keyframe (time, state)
-        self.prev_obs: KeyframeObservations | None = None
-        self.use_stereo = (
-            len(seq.cameras) > 1
-            and conf.vision.use_stereo
-            and conf.frontend.stereo.enabled
-        )
-
-    def feed(self, frame: FrameResult) -> None:
-        if self.smoother is not None:
-            self._step(frame)
-        elif frame.keyframe or self.pending:
-            self._start(frame)
-
-    def finish(self) -> None:
-        """End of the stream: a start still waiting for alignment falls back."""
-        if self.smoother is None and self.pending:
-            logger.warning(
-                "moving start: the sequence ended before the visual-inertial "
-                "alignment succeeded; approximate start"
-            )
-            self._begin(self.fallback)
-
-    def _start(self, frame: FrameResult) -> None:
-        conf, t = self.conf.init, frame.timestamp
-        if not self.pending:  # the first keyframe
-            init = initialize(conf, self.seq.imu, t, self.seq.ground_truth)
-            wants_alignment = conf.mode is InitMode.VISUAL_INERTIAL or (
-                conf.mode is InitMode.AUTO and init.method == "moving_approximate"
-            )
-            if not wants_alignment:
-                self.pending.append(frame)
-                self._begin(init)
-                return
-            self.fallback = init
-        self.pending.append(frame)
-        if not frame.keyframe:
-            return
-        keyframes = [
-            (f.timestamp, KeyframeObservations(f.ids, f.xy, f.xy_right))
-            for f in self.pending
-            if f.keyframe
-        ]
-        result = visual_inertial_alignment(
-            conf.alignment,
-            keyframes,
-            self.seq.cameras,
-            self.use_stereo,
-            self.seq.imu,
-            self.params,
-            self.conf.smoother.substeps,
-        )
-        if result is not None:
-            logger.info(
-                "moving start: visual-inertial alignment over %d keyframes (%.2f s), "
-                "scale %.3f, |v| %.2f m/s",
-                len(keyframes),
-                keyframes[-1][0] - keyframes[0][0],
-                result.scale,
-                np.linalg.norm(result.velocity),
-            )
-            self._begin(aligned_state(keyframes[0][0], result))
-        elif keyframes[-1][0] - keyframes[0][0] > conf.alignment.max_window_s:
-            logger.warning(
-                "moving start: no visual-inertial alignment within %.1f s;"
-                " approximate start",
-                conf.alignment.max_window_s,
-            )
-            self._begin(self.fallback)
-
-    def _begin(self, init: InitialState | None) -> None:
-        assert init is not None
-        self.init = init
-        self.smoother = VioSmoother(
-            self.conf.smoother,
-            self.conf.vision,
-            self.conf.zupt,
-            self.lag,
-            self.params,
-            self.seq.imu,
-            self.seq.cameras,
-            init,
-        )
-        pending, self.pending = self.pending, []
-        for frame in pending:
-            self._step(frame)
-
-    def _step(self, frame: FrameResult) -> None:
-        assert self.smoother is not None
-        t = frame.timestamp
-        if frame.keyframe:
-            obs = KeyframeObservations(frame.ids, frame.xy, frame.xy_right)
-            still = (
-                self.prev_obs is not None
-                and self.last is not None
-                and _is_still(self.conf, self.seq, self.prev_obs, obs, self.last[0], t)
-            )
-            k = self.smoother.add_keyframe(t, obs, still)
-            state = self.smoother.state(k)
-            self.last, self.prev_obs = (t, state), obs
-            self.kf_t.append(t)
-            self.kf_states.append(state)
-        else:  # between keyframes: IMU prediction from the newest keyframe (causal)
-            if self.last is None:
-                return
-            T, v, bias = self.last[1]
-            pim = preintegrate(
-                self.params,
-                self.seq.imu,
-                self.last[0],
-                t,
-                bias,
-                self.conf.smoother.substeps,
-            )
-            nav = pim.predict(gtsam.NavState(to_pose3(T), v), bias)
-            state = (nav.pose().matrix(), nav.velocity(), bias)
-        self.out_t.append(t)
-        self.out_states.append(state)
+def _covered(seq: Sequence, t: float) -> bool:
+    ts = seq.imu.timestamps
+    return bool(len(ts) > 1 and ts[0] <= t <= ts[-1])
 
 
 def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
@@ -312,7 +167,7 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
     seq = _trim(seq, conf.start_s, conf.max_duration_s)
     lag = conf.smoother.lag_s or noise.suggested_lag_s or 3.0
     params = preintegration_params(conf.noise, noise)
-    est = _Estimator(conf, seq, params, lag)
+    est = Estimator(conf, seq, noise, params, lag)
     backend_s = 0.0
     fstats, first_ok, last_ok = None, None, None  # times of usable frames
     tracks_dir = tempfile.TemporaryDirectory(prefix="mobivio-tracks-")
@@ -325,6 +180,10 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
             break
         frame: FrameResult = payload
         if frame.status != int(FrameStatus.OK):
+            est.skip(frame.timestamp, "no_image")
+            continue
+        if not _covered(seq, frame.timestamp):
+            est.skip(frame.timestamp, "no_imu")
             continue
         first_ok = frame.timestamp if first_ok is None else first_ok
         last_ok = frame.timestamp
@@ -334,31 +193,35 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
     tick = time.perf_counter()
     est.finish()
     backend_s += time.perf_counter() - tick
-    smoother, init, kf_t = est.smoother, est.init, est.kf_t
     assert fstats is not None
-    if smoother is None or len(kf_t) < 2:
+    smoothers, kf_t = est.finished, est.kf_t
+    if not smoothers or len(kf_t) < 2:
         from frontend.errors import InputError
 
         raise InputError(
             f"{seq.root}: fewer than 2 usable keyframes; nothing to estimate"
         )
-    assert init is not None
     frontend_s = fstats.ms_per_frame * fstats.num_frames / 1e3
     backend_start = time.perf_counter()
     batch = None
     if conf.smoother.mode is SmootherMode.BATCH or conf.smoother.also_batch:
-        solution = smoother.batch_solution()
-        ks = sorted(solution)
-        batch = _stack([smoother.times[k] for k in ks], [solution[k] for k in ks])
+        batch_t, batch_states, batch_segment = [], [], []
+        for i, sm in enumerate(smoothers):
+            solution = sm.batch_solution()
+            accepted = {k for s, k in est.kf_refs if s is sm}
+            for k in sorted(set(solution) & accepted):
+                batch_t.append(sm.times[k])
+                batch_states.append(solution[k])
+                batch_segment.append(i)
+        batch = _stack(batch_t, batch_states)
     backend_s += time.perf_counter() - backend_start
     trajectory = _stack(est.out_t, est.out_states)
+    trajectory_segment = np.asarray(est.out_segment, dtype=int)
     if conf.smoother.mode is SmootherMode.BATCH and batch is not None:
         trajectory = batch  # offline: the smoothed keyframe trajectory is the product
-    landmarks = (
-        np.array(list(smoother.points.values()))
-        if smoother.points
-        else np.empty((0, 3))
-    )
+        trajectory_segment = np.asarray(batch_segment, dtype=int)
+    points = [p for sm in smoothers for p in sm.points.values()]
+    landmarks = np.array(points) if points else np.empty((0, 3))
     total = time.perf_counter() - start
     assert first_ok is not None and last_ok is not None
     span = float(last_ok - first_ok)
@@ -369,16 +232,22 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
         "sequence_s": span,
         "real_time_factor": span / total if total > 0 else float("inf"),
     }
+    # each smoother's keyframes as they left its window, in the order of est.kf_t
+    smoothed = [sm.state(k) for sm, k in est.kf_refs]
     return RunResult(
         trajectory,
         _stack(kf_t, est.kf_states),
-        _stack(kf_t, [smoother.state(k) for k in range(len(kf_t))]),
+        _stack(kf_t, smoothed),
         batch,
         landmarks,
         tracks_dir,
         fstats,
-        smoother.stats,
-        init.method,
+        _merged_stats(smoothers),
+        est.segments[0].init_method,
         float(lag),
         timings,
+        est.segments,
+        trajectory_segment,
+        np.asarray(est.kf_segment, dtype=int),
+        sorted(est.frame_log),
     )

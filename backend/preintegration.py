@@ -65,6 +65,15 @@ def preintegrate(
 
 
 def largest_gap_s(imu: ImuSamples, t0: float, t1: float) -> float:
-    """Longest interval without an IMU sample inside [t0, t1], seconds."""
-    knots, _, _ = interval_samples(imu, t0, t1)
-    return float(np.max(np.diff(knots))) if len(knots) > 1 else t1 - t0
+    """Longest time between consecutive raw IMU samples over [t0, t1], seconds.
+
+    The samples just outside the interval count: an interval that lies inside a gap
+    has a gap as long as that gap, not as long as itself. Infinite where no sample
+    precedes t0 or follows t1 (the IMU does not cover the interval).
+    """
+    t = imu.timestamps
+    i0 = int(np.searchsorted(t, t0, side="right")) - 1  # last sample <= t0
+    i1 = int(np.searchsorted(t, t1, side="left"))  # first sample >= t1
+    if i0 < 0 or i1 >= len(t):
+        return float("inf")
+    return float(np.max(np.diff(t[i0 : i1 + 1]))) if i1 > i0 else 0.0

@@ -107,6 +107,48 @@ def _bias_figure(path: Path, seq: Sequence, result: RunResult) -> None:
     plt.close(fig)
 
 
+def _segment_lines(metrics: dict[str, Any]) -> list[str]:
+    """A warning when tracking was lost or the start was approximate, and the table
+    of segments (each aligned on its own for its ATE)."""
+    segs = metrics["segments"]
+    lines = []
+    approx = [g["id"] for g in segs if g["init_method"] == "moving_approximate"]
+    if len(segs) > 1:
+        lines += [
+            f"> **Tracking was lost {len(segs) - 1} time(s)**: the run re-initialized"
+            f" into {len(segs)} segments, {metrics['time_lost_s']:.2f} s without an"
+            " estimate. Positions and yaw of different segments are not tied: compare"
+            " each segment on its own (table below).",
+            "",
+        ]
+    if approx:
+        lines += [
+            f"> **Approximate start** in segment(s) {approx}: the visual-inertial"
+            " alignment did not succeed (last resort; expect a poor start).",
+            "",
+        ]
+    by_id = {e["id"]: e for e in metrics.get("ate_segments", [])}
+    t0 = metrics["first_frame_t"]
+    lines += [
+        f"Start-up latency {metrics['startup_latency_s']:.2f} s.",
+        "",
+        "| segment | initialization | start (s after the first frame) | end (s) |"
+        " latency (s) | ended by |"
+        " ATE (m) | % of path |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for g in segs:
+        e = by_id.get(g["id"], {})
+        ate_m = f"{e['rmse_m']:.4f}" if "rmse_m" in e else "-"
+        pct = f"{e['rmse_percent_of_path']:.3f}" if "rmse_m" in e else "-"
+        lines.append(
+            f"| {g['id']} | {g['init_method']} | {g['start_t'] - t0:.2f}"
+            f" | {g['end_t'] - t0:.2f}"
+            f" | {g['latency_s']:.2f} | {g['end_reason']} | {ate_m} | {pct} |"
+        )
+    return lines + [""]
+
+
 def write_report(
     out_dir: Path, seq: Sequence, result: RunResult, metrics: dict[str, Any]
 ) -> None:
@@ -146,6 +188,7 @@ def write_report(
         f" {metrics['zupt_keyframes']}",
         "",
     ]
+    lines += _segment_lines(metrics)
     if "ate" in metrics:
         m = metrics["ate"]
         lines += [

@@ -24,9 +24,10 @@ from .pipeline import RunResult
 RPE_DELTAS_M = (1.0, 2.0, 5.0, 10.0)
 
 
-def states_csv(traj: Trajectory) -> str:
+def states_csv(traj: Trajectory, segment: np.ndarray) -> str:
+    """Keyframe states; the last column is the segment (tracking stretch) id."""
     q = quat_wxyz_from_matrix(traj.world_from_body[:, :3, :3])
-    header = "t,px,py,pz,qw,qx,qy,qz,vx,vy,vz,bgx,bgy,bgz,bax,bay,baz"
+    header = "t,px,py,pz,qw,qx,qy,qz,vx,vy,vz,bgx,bgy,bgz,bax,bay,baz,segment"
     cols = [
         traj.timestamps[:, None],
         traj.positions,
@@ -36,9 +37,48 @@ def states_csv(traj: Trajectory) -> str:
         traj.accel_bias,
     ]
     rows = np.hstack([np.zeros((len(traj), 0)) if c is None else c for c in cols])
-    return (
-        header + "\n" + "\n".join(",".join(f"{x:.9f}" for x in r) for r in rows) + "\n"
-    )
+    lines = [
+        ",".join(f"{x:.9f}" for x in r) + f",{int(i)}"
+        for r, i in zip(rows, segment, strict=True)
+    ]
+    return header + "\n" + "\n".join(lines) + "\n"
+
+
+def frame_status_csv(frame_log: list[tuple[float, int, str]]) -> str:
+    """Every delivered frame: time, segment id (-1: none) and status."""
+    rows = [f"{t:.9f},{seg},{status}" for t, seg, status in frame_log]
+    return "t,segment,status\n" + "\n".join(rows) + "\n"
+
+
+def segment_metrics(result: RunResult) -> dict[str, Any]:
+    """Segments, start-up latency and the time not tracking."""
+    log = result.frame_log
+    times = np.array([t for t, _, _ in log])
+    tracking = np.array([s == "tracking" for _, _, s in log])
+    dt = np.diff(times, prepend=times[0]) if len(times) else times
+    first = result.segments[0].start_t
+    after = times >= first
+    return {
+        "first_frame_t": float(times[0]),
+        "num_segments": len(result.segments),
+        "num_reinitializations": len(result.segments) - 1,
+        "startup_latency_s": result.segments[0].ready_t - float(times[0]),
+        "time_initializing_s": float(first - times[0]) if len(times) else 0.0,
+        "time_lost_s": float(dt[after & ~tracking].sum()),
+        "frames_tracking": int(tracking.sum()),
+        "frames_not_tracking": int((~tracking).sum()),
+        "segments": [
+            {
+                "id": g.id,
+                "init_method": g.init_method,
+                "start_t": g.start_t,
+                "end_t": g.end_t,
+                "latency_s": g.latency_s,
+                "end_reason": g.end_reason,
+            }
+            for g in result.segments
+        ],
+    }
 
 
 def write_ply(path: Path, points: np.ndarray) -> None:
@@ -84,6 +124,7 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
         "recoveries": dict(s.recoveries),
         "num_recoveries": int(sum(s.recoveries.values())),
         "zupt_keyframes": s.zupt_keyframes,
+        **segment_metrics(result),
         "timing": {
             **result.timings_s,
             "update_ms_p50": float(np.percentile(upd, 50)),
@@ -111,6 +152,7 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
             "path_length_m": path,
             "rmse_percent_of_path": 100 * a.trans_stats["rmse"] / max(path, 1e-9),
         }
+        metrics["ate_segments"] = _segment_ates(gt, result)
         metrics["rpe"] = {
             f"{d:g}m": rpe(gt, result.trajectory, d, interpolate_reference=True)
             for d in RPE_DELTAS_M
@@ -128,6 +170,26 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
             if traj is not None
         }
     return metrics
+
+
+def _segment_ates(gt: Trajectory, result: RunResult) -> list[dict[str, Any]]:
+    """SE(3) ATE of each segment aligned on its own (a re-initialized segment has
+    its own position and yaw gauge)."""
+    out = []
+    for seg in result.segments:
+        rows = np.flatnonzero(result.trajectory_segment == seg.id)
+        entry: dict[str, Any] = {"id": seg.id, "num_poses": int(len(rows))}
+        if len(rows) >= 3:
+            part = result.trajectory.subset(rows)
+            a = ate(gt, part, Alignment.SE3, interpolate_reference=True)
+            path = gt.between(part.timestamps[0], part.timestamps[-1]).path_length_m
+            entry.update(
+                rmse_m=a.trans_stats["rmse"],
+                path_length_m=path,
+                rmse_percent_of_path=100 * a.trans_stats["rmse"] / max(path, 1e-9),
+            )
+        out.append(entry)
+    return out
 
 
 def _ate_summary(gt: Trajectory, traj: Trajectory) -> dict[str, float]:
@@ -153,7 +215,10 @@ def write_run(
         write_text_atomic(tmp / "keyframes_fixed_lag.txt", format_tum(result.smoothed))
         if result.batch is not None:
             write_text_atomic(tmp / "trajectory_batch.txt", format_tum(result.batch))
-        write_text_atomic(tmp / "states.csv", states_csv(result.keyframes))
+        write_text_atomic(
+            tmp / "states.csv", states_csv(result.keyframes, result.keyframe_segment)
+        )
+        write_text_atomic(tmp / "frame_status.csv", frame_status_csv(result.frame_log))
         write_ply(tmp / "landmarks.ply", result.landmarks)
         shutil.copyfile(result.tracks_file, tmp / "tracks.npz")
         write_text_atomic(

@@ -24,8 +24,13 @@ from frontend.types import CameraCalibration, ImuSamples
 
 from . import factors
 from .factors import RobustLoss, to_pose3
+from .health import KeyframeSignals
 from .initialization import InitialState
+from .noise_model import inflated_params
+from .observations import KeyframeObservations
 from .preintegration import largest_gap_s, preintegrate
+
+__all__ = ["KeyframeObservations", "SmootherConfig", "VioSmoother"]
 
 logger = logging.getLogger(__name__)
 
@@ -70,9 +75,24 @@ class SmootherConfig:
     extra_iterations: int = 1
     """Additional iSAM2 updates per keyframe."""
     max_imu_gap_s: float = 0.25
-    """A keyframe interval with a longer IMU gap restarts the window, seconds."""
+    """Longest IMU gap bridged (by interpolation, with `gap_variance_factor`); a
+    longer one ends the segment and the run re-initializes after it, seconds."""
+    gap_variance_factor: float = 100.0
+    """White-noise variance factor of an IMU interval bridged across a gap of more
+    than two sample periods (the interpolated samples are a guess)."""
     also_batch: bool = False
     """Fixed-lag runs also solve the batch problem, for comparison."""
+    reset_rotation_sigma_rad: float = 0.01
+    """After an indeterminate update the window restarts from the predicted state
+    with these priors: rotation, rad..."""
+    reset_position_sigma_m: float = 0.05
+    """...position, m..."""
+    reset_velocity_sigma_m_s: float = 0.2
+    """...velocity, m/s..."""
+    reset_accel_bias_sigma_m_s2: float = 0.1
+    """...accelerometer bias, m/s^2..."""
+    reset_gyro_bias_sigma_rad_s: float = 0.01
+    """...and gyro bias, rad/s."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -99,7 +119,8 @@ class VisionConfig:
     use_stereo: bool = True
     """Use cam1 observations (triangulation and factors) when present."""
     max_new_landmarks: int = 1000
-    """At most this many landmarks are created per keyframe (bounds the update cost)."""
+    """At most this many landmarks are created per keyframe, mono or stereo (bounds
+    the update cost)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -113,13 +134,6 @@ class ZuptConfig:
     """and the gyro std below this, rad/s."""
     sigma_velocity: float = 0.005
     """Zero-velocity factor sigma, m/s."""
-
-
-@dataclass
-class KeyframeObservations:
-    ids: np.ndarray  # (N,) track ids seen in cam0
-    xy: np.ndarray  # (N, 2) normalized cam0
-    xy_right: np.ndarray  # (N, 2) normalized cam1, NaN where no stereo match
 
 
 @dataclass
@@ -196,6 +210,10 @@ class VioSmoother:
         self.full_values = gtsam.Values()
         self.keep_full = conf.mode is SmootherMode.BATCH or conf.also_batch
         self.init = init
+        self.bridged_params = inflated_params(params, conf.gap_variance_factor)
+        self.signals: KeyframeSignals | None = None  # of the newest keyframe
+        self._known = self._rejected = self._vision_factors = 0
+        self._reset = False
         self._new_smoother()
 
     # --- window management ---------------------------------------------------------
@@ -242,6 +260,7 @@ class VioSmoother:
                 str(exc).splitlines()[0][:120],
             )
             self.stats.recoveries["indeterminate_system"] += 1
+            self._reset = True
             return False
         finally:
             self.stats.update_ms.append(1e3 * (time.perf_counter() - start))
@@ -262,8 +281,14 @@ class VioSmoother:
         self._new_smoother()
         self.landmarks.clear()
         self.mono.clear()
-        cov = np.diag([0.01**2] * 3 + [0.05**2] * 3)
-        g = self._priors(k, T, v, bias, cov, 0.2, np.array([0.1] * 3 + [0.01] * 3))
+        c = self.conf
+        cov = np.diag(
+            [c.reset_rotation_sigma_rad**2] * 3 + [c.reset_position_sigma_m**2] * 3
+        )
+        b_sigma = np.array(
+            [c.reset_accel_bias_sigma_m_s2] * 3 + [c.reset_gyro_bias_sigma_rad_s] * 3
+        )
+        g = self._priors(k, T, v, bias, cov, c.reset_velocity_sigma_m_s, b_sigma)
         vals = gtsam.Values()
         vals.insert(X(k), to_pose3(T))
         vals.insert(V(k), v)
@@ -289,6 +314,7 @@ class VioSmoother:
             )
         )
         self.stats.num_vision_factors += 1
+        self._vision_factors += 1
 
     def _reprojection_px(
         self, T: np.ndarray, point: np.ndarray, cam: int, xy: np.ndarray
@@ -375,10 +401,12 @@ class VioSmoother:
             j = self.landmarks.get(tid)
             stereo = self.rig is not None and np.all(np.isfinite(xr))
             if j is not None:
+                self._known += 1
                 if (
                     self._reprojection_px(T_pred, self.points[j], 0, xy)
                     > self.vision.max_reprojection_error_px
                 ):
+                    self._rejected += 1
                     continue
                 self._add_projection(graph, k, j, 0, xy)
                 if (
@@ -409,6 +437,7 @@ class VioSmoother:
             point = self._mono_point(buf)
             if point is None:
                 continue
+            new_count += 1
             j = self._new_landmark(graph, values, point)
             for kk, v in buf:
                 self._add_projection(graph, kk, j, 0, v)
@@ -423,6 +452,8 @@ class VioSmoother:
         """Add keyframe at time t; returns its index."""
         k = len(self.times)
         self.times.append(t)
+        self._known = self._rejected = self._vision_factors = 0
+        self._reset = False
         graph, values, stamps = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
         if k == 0:
             i0 = self.init
@@ -445,8 +476,13 @@ class VioSmoother:
         else:
             T_prev, v_prev, bias = self.estimates[k - 1]
             t_prev = self.times[k - 1]
+            params = self.params
+            if largest_gap_s(self.imu, t_prev, t) > 2.0 / self.imu.rate_hz:
+                params = self.bridged_params  # honest: interpolated samples
+                self.stats.recoveries["imu_gap_bridged"] += 1
+                logger.info("IMU gap before keyframe %d (t=%.3f): bridged", k, t)
             pim = preintegrate(
-                self.params,
+                params,
                 self.imu,
                 t_prev,
                 t,
@@ -456,14 +492,6 @@ class VioSmoother:
             )
             nav = pim.predict(gtsam.NavState(to_pose3(T_prev), v_prev), bias)
             T_pred, v_pred = nav.pose().matrix(), nav.velocity()
-            if largest_gap_s(self.imu, t_prev, t) > self.conf.max_imu_gap_s:
-                self.stats.recoveries["imu_gap"] += 1
-                logger.warning(
-                    "IMU gap before keyframe %d (t=%.3f): window restarted", k, t
-                )
-                self._restart(k, t, T_pred, v_pred, bias)
-                self.stats.num_keyframes += 1
-                return k
             self._imu(k, t, pim, graph, values, stamps)
             if still and self.zupt.enabled:
                 for f in factors.zero_motion(k - 1, k, self.zupt.sigma_velocity, 1e-3):
@@ -479,6 +507,17 @@ class VioSmoother:
         else:
             self._read_estimate(k)
         self.stats.num_keyframes += 1
+        _, v, b = self.estimates[k]
+        self.signals = KeyframeSignals(
+            t,
+            v,
+            b.accelerometer(),
+            b.gyroscope(),
+            self._known,
+            self._rejected,
+            self._vision_factors,
+            self._reset,
+        )
         return k
 
     def _imu(self, k: int, t: float, pim, graph, values, stamps) -> None:

@@ -213,6 +213,26 @@ class Trajectory:
     def path_length_m(self) -> float:
         return float(np.linalg.norm(np.diff(self.positions, axis=0), axis=1).sum())
 
+    def subset(self, rows: np.ndarray) -> Trajectory:
+        """The rows `rows` (indices or a boolean mask), in order."""
+
+        def pick(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a[rows]
+
+        return Trajectory(
+            self.timestamps[rows],
+            self.world_from_body[rows],
+            pick(self.velocity),
+            pick(self.gyro_bias),
+            pick(self.accel_bias),
+        )
+
+    def between(self, t0: float, t1: float) -> Trajectory:
+        """The rows with t0 <= t <= t1."""
+        return self.subset(
+            np.flatnonzero((self.timestamps >= t0) & (self.timestamps <= t1))
+        )
+
 
 @dataclass(frozen=True)
 class Sequence:

@@ -81,7 +81,7 @@ def test_mono_moving_start(sim_stereo_seq):
     errors = {}
     for name, extra in (
         ("aligned", []),
-        ("approximate", ["init.alignment.max_window_s=0"]),
+        ("approximate", ["init.alignment.give_up_s=0"]),
     ):
         res = run(conf := load_pipeline_config([DEFAULT], mono + extra), seq, noise)
         assert conf.init.mode == "auto"

@@ -35,6 +35,9 @@ class HandheldConfig:
     """The device rests this long before moving (static initialization), seconds."""
     ramp_s: float = 1.0
     """Smooth ramp from rest to full motion, seconds."""
+    translation_delay_s: float = 0.0
+    """The position starts its ramp this much after the rotation (a start dominated
+    by rotation: the device turns in place first), seconds."""
     sample_rate_hz: float = 200.0
     """Grid on which the motion is sampled before the spline fit, Hz."""
 
@@ -85,10 +88,12 @@ def handheld_motion(
     margin = 1.0
     t = np.arange(-margin, duration_s + margin + 1e-9, 1.0 / conf.sample_rate_hz)
     ramp = _ramp(t, conf.static_start_s, conf.ramp_s)[:, None]
+    ramp_pos = _ramp(t, conf.static_start_s + conf.translation_delay_s, conf.ramp_s)
+    ramp_pos = ramp_pos[:, None]
     center = np.array([room_center[0], room_center[1], 0.0]) + np.asarray(conf.center_m)
-    eye = center + ramp * _sinusoids(t, np.asarray(conf.amplitude_m), conf, rng)
+    eye = center + ramp_pos * _sinusoids(t, np.asarray(conf.amplitude_m), conf, rng)
     tremor_f = rng.uniform(2.0, 6.0, 3)
-    eye = eye + ramp * conf.tremor_amplitude_m * np.sin(
+    eye = eye + ramp_pos * conf.tremor_amplitude_m * np.sin(
         2 * np.pi * tremor_f * t[:, None] + rng.uniform(0, 2 * np.pi, 3)
     )
     heading = rng.uniform(0, 2 * np.pi)

@@ -1,0 +1,131 @@
+"""Failures the simulator does not make by default, injected into a recorded sequence:
+black frames with a corrupted IMU (a wrong velocity), and IMU gaps. A run must say
+it lost track (a new segment, statuses) and stay accurate per segment."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from backend.config import load_pipeline_config
+from backend.pipeline import run
+from backend.run_io import compute_metrics
+from frontend.datasets import load_sequence
+from frontend.datasets.device import load_device
+
+from .conftest import ROOT, run_cli
+
+DEFAULT = ROOT / "configs" / "pipeline" / "default.yaml"
+T_FAIL = (3.0, 5.0)  # seconds after the first frame
+
+
+@pytest.fixture(scope="module")
+def mono_seq(tmp_path_factory) -> Path:
+    """An 8 s hand-held mono tablet sequence (48.53 Hz IMU, 30 Hz camera)."""
+    out = tmp_path_factory.mktemp("recovery") / "tablet"
+    result = run_cli(
+        "simulate", str(out), "--preset", "tablet", "--seed", "2",
+        "--set", "duration_s=8.0",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def _copy(seq: Path, dst: Path) -> Path:
+    shutil.copytree(seq, dst)
+    return dst
+
+
+def _imu_rows(seq: Path) -> tuple[list[str], np.ndarray]:
+    lines = (seq / "mav0/imu0/data.csv").read_text().splitlines()
+    data = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
+    return lines[:1], data
+
+
+def _write_imu(seq: Path, header: list[str], data: np.ndarray) -> None:
+    rows = [f"{int(r[0])}," + ",".join(f"{x:.17g}" for x in r[1:]) for r in data]
+    (seq / "mav0/imu0/data.csv").write_text("\n".join(header + rows) + "\n")
+
+
+def _t0_ns(seq: Path) -> int:
+    line = (seq / "mav0/cam0/data.csv").read_text().splitlines()[1]
+    return int(line.split(",")[0])
+
+
+def _run(seq: Path, *overrides: str):
+    s = load_sequence(seq)
+    conf = load_pipeline_config([DEFAULT], list(overrides))
+    res = run(conf, s, load_device(seq / "device.yaml"))
+    return res, compute_metrics(res, s)
+
+
+def test_black_frames_and_wrong_velocity_start_a_new_segment(mono_seq, tmp_path):
+    """2 s of black frames while the accelerometer reads 3 m/s^2 too much (dead
+    reckoning picks up a 6 m/s velocity error): the run ends the segment
+    (`vision_gap`), re-initializes by alignment, marks the frames, and each segment
+    is accurate on its own. With recovery off the same input gives one segment and an
+    error over 10x larger: the detection is what saves the run (it fails if the gap
+    were bridged silently)."""
+    seq = _copy(mono_seq, tmp_path / "black")
+    t0 = _t0_ns(seq)
+    lo, hi = (t0 + int(x * 1e9) for x in T_FAIL)
+    black = None
+    for line in (seq / "mav0/cam0/data.csv").read_text().splitlines()[1:]:
+        stamp, name = line.split(",")
+        if lo <= int(stamp) < hi:
+            path = seq / "mav0/cam0/data" / name
+            if black is None:
+                black = np.zeros_like(cv2.imread(str(path), cv2.IMREAD_UNCHANGED))
+            cv2.imwrite(str(path), black)
+    header, imu = _imu_rows(seq)
+    inside = (imu[:, 0] >= lo) & (imu[:, 0] < hi)
+    imu[inside, 4] += 3.0
+    _write_imu(seq, header, imu)
+
+    res, m = _run(seq)
+    assert m["num_segments"] >= 2
+    assert m["segments"][0]["end_reason"] == "vision_gap"
+    assert m["segments"][1]["init_method"] == "visual_inertial"
+    statuses = {s for _, _, s in res.frame_log}
+    assert {"tracking", "no_image", "reinitializing"} <= statuses
+    # no pose is output while the images are black
+    rel = res.trajectory.timestamps - res.frame_log[0][0]
+    assert not np.any((rel > T_FAIL[0] + 0.05) & (rel < T_FAIL[1] - 0.05))
+    assert m["time_lost_s"] > 2.0
+    for seg in m["ate_segments"]:
+        if seg["num_poses"] >= 30:
+            assert seg["rmse_percent_of_path"] < 1.0, seg
+
+    res_off, m_off = _run(seq, "recovery.enabled=false")
+    assert m_off["num_segments"] == 1
+    worst = max(s.get("rmse_m", 0.0) for s in m["ate_segments"])
+    assert m_off["ate"]["rmse_m"] > 10 * worst
+
+
+@pytest.mark.parametrize("gap_s", [0.2, 1.0])
+def test_imu_gap(mono_seq, tmp_path, gap_s):
+    """IMU samples removed for `gap_s` in the middle: 0.2 s is bridged (counted, the
+    interval's noise inflated) in the same segment; 1 s ends the segment (`imu_gap`,
+    once 5 keyframe intervals long: unnoticed before) and re-initializes. Error stays
+    bounded per segment either way."""
+    seq = _copy(mono_seq, tmp_path / f"gap{gap_s}")
+    t0 = _t0_ns(seq)
+    header, imu = _imu_rows(seq)
+    lo = t0 + int(4.0e9)
+    keep = (imu[:, 0] < lo) | (imu[:, 0] >= lo + int(gap_s * 1e9))
+    _write_imu(seq, header, imu[keep])
+    res, m = _run(seq)
+    if gap_s < 0.25:
+        assert m["num_segments"] == 1
+        assert m["recoveries"].get("imu_gap_bridged", 0) >= 1
+        assert m["ate"]["rmse_percent_of_path"] < 1.0
+    else:
+        assert m["num_segments"] >= 2
+        assert m["segments"][0]["end_reason"] == "imu_gap"
+        for seg in m["ate_segments"]:
+            if seg["num_poses"] >= 30:
+                assert seg["rmse_percent_of_path"] < 1.0, seg
