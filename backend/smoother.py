@@ -80,6 +80,9 @@ class SmootherConfig:
     gap_variance_factor: float = 100.0
     """White-noise variance factor of an IMU interval bridged across a gap of more
     than two sample periods (the interpolated samples are a guess)."""
+    gap_gate_factor: float = 10.0
+    """The reprojection gate of the keyframe after a bridged gap, and of the next
+    two, is this many times wider (their IMU predictions are poor)."""
     also_batch: bool = False
     """Fixed-lag runs also solve the batch problem, for comparison."""
     reset_rotation_sigma_rad: float = 0.01
@@ -214,6 +217,8 @@ class VioSmoother:
         self.signals: KeyframeSignals | None = None  # of the newest keyframe
         self._known = self._rejected = self._vision_factors = 0
         self._reset = False
+        self._gate_px = vision.max_reprojection_error_px
+        self._wide_gate_until = -1
         self._new_smoother()
 
     # --- window management ---------------------------------------------------------
@@ -402,17 +407,14 @@ class VioSmoother:
             stereo = self.rig is not None and np.all(np.isfinite(xr))
             if j is not None:
                 self._known += 1
-                if (
-                    self._reprojection_px(T_pred, self.points[j], 0, xy)
-                    > self.vision.max_reprojection_error_px
-                ):
+                if self._reprojection_px(T_pred, self.points[j], 0, xy) > self._gate_px:
                     self._rejected += 1
                     continue
                 self._add_projection(graph, k, j, 0, xy)
                 if (
                     stereo
                     and self._reprojection_px(T_pred, self.points[j], 1, xr)
-                    < self.vision.max_reprojection_error_px
+                    < self._gate_px
                 ):
                     self._add_projection(graph, k, j, 1, xr)
                 stamps[L(j)] = t
@@ -454,6 +456,9 @@ class VioSmoother:
         self.times.append(t)
         self._known = self._rejected = self._vision_factors = 0
         self._reset = False
+        self._gate_px = self.vision.max_reprojection_error_px
+        if k <= self._wide_gate_until:
+            self._gate_px *= self.conf.gap_gate_factor
         graph, values, stamps = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
         if k == 0:
             i0 = self.init
@@ -479,6 +484,13 @@ class VioSmoother:
             params = self.params
             if largest_gap_s(self.imu, t_prev, t) > 2.0 / self.imu.rate_hz:
                 params = self.bridged_params  # honest: interpolated samples
+                # the prediction across the gap is poor, and so is the velocity
+                # until the next interval: known landmarks must not be gated out by
+                # them for a few keyframes (vision is what re-anchors the state)
+                self._wide_gate_until = k + 2
+                self._gate_px = (
+                    self.vision.max_reprojection_error_px * self.conf.gap_gate_factor
+                )
                 self.stats.recoveries["imu_gap_bridged"] += 1
                 logger.info("IMU gap before keyframe %d (t=%.3f): bridged", k, t)
             pim = preintegrate(

@@ -289,10 +289,19 @@ class Renderer:
         value[~valid] = 0
         return value, np.where(valid, dist, np.inf), np.where(valid, tri // 2, -1)
 
-    def _rays(self, world_from_cam: np.ndarray, bearings: np.ndarray) -> np.ndarray:
+    def _rays(
+        self, world_from_cam: np.ndarray, bearings: np.ndarray, rows: np.ndarray
+    ) -> np.ndarray:
+        """Rays (N, 6) of bearings (N, 3); `world_from_cam` is one pose (4, 4) or one
+        per image row (H, 4, 4) (rolling shutter), `rows` (N,) the bearings' rows."""
         rays = np.empty((len(bearings), 6), np.float32)
-        rays[:, :3] = world_from_cam[:3, 3]
-        rays[:, 3:] = bearings @ world_from_cam[:3, :3].T.astype(np.float32)
+        if world_from_cam.ndim == 2:
+            rays[:, :3] = world_from_cam[:3, 3]
+            rays[:, 3:] = bearings @ world_from_cam[:3, :3].T.astype(np.float32)
+            return rays
+        poses = world_from_cam[rows].astype(np.float32)
+        rays[:, :3] = poses[:, :3, 3]
+        rays[:, 3:] = np.einsum("nij,nj->ni", poses[:, :3, :3], bearings)
         return rays
 
     def render(
@@ -301,13 +310,18 @@ class Renderer:
         """Noise-free intensity (H, W) float32 and ray depth along the bearing (H, W),
         metres.
 
-        One ray per pixel centre; pixels on silhouettes (where the face changes) are
-        re-rendered as the mean of 4 sub-pixel rays, as a lens and a sensor pixel's area
-        would blur them: aliased staircase edges make false corners that slide.
+        `world_from_cam` is the camera pose (4, 4), or one pose per image row
+        (H, 4, 4): a rolling shutter images each row at its own time. One ray per
+        pixel centre; pixels on silhouettes (where the face changes) are re-rendered
+        as the mean of 4 sub-pixel rays, as a lens and a sensor pixel's area would
+        blur them: aliased staircase edges make false corners that slide.
         """
         shape = (model.height, model.width)
+        if world_from_cam.ndim == 3 and len(world_from_cam) != model.height:
+            raise ValueError(f"{len(world_from_cam)} row poses for {model.height} rows")
+        rows = np.repeat(np.arange(model.height), model.width)
         value, dist, face = self._shade(
-            self._rays(world_from_cam, self._bearings_of(model))
+            self._rays(world_from_cam, self._bearings_of(model), rows)
         )
         face = face.reshape(shape)
         edge = np.zeros(shape, bool)
@@ -321,7 +335,8 @@ class Renderer:
         if near_edge.any():
             idx = np.flatnonzero(near_edge)
             sub = self._sub_bearings_of(model)[:, idx].reshape(-1, 3)
-            samples = self._shade(self._rays(world_from_cam, sub))[0]
+            sub_rows = np.tile(rows[idx], 4)
+            samples = self._shade(self._rays(world_from_cam, sub, sub_rows))[0]
             value[idx] = samples.reshape(4, -1).mean(axis=0)
         return value.reshape(shape), dist.reshape(shape)
 

@@ -20,6 +20,7 @@ from ..errors import InputError
 from ..geometry import make_pose
 from ..noise import ImuNoiseModel
 from ..types import CameraCalibration, CameraModel, DistortionModel, Trajectory
+from .camera_effects import CameraEffectsConfig, exposure_times, perturbed, photometric
 from .handheld import HandheldConfig, handheld_motion
 from .imu import SimulatedImu, simulate_imu
 from .motion import SplineMotion, motion_from_poses
@@ -102,6 +103,9 @@ class CameraSimConfig:
     """Time of the first frame after the first IMU sample, seconds."""
     render: bool = True
     """False writes only the image lists and calibration (fast tests)."""
+    effects: CameraEffectsConfig = field(default_factory=CameraEffectsConfig)
+    """Phone-grade effects: rolling shutter, blur, auto exposure, clock offset,
+    calibration error (all off by default)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -125,11 +129,14 @@ class Simulation:
     motion: SplineMotion
     imu: SimulatedImu
     imu_ns: np.ndarray  # (N,) int64 absolute stamps
-    frame_t: np.ndarray  # (F,) float64 relative seconds
-    frame_ns: np.ndarray  # (F,) int64 absolute stamps
-    cameras: tuple[CameraCalibration, ...]
+    frame_t: np.ndarray  # (F,) float64 relative seconds, true (IMU clock)
+    frame_ns: np.ndarray  # (F,) int64 absolute stamps as written (camera clock)
+    cameras: tuple[CameraCalibration, ...]  # as rendered (the truth)
     room_size_m: np.ndarray  # (3,)
     ground_truth: Trajectory  # at IMU times, absolute seconds, with biases
+    written_cameras: tuple[CameraCalibration, ...]  # calibration as written (perturbed)
+    gain: np.ndarray  # (F,) auto-exposure gain per frame
+    offset: np.ndarray  # (F,) auto-exposure offset per frame, grey levels
 
 
 def _pose16(values: tuple[float, ...], name: str) -> np.ndarray:
@@ -228,7 +235,11 @@ def simulate(
     frame_t = frame_t[frame_t <= imu_t[-1]]
     sim_imu = simulate_imu(motion, imu_t, noise, rng, conf.imu.use_noise)
     imu_ns = conf.start_time_ns + np.round(imu_t * 1e9).astype(np.int64)
-    frame_ns = conf.start_time_ns + np.round(frame_t * 1e9).astype(np.int64)
+    effects = conf.camera.effects
+    # the camera clock: t_cam = t_imu - td (Kalibr's sign)
+    frame_ns = conf.start_time_ns + np.round((frame_t - effects.td_s) * 1e9).astype(
+        np.int64
+    )
     state = motion.state(imu_t)
     truth = Trajectory(
         imu_ns * 1e-9,
@@ -237,7 +248,22 @@ def simulate(
         sim_imu.gyro_bias,
         sim_imu.accel_bias,
     )
-    return Simulation(motion, sim_imu, imu_ns, frame_t, frame_ns, cameras, room, truth)
+    effects_rng = np.random.default_rng([conf.seed, 11])
+    written = tuple(perturbed(c, effects, effects_rng) for c in cameras)
+    gain, offset = photometric(frame_t, effects.auto_exposure, effects_rng)
+    return Simulation(
+        motion,
+        sim_imu,
+        imu_ns,
+        frame_t,
+        frame_ns,
+        cameras,
+        room,
+        truth,
+        written,
+        gain,
+        offset,
+    )
 
 
 def scene_faces(conf: SimulatorConfig, ground_truth: Trajectory) -> list:
@@ -248,6 +274,28 @@ def scene_faces(conf: SimulatorConfig, ground_truth: Trajectory) -> list:
 
 def _frames_world_from_cam(sim: Simulation, cam: CameraCalibration) -> np.ndarray:
     return sim.motion.state(sim.frame_t).world_from_body @ cam.body_from_cam
+
+
+def _render_one(
+    renderer: Renderer,
+    conf: SimulatorConfig,
+    sim: Simulation,
+    cam: CameraCalibration,
+    j: int,
+    world_from_cam: np.ndarray,
+) -> np.ndarray:
+    """One frame: the pose at its time, or rolling shutter rows and blur samples."""
+    effects = conf.camera.effects
+    if effects.readout_s == 0 and effects.exposure_s == 0:
+        return renderer.render(cam.model, world_from_cam)[0]
+    times = exposure_times(sim.frame_t[j], cam.model.height, effects)
+    poses = sim.motion.state(times.ravel()).world_from_body @ cam.body_from_cam
+    poses = poses.reshape(times.shape + (4, 4))
+    renders = [
+        renderer.render(cam.model, p if effects.readout_s > 0 else p[0])[0]
+        for p in poses
+    ]
+    return np.mean(renders, axis=0)
 
 
 def render_frames(
@@ -266,6 +314,7 @@ def render_frames(
 
     def finish(intensity: np.ndarray, cam_idx: int, j: int, path: Path) -> None:
         rng = np.random.default_rng([conf.seed, cam_idx, j])  # per image: order-free
+        intensity = sim.gain[j] * intensity + sim.offset[j]  # auto exposure
         image = add_sensor_noise(intensity, conf.scene.image_noise_sigma, rng)
         if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
             raise OSError(f"{path}: could not write image")
@@ -276,7 +325,7 @@ def render_frames(
         for cam_idx, j, cam, world_from_cam, path in tqdm(
             jobs, desc="render", unit="img", disable=None, leave=False
         ):
-            intensity, _ = renderer.render(cam.model, world_from_cam)
+            intensity = _render_one(renderer, conf, sim, cam, j, world_from_cam)
             pending.append(pool.submit(finish, intensity, cam_idx, j, path))
             if len(pending) > 8:
                 pending.pop(0).result()
@@ -309,8 +358,16 @@ def write_sequence(
                 "accelerometer_random_walk": rms(model.accel_random_walk),
             },
         )
-        for cam in sim.cameras:
+        for cam in sim.written_cameras:  # what a user would have: perturbed
             euroc.write_camera_yaml(mav0 / cam.name / "sensor.yaml", cam)
+        if conf.camera.effects.auto_exposure.enabled:
+            rows = [
+                f"{ns},{g:.6f},{o:.4f}"
+                for ns, g, o in zip(sim.frame_ns, sim.gain, sim.offset, strict=True)
+            ]
+            (mav0 / "cam0" / "photometric.csv").write_text(
+                "#timestamp [ns],gain,offset\n" + "\n".join(rows) + "\n"
+            )
         euroc.write_ground_truth(
             mav0 / "state_groundtruth_estimate0" / "data.csv",
             sim.ground_truth,
