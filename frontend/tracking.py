@@ -27,6 +27,7 @@ from .gyro import body_rotation, camera_rotation
 from .keyframes import KeyframeConfig, is_keyframe, rotation_compensated_parallax
 from .klt import KltConfig, track
 from .outliers import OutlierConfig, reject_outliers
+from .photometric import normalize
 from .refine import refine
 from .stereo import StereoConfig, StereoRig, match
 from .track_table import TrackTableBuilder
@@ -63,6 +64,10 @@ class FrontendConfig:
     """An image with more than this fraction of pixels at 255 is saturated."""
     max_stereo_dt_s: float = 0.002
     """Left and right images further apart in time than this are not paired, seconds."""
+    photometric_sigma_px: float = 0.0
+    """Track on locally standardized images (frontend/photometric.py): invariant to
+    the gain and offset changes of auto exposure. Gaussian neighbourhood sigma, pixels
+    (0 = off: raw images)."""
     stereo_clahe_clip_limit: float = 0.0
     """Contrast-limited histogram equalization of both images for stereo matching only
     (0 = off, then the right image's gain and offset are matched to the left's). CLAHE
@@ -406,6 +411,8 @@ def run_frontend(
                 )
             continue
         assert image is not None
+        if conf.photometric_sigma_px > 0:
+            image = normalize(image, conf.photometric_sigma_px)
         live, keyframe[i] = fe.step(i, t, image)
         xy_right = np.full((len(live), 2), np.nan)
         table.add(i, 0, live.ids, live.uv, live.xy)
@@ -417,6 +424,8 @@ def run_frontend(
             fe._t = time.perf_counter()
             right = _load(seq.images[1], int(right_idx[i]), "cam1")
             if right is not None and image_status(conf, right) is FrameStatus.OK:
+                if conf.photometric_sigma_px > 0:
+                    right = normalize(right, conf.photometric_sigma_px)
                 m = match(
                     conf.stereo,
                     conf.klt,
