@@ -15,6 +15,7 @@ from .health import RecoveryConfig
 from .initialization import InitConfig
 from .noise_model import NoiseConfig
 from .smoother import SmootherConfig, VisionConfig, ZuptConfig
+from .timing import TimingConfig
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -26,6 +27,7 @@ class PipelineConfig:
     init: InitConfig = field(default_factory=InitConfig)
     zupt: ZuptConfig = field(default_factory=ZuptConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
     start_s: float = 0.0
     """Skip this many seconds from the first image (e.g. to start while moving)."""
     max_duration_s: float | None = None

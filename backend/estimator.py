@@ -44,6 +44,7 @@ from .initialization import (
 from .observations import KeyframeObservations
 from .preintegration import largest_gap_s, preintegrate
 from .smoother import State, VioSmoother
+from .timing import CameraTiming
 
 logger = logging.getLogger(__name__)
 
@@ -120,6 +121,8 @@ class Estimator:
         self.healthy: State | None = None  # last keyframe state that passed the checks
         self.last_t: float | None = None  # newest frame fed to the smoother
         self.prev_obs: KeyframeObservations | None = None
+        self.timing = CameraTiming(conf.timing, seq.cameras[0])
+        self.kf_td: list[float] = []
         self.use_stereo = (
             len(seq.cameras) > 1
             and conf.vision.use_stereo
@@ -129,6 +132,8 @@ class Estimator:
     # --- stream --------------------------------------------------------------------
 
     def feed(self, frame: FrameResult) -> None:
+        if self.timing.active:
+            frame = self.timing.apply(frame)
         if self.smoother is not None:
             reason = self._interruption(frame)
             if reason is not None:
@@ -336,6 +341,7 @@ class Estimator:
                 return
             self.healthy = state
             self.last, self.prev_obs = (t, state), obs
+            self.kf_td.append(self.timing.td)
             self.kf_t.append(t)
             self.kf_states.append(state)
             self.kf_segment.append(seg)

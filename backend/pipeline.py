@@ -51,6 +51,8 @@ class RunResult:
     # every frame the frontend delivered: time, segment (-1: none) and status
     # (tracking, initializing, reinitializing, no_image, no_imu)
     frame_log: list[tuple[float, int, str]]
+    keyframe_td: np.ndarray  # (K,) camera-IMU clock offset used at each keyframe, s
+    td_history: list[tuple[float, float]]  # (t, td) after each online td update
 
     @property
     def tracks_file(self) -> Path:
@@ -250,4 +252,6 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
         trajectory_segment,
         np.asarray(est.kf_segment, dtype=int),
         sorted(est.frame_log),
+        np.asarray(est.kf_td),
+        est.timing.history,
     )

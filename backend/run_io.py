@@ -24,10 +24,11 @@ from .pipeline import RunResult
 RPE_DELTAS_M = (1.0, 2.0, 5.0, 10.0)
 
 
-def states_csv(traj: Trajectory, segment: np.ndarray) -> str:
-    """Keyframe states; the last column is the segment (tracking stretch) id."""
+def states_csv(traj: Trajectory, segment: np.ndarray, td_s: np.ndarray) -> str:
+    """Keyframe states, then the segment (tracking stretch) id and the camera-IMU
+    clock offset td in use (t_imu = t_cam + td, seconds)."""
     q = quat_wxyz_from_matrix(traj.world_from_body[:, :3, :3])
-    header = "t,px,py,pz,qw,qx,qy,qz,vx,vy,vz,bgx,bgy,bgz,bax,bay,baz,segment"
+    header = "t,px,py,pz,qw,qx,qy,qz,vx,vy,vz,bgx,bgy,bgz,bax,bay,baz,segment,td_s"
     cols = [
         traj.timestamps[:, None],
         traj.positions,
@@ -38,8 +39,8 @@ def states_csv(traj: Trajectory, segment: np.ndarray) -> str:
     ]
     rows = np.hstack([np.zeros((len(traj), 0)) if c is None else c for c in cols])
     lines = [
-        ",".join(f"{x:.9f}" for x in r) + f",{int(i)}"
-        for r, i in zip(rows, segment, strict=True)
+        ",".join(f"{x:.9f}" for x in r) + f",{int(i)},{td:.6f}"
+        for r, i, td in zip(rows, segment, td_s, strict=True)
     ]
     return header + "\n" + "\n".join(lines) + "\n"
 
@@ -125,6 +126,9 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
         "num_recoveries": int(sum(s.recoveries.values())),
         "zupt_keyframes": s.zupt_keyframes,
         **segment_metrics(result),
+        "camera_timing": {
+            "td_s": float(result.keyframe_td[-1]) if len(result.keyframe_td) else 0.0,
+        },
         "timing": {
             **result.timings_s,
             "update_ms_p50": float(np.percentile(upd, 50)),
@@ -216,7 +220,8 @@ def write_run(
         if result.batch is not None:
             write_text_atomic(tmp / "trajectory_batch.txt", format_tum(result.batch))
         write_text_atomic(
-            tmp / "states.csv", states_csv(result.keyframes, result.keyframe_segment)
+            tmp / "states.csv",
+            states_csv(result.keyframes, result.keyframe_segment, result.keyframe_td),
         )
         write_text_atomic(tmp / "frame_status.csv", frame_status_csv(result.frame_log))
         write_ply(tmp / "landmarks.ply", result.landmarks)
