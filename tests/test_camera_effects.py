@@ -105,3 +105,37 @@ def test_exposure_times_and_auto_exposure():
     assert np.abs(np.diff(stepped)).max() > 0.1  # at least one step
     off, zero = photometric(frames, AutoExposureConfig(), np.random.default_rng(0))
     assert np.all(off == 1.0) and np.all(zero == 0.0)
+
+
+def test_rolling_shutter_and_clock_offset_compensated(tmp_path):
+    """A mono tablet sequence with a 30 ms rolling-shutter readout and image stamps
+    15 ms late (td = -0.015 s): with the readout and td given (timing.*) the ATE is
+    well under half of the uncompensated one (measured separately on 8 s: readout
+    alone 1.04 -> 0.26 cm, td alone 3.05 -> 0.24 cm)."""
+    from backend.config import load_pipeline_config
+    from backend.evaluation import ate
+    from backend.pipeline import run
+    from frontend.datasets import load_sequence
+    from frontend.datasets.device import load_device
+
+    from .conftest import run_cli
+
+    out = tmp_path / "rs"
+    result = run_cli(
+        "simulate", str(out), "--preset", "tablet", "--seed", "5",
+        "--set", "duration_s=6.0", "--set", "camera.effects.readout_s=0.03",
+        "--set", "camera.effects.td_s=-0.015",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    seq = load_sequence(out)
+    noise = load_device(out / "device.yaml")
+    errors = {}
+    for name, sets in (
+        ("raw", []),
+        ("compensated", ["timing.readout_s=0.03", "timing.td_s=-0.015"]),
+    ):
+        res = run(load_pipeline_config([], sets), seq, noise)
+        a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
+        errors[name] = a.trans_stats["rmse"]
+    assert errors["compensated"] < 0.4 * errors["raw"], errors
+    assert errors["compensated"] < 0.01, errors
