@@ -23,16 +23,6 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 
-def _cal(cam: CameraCalibration) -> gtsam.Cal3_S2:
-    K = cam.model.K
-    return gtsam.Cal3_S2(K[0, 0], K[1, 1], 0.0, K[0, 2], K[1, 2])
-
-
-def _pixels(cam: CameraCalibration, xy: np.ndarray) -> np.ndarray:
-    K = cam.model.K
-    return xy * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
-
-
 def _reprojection_norm(cam_from_c0: np.ndarray, p: np.ndarray, xy: np.ndarray) -> float:
     pc = cam_from_c0[:3, :3] @ p + cam_from_c0[:3, 3]
     if not pc[2] > 1e-6:
@@ -57,7 +47,7 @@ def bundle_adjust(
     camera 0 itself (cam1 enters through its extrinsics relative to cam0).
     """
     noise = factors.pixel_noise(1.0, RobustLoss.HUBER, 1.345)
-    cal = [_cal(c) for c in cams[: 2 if stereo else 1]]
+    cal = [factors.calibration(c) for c in cams[: 2 if stereo else 1]]
     cam_from = [gtsam.Pose3()]
     if stereo:
         cam_from.append(
@@ -72,10 +62,10 @@ def bundle_adjust(
         for t, (xy, xr) in obs[i].items():
             if t not in points or _reprojection_norm(P, points[t], xy) > gate:
                 continue  # PnP outliers stay out
-            px = _pixels(cams[0], xy)
+            px = factors.to_pixels(cams[0], xy)
             graph.add(factors.projection_factor(i, t, px, noise, cal[0], cam_from[0]))
             if stereo and np.all(np.isfinite(xr)):
-                pr = _pixels(cams[1], xr)
+                pr = factors.to_pixels(cams[1], xr)
                 graph.add(
                     factors.projection_factor(i, t, pr, noise, cal[1], cam_from[1])
                 )

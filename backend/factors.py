@@ -7,12 +7,25 @@ import numpy as np
 from gtsam.symbol_shorthand import B, L, V, X
 
 from frontend.config import StrEnum
+from frontend.types import CameraCalibration
 
 
 class RobustLoss(StrEnum):
     NONE = "none"
     HUBER = "huber"
     CAUCHY = "cauchy"
+
+
+def calibration(cam: CameraCalibration) -> gtsam.Cal3_S2:
+    """GTSAM pinhole of a camera (its observations are undistorted beforehand)."""
+    K = cam.model.K
+    return gtsam.Cal3_S2(K[0, 0], K[1, 1], 0.0, K[0, 2], K[1, 2])
+
+
+def to_pixels(cam: CameraCalibration, xy: np.ndarray) -> np.ndarray:
+    """Normalized coordinates (..., 2) -> undistorted pixels of the pinhole."""
+    K = cam.model.K
+    return xy * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
 
 
 def to_pose3(b_from_a: np.ndarray) -> gtsam.Pose3:

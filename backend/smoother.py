@@ -149,16 +149,6 @@ class SmootherStats:
     update_ms: list[float] = field(default_factory=list)
 
 
-def _cal(cam: CameraCalibration) -> gtsam.Cal3_S2:
-    K = cam.model.K
-    return gtsam.Cal3_S2(K[0, 0], K[1, 1], 0.0, K[0, 2], K[1, 2])
-
-
-def _pixels(cam: CameraCalibration, xy: np.ndarray) -> np.ndarray:
-    K = cam.model.K
-    return xy * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
-
-
 class VioSmoother:
     """Keyframe-by-keyframe estimator; feed `add_keyframe`, read `state(k)`."""
 
@@ -175,7 +165,7 @@ class VioSmoother:
     ):
         self.conf, self.vision, self.zupt, self.lag_s = conf, vision, zupt, lag_s
         self.params, self.imu, self.cams = params, imu, cameras
-        self.K = [_cal(c) for c in cameras]
+        self.K = [factors.calibration(c) for c in cameras]
         self.body_from_cam = [to_pose3(c.body_from_cam) for c in cameras]
         self.rig = (
             StereoRig.from_calibrations(cameras[0], cameras[1])
@@ -312,7 +302,7 @@ class VioSmoother:
             factors.projection_factor(
                 k,
                 j,
-                _pixels(self.cams[cam], xy),
+                factors.to_pixels(self.cams[cam], xy),
                 self.noise,
                 self.K[cam],
                 self.body_from_cam[cam],
