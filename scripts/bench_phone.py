@@ -1,0 +1,83 @@
+"""Phone-camera benchmark (issue #14): the `phone` preset (rolling shutter, blur, auto
+exposure, late stamps, intrinsics 0.4 % off) for several seeds, run with each
+compensation switched on in turn, to show what each part buys.
+
+Variants: `none` (code defaults), `timing` (the known readout and td given:
+`timing.readout_s`, `timing.td_s`), `photometric` (local z-score tracking images),
+`all` (both). Prints ATE (SE(3), % of path), segments and the start.
+
+    .venv/bin/python scripts/bench_phone.py [--seeds 0 1 2 3 4] [--duration 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+VARIANTS = {
+    "none": [],
+    "photometric": ["frontend.photometric_sigma_px=3"],
+    "timing": ["__timing__"],
+    "all": ["frontend.photometric_sigma_px=3", "__timing__"],
+}
+
+
+def _timing_sets(seq: Path) -> list[str]:
+    """The readout and td the simulator used (a user would take them from a
+    calibration, e.g. Kalibr's timeshift_cam_imu)."""
+    sim = yaml.safe_load((seq / "simulation.yaml").read_text())
+    effects = sim["camera"]["effects"]
+    return [
+        f"timing.readout_s={effects['readout_s']}",
+        f"timing.td_s={effects['td_s']}",
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--duration", type=float, default=20.0)
+    parser.add_argument("--work", type=Path, default=Path("out/bench_phone"))
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS))
+    args = parser.parse_args()
+    cli = [sys.executable, "-m", "backend.cli"]
+    print(
+        f"{'seed':>4} {'variant':12} {'path m':>7} {'ATE cm':>7} {'% path':>7} seg init"
+    )
+    for seed in args.seeds:
+        seq = args.work / f"phone_s{seed}"
+        if not (seq / "mav0").is_dir():
+            subprocess.run(
+                [*cli, "simulate", str(seq), "--preset", "phone", "--seed", str(seed),
+                 "--set", f"duration_s={args.duration}", "--overwrite"],
+                check=True, capture_output=True,
+            )  # fmt: skip
+        for variant in args.variants:
+            sets = []
+            for item in VARIANTS[variant]:
+                sets += _timing_sets(seq) if item == "__timing__" else [item]
+            out = args.work / f"run_s{seed}_{variant}"
+            if not (out / "metrics.json").is_file():
+                cmd = [*cli, "run", str(seq), "--out", str(out), "--overwrite"]
+                for item in sets:
+                    cmd += ["--set", item]
+                subprocess.run(cmd, check=True, capture_output=True)
+            m = json.loads((out / "metrics.json").read_text())
+            a = m["ate"]
+            print(
+                f"{seed:4d} {variant:12} {a['path_length_m']:7.1f}"
+                f" {100 * a['rmse_m']:7.2f} {a['rmse_percent_of_path']:7.3f}"
+                f" {m['num_segments']:3d} {m['init_method']}",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
