@@ -1,14 +1,17 @@
 """Pipeline configuration: nested frozen dataclasses, loaded from YAML with strict
-keys."""
+keys. The code's defaults are the pipeline's defaults: `PipelineConfig()` is what
+`mobivio run` uses when given no --config and no --set."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from frontend.config import from_dict, load_yaml, merge, parse_overrides
-from frontend.errors import InputError
+from frontend.config import Layer, layered, to_dict
+from frontend.detect import DetectorConfig
+from frontend.stereo import StereoConfig
 from frontend.tracking import FrontendConfig
 
 from .health import RecoveryConfig
@@ -18,9 +21,20 @@ from .smoother import SmootherConfig, VisionConfig, ZuptConfig
 from .timing import TimingConfig
 
 
+def _pipeline_frontend() -> FrontendConfig:
+    # 250 features (the tracker's own default) cost ~25 % more time for no accuracy in
+    # the smoother, which also uses stereo matches at keyframes only
+    return FrontendConfig(
+        detector=DetectorConfig(max_features=180),
+        stereo=StereoConfig(keyframes_only=True),
+    )
+
+
 @dataclass(frozen=True, kw_only=True)
 class PipelineConfig:
-    frontend: FrontendConfig = field(default_factory=FrontendConfig)
+    frontend: FrontendConfig = field(default_factory=_pipeline_frontend)
+    """Tracking; the pipeline's defaults differ from the tracker's (180 features,
+    stereo at keyframes only)."""
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     smoother: SmootherConfig = field(default_factory=SmootherConfig)
     vision: VisionConfig = field(default_factory=VisionConfig)
@@ -38,28 +52,15 @@ class PipelineConfig:
 
 
 def load_pipeline_config(
-    files: list[Path],
-    overrides: list[str] | None = None,
+    files: Sequence[Path | PipelineConfig] = (),
+    overrides: Sequence[str] = (),
     extra: dict[str, Any] | None = None,
 ) -> PipelineConfig:
-    """Defaults <- each YAML file in order <- `extra` <- `--set` overrides.
-
-    Each layer is checked on its own first (every key is optional), so an error names
-    the file or the --set that holds the bad key.
-    """
-    layers: list[tuple[str, dict[str, Any]]] = [(f"{p}", load_yaml(p)) for p in files]
+    """Defaults <- each YAML file (or config) in order <- `extra` <- `--set`."""
+    layers: list[Layer] = [
+        ("given config", to_dict(f)) if isinstance(f, PipelineConfig) else Path(f)
+        for f in files
+    ]
     if extra:
         layers.append(("pipeline config", extra))
-    if overrides:
-        layers.append(("--set", parse_overrides(overrides)))
-    data: dict[str, Any] = {}
-    for where, layer in layers:
-        try:
-            from_dict(PipelineConfig, layer, where=where)
-        except InputError as exc:  # "FILE.a.b: msg" -> "FILE: a.b: msg"
-            text = str(exc)
-            if text.startswith(where + "."):
-                text = f"{where}: {text[len(where) + 1 :]}"
-            raise InputError(text) from None
-        data = merge(data, layer)
-    return from_dict(PipelineConfig, data, where="pipeline config")
+    return layered(PipelineConfig, layers, overrides, where="pipeline config")

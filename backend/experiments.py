@@ -18,33 +18,88 @@ from typing import Any
 
 import yaml
 
-from frontend.config import dump_yaml, from_dict, load_yaml, merge
+from frontend.config import dump_yaml, from_dict, layered, load_yaml, merge
+from frontend.datasets import is_sequence
 from frontend.errors import InputError
 
 from .config import PipelineConfig
-from .resources import DEFAULT_PIPELINE, sim_preset_path
+from .resources import sim_preset_path
 
 logger = logging.getLogger(__name__)
 
-TOP_KEYS = {
-    "name",
-    "description",
-    "sequences",
-    "base",
-    "grid",
-    "runs",
-    "metrics",
-    "plots",
-    "sfm",
-    "sfm_config",
-    "quick",
-}
 DEFAULT_METRICS = (
     "ate.rmse_m",
     "ate.rmse_percent_of_path",
     "timing.real_time_factor",
     "num_recoveries",
 )
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimulateEntry:
+    """`sequences[i].simulate`: generate the sequence with the simulator."""
+
+    preset: str = ""
+    """Simulator preset (a name in configs/sim, or a YAML path)."""
+    seed: int = 0
+    """Random seed of the simulation."""
+    set: dict[str, Any] = field(default_factory=dict)
+    """Simulator overrides, dotted keys (e.g. `camera.rate_hz: 15`)."""
+
+    def __post_init__(self) -> None:
+        if not self.preset:
+            raise ValueError("needs a preset (e.g. tablet)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SequenceEntry:
+    """One item of `sequences`: a folder, or a simulation."""
+
+    path: str | None = None
+    """Sequence folder, relative to the experiment file."""
+    simulate: SimulateEntry | None = None
+    """Simulate the sequence instead."""
+    label: str | None = None
+    """Name in tables and plots [folder name, or preset_sSEED]."""
+
+    def __post_init__(self) -> None:
+        if (self.path is None) == (self.simulate is None):
+            raise ValueError("needs exactly one of 'path' or 'simulate'")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExperimentFile:
+    """The experiment YAML, as written (built by the typed config machinery)."""
+
+    name: str | None = None
+    """Experiment name [file name]."""
+    description: str = ""
+    """Free text."""
+    sequences: tuple[SequenceEntry, ...] = ()
+    """The sequences every run is repeated on."""
+    base: dict[str, Any] = field(default_factory=dict)
+    """Pipeline config keys shared by all runs (over the defaults)."""
+    grid: dict[str, Any] = field(default_factory=dict)
+    """Dotted pipeline key -> list of values; every combination is run."""
+    runs: tuple[dict[str, Any], ...] = ()
+    """Explicit override sets (dotted keys), crossed with the grid."""
+    metrics: tuple[str, ...] = DEFAULT_METRICS
+    """Dotted metrics.json keys tabulated."""
+    plots: tuple[dict[str, Any], ...] = ()
+    """`{x: swept key or sequence, y: metric}` per plot [one per swept key]."""
+    sfm: bool = False
+    """Also run the COLMAP baseline and the comparison for each run."""
+    sfm_config: dict[str, Any] = field(default_factory=dict)
+    """SfmConfig keys."""
+    quick: dict[str, Any] = field(default_factory=dict)
+    """Top-level keys that replace the above with --quick (reduced size)."""
+
+    def __post_init__(self) -> None:
+        if not self.sequences:
+            raise ValueError("'sequences' must be a non-empty list")
+        for key, values in self.grid.items():
+            if not isinstance(values, list) or not values:
+                raise ValueError(f"grid.{key} must be a non-empty list of values")
 
 
 @dataclass(frozen=True)
@@ -98,81 +153,37 @@ def dotted_to_nested(overrides: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _sequences(path: Path, items: Any) -> tuple[SequenceSpec, ...]:
-    if not isinstance(items, list) or not items:
-        raise InputError(f"{path}: 'sequences' must be a non-empty list")
+def _sequences(path: Path, items: tuple[SequenceEntry, ...]):
     out = []
     for i, item in enumerate(items):
-        if not isinstance(item, dict):
-            raise InputError(
-                f"{path}: sequences[{i}] must be a mapping with 'path' or 'simulate'"
-            )
-        unknown = set(item) - {"path", "simulate", "label"}
-        if unknown:
-            raise InputError(
-                f"{path}: unknown key sequences[{i}].{sorted(unknown)[0]}; use path,"
-                " simulate,"
-                " label"
-            )
-        if "path" in item:
-            p = (path.parent / item["path"]).resolve()
-            if not (p / "mav0").is_dir():
+        if item.path is not None:
+            p = (path.parent / item.path).resolve()
+            if not is_sequence(p):
                 raise InputError(
-                    f"{path}: sequences[{i}].path {p} is not an ASL sequence folder"
-                    " (no mav0/)"
+                    f"{path}: sequences[{i}].path {p} is not a sequence folder in a"
+                    " known format (e.g. EuRoC ASL)"
                 )
-            out.append(SequenceSpec(item.get("label", p.name), path=p))
-        elif "simulate" in item:
-            sim = item["simulate"]
-            if not isinstance(sim, dict) or "preset" not in sim:
-                raise InputError(
-                    f"{path}: sequences[{i}].simulate needs a preset (e.g. tablet)"
-                )
-            bad = set(sim) - {"preset", "seed", "set"}
-            if bad:
-                raise InputError(
-                    f"{path}: unknown key sequences[{i}].simulate.{sorted(bad)[0]};"
-                    " use preset,"
-                    " seed, set"
-                )
-            try:
-                sim_preset_path(str(sim["preset"]))
-            except InputError as exc:
-                raise InputError(
-                    f"{path}: sequences[{i}].simulate.preset: {exc}"
-                ) from None
-            label = item.get("label", f"{sim['preset']}_s{sim.get('seed', 0)}")
-            out.append(
-                SequenceSpec(
-                    label,
-                    preset=str(sim["preset"]),
-                    seed=int(sim.get("seed", 0)),
-                    overrides=dict(sim.get("set", {})),
-                )
-            )
-        else:
-            raise InputError(f"{path}: sequences[{i}] needs 'path' or 'simulate'")
+            out.append(SequenceSpec(item.label or p.name, path=p))
+            continue
+        sim = item.simulate
+        assert sim is not None  # SequenceEntry checks one of the two is given
+        try:
+            sim_preset_path(sim.preset)
+        except InputError as exc:
+            raise InputError(f"{path}: sequences[{i}].simulate.preset: {exc}") from None
+        label = item.label or f"{sim.preset}_s{sim.seed}"
+        out.append(SequenceSpec(label, None, sim.preset, sim.seed, dict(sim.set)))
     return tuple(out)
 
 
-def _override_sets(path: Path, data: dict[str, Any]) -> list[dict[str, Any]]:
-    grid = data.get("grid") or {}
-    runs = data.get("runs") or []
-    if not isinstance(grid, dict) or not isinstance(runs, list):
-        raise InputError(
-            f"{path}: 'grid' must map dotted keys to lists; 'runs' must be a list of"
-            " mappings"
-        )
-    for key, values in grid.items():
-        if not isinstance(values, list) or not values:
-            raise InputError(f"{path}: grid.{key} must be a non-empty list of values")
-    keys = list(grid)
+def _override_sets(spec: ExperimentFile) -> list[dict[str, Any]]:
+    keys = list(spec.grid)
     combos = [
         dict(zip(keys, vals, strict=True))
-        for vals in itertools.product(*(grid[k] for k in keys))
+        for vals in itertools.product(*(spec.grid[k] for k in keys))
     ] or [{}]
-    if runs:
-        combos = [merge(c, r) for c in combos for r in runs]
+    if spec.runs:
+        combos = [merge(c, r) for c in combos for r in spec.runs]
     return combos
 
 
@@ -189,42 +200,32 @@ def load_experiment(path: Path, quick: bool = False) -> Experiment:
     """Parse and fully validate an experiment file before anything runs."""
     path = Path(path)
     data = load_yaml(path)
-    unknown = set(data) - TOP_KEYS
-    if unknown:
-        raise InputError(
-            f"{path}: unknown key {sorted(unknown)[0]!r}; allowed:"
-            f" {', '.join(sorted(TOP_KEYS))}"
-        )
-    if quick and isinstance(data.get("quick"), dict):
-        data = {**data, **data["quick"]}
-    sequences = _sequences(path, data.get("sequences"))
-    base = data.get("base") or {}
-    if not isinstance(base, dict):
-        raise InputError(f"{path}: 'base' must be a mapping of pipeline config keys")
-    with_sfm = bool(data.get("sfm", False))
-    sfm_config = data.get("sfm_config") or {}
+    spec = from_dict(ExperimentFile, data, where=str(path))
+    if quick and spec.quick:
+        spec = from_dict(ExperimentFile, {**data, **spec.quick}, where=str(path))
+    sequences = _sequences(path, spec.sequences)
     from .sfm import SfmConfig
 
-    from_dict(SfmConfig, sfm_config, where=f"{path}: sfm_config")
+    from_dict(SfmConfig, spec.sfm_config, where=f"{path}: sfm_config")
     runs = []
-    preset = load_yaml(DEFAULT_PIPELINE)  # what `mobivio run` uses, then base
-    for overrides in _override_sets(path, data):
-        nested = merge(merge(preset, base), dotted_to_nested(overrides))
-        try:
-            conf = from_dict(
-                PipelineConfig, nested, where=f"{path} (overrides {overrides})"
-            )
-        except InputError as exc:
-            raise InputError(str(exc)) from None
+    for overrides in _override_sets(spec):
+        conf = layered(
+            PipelineConfig,
+            [
+                (f"{path}: base", spec.base),
+                (f"{path} (overrides {overrides})", dotted_to_nested(overrides)),
+            ],
+        )
         resolved = yaml.safe_load(dump_yaml(conf))
         for seq in sequences:
-            rid = run_id(seq, {**resolved, "sfm_config": sfm_config}, with_sfm)
-            runs.append(RunSpec(seq, overrides, resolved, rid, with_sfm, sfm_config))
+            sfm = spec.sfm_config
+            rid = run_id(seq, {**resolved, "sfm_config": sfm}, spec.sfm)
+            runs.append(RunSpec(seq, overrides, resolved, rid, spec.sfm, sfm))
     swept = tuple(dict.fromkeys(k for r in runs for k in r.overrides))
-    metrics = tuple(data.get("metrics") or DEFAULT_METRICS)
-    plots = tuple(data.get("plots") or [{"x": k, "y": metrics[0]} for k in swept])
+    metrics = spec.metrics
+    plots = spec.plots or tuple({"x": k, "y": metrics[0]} for k in swept)
     for plot in plots:
-        if not isinstance(plot, dict) or "x" not in plot or "y" not in plot:
+        if "x" not in plot or "y" not in plot:
             raise InputError(
                 f"{path}: each plot needs 'x' (a swept key) and 'y' (a metric)"
             )
@@ -232,12 +233,5 @@ def load_experiment(path: Path, quick: bool = False) -> Experiment:
             raise InputError(
                 f"{path}: plot x {plot['x']!r} is not a swept key ({', '.join(swept)})"
             )
-    return Experiment(
-        str(data.get("name", path.stem)),
-        path,
-        sequences,
-        tuple(runs),
-        swept,
-        metrics,
-        plots,
-    )
+    name = spec.name or path.stem
+    return Experiment(name, path, sequences, tuple(runs), swept, metrics, plots)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import multiprocessing as mp
+import queue as queue_module
 import tempfile
 import time
 from collections.abc import Iterator
@@ -23,6 +24,7 @@ from frontend.types import FrameStatus, Sequence, Trajectory
 from .config import PipelineConfig
 from .estimator import Estimator, Segment
 from .noise_model import preintegration_params
+from .processes import main_module_hidden
 from .smoother import SmootherMode, SmootherStats, VioSmoother
 
 __all__ = ["RunResult", "run"]
@@ -130,10 +132,18 @@ def _frames(
         args=(conf.frontend, seq, tracks_file, queue),
         daemon=True,
     )
-    proc.start()
+    with main_module_hidden():  # works from `python -` and unguarded scripts
+        proc.start()
     try:
         while True:
-            kind, payload = queue.get()
+            try:
+                kind, payload = queue.get(timeout=5.0)
+            except queue_module.Empty:
+                if proc.is_alive():
+                    continue
+                raise RuntimeError(
+                    f"frontend process died (exit code {proc.exitcode})"
+                ) from None
             if kind == "error":
                 raise payload
             yield kind, payload

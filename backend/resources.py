@@ -1,14 +1,30 @@
-"""Where shipped presets live, and how names in configs resolve to files."""
+"""Where shipped presets live, and how names in configs resolve to files.
+
+The presets are the repository's top-level `configs/` folder. The wheel ships it as
+the package `mobivio_configs` (pyproject maps the name onto the folder), found here
+through `importlib.resources`; a source checkout that was never installed falls back
+to the folder beside the code.
+"""
 
 from __future__ import annotations
 
+import importlib.resources
 from pathlib import Path
 
 from frontend.errors import MissingInputError
 
-CONFIGS_DIR = Path(__file__).resolve().parent.parent / "configs"
-DEFAULT_PIPELINE = CONFIGS_DIR / "pipeline" / "default.yaml"
-"""The pipeline preset `mobivio run`, `compare` and experiments start from."""
+
+def _configs_dir() -> Path:
+    try:
+        root = importlib.resources.files("mobivio_configs")
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent / "configs"
+    # an installed wheel or an editable install: a real folder, never a zip
+    return Path(str(root))
+
+
+CONFIGS_DIR = _configs_dir()
+"""The shipped presets: devices/, sim/, experiments/."""
 
 
 def _named(kind: str, name_or_path: str) -> Path:
@@ -19,12 +35,16 @@ def _named(kind: str, name_or_path: str) -> Path:
         return path
     candidate = CONFIGS_DIR / kind / f"{name_or_path}.yaml"
     if not candidate.is_file():
-        known = sorted(p.stem for p in (CONFIGS_DIR / kind).glob("*.yaml"))
         raise MissingInputError(
             f"{kind} {name_or_path!r} not found; use a file path or one of:"
-            f" {', '.join(known)}"
+            f" {', '.join(presets(kind))}"
         )
     return candidate
+
+
+def presets(kind: str) -> list[str]:
+    """Names of the shipped presets of one kind (`devices`, `sim`, `experiments`)."""
+    return sorted(p.stem for p in (CONFIGS_DIR / kind).glob("*.yaml"))
 
 
 def device_path(name_or_path: str) -> Path:
@@ -37,5 +57,10 @@ def sim_preset_path(name_or_path: str) -> Path:
     return _named("sim", name_or_path)
 
 
+def experiment_path(name_or_path: str) -> Path:
+    """`window_length` -> configs/experiments/window_length.yaml."""
+    return _named("experiments", name_or_path)
+
+
 def sim_presets() -> list[str]:
-    return sorted(p.stem for p in (CONFIGS_DIR / "sim").glob("*.yaml"))
+    return presets("sim")

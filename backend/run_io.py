@@ -206,12 +206,16 @@ def _ate_summary(gt: Trajectory, traj: Trajectory) -> dict[str, float]:
 
 
 def write_run(
-    out_dir: Path, conf: PipelineConfig, seq: Sequence, result: RunResult
+    out_dir: Path,
+    conf: PipelineConfig,
+    seq: Sequence,
+    result: RunResult,
+    metrics: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Write the whole run folder atomically; returns the metrics."""
     from .report import write_report
 
-    metrics = compute_metrics(result, seq)
+    metrics = compute_metrics(result, seq) if metrics is None else metrics
     with atomic_dir(out_dir) as tmp:
         write_text_atomic(tmp / "config.yaml", dump_yaml(conf))
         write_text_atomic(tmp / "trajectory.txt", format_tum(result.trajectory))

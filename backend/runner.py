@@ -29,6 +29,9 @@ from .experiments import Experiment, RunSpec, SequenceSpec
 logger = logging.getLogger(__name__)
 
 
+_MATH_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 class Executor(StrEnum):
     LOCAL = "local"
     RAY = "ray"
@@ -44,89 +47,59 @@ def sequence_dir(data_dir: Path, seq: SequenceSpec) -> Path:
 
 def prepare_sequences(exp: Experiment, data_dir: Path) -> dict[str, Path]:
     """Simulate every preset sequence that is not there yet (atomic, resumable)."""
-    from frontend.config import from_dict, load_yaml, merge
-    from frontend.datasets.device import load_device
-    from frontend.datasets.euroc import read_ground_truth
-    from frontend.datasets.tum import read_tum
-    from frontend.sim import SimulatorConfig, simulate, write_sequence
-    from frontend.sim.simulate import MotionSource
+    from frontend.datasets import is_sequence
 
-    from .commands.common import absolutize
     from .experiments import dotted_to_nested
-    from .resources import device_path, sim_preset_path
+    from .stages import simulate_sequence
 
     out = {}
     for seq in exp.sequences:
         path = sequence_dir(data_dir, seq)
         out[seq.key()] = path
-        if seq.path is not None or (path / "mav0").is_dir():
+        if seq.path is not None or is_sequence(path):
             continue
-        preset = sim_preset_path(seq.preset or "tablet")
-        data = merge(
-            absolutize(load_yaml(preset), {"trajectory_path"}, preset.parent),
-            dotted_to_nested(seq.overrides),
-        )
-        conf = from_dict(
-            SimulatorConfig,
-            merge(data, {"seed": seq.seed}),
-            where=f"sequence {seq.label}",
-        )
-        noise = load_device(device_path(conf.imu.device))
-        traj = None
-        if conf.motion.source is MotionSource.FILE:
-            p = Path(conf.motion.trajectory_path)
-            traj = read_ground_truth(p) if p.suffix == ".csv" else read_tum(p)
         logger.info("simulating %s into %s", seq.label, path)
-        write_sequence(path, conf, simulate(conf, noise, traj), noise)
+        given = (f"sequence {seq.label}", dotted_to_nested(seq.overrides))
+        simulate_sequence(path, seq.preset or "tablet", given, seed=seq.seed)
     return out
 
 
+def num_cpus(run: RunSpec) -> int:
+    """CPUs one run really keeps busy: the smoother, plus the frontend process."""
+    return 2 if run.config.get("parallel_frontend", True) else 1
+
+
 def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
-    """One run in a worker process; failures are recorded, never raised."""
+    """One run in a worker process; failures are recorded, never raised.
+
+    Paths are absolute and must be visible to the worker: on a Ray cluster the
+    experiment folder (and any sequence folder) must be on a file system every node
+    mounts at the same path.
+    """
     start = time.perf_counter()
     out = Path(run_dir)
     try:
         from frontend.config import from_dict
-        from frontend.datasets import load_sequence
+        from frontend.errors import MissingInputError
 
-        from .commands.run import resolve_noise
         from .config import PipelineConfig
-        from .pipeline import run as run_pipeline
-        from .run_io import write_run
+        from .stages import run_and_compare, run_sequence
 
+        if not Path(seq_dir).exists():
+            raise MissingInputError(
+                f"{seq_dir}: not visible on this worker ({platform.node()}); on a Ray"
+                " cluster put the experiment folder on a file system every node"
+                " mounts at the same path"
+            )
         conf = from_dict(PipelineConfig, run.config)
-        seq = load_sequence(Path(seq_dir))
-        vio_dir = out / "vio" if run.with_sfm else out
-        metrics = write_run(
-            vio_dir,
-            conf,
-            seq,
-            run_pipeline(conf, seq, resolve_noise(conf, Path(seq_dir))),
-        )
         if run.with_sfm:
-            from frontend.config import from_dict as build
-
-            from .commands.sfm import sfm_to_folder
-            from .compare import compare, write_comparison
-            from .sfm import SfmConfig
-
-            sfm_to_folder(build(SfmConfig, run.sfm_config), Path(seq_dir), out / "sfm")
-            numbers, arrays = compare(vio_dir, out / "sfm", seq)
-            write_comparison(out / "compare", numbers, arrays)
-            metrics["colmap"] = {
-                k: numbers["colmap"][k]
-                for k in (
-                    "ate_rmse_m",
-                    "sim3_scale",
-                    "registered_percent",
-                    "run_time_s",
-                )
-            }
-            metrics["vio_vs_colmap"] = {
-                "vio_ate_rmse_m": numbers["vio"]["ate_rmse_m"],
-                "vio_scale_error_percent": numbers["vio"]["scale_error_percent"],
-                "time_ratio": numbers["run_time_ratio_colmap_over_vio"],
-            }
+            vio, _, comparison = run_and_compare(seq_dir, out, conf, run.sfm_config)
+            metrics = vio.metrics
+            metrics.update(_comparison_metrics(comparison.numbers))
+        else:
+            vio = run_sequence(seq_dir, conf)
+            vio.write(out)
+            metrics = vio.metrics
         metrics["wall_s"] = time.perf_counter() - start
         write_text_atomic(
             out / "result.json",
@@ -142,6 +115,18 @@ def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
         }
         write_text_atomic(out / "error.json", json.dumps(info, indent=1))
         return info
+
+
+def _comparison_metrics(numbers: dict[str, Any]) -> dict[str, Any]:
+    keys = ("ate_rmse_m", "sim3_scale", "registered_percent", "run_time_s")
+    return {
+        "colmap": {k: numbers["colmap"][k] for k in keys},
+        "vio_vs_colmap": {
+            "vio_ate_rmse_m": numbers["vio"]["ate_rmse_m"],
+            "vio_scale_error_percent": numbers["vio"]["scale_error_percent"],
+            "time_ratio": numbers["run_time_ratio_colmap_over_vio"],
+        },
+    }
 
 
 def is_done(run_dir: Path) -> bool:
@@ -160,13 +145,15 @@ def _ray_run(runs: list[tuple[RunSpec, str, str]], address: str | None, jobs: in
     if not ray.is_initialized():
         ray.init(
             address=address,
-            num_cpus=None if address else jobs,
+            num_cpus=None if address else jobs * max(num_cpus(r[0]) for r in runs),
             include_dashboard=False,
             log_to_driver=False,
             ignore_reinit_error=True,
+            # one BLAS thread per process, as the local executor: equal numbers
+            runtime_env={"env_vars": dict.fromkeys(_MATH_THREAD_VARS, "1")},
         )
-    remote = ray.remote(num_cpus=1)(execute_run)
-    pending = {remote.remote(*r): r for r in runs}
+    task = ray.remote(execute_run)
+    pending = {task.options(num_cpus=num_cpus(r[0])).remote(*r): r for r in runs}
     while pending:
         done, _ = ray.wait(list(pending), num_returns=1)
         for ref in done:
@@ -179,7 +166,7 @@ def _one_math_thread_per_process():
     """Environment for worker processes: one BLAS/OpenMP thread each (as Ray gives its
     1-CPU tasks), so `jobs` runs share the cores without oversubscription and the
     numbers equal Ray's to the last digit (threaded BLAS reorders sums)."""
-    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    names = _MATH_THREAD_VARS
     saved = {k: os.environ.get(k) for k in names}
     os.environ.update({k: "1" for k in names if saved[k] is None})
     try:
@@ -214,6 +201,7 @@ def run_experiment(
     resume: bool = False,
 ) -> list[dict[str, Any]]:
     """Run what is not finished yet, then write the tables and plots."""
+    out_dir = out_dir.resolve()  # workers may not share the driver's working dir
     out_dir.mkdir(parents=True, exist_ok=True)
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(exist_ok=True)

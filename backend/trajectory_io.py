@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from frontend.datasets import is_sequence, load_sequence
 from frontend.datasets.csvio import read_numeric_csv
 from frontend.datasets.euroc import read_ground_truth
 from frontend.datasets.tum import read_tum
@@ -66,16 +67,11 @@ def load_trajectory(path: Path) -> Trajectory:
     """Any supported trajectory source; the format is told by name and column count."""
     path = Path(path)
     if path.is_dir():
-        if (path / "mav0").is_dir():
-            for name in (
-                "state_groundtruth_estimate0",
-                "groundtruth",
-                "vicon0",
-                "leica0",
-            ):
-                if (path / "mav0" / name / "data.csv").is_file():
-                    return read_ground_truth(path / "mav0" / name / "data.csv")
-            raise MissingInputError(f"{path}: sequence without ground truth")
+        if is_sequence(path):
+            gt = load_sequence(path).ground_truth
+            if gt is None:
+                raise MissingInputError(f"{path}: sequence without ground truth")
+            return gt
         for name in RUN_FILES:
             if (path / name).is_file():
                 return load_trajectory(path / name)

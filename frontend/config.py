@@ -41,6 +41,10 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
         except ValueError:
             choices = ", ".join(str(m.value) for m in tp)
             raise InputError(f"{where}: {value!r} is not one of {choices}") from None
+    if origin is dict or tp is dict:
+        if not isinstance(value, dict):
+            raise InputError(f"{where}: expected a mapping, got {value!r}")
+        return dict(value)
     if origin in (tuple, list):
         if not isinstance(value, (list, tuple)):
             raise InputError(f"{where}: expected a list, got {value!r}")
@@ -75,11 +79,29 @@ def from_dict(cls: type[C], data: dict[str, Any], where: str = "config") -> C:
             f"{where}: unknown key {key!r}; known keys: {', '.join(sorted(fields))}"
         )
     hints = typing.get_type_hints(cls)
-    kwargs = {k: _convert(hints[k], v, f"{where}.{k}") for k, v in data.items()}
+    kwargs = {}
+    for k, v in data.items():
+        default = _nested_default(fields[k])
+        if default is not None and isinstance(v, dict):
+            v = merge(to_dict(default), v)  # keys given apply over the field's default
+        kwargs[k] = _convert(hints[k], v, f"{where}.{k}")
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{where}: {exc}") from None
+
+
+def _nested_default(f: dataclasses.Field) -> Any:
+    """The default instance of a nested config field, if it has one.
+
+    A parent may give a child config other defaults than the child class has
+    (`PipelineConfig.frontend` tunes the frontend for the smoother); a partial mapping
+    for that field then applies over the parent's default, not the child class's.
+    """
+    if f.default_factory is dataclasses.MISSING:  # type: ignore[misc]
+        return None
+    value = f.default_factory()  # type: ignore[misc]
+    return value if dataclasses.is_dataclass(value) else None
 
 
 def merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
@@ -146,3 +168,59 @@ def to_dict(conf: Any) -> dict[str, Any]:
 
 def dump_yaml(conf: Any) -> str:
     return yaml.safe_dump(to_dict(conf), sort_keys=False)
+
+
+def absolutize(data: dict[str, Any], keys: set[str], base_dir: Path) -> dict[str, Any]:
+    """Copy of `data` with relative paths under `keys` made relative to `base_dir`."""
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        if isinstance(v, dict):
+            out[k] = absolutize(v, keys, base_dir)
+        elif k in keys and isinstance(v, str) and v and not Path(v).is_absolute():
+            out[k] = str((base_dir / v).resolve())
+        else:
+            out[k] = v
+    return out
+
+
+Layer = Path | dict[str, Any] | tuple[str, dict[str, Any]]
+"""A YAML file, a mapping, or a (name for messages, mapping) pair."""
+
+
+def layered(
+    cls: type[C],
+    layers: typing.Sequence[Layer] = (),
+    overrides: typing.Sequence[str] = (),
+    path_keys: typing.Collection[str] = (),
+    where: str = "config",
+) -> C:
+    """The one config-layering function: defaults <- each layer in order <- `--set`.
+
+    Each layer is checked on its own first (all keys optional), so an error names the
+    file or the --set that holds the bad key. Relative paths under `path_keys` are
+    taken relative to the file that holds them (a --set: to the working directory).
+    """
+    named: list[tuple[str, dict[str, Any]]] = []
+    for layer in layers:
+        if isinstance(layer, Path):
+            named.append(
+                (str(layer), absolutize(load_yaml(layer), set(path_keys), layer.parent))
+            )
+        elif isinstance(layer, tuple):
+            named.append(layer)
+        else:
+            named.append((where, layer))
+    if overrides:
+        sets = parse_overrides(list(overrides))
+        named.append(("--set", absolutize(sets, set(path_keys), Path.cwd())))
+    data: dict[str, Any] = {}
+    for name, layer in named:
+        try:
+            from_dict(cls, layer, where=name)
+        except InputError as exc:  # "FILE.a.b: msg" -> "FILE: a.b: msg"
+            text = str(exc)
+            if text.startswith(name + "."):
+                text = f"{name}: {text[len(name) + 1 :]}"
+            raise InputError(text) from None
+        data = merge(data, layer)
+    return from_dict(cls, data, where=where)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .noise import ImuNoiseModel
 
 
 class DistortionModel(str, Enum):
@@ -239,11 +240,12 @@ class Sequence:
     """Everything recorded in one sequence folder."""
 
     name: str
-    root: Path  # the folder that holds mav0/
+    root: Path  # the path the sequence was read from
     imu: ImuSamples
     cameras: tuple[CameraCalibration, ...]
     images: tuple[ImageStream, ...]  # one per camera, same order
     ground_truth: Trajectory | None = None
+    noise: ImuNoiseModel | None = None  # the IMU noise the source states, if any
 
     def __post_init__(self) -> None:
         if len(self.cameras) != len(self.images):

@@ -21,6 +21,8 @@ import threading
 import time
 from pathlib import Path
 
+from frontend.datasets import is_sequence
+
 
 def _tree(pid: int) -> list[int]:
     out, todo = [], [pid]
@@ -83,7 +85,7 @@ def main() -> None:
     args = parser.parse_args()
     cli = [sys.executable, "-m", "backend.cli"]
     seq = args.work / f"{args.preset}{args.long:g}_s{args.seed}"
-    if not (seq / "mav0").is_dir():
+    if not is_sequence(seq):
         subprocess.run(
             [
                 *cli,

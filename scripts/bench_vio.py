@@ -18,6 +18,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from frontend.datasets import is_sequence
+
 DURATION = {"euroc": 60.0, "tablet": 30.0}
 
 
@@ -43,7 +45,7 @@ def main() -> None:
     for preset in args.presets:
         for seed in args.seeds:
             seq = args.work / f"{preset}_s{seed}"
-            if not (seq / "mav0").is_dir():
+            if not is_sequence(seq):
                 subprocess.run(
                     [
                         *cli,

@@ -68,7 +68,7 @@ def assert_same_tables(a: list[dict], b: list[dict]) -> None:
             " [1]\n",
             "unknown key 'lagg_s'",
         ),
-        ("sequences:\n  - path: nowhere\n", "not an ASL sequence folder"),
+        ("sequences:\n  - path: nowhere\n", "not a sequence folder"),
         ("sequences:\n  - simulate: {preset: tablett}\n", "tablett"),
         (
             "sequences:\n  - simulate: {preset: tablet}\ngrid:\n  noise.inflation: 3\n",

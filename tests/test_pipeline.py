@@ -11,9 +11,7 @@ from frontend.datasets import load_sequence
 from frontend.datasets.device import load_device
 from frontend.datasets.tum import read_tum
 
-from .conftest import ROOT, run_cli, shared
-
-DEFAULT = ROOT / "configs" / "pipeline" / "default.yaml"
+from .conftest import run_cli, shared
 
 
 def test_gravity_alignment(rng):
@@ -27,7 +25,7 @@ def test_gravity_alignment(rng):
 def stereo_run(sim_stereo_seq):
     seq = load_sequence(sim_stereo_seq)
     noise = load_device(sim_stereo_seq / "device.yaml")
-    conf = load_pipeline_config([DEFAULT], ["smoother.also_batch=true"])
+    conf = load_pipeline_config([], ["smoother.also_batch=true"])
     return seq, run(conf, seq, noise)
 
 
@@ -52,7 +50,7 @@ def test_bias_models(sim_stereo_seq, bias_model, imu_factor):
     seq = load_sequence(sim_stereo_seq)
     noise = load_device(sim_stereo_seq / "device.yaml")
     conf = load_pipeline_config(
-        [DEFAULT],
+        [],
         [
             f"smoother.bias_model={bias_model}",
             f"smoother.imu_factor={imu_factor}",
@@ -83,7 +81,7 @@ def test_mono_moving_start(sim_stereo_seq):
         ("aligned", []),
         ("approximate", ["init.alignment.give_up_s=0"]),
     ):
-        res = run(conf := load_pipeline_config([DEFAULT], mono + extra), seq, noise)
+        res = run(conf := load_pipeline_config([], mono + extra), seq, noise)
         assert conf.init.mode == "auto"
         a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
         errors[name] = a.trans_stats["rmse"]
@@ -97,7 +95,7 @@ def test_stereo_moving_start(sim_stereo_seq):
     """Started 0.5 s in (moving), stereo VIO aligns metrically and stays accurate."""
     seq = load_sequence(sim_stereo_seq)
     noise = load_device(sim_stereo_seq / "device.yaml")
-    res = run(load_pipeline_config([DEFAULT], ["start_s=0.5"]), seq, noise)
+    res = run(load_pipeline_config([], ["start_s=0.5"]), seq, noise)
     assert res.init_method == "visual_inertial"
     a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
     assert a.trans_stats["rmse"] < 0.01 * seq.ground_truth.path_length_m
@@ -148,7 +146,7 @@ def test_wrong_noise_model_shows(sim_stereo_seq):
     errs = {}
     for inflation in (1.0, 0.1):
         conf = load_pipeline_config(
-            [DEFAULT],
+            [],
             [
                 f"noise.inflation={inflation}",
                 "vision.use_stereo=false",
@@ -204,10 +202,10 @@ def test_real_v1_01_micro_static_start():
         seq.images[0].timestamps[0],
         seq.images[0].timestamps[0] + 1.0,
     )
-    from backend.commands.run import resolve_noise
+    from backend.stages import resolve_noise
 
-    conf = load_pipeline_config([DEFAULT])
-    res = run(conf, seq, resolve_noise(conf, root))
+    conf = load_pipeline_config()
+    res = run(conf, seq, resolve_noise(conf, seq))
     assert res.init_method == "static"
     a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
     assert a.trans_stats["max"] < 0.03

@@ -1,12 +1,10 @@
-"""Helpers shared by subcommands: config layering and output folders."""
+"""Helpers shared by subcommands: the common options and output folders."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
 
-from frontend.config import load_yaml, merge, parse_overrides
 from frontend.errors import InputError
 
 
@@ -29,27 +27,9 @@ def add_config_options(
     parser.add_argument("--overwrite", action="store_true", help=overwrite_help)
 
 
-def absolutize(data: dict[str, Any], keys: set[str], base_dir: Path) -> dict[str, Any]:
-    """Copy of `data` with relative paths under `keys` made relative to `base_dir`."""
-    out: dict[str, Any] = {}
-    for k, v in data.items():
-        if isinstance(v, dict):
-            out[k] = absolutize(v, keys, base_dir)
-        elif k in keys and isinstance(v, str) and v and not Path(v).is_absolute():
-            out[k] = str((base_dir / v).resolve())
-        else:
-            out[k] = v
-    return out
-
-
-def layered_config(
-    files: list[Path], overrides: list[str], path_keys: set[str]
-) -> dict[str, Any]:
-    """Merge YAML files in order, then `--set` overrides; relative paths per source."""
-    data: dict[str, Any] = {}
-    for path in files:
-        data = merge(data, absolutize(load_yaml(path), path_keys, path.parent))
-    return merge(data, absolutize(parse_overrides(overrides), path_keys, Path.cwd()))
+def config_file(args: argparse.Namespace) -> Path | None:
+    """The --config file, if given."""
+    return getattr(args, "config", None)
 
 
 def check_output_dir(path: Path, overwrite: bool) -> None:

@@ -6,12 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from frontend.config import from_dict
-
-from ..config import load_pipeline_config
-from ..resources import DEFAULT_PIPELINE
-from ..sfm import SfmConfig
-from .common import check_output_dir, layered_config
+from .common import check_output_dir
 
 
 def add_compare(sub: argparse._SubParsersAction) -> None:
@@ -49,65 +44,42 @@ def add_compare(sub: argparse._SubParsersAction) -> None:
 
 
 def run_compare(args: argparse.Namespace) -> int:
+    from frontend.datasets import is_sequence
     from frontend.errors import InputError
 
-    from ..compare import compare, write_comparison
+    from ..stages import compare_runs, run_and_compare
 
-    if len(args.inputs) == 1 and (args.inputs[0] / "mav0").is_dir():
+    if len(args.inputs) == 1 and is_sequence(args.inputs[0]):
         seq_dir = args.inputs[0]
         out = args.out or seq_dir.with_name(seq_dir.name + "_compare")
         check_output_dir(out, args.overwrite)
-        run_dir, sfm_dir, report_dir = out / "run", out / "sfm", out / "report"
-        _run_both(args, seq_dir, run_dir, sfm_dir)
+        run, sfm, comparison = run_and_compare(
+            seq_dir, out, args.config, None, args.set, args.sfm_set
+        )
+        report_dir = out / "report"
+        ate_cm = run.metrics.get("ate", {}).get("rmse_m", float("nan")) * 100
+        print(f"wrote {out / 'run'}: ATE {ate_cm:.2f} cm")
+        info = sfm.info
+        print(
+            f"wrote {out / 'sfm'}: {info['num_registered']}/{info['num_images']}"
+            " images registered"
+        )
     elif len(args.inputs) == 2:
         run_dir, sfm_dir = args.inputs
         report_dir = args.out or run_dir.with_name(run_dir.name + "_vs_sfm")
         check_output_dir(report_dir, args.overwrite)
+        comparison = compare_runs(run_dir, sfm_dir)
+        comparison.write(report_dir)
     else:
         raise InputError(
-            "compare takes RUN_DIR SFM_DIR, or one SEQUENCE folder (with mav0/)"
+            "compare takes RUN_DIR SFM_DIR, or one SEQUENCE folder (e.g. EuRoC ASL)"
         )
-    numbers, arrays = compare(run_dir, sfm_dir)
-    write_comparison(report_dir, numbers, arrays)
-    v, c = numbers["vio"], numbers["colmap"]
+    v, c = comparison.numbers["vio"], comparison.numbers["colmap"]
     print(
         f"wrote {report_dir}: VIO ATE {v['ate_rmse_m'] * 100:.2f} cm (SE(3), scale"
-        " error "
-        f"{v['scale_error_percent']:.2f} %), COLMAP ATE {c['ate_rmse_m'] * 100:.2f} cm"
-        " (Sim(3)), "
-        f"registered {c['registered_percent']:.0f} %, time VIO {v['run_time_s']:.1f} s"
-        " vs COLMAP"
+        f" error {v['scale_error_percent']:.2f} %), COLMAP ATE"
+        f" {c['ate_rmse_m'] * 100:.2f} cm (Sim(3)), registered"
+        f" {c['registered_percent']:.0f} %, time VIO {v['run_time_s']:.1f} s vs COLMAP"
         f" {c['run_time_s']:.1f} s"
     )
     return 0
-
-
-def _run_both(
-    args: argparse.Namespace, seq_dir: Path, run_dir: Path, sfm_dir: Path
-) -> None:
-    from frontend.datasets import load_sequence
-
-    from ..pipeline import run
-    from ..run_io import write_run
-    from .run import resolve_noise
-    from .sfm import sfm_to_folder
-
-    conf = load_pipeline_config(
-        [DEFAULT_PIPELINE] + ([args.config] if args.config else []), args.set
-    )
-    sfm_conf = from_dict(
-        SfmConfig, layered_config([], args.sfm_set, set()), where="sfm config"
-    )
-    seq = load_sequence(seq_dir)
-    metrics = write_run(
-        run_dir, conf, seq, run(conf, seq, resolve_noise(conf, seq_dir))
-    )
-    print(
-        f"wrote {run_dir}: ATE "
-        f"{metrics.get('ate', {}).get('rmse_m', float('nan')) * 100:.2f} cm"
-    )
-    info = sfm_to_folder(sfm_conf, seq_dir, sfm_dir)
-    print(
-        f"wrote {sfm_dir}: {info['num_registered']}/{info['num_images']} images"
-        " registered"
-    )

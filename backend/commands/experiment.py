@@ -7,7 +7,7 @@ from pathlib import Path
 
 from frontend.errors import InputError
 
-from ..resources import CONFIGS_DIR
+from ..resources import CONFIGS_DIR, experiment_path
 
 
 def add_experiment(sub: argparse._SubParsersAction) -> None:
@@ -19,7 +19,9 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
         f"(see {CONFIGS_DIR / 'experiments'}), locally or on Ray; writes results.csv, "
         "results.md, figures/ and metadata.json.",
     )
-    p.add_argument("file", type=Path, metavar="FILE", help="experiment YAML")
+    p.add_argument(
+        "file", metavar="FILE", help="experiment YAML, or a shipped experiment's name"
+    )
     p.add_argument("--out", type=Path, help="experiment folder [experiments/<name>]")
     p.add_argument("--executor", choices=["local", "ray"], default="local")
     p.add_argument(
@@ -53,7 +55,9 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     from ..experiments import load_experiment
     from ..runner import Executor, run_experiment
 
-    exp = load_experiment(args.file, quick=args.quick)  # validated before anything runs
+    exp = load_experiment(
+        experiment_path(args.file), quick=args.quick
+    )  # validated before anything runs
     out = args.out or Path("experiments") / exp.name
     if out.exists() and any(out.iterdir()):
         if args.overwrite:

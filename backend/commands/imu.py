@@ -6,18 +6,14 @@ import argparse
 import time
 from pathlib import Path
 
-from frontend.config import from_dict
-from frontend.datasets.atomic import atomic_dir
 from frontend.datasets.imu_log import (
     AccelUnit,
     GyroUnit,
     LogConfig,
     LogFormat,
-    read_imu_log,
 )
-from frontend.imu_noise.characterize import CharacterizeConfig, characterize
 
-from .common import add_config_options, check_output_dir, layered_config
+from .common import add_config_options, check_output_dir
 
 
 def add_imu(sub: argparse._SubParsersAction) -> None:
@@ -69,14 +65,13 @@ def add_imu(sub: argparse._SubParsersAction) -> None:
 
 
 def run_characterize(args: argparse.Namespace) -> int:
-    from frontend.imu_noise.export import write_outputs
-    from frontend.imu_noise.figures import write_figures
+    import numpy as np
+
+    from ..stages import characterize_imu
 
     stem = args.log.name.split(".")[0]
     out_dir = args.out or Path(f"imu_noise_{stem}")
     check_output_dir(out_dir, args.overwrite)
-    data = layered_config([args.config] if args.config else [], args.set, set())
-    conf = from_dict(CharacterizeConfig, data, where="characterize config")
     log_conf = LogConfig(
         format=LogFormat(args.format),
         rate_hz=args.rate,
@@ -86,15 +81,9 @@ def run_characterize(args: argparse.Namespace) -> int:
         gyro_lsb_per_dps=args.gyro_lsb_per_dps,
     )
     start = time.perf_counter()
-    log = read_imu_log(args.log, log_conf)
-    result = characterize(conf, log)
-    import numpy as np
-
-    a, b = result.segment
-    signals = np.hstack([log.samples.gyro, log.samples.accel])[a:b]
-    with atomic_dir(out_dir) as tmp:
-        numbers = write_figures(result, signals, conf.block_size, tmp / "figures")
-        write_outputs(tmp, log, result, numbers, args.name or stem)
+    found = characterize_imu(args.log, args.config, args.set, log_conf, args.name)
+    found.write(out_dir)
+    result = found.result
     sig = result.white_sigma()
     print(
         f"wrote {out_dir}: {result.timing.num_samples} samples at {result.rate_hz:.4f}"

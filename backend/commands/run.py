@@ -6,16 +6,6 @@ import argparse
 import logging
 from pathlib import Path
 
-import numpy as np
-
-from frontend.datasets import load_sequence
-from frontend.datasets.device import load_device
-from frontend.datasets.euroc import read_sensor_yaml
-from frontend.errors import InputError
-from frontend.noise import ImuNoiseModel, sigma_from_density
-
-from ..config import PipelineConfig, load_pipeline_config
-from ..resources import DEFAULT_PIPELINE, device_path
 from .common import check_output_dir
 
 logger = logging.getLogger("mobivio")
@@ -36,12 +26,12 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         type=Path,
         nargs="+",
         metavar="SEQUENCE",
-        help="EuRoC ASL folder(s)",
+        help="sequence folder(s), e.g. EuRoC ASL",
     )
     p.add_argument(
         "--config",
         type=Path,
-        help=f"pipeline YAML applied over the preset {DEFAULT_PIPELINE.name}",
+        help="pipeline YAML applied over the defaults (PipelineConfig)",
     )
     p.add_argument(
         "--set",
@@ -61,48 +51,19 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_run)
 
 
-def resolve_noise(conf: PipelineConfig, seq_root: Path) -> ImuNoiseModel:
-    """The device file named in the config, else the sequence's own noise values."""
-    if conf.noise.device:
-        return load_device(device_path(conf.noise.device))
-    if (seq_root / "device.yaml").is_file():  # written by mobivio simulate
-        return load_device(seq_root / "device.yaml")
-    path = seq_root / "mav0" / "imu0" / "sensor.yaml"
-    data = read_sensor_yaml(path)
-    try:
-        rate = float(data["rate_hz"])
-        return ImuNoiseModel(
-            name=f"{seq_root.name} imu0",
-            rate_hz=rate,
-            accel_sigma=sigma_from_density(
-                float(data["accelerometer_noise_density"]), rate
-            ),
-            gyro_sigma=sigma_from_density(float(data["gyroscope_noise_density"]), rate),
-            accel_random_walk=np.full(3, float(data["accelerometer_random_walk"])),
-            gyro_random_walk=np.full(3, float(data["gyroscope_random_walk"])),
-        )
-    except KeyError as exc:
-        raise InputError(
-            f"{path}: missing {exc.args[0]}; or pass --set noise.device=NAME"
-        ) from None
-
-
 def run_run(args: argparse.Namespace) -> int:
-    from ..pipeline import run
-    from ..run_io import write_run
+    from ..stages import pipeline_config, run_sequence
 
-    files = [DEFAULT_PIPELINE] + ([args.config] if args.config else [])
-    conf = load_pipeline_config(files, args.set)
+    conf = pipeline_config(args.config, args.set)
     many = len(args.sequences) > 1
     base = args.out or Path("runs")
     outs = [base / s.name if many or args.out is None else base for s in args.sequences]
     for out in outs:
         check_output_dir(out, args.overwrite)
     for seq_dir, out in zip(args.sequences, outs, strict=True):
-        seq = load_sequence(seq_dir)
-        noise = resolve_noise(conf, seq_dir)
-        result = run(conf, seq, noise)
-        metrics = write_run(out, conf, seq, result)
+        run = run_sequence(seq_dir, conf)
+        run.write(out)
+        metrics = run.metrics
         ate_text = ""
         if "ate" in metrics:
             a = metrics["ate"]

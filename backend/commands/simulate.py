@@ -4,18 +4,10 @@ from __future__ import annotations
 
 import argparse
 import logging
-import time
 from pathlib import Path
 
-from frontend.config import from_dict
-from frontend.datasets.device import load_device
-from frontend.datasets.euroc import read_ground_truth
-from frontend.datasets.tum import read_tum
-from frontend.sim import SimulatorConfig, simulate, write_sequence
-from frontend.sim.simulate import MotionSource
-
-from ..resources import device_path, sim_preset_path, sim_presets
-from .common import check_output_dir, layered_config
+from ..resources import sim_presets
+from .common import check_output_dir
 
 logger = logging.getLogger("mobivio")
 
@@ -54,29 +46,15 @@ def add_simulate(sub: argparse._SubParsersAction) -> None:
 
 
 def run_simulate(args: argparse.Namespace) -> int:
+    from ..stages import simulate_sequence
+
     check_output_dir(args.out_dir, args.overwrite)
-    files = [sim_preset_path(args.preset)] + ([args.config] if args.config else [])
-    overrides = args.set + ([f"seed={args.seed}"] if args.seed is not None else [])
-    data = layered_config(files, overrides, {"trajectory_path"})
-    conf = from_dict(SimulatorConfig, data, where=f"simulator config ({args.preset})")
-    noise = load_device(device_path(conf.imu.device))
-    trajectory = None
-    if conf.motion.source is MotionSource.FILE:
-        path = Path(conf.motion.trajectory_path)
-        trajectory = (
-            read_ground_truth(path) if path.suffix == ".csv" else read_tum(path)
-        )
-    start = time.perf_counter()
-    sim = simulate(conf, noise, trajectory)
-    stats = write_sequence(args.out_dir, conf, sim, noise)
-    elapsed = time.perf_counter() - start
+    n = simulate_sequence(args.out_dir, args.preset, args.config, args.set, args.seed)
     print(
-        f"wrote {args.out_dir}: {conf.duration_s:g} s, {len(sim.imu.samples)} IMU"
-        " samples at "
-        f"{sim.imu.samples.rate_hz:.2f} Hz, {len(sim.frame_t)} frames x"
-        f" {len(sim.cameras)} "
-        f"camera(s) at {conf.camera.rate_hz:g} Hz, path"
-        f" {sim.ground_truth.path_length_m:.2f} m "
-        f"({elapsed:.1f} s, rendering {stats['render_s']:.1f} s)"
+        f"wrote {args.out_dir}: {n['duration_s']:g} s, {n['num_imu_samples']} IMU"
+        f" samples at {n['imu_rate_hz']:.2f} Hz, {n['num_frames']} frames x"
+        f" {n['num_cameras']} camera(s) at {n['camera_rate_hz']:g} Hz, path"
+        f" {n['path_length_m']:.2f} m ({n['elapsed_s']:.1f} s, rendering"
+        f" {n['render_s']:.1f} s)"
     )
     return 0

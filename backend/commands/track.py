@@ -10,13 +10,13 @@ from pathlib import Path
 
 import cv2
 
-from frontend.config import dump_yaml, from_dict
+from frontend.config import dump_yaml, layered
 from frontend.datasets import load_sequence
 from frontend.datasets.atomic import atomic_dir, write_text_atomic
 from frontend.overlay import draw_tracks
 from frontend.tracking import FrontendConfig, run_frontend
 
-from .common import add_config_options, check_output_dir, layered_config
+from .common import add_config_options, check_output_dir, config_file
 
 
 def add_track(sub: argparse._SubParsersAction) -> None:
@@ -38,8 +38,8 @@ def add_track(sub: argparse._SubParsersAction) -> None:
 def run_track(args: argparse.Namespace) -> int:
     out_dir = args.out or args.sequence.with_name(args.sequence.name + "_tracks")
     check_output_dir(out_dir, args.overwrite)
-    data = layered_config([args.config] if args.config else [], args.set, set())
-    conf = from_dict(FrontendConfig, data, where="frontend config")
+    files = [f] if (f := config_file(args)) else []
+    conf = layered(FrontendConfig, files, args.set, where="frontend config")
     seq = load_sequence(args.sequence)
     start = time.perf_counter()
     tracks, stats = run_frontend(conf, seq)

@@ -1,6 +1,11 @@
-"""Readers and writers for sequences, trajectories and device noise files."""
+"""Readers and writers for sequences, trajectories and device noise files.
 
-from .euroc import load_sequence
+`load_sequence(path)` picks the reader from what the path holds (see `registry`).
+The built-in readers register themselves when imported here.
+"""
+
+from . import euroc  # noqa: F401  (registers the EuRoC/ASL reader)
+from .registry import is_sequence, load_sequence, register_reader
 from .tum import read_tum, write_tum
 
-__all__ = ["load_sequence", "read_tum", "write_tum"]
+__all__ = ["is_sequence", "load_sequence", "read_tum", "write_tum", "register_reader"]

@@ -10,6 +10,7 @@ import yaml
 
 from ..errors import InputError, MissingInputError
 from ..geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
+from ..noise import ImuNoiseModel, sigma_from_density
 from ..types import (
     CameraCalibration,
     CameraModel,
@@ -19,6 +20,8 @@ from ..types import (
     Trajectory,
 )
 from .csvio import check_increasing, read_numeric_csv
+from .device import load_device
+from .registry import register_reader
 
 logger = logging.getLogger(__name__)
 
@@ -166,12 +169,61 @@ def read_image_stream(cam_dir: Path) -> ImageStream:
     return ImageStream(cam_dir.name, ns[exists] * 1e-9, tuple(kept))
 
 
+def is_asl(root: Path) -> bool:
+    """True for an ASL folder: `root/mav0/` or `root` itself being `mav0`."""
+    root = Path(root)
+    return (root / "mav0").is_dir() or (root.name == "mav0" and root.is_dir())
+
+
+def asl_dir(root: Path) -> Path:
+    """The `mav0` folder of a sequence folder (which may be `mav0` itself)."""
+    root = Path(root)
+    return (
+        root if root.name == "mav0" and not (root / "mav0").is_dir() else root / "mav0"
+    )
+
+
+def read_imu_noise(root: Path) -> ImuNoiseModel | None:
+    """The IMU noise a sequence states: `device.yaml` beside `mav0/` (written by
+    `mobivio simulate`), else Kalibr-style densities in `imu0/sensor.yaml`."""
+    root = Path(root)
+    if (root / "device.yaml").is_file():
+        return load_device(root / "device.yaml")
+    path = asl_dir(root) / "imu0" / "sensor.yaml"
+    if not path.is_file():
+        return None
+    data = read_sensor_yaml(path)
+    keys = (
+        "rate_hz",
+        "accelerometer_noise_density",
+        "gyroscope_noise_density",
+        "accelerometer_random_walk",
+        "gyroscope_random_walk",
+    )
+    if not all(k in data for k in keys):
+        return None
+    try:
+        rate = float(data["rate_hz"])
+        return ImuNoiseModel(
+            name=f"{root.name} imu0",
+            rate_hz=rate,
+            accel_sigma=sigma_from_density(
+                float(data["accelerometer_noise_density"]), rate
+            ),
+            gyro_sigma=sigma_from_density(float(data["gyroscope_noise_density"]), rate),
+            accel_random_walk=np.full(3, float(data["accelerometer_random_walk"])),
+            gyro_random_walk=np.full(3, float(data["gyroscope_random_walk"])),
+        )
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{path}: bad IMU noise value ({exc})") from None
+
+
 def load_sequence(root: Path) -> Sequence:
     """Load an ASL folder (`root/mav0/...` or `root` itself being `mav0`)."""
     root = Path(root)
     if not root.is_dir():
         raise MissingInputError(f"{root}: sequence folder not found")
-    mav0 = root / "mav0" if (root / "mav0").is_dir() else root
+    mav0 = asl_dir(root)
     if not (mav0 / "imu0").is_dir():
         raise MissingInputError(
             f"{root}: no mav0/imu0 folder; a sequence must use the EuRoC ASL layout"
@@ -182,13 +234,27 @@ def load_sequence(root: Path) -> Sequence:
         read_camera_calibration(d / "sensor.yaml", d.name) for d in cam_dirs
     )
     images = tuple(read_image_stream(d) for d in cam_dirs)
-    ground_truth = None
+    ground_truth = read_ground_truth_of(root)
+    name = root.name if root.name != "mav0" else root.parent.name
+    noise = read_imu_noise(root if mav0 != root else root.parent)
+    return Sequence(name, root, imu, cameras, images, ground_truth, noise)
+
+
+def read_ground_truth_of(root: Path) -> Trajectory | None:
+    """The ground truth of an ASL folder, without reading images or IMU."""
+    mav0 = asl_dir(root)
     for name in GROUND_TRUTH_DIRS:
         if (mav0 / name / "data.csv").is_file():
-            ground_truth = read_ground_truth(mav0 / name / "data.csv")
-            break
-    name = root.name if root.name != "mav0" else root.parent.name
-    return Sequence(name, root, imu, cameras, images, ground_truth)
+            return read_ground_truth(mav0 / name / "data.csv")
+    return None
+
+
+register_reader(
+    "euroc",
+    is_asl,
+    load_sequence,
+    "EuRoC/ASL folder with mav0/imu0, mav0/camN (also TUM-VI)",
+)
 
 
 # --- writing -------------------------------------------------------------------------

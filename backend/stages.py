@@ -1,0 +1,303 @@
+"""The stages, written once: simulate -> sequence folder, sequence -> run, sequence ->
+SfM, run + SfM -> comparison, IMU log -> noise characterization.
+
+Each stage returns a result that holds its numbers and writes its folder with
+`write(out_dir)` (atomically). The CLI commands, the experiment runner and Python users
+(`from backend import run_sequence`) all call these; nothing here parses arguments.
+A `config` is a config object, a YAML file, or None (the code's defaults, which are
+the shipped defaults); `overrides` are `--set`-style `key.sub=value` strings.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from collections.abc import Sequence as Seq
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from frontend.config import Layer, dump_yaml, layered, to_dict
+from frontend.datasets import load_sequence
+from frontend.datasets.atomic import atomic_dir, write_text_atomic
+from frontend.errors import InputError
+from frontend.noise import ImuNoiseModel
+from frontend.types import Sequence, Trajectory
+
+from .config import PipelineConfig
+from .resources import device_path, sim_preset_path
+
+ConfigSource = Any  # a config dataclass instance, a YAML path, or None
+
+
+def config_layers(config: ConfigSource) -> list[Layer]:
+    """The layers a `config` argument stands for (none, one file, one object)."""
+    if config is None:
+        return []
+    if isinstance(config, (str, Path)):
+        return [Path(config)]
+    return [("given config", to_dict(config))]
+
+
+def as_sequence(sequence: Sequence | str | Path) -> Sequence:
+    return sequence if isinstance(sequence, Sequence) else load_sequence(Path(sequence))
+
+
+def resolve_noise(conf: PipelineConfig, seq: Sequence) -> ImuNoiseModel:
+    """The device file named in the config, else the noise the sequence states."""
+    from frontend.datasets.device import load_device
+
+    if conf.noise.device:
+        return load_device(device_path(conf.noise.device))
+    if seq.noise is None:
+        raise InputError(
+            f"{seq.root}: the sequence states no IMU noise; pass --set"
+            " noise.device=NAME (a file in configs/devices or a path)"
+        )
+    return seq.noise
+
+
+# --- simulate -> sequence folder -----------------------------------------------------
+
+
+def simulate_sequence(
+    out_dir: Path,
+    preset: str = "tablet",
+    config: ConfigSource = None,
+    overrides: Seq[str] = (),
+    seed: int | None = None,
+) -> dict[str, Any]:
+    """Write a synthetic ASL sequence with ground truth; returns its numbers."""
+    import time
+
+    from frontend.datasets.device import load_device
+    from frontend.datasets.euroc import read_ground_truth
+    from frontend.datasets.tum import read_tum
+    from frontend.sim import SimulatorConfig, simulate, write_sequence
+    from frontend.sim.simulate import MotionSource
+
+    layers = [sim_preset_path(preset), *config_layers(config)]
+    sets = [*overrides, *([f"seed={seed}"] if seed is not None else [])]
+    conf = layered(
+        SimulatorConfig, layers, sets, {"trajectory_path"}, f"simulator ({preset})"
+    )
+    noise = load_device(device_path(conf.imu.device))
+    trajectory = None
+    if conf.motion.source is MotionSource.FILE:
+        path = Path(conf.motion.trajectory_path)
+        trajectory = (
+            read_ground_truth(path) if path.suffix == ".csv" else read_tum(path)
+        )
+    start = time.perf_counter()
+    sim = simulate(conf, noise, trajectory)
+    stats = write_sequence(Path(out_dir), conf, sim, noise)
+    return {
+        "duration_s": conf.duration_s,
+        "num_imu_samples": len(sim.imu.samples),
+        "imu_rate_hz": sim.imu.samples.rate_hz,
+        "num_frames": len(sim.frame_t),
+        "num_cameras": len(sim.cameras),
+        "camera_rate_hz": conf.camera.rate_hz,
+        "path_length_m": sim.ground_truth.path_length_m,
+        "elapsed_s": time.perf_counter() - start,
+        **stats,
+    }
+
+
+# --- sequence -> run -----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Run:
+    """One VIO run: the estimate, its metrics, and the means to write its folder."""
+
+    config: PipelineConfig
+    sequence: Sequence
+    result: Any  # pipeline.RunResult (tracks stay in its temporary folder)
+    metrics: dict[str, Any]
+
+    @property
+    def trajectory(self) -> Trajectory:
+        """Causal body-in-world estimate at every processed frame."""
+        return self.result.trajectory
+
+    def write(self, out_dir: Path) -> Path:
+        """Write the run folder (trajectory.txt, states.csv, metrics.json, ...)."""
+        from .run_io import write_run
+
+        write_run(Path(out_dir), self.config, self.sequence, self.result, self.metrics)
+        return Path(out_dir)
+
+
+def pipeline_config(config: ConfigSource = None, overrides: Seq[str] = ()):
+    """Defaults <- `config` (object or YAML) <- overrides, as `mobivio run` does."""
+    return layered(
+        PipelineConfig, config_layers(config), overrides, where="pipeline config"
+    )
+
+
+def run_sequence(
+    sequence: Sequence | str | Path,
+    config: PipelineConfig | str | Path | None = None,
+    overrides: Seq[str] = (),
+) -> Run:
+    """VIO on one sequence: `run_sequence("seq").write("runs/seq")`."""
+    from .pipeline import run
+    from .run_io import compute_metrics
+
+    conf = pipeline_config(config, overrides)
+    seq = as_sequence(sequence)
+    result = run(conf, seq, resolve_noise(conf, seq))
+    return Run(conf, seq, result, compute_metrics(result, seq))
+
+
+# --- sequence -> SfM -----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Sfm:
+    """The COLMAP baseline on one sequence's images."""
+
+    config: Any  # sfm.SfmConfig
+    sequence: Sequence
+    result: Any  # sfm.SfmResult, its model in `work_dir`
+    work_dir: tempfile.TemporaryDirectory = field(repr=False)
+
+    @property
+    def info(self) -> dict[str, Any]:
+        r = self.result
+        return {
+            "sequence": str(Path(self.sequence.root).resolve()),
+            "camera": self.config.camera,
+            "num_images": r.num_images,
+            "num_registered": len(r.registered),
+            "lost_images": r.lost,
+            "num_points": int(len(r.points)),
+            "timings_s": r.timings_s,
+        }
+
+    def write(self, out_dir: Path) -> Path:
+        """sparse/ (COLMAP model), camera_trajectory.txt, points.ply, sfm.json."""
+        from frontend.datasets.tum import format_tum
+
+        from .run_io import write_ply
+
+        with atomic_dir(Path(out_dir)) as tmp:
+            shutil.copytree(self.result.model_dir, tmp / "sparse")
+            trajectory = format_tum(self.result.camera_trajectory)
+            write_text_atomic(tmp / "camera_trajectory.txt", trajectory)
+            write_ply(tmp / "points.ply", self.result.points)
+            write_text_atomic(tmp / "config.yaml", dump_yaml(self.config))
+            write_text_atomic(tmp / "sfm.json", json.dumps(self.info, indent=1))
+        return Path(out_dir)
+
+
+def sfm_sequence(
+    sequence: Sequence | str | Path,
+    config: ConfigSource = None,
+    overrides: Seq[str] = (),
+) -> Sfm:
+    """SIFT, sequential matching and incremental mapping with pycolmap."""
+    from .sfm import SfmConfig, run_sfm
+
+    conf = layered(SfmConfig, config_layers(config), overrides, where="sfm config")
+    seq = as_sequence(sequence)
+    work = tempfile.TemporaryDirectory(prefix="mobivio-sfm-")
+    return Sfm(conf, seq, run_sfm(conf, seq, Path(work.name) / "colmap"), work)
+
+
+# --- run + SfM -> comparison ---------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """VIO vs COLMAP vs ground truth."""
+
+    numbers: dict[str, Any]
+    arrays: dict[str, Any] = field(repr=False)
+
+    def write(self, out_dir: Path) -> Path:
+        """comparison.json, report.md, figures/."""
+        from .compare import write_comparison
+
+        write_comparison(Path(out_dir), self.numbers, self.arrays)
+        return Path(out_dir)
+
+
+def compare_runs(
+    run_dir: Path, sfm_dir: Path, sequence: Sequence | str | Path | None = None
+) -> Comparison:
+    """Compare a run folder and an SfM folder (the sequence: from the run's metrics)."""
+    from .compare import compare
+
+    seq = None if sequence is None else as_sequence(sequence)
+    return Comparison(*compare(Path(run_dir), Path(sfm_dir), seq))
+
+
+def run_and_compare(
+    sequence: Sequence | str | Path,
+    out_dir: Path,
+    config: PipelineConfig | str | Path | None = None,
+    sfm_config: ConfigSource = None,
+    overrides: Seq[str] = (),
+    sfm_overrides: Seq[str] = (),
+) -> tuple[Run, Sfm, Comparison]:
+    """The whole chain into `out_dir`/run, /sfm and /report."""
+    out_dir = Path(out_dir)
+    seq = as_sequence(sequence)
+    run = run_sequence(seq, config, overrides)
+    run.write(out_dir / "run")
+    sfm = sfm_sequence(seq, sfm_config, sfm_overrides)
+    sfm.write(out_dir / "sfm")
+    comparison = compare_runs(out_dir / "run", out_dir / "sfm", seq)
+    comparison.write(out_dir / "report")
+    return run, sfm, comparison
+
+
+# --- static IMU log -> noise characterization ----------------------------------------
+
+
+@dataclass(frozen=True)
+class Characterization:
+    """Noise analysis of an IMU at rest (the device file's A and Omega, Allan fits)."""
+
+    config: Any  # imu_noise.characterize.CharacterizeConfig
+    log: Any  # datasets.imu_log.ImuLog
+    result: Any  # imu_noise.characterize.NoiseCharacterization
+    name: str
+
+    def write(self, out_dir: Path) -> Path:
+        """device.yaml, Kalibr imu.yaml, report.md, numbers, figures/."""
+        import numpy as np
+
+        from frontend.imu_noise.export import write_outputs
+        from frontend.imu_noise.figures import write_figures
+
+        a, b = self.result.segment
+        signals = np.hstack([self.log.samples.gyro, self.log.samples.accel])[a:b]
+        with atomic_dir(Path(out_dir)) as tmp:
+            numbers = write_figures(
+                self.result, signals, self.config.block_size, tmp / "figures"
+            )
+            write_outputs(tmp, self.log, self.result, numbers, self.name)
+        return Path(out_dir)
+
+
+def characterize_imu(
+    log_path: str | Path,
+    config: ConfigSource = None,
+    overrides: Seq[str] = (),
+    log_config: Any = None,
+    name: str | None = None,
+) -> Characterization:
+    """Read a static IMU log (`LogConfig`: format, units, rate) and analyse it."""
+    from frontend.datasets.imu_log import LogConfig, read_imu_log
+    from frontend.imu_noise.characterize import CharacterizeConfig, characterize
+
+    conf = layered(
+        CharacterizeConfig, config_layers(config), overrides, where="characterize"
+    )
+    log = read_imu_log(Path(log_path), log_config or LogConfig())
+    stem = Path(log_path).name.split(".")[0]
+    return Characterization(conf, log, characterize(conf, log), name or stem)

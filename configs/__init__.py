@@ -1,0 +1,1 @@
+"""mobivio's shipped presets (installed as the package `mobivio_configs`)."""
