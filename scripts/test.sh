@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Set up, lint and type-check, then run the test suite (extra arguments go to pytest).
+# Set up, lint and type-check, run the test suite (extra arguments go to pytest),
+# then install the wheel in a clean venv and use it from another folder.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -8,3 +9,5 @@ echo "test: ruff check, ruff format --check, mypy"
 .venv/bin/ruff format --check . >/dev/null
 .venv/bin/mypy
 .venv/bin/python -m pytest "$@"
+echo "test: wheel install outside the source tree"
+bash scripts/check_wheel.sh

@@ -306,7 +306,7 @@ def render_frames(
     jobs = []
     frame_ns = sim.frame_ns if conf.camera.render else sim.frame_ns[:0]  # IMU-only
     for cam_idx, cam in enumerate(sim.cameras):
-        paths = euroc.write_image_list(out_dir / "mav0" / cam.name, frame_ns)
+        paths = euroc.write_image_list(euroc.asl_dir(out_dir) / cam.name, frame_ns)
         poses = _frames_world_from_cam(sim, cam)
         jobs += [(cam_idx, j, cam, poses[j], p) for j, p in enumerate(paths)]
     if not conf.camera.render:
@@ -340,8 +340,8 @@ def write_sequence(
     """Write the ASL folder atomically: built beside `out_dir`, renamed when
     complete."""
     with atomic_dir(Path(out_dir)) as tmp:
-        mav0 = tmp / "mav0"
-        euroc.write_imu(mav0 / "imu0" / "data.csv", sim.imu.samples, sim.imu_ns)
+        asl = euroc.asl_dir(tmp)
+        euroc.write_imu(asl / "imu0" / "data.csv", sim.imu.samples, sim.imu_ns)
         rate = sim.imu.samples.rate_hz
         model = noise.at_rate(rate)
 
@@ -349,7 +349,7 @@ def write_sequence(
             return float(np.sqrt(np.mean(values**2)))
 
         euroc.write_imu_yaml(
-            mav0 / "imu0" / "sensor.yaml",
+            asl / "imu0" / "sensor.yaml",
             rate,
             {
                 "gyroscope_noise_density": rms(model.gyro_density),
@@ -359,21 +359,21 @@ def write_sequence(
             },
         )
         for cam in sim.written_cameras:  # what a user would have: perturbed
-            euroc.write_camera_yaml(mav0 / cam.name / "sensor.yaml", cam)
+            euroc.write_camera_yaml(asl / cam.name / "sensor.yaml", cam)
         if conf.camera.effects.auto_exposure.enabled:
             rows = [
                 f"{ns},{g:.6f},{o:.4f}"
                 for ns, g, o in zip(sim.frame_ns, sim.gain, sim.offset, strict=True)
             ]
-            (mav0 / "cam0" / "photometric.csv").write_text(
+            (asl / "cam0" / "photometric.csv").write_text(
                 "#timestamp [ns],gain,offset\n" + "\n".join(rows) + "\n"
             )
         euroc.write_ground_truth(
-            mav0 / "state_groundtruth_estimate0" / "data.csv",
+            asl / "state_groundtruth_estimate0" / "data.csv",
             sim.ground_truth,
             sim.imu_ns,
         )
-        (mav0 / "body.yaml").write_text("%YAML:1.0\ncomment: mobivio simulation\n")
+        (asl / "body.yaml").write_text("%YAML:1.0\ncomment: mobivio simulation\n")
         # the resolved config, with the room as built (it grows around file
         # trajectories)
         room = tuple(float(x) for x in sim.room_size_m)
