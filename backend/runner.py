@@ -101,10 +101,8 @@ def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
             vio.write(out)
             metrics = vio.metrics
         metrics["wall_s"] = time.perf_counter() - start
-        write_text_atomic(
-            out / "result.json",
-            json.dumps({"status": "done", "metrics": metrics}, indent=1),
-        )
+        done = {"status": "done", "metrics": metrics, "executed_on": _worker_label()}
+        write_text_atomic(out / "result.json", json.dumps(done, indent=1))
         return {"status": "done", "metrics": metrics}
     except Exception as exc:  # one failed run must not stop the others: record it
         out.mkdir(parents=True, exist_ok=True)
@@ -115,6 +113,16 @@ def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
         }
         write_text_atomic(out / "error.json", json.dumps(info, indent=1))
         return info
+
+
+def _worker_label() -> str:
+    """Where a run executed: its Ray node id on a cluster, else the host name."""
+    if "ray" in sys.modules:
+        import ray
+
+        if ray.is_initialized():
+            return str(ray.get_runtime_context().get_node_id())
+    return platform.node()
 
 
 def _comparison_metrics(numbers: dict[str, Any]) -> dict[str, Any]:

@@ -28,7 +28,7 @@ from frontend.types import Sequence, Trajectory
 from .config import PipelineConfig
 from .resources import device_path, sim_preset_path
 
-ConfigSource = Any  # a config dataclass instance, a YAML path, or None
+ConfigSource = Any  # a config dataclass instance, a YAML path, a mapping, or None
 
 
 def config_layers(config: ConfigSource) -> list[Layer]:
@@ -37,6 +37,8 @@ def config_layers(config: ConfigSource) -> list[Layer]:
         return []
     if isinstance(config, (str, Path)):
         return [Path(config)]
+    if isinstance(config, (dict, tuple)):  # a mapping, or (name for messages, mapping)
+        return [config]
     return [("given config", to_dict(config))]
 
 
