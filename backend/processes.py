@@ -11,26 +11,37 @@ from __future__ import annotations
 
 import contextlib
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, MutableMapping
+from typing import Any
 
-_MISSING = object()
+DELETE = object()
+"""A value for `patched`: remove the key while patched."""
 
 
 @contextlib.contextmanager
-def main_module_hidden() -> Iterator[None]:
-    """While a child process is being started, make `__main__` look interactive."""
-    main = sys.modules.get("__main__")
-    if main is None:
-        yield
-        return
-    saved = {k: main.__dict__.get(k, _MISSING) for k in ("__file__", "__spec__")}
-    main.__dict__.pop("__file__", None)
-    main.__dict__["__spec__"] = None
+def patched(
+    mapping: MutableMapping[str, Any], changes: dict[str, Any]
+) -> Iterator[None]:
+    """Apply `changes` to `mapping` (`DELETE` removes a key), then restore it."""
+    saved = {k: mapping.get(k, DELETE) for k in changes}
+    for k, v in changes.items():
+        if v is DELETE:
+            mapping.pop(k, None)
+        else:
+            mapping[k] = v
     try:
         yield
     finally:
         for k, v in saved.items():
-            if v is _MISSING:
-                main.__dict__.pop(k, None)
+            if v is DELETE:
+                mapping.pop(k, None)
             else:
-                main.__dict__[k] = v
+                mapping[k] = v
+
+
+def main_module_hidden() -> contextlib.AbstractContextManager[None]:
+    """While a child process is being started, make `__main__` look interactive."""
+    main = sys.modules.get("__main__")
+    if main is None:
+        return contextlib.nullcontext()
+    return patched(main.__dict__, {"__file__": DELETE, "__spec__": None})

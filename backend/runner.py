@@ -169,20 +169,14 @@ def _ray_run(runs: list[tuple[RunSpec, str, str]], address: str | None, jobs: in
             yield r, ray.get(ref)
 
 
-@contextlib.contextmanager
-def _one_math_thread_per_process():
-    """Environment for worker processes: one BLAS/OpenMP thread each (as Ray gives its
-    1-CPU tasks), so `jobs` runs share the cores without oversubscription and the
-    numbers equal Ray's to the last digit (threaded BLAS reorders sums)."""
-    names = _MATH_THREAD_VARS
-    saved = {k: os.environ.get(k) for k in names}
-    os.environ.update({k: "1" for k in names if saved[k] is None})
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
+def _one_math_thread_per_process() -> contextlib.AbstractContextManager[None]:
+    """Environment for worker processes: one BLAS/OpenMP thread each (as on Ray), so
+    `jobs` runs share the cores without oversubscription and the numbers equal Ray's
+    to the last digit (threaded BLAS reorders sums). Values set by the user stay."""
+    from .processes import patched
+
+    unset = {k: "1" for k in _MATH_THREAD_VARS if k not in os.environ}
+    return patched(os.environ, unset)
 
 
 def _local_run(runs: list[tuple[RunSpec, str, str]], jobs: int):

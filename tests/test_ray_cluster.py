@@ -126,8 +126,9 @@ def _wait_for_nodes(address: str, count: int) -> None:
 
 def test_two_node_cluster_equals_local_executor(two_node_cluster, tmp_path):
     """Fails if runs write relative to the driver's working directory (the nodes run
-    elsewhere: result.json would be missing), or if a run reserved 1 CPU (both could
-    then share the head node; here they must spread over the two nodes)."""
+    elsewhere: result.json would be missing from the driver's folder), or if the
+    cluster's numbers differ from local processes'. With 2 CPUs reserved per run and
+    2 per node, runs in flight together sit on different nodes: both nodes are used."""
     exp = write_grid(
         tmp_path / "grid.yaml", seeds=(0,), grid="smoother.lag_s: [1, 2, 3, 4]"
     )
