@@ -95,6 +95,7 @@ def simulate_sequence(
     sim = simulate(conf, noise, trajectory)
     stats = write_sequence(Path(out_dir), conf, sim, noise)
     return {
+        **stats,
         "duration_s": conf.duration_s,
         "num_imu_samples": len(sim.imu.samples),
         "imu_rate_hz": sim.imu.samples.rate_hz,
@@ -103,7 +104,6 @@ def simulate_sequence(
         "camera_rate_hz": conf.camera.rate_hz,
         "path_length_m": sim.ground_truth.path_length_m,
         "elapsed_s": time.perf_counter() - start,
-        **stats,
     }
 
 
