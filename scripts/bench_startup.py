@@ -22,6 +22,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from frontend.datasets import is_sequence
+
 KINDS = {
     "moving": ["motion.handheld.static_start_s=0", "motion.handheld.ramp_s=0.5"],
     "rotation_first": [
@@ -58,7 +60,7 @@ def _lever_set(t: tuple[float, float, float]) -> list[str]:
 
 
 def _simulate(cli: list[str], seq: Path, seed: int, duration: float, sets) -> None:
-    if (seq / "mav0").is_dir():
+    if is_sequence(seq):
         return
     cmd = [*cli, "simulate", str(seq), "--preset", "tablet", "--seed", str(seed)]
     for item in [f"duration_s={duration}", *sets]:

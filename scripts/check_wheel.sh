@@ -16,6 +16,7 @@ mkdir -p "$work"
 echo "check_wheel: building the wheel"
 "$PYTHON" -m pip wheel -q --no-deps -w "$work/dist" . >"$work/build.log" 2>&1 ||
   { tail -n 30 "$work/build.log" >&2; exit 1; }
+rm -rf build  # setuptools' in-tree build folder
 wheel=$(ls "$work"/dist/mobivio-*.whl)
 if ! unzip -l "$wheel" | grep -q 'mobivio_configs/sim/tablet.yaml'; then
   echo "check_wheel: $wheel does not ship the presets (mobivio_configs/)" >&2

@@ -17,9 +17,8 @@ from backend.run_io import compute_metrics
 from frontend.datasets import load_sequence
 from frontend.datasets.device import load_device
 
-from .conftest import ROOT, run_cli
+from .conftest import run_cli
 
-DEFAULT = ROOT / "configs" / "pipeline" / "default.yaml"
 T_FAIL = (3.0, 5.0)  # seconds after the first frame
 
 
@@ -58,7 +57,7 @@ def _t0_ns(seq: Path) -> int:
 
 def _run(seq: Path, *overrides: str):
     s = load_sequence(seq)
-    conf = load_pipeline_config([DEFAULT], list(overrides))
+    conf = load_pipeline_config([], list(overrides))
     res = run(conf, s, load_device(seq / "device.yaml"))
     return res, compute_metrics(res, s)
 
