@@ -19,6 +19,8 @@ from pathlib import Path
 
 import yaml
 
+from frontend.datasets import is_sequence
+
 VARIANTS = {
     "none": [],
     "photometric": ["frontend.photometric_sigma_px=3"],
@@ -53,7 +55,7 @@ def main() -> None:
     )
     for seed in args.seeds:
         seq = args.work / f"phone_s{seed}"
-        if not (seq / "mav0").is_dir():
+        if not is_sequence(seq):
             subprocess.run(
                 [*cli, "simulate", str(seq), "--preset", "phone", "--seed", str(seed),
                  "--set", f"duration_s={args.duration}", "--overwrite"],
