@@ -106,7 +106,7 @@ def main() -> None:
     parser.add_argument("--work", type=Path, default=Path("out/bench_startup"))
     parser.add_argument("--kinds", nargs="+", default=list(KINDS))
     parser.add_argument("--rigs", nargs="+", default=list(RIGS))
-    parser.add_argument("--lever-seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--lever-seeds", type=int, nargs="*", default=[0, 1, 2])
     args = parser.parse_args()
     cli = [sys.executable, "-m", "backend.cli"]
     rows = []
