@@ -1,10 +1,29 @@
-"""Is the noise model consistent with real data? Preintegration over windows of a
-recording with ground truth, against the 3-sigma the model predicts.
+"""Is the noise model consistent with real data? NEES of preintegration windows.
 
-`window_errors` preintegrates the IMU from the ground-truth state at each start with
-the ground-truth biases and compares the prediction with the ground truth at the end;
-`rest_noise_model` measures white noise the reference study's way on a recording's
-first seconds at rest (for a vehicle whose vibration the datasheet ignores).
+For each window [t0, t0 + L] of a recording with ground truth, the IMU is
+preintegrated from the ground-truth state at t0 with the ground-truth biases
+(`gtsam.PreintegratedImuMeasurements`: white noise only, the biases are given) and
+the prediction is compared with the ground truth at t0 + L. The error is
+
+    r = [phi, e_p],  phi = Log(R_pred^T R_true)          (rad, body frame at t0 + L)
+                     e_p = R_0^T (p_true - p_pred)        (m, body frame at t0)
+
+GTSAM's `preintMeasCov()` is the covariance of its tangent-space vector
+zeta = [theta, dP, dV] (rotation first; `TangentPreintegration`, dP and dV in the
+body frame at t0, deltaR = Exp(theta)), so phi = Jr(theta) d_theta and e_p = d_dP:
+the covariance of r is J Sigma_zeta[:6, :6] J^T with J = diag(Jr(theta), I).
+
+The ground truth has its own errors, and they enter every window; they are added to
+the covariance to first order, as independent errors with the sigmas of
+`ConsistencyConfig` (see docs/results.md for how the defaults were bounded): the
+position at both ends (2 sigma_p^2 I on e_p), the velocity at t0 (sigma_v^2 L^2 I),
+the attitude at both ends (on phi: 2 sigma_att^2 I; on e_p: [dP]x sigma_att^2 [dP]x^T,
+the tilt times the gravity part of dP, plus the cross term) and the biases (through
+the bias Jacobian of GTSAM's own first-order bias correction).
+
+NEES = r^T C^-1 r, chi^2 with 3 (position, rotation) or 6 (pose) degrees of freedom
+when the model is right. `rest_noise_model` measures white noise the reference study's
+way on a recording's first seconds at rest (rotor vibration the datasheet ignores).
 """
 
 from __future__ import annotations
@@ -15,57 +34,207 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from frontend.geometry import log_so3
+from frontend.errors import InputError
+from frontend.geometry import log_so3, skew
 from frontend.imu_noise.allan import overlapping_adev
 from frontend.noise import ImuNoiseModel
-from frontend.types import Sequence
+from frontend.types import Sequence, Trajectory
 
 from .initialization import _interpolate_truth
+from .noise_model import NoiseConfig
 from .preintegration import preintegrate
+
+COVERAGE = 0.9973
+"""Two-sided 3-sigma probability: a window is inside when its NEES is below the
+chi^2 quantile at this probability."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConsistencyConfig:
+    """Windows and ground-truth error model of `mobivio imu consistency`."""
+
+    windows_s: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 5.0)
+    """Window lengths, seconds."""
+    spacing_s: float = 1.5
+    """Time between window starts (the same starts for every length), seconds."""
+    flight_speed_m_s: float = 0.2
+    """Windows lie between the first and last time the ground-truth speed exceeds
+    this (the flight), m/s; 0: the whole ground truth."""
+    margin_s: float = 1.0
+    """Kept clear of the flight's (or ground truth's) ends, seconds."""
+    substeps: int = 4
+    """Preintegration steps per IMU interval (linear interpolation between them)."""
+    short_window_s: float = 1.0
+    """`recommended_inflation` makes windows up to this length consistent, s."""
+    gt_position_sigma_m: float = 2.5e-4
+    """Ground-truth position error (each end), m."""
+    gt_velocity_sigma_m_s: float = 2e-3
+    """Ground-truth velocity error at the window start, m/s."""
+    gt_attitude_sigma_rad: float = 2.5e-4
+    """Ground-truth attitude error (each end, per axis), rad."""
+    gt_gyro_bias_sigma_rad_s: float = 0.0
+    """Ground-truth gyroscope bias error, rad/s."""
+    gt_accel_bias_sigma_m_s2: float = 0.0
+    """Ground-truth accelerometer bias error, m/s^2."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConsistencyRunConfig:
+    """What `mobivio imu consistency --set` reaches: `noise.*` and `consistency.*`."""
+
+    noise: NoiseConfig = dataclasses.field(default_factory=NoiseConfig)
+    """The noise model under test (device, inflation), as in a pipeline config."""
+    consistency: ConsistencyConfig = dataclasses.field(
+        default_factory=ConsistencyConfig
+    )
+    """Windows and the ground truth's error model."""
 
 
 @dataclass(frozen=True)
-class WindowErrors:
-    position_m: np.ndarray  # (W,) error norm at the window's end
-    rotation_rad: np.ndarray  # (W,)
-    position_sigma_m: np.ndarray  # (W,) sqrt(trace) of the predicted covariance
-    rotation_sigma_rad: np.ndarray  # (W,)
+class WindowNees:
+    """Errors and covariances of the windows of one length."""
 
-    def fraction_inside(self, k: float = 3.0) -> tuple[float, float]:
-        """Share of windows whose error is within k sigma: (position, rotation)."""
-        return (
-            float(np.mean(self.position_m < k * self.position_sigma_m)),
-            float(np.mean(self.rotation_rad < k * self.rotation_sigma_rad)),
+    length_s: float
+    starts: np.ndarray  # (W,) seconds
+    error: np.ndarray  # (W, 6) [phi (rad, body at end), e_p (m, body at start)]
+    cov_imu: np.ndarray  # (W, 6, 6) IMU white noise, mapped to the error
+    cov_gt: np.ndarray  # (W, 6, 6) ground-truth errors, mapped to the error
+
+    def nees(self, inflation: float = 1.0, use_gt: bool = True) -> np.ndarray:
+        """(W, 3) NEES of [position, rotation, pose], with the IMU covariance scaled
+        by inflation^2 (a factor on every IMU standard deviation)."""
+        cov = inflation**2 * self.cov_imu + (self.cov_gt if use_gt else 0.0)
+        out = np.empty((len(self.error), 3))
+        for w, (r, c) in enumerate(zip(self.error, cov, strict=True)):
+            out[w, 0] = r[3:] @ np.linalg.solve(c[3:, 3:], r[3:])
+            out[w, 1] = r[:3] @ np.linalg.solve(c[:3, :3], r[:3])
+            out[w, 2] = r @ np.linalg.solve(c, r)
+        return out
+
+
+def right_jacobian_so3(theta: np.ndarray) -> np.ndarray:
+    """Jr(theta): Exp(theta + d) = Exp(theta) Exp(Jr(theta) d) to first order."""
+    a = float(np.linalg.norm(theta))
+    K = skew(theta)
+    if a < 1e-8:
+        return np.eye(3) - 0.5 * K
+    return np.eye(3) - (1 - np.cos(a)) / a**2 * K + (a - np.sin(a)) / a**3 * K @ K
+
+
+def window_starts(gt: Trajectory, conf: ConsistencyConfig) -> np.ndarray:
+    """Window start times over the flight, the same for every length."""
+    t = gt.timestamps
+    lo, hi = t[0], t[-1]
+    if conf.flight_speed_m_s > 0:
+        if gt.velocity is None:
+            raise InputError(
+                "ground truth without velocity: pass --set"
+                " consistency.flight_speed_m_s=0 to use all of it"
+            )
+        fast = t[np.linalg.norm(gt.velocity, axis=1) > conf.flight_speed_m_s]
+        if len(fast) < 2:
+            raise InputError(
+                f"ground truth never faster than {conf.flight_speed_m_s} m/s: lower"
+                " consistency.flight_speed_m_s (0: use all of it)"
+            )
+        lo, hi = fast[0], fast[-1]
+    starts = np.arange(
+        lo + conf.margin_s, hi - max(conf.windows_s) - conf.margin_s, conf.spacing_s
+    )
+    if len(starts) < 3:
+        raise InputError(
+            f"only {len(starts)} windows of {max(conf.windows_s)} s fit in the"
+            f" {hi - lo:.1f} s of ground truth: use shorter consistency.windows_s"
         )
+    return starts
 
 
-def window_errors(
+def _error(pred: gtsam.NavState, T0: np.ndarray, T1: np.ndarray) -> np.ndarray:
+    R_pred = pred.pose().rotation().matrix()
+    phi = log_so3(R_pred.T @ T1[:3, :3])
+    e_p = T0[:3, :3].T @ (T1[:3, 3] - pred.pose().translation())
+    return np.concatenate([phi, e_p])
+
+
+def _window(
+    conf: ConsistencyConfig,
+    params: gtsam.PreintegrationParams,
     seq: Sequence,
-    params: gtsam.PreintegrationCombinedParams,
+    t0: float,
+    length_s: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(error (6,), IMU covariance (6, 6), ground-truth covariance (6, 6))."""
+    assert seq.ground_truth is not None
+    T0, v0, bg, ba = _interpolate_truth(seq.ground_truth, t0)
+    T1 = _interpolate_truth(seq.ground_truth, t0 + length_s)[0]
+    bias = gtsam.imuBias.ConstantBias(ba, bg)
+    pim = preintegrate(
+        params, seq.imu, t0, t0 + length_s, bias, conf.substeps, combined=False
+    )
+    state0 = gtsam.NavState(gtsam.Pose3(T0), v0)
+    r = _error(pim.predict(state0, bias), T0, T1)
+    zeta = pim.preintegrated()
+    J = np.eye(6)
+    J[:3, :3] = right_jacobian_so3(zeta[:3])
+    cov_imu = J @ pim.preintMeasCov()[:6, :6] @ J.T
+    # ground truth: attitude at the start moves phi by -dR^T d and e_p by [dP]x d
+    G_att = np.vstack([-pim.deltaRij().matrix().T, skew(pim.deltaPij())])
+    cov_gt = conf.gt_attitude_sigma_rad**2 * (G_att @ G_att.T)
+    cov_gt[:3, :3] += conf.gt_attitude_sigma_rad**2 * np.eye(3)  # attitude at the end
+    cov_gt[3:, 3:] += (
+        2 * conf.gt_position_sigma_m**2 + (conf.gt_velocity_sigma_m_s * length_s) ** 2
+    ) * np.eye(3)
+    # biases: GTSAM's first-order bias correction is linear, a difference is exact
+    G_bias = np.empty((6, 6))
+    h = 1e-4
+    for k in range(6):
+        d = np.zeros(6)
+        d[k] = h
+        moved = gtsam.imuBias.ConstantBias(ba + d[:3], bg + d[3:])
+        G_bias[:, k] = (_error(pim.predict(state0, moved), T0, T1) - r) / h
+    s = np.r_[[conf.gt_accel_bias_sigma_m_s2] * 3, [conf.gt_gyro_bias_sigma_rad_s] * 3]
+    cov_gt += G_bias @ np.diag(s**2) @ G_bias.T
+    return r, cov_imu, cov_gt
+
+
+def window_nees(
+    conf: ConsistencyConfig,
+    params: gtsam.PreintegrationParams,
+    seq: Sequence,
     length_s: float,
     starts: np.ndarray,
-    substeps: int = 4,
-) -> WindowErrors:
-    """Preintegration error over [t0, t0 + length_s] for each start t0."""
-    gt = seq.ground_truth
-    if gt is None:
-        from frontend.errors import InputError
-
+) -> WindowNees:
+    """Errors and mapped covariances of the windows [t0, t0 + length_s]."""
+    if seq.ground_truth is None:
         raise InputError(f"{seq.root}: no ground truth to check the noise model with")
-    dp, dr, sp, sr = [], [], [], []
-    for t0 in starts:
-        T0, v0, bg, ba = _interpolate_truth(gt, t0)
-        T1, _, _, _ = _interpolate_truth(gt, t0 + length_s)
-        bias = gtsam.imuBias.ConstantBias(ba, bg)
-        pim = preintegrate(params, seq.imu, t0, t0 + length_s, bias, substeps)
-        pred = pim.predict(gtsam.NavState(gtsam.Pose3(T0), v0), bias)
-        R_err = pred.pose().rotation().matrix().T @ T1[:3, :3]
-        dp.append(np.linalg.norm(pred.pose().translation() - T1[:3, 3]))
-        dr.append(np.linalg.norm(log_so3(R_err)))
-        cov = pim.preintMeasCov()  # (9, 9): rotation, position, velocity
-        sr.append(np.sqrt(np.trace(cov[:3, :3])))
-        sp.append(np.sqrt(np.trace(cov[3:6, 3:6])))
-    return WindowErrors(np.array(dp), np.array(dr), np.array(sp), np.array(sr))
+    rows = [_window(conf, params, seq, float(t0), length_s) for t0 in starts]
+    return WindowNees(
+        length_s,
+        np.asarray(starts, float),
+        np.array([r[0] for r in rows]),
+        np.array([r[1] for r in rows]),
+        np.array([r[2] for r in rows]),
+    )
+
+
+def recommended_inflation(
+    windows: list[WindowNees], max_length_s: float, inflation: float = 1.0
+) -> float:
+    """Smallest inflation (a factor on every IMU sigma, absolute: it includes the
+    `inflation` the windows were computed with) for which the mean position and
+    rotation NEES of every window up to `max_length_s` is at most 3."""
+    short = [w for w in windows if w.length_s <= max_length_s + 1e-9] or windows[:1]
+
+    def worst(k: float) -> float:
+        return max(float(w.nees(k)[:, :2].mean(0).max()) for w in short)
+
+    lo, hi = 1e-3, 1e3
+    if worst(lo) <= 3.0:
+        return lo * inflation
+    for _ in range(60):  # NEES falls monotonically with k: bisect in log k
+        mid = np.sqrt(lo * hi)
+        lo, hi = (lo, mid) if worst(mid) <= 3.0 else (mid, hi)
+    return float(hi * inflation)
 
 
 def rest_noise_model(
@@ -80,8 +249,6 @@ def rest_noise_model(
     """
     gt, imu = seq.ground_truth, seq.imu
     if gt is None or gt.velocity is None:
-        from frontend.errors import InputError
-
         raise InputError(f"{seq.root}: ground truth with velocity needed to find rest")
     moving = gt.timestamps[np.linalg.norm(gt.velocity, axis=1) > max_speed_m_s]
     t0 = imu.timestamps[0] + 0.5  # away from start-up

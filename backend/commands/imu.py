@@ -14,10 +14,13 @@ from frontend.datasets.imu_log import (
 )
 
 from .common import add_config_options, check_output_dir
+from .imu_consistency import add_consistency
 
 
 def add_imu(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("imu", help="IMU tools (characterize a static recording)")
+    p = sub.add_parser(
+        "imu", help="IMU tools (characterize a static recording, check consistency)"
+    )
     imu_sub = p.add_subparsers(dest="imu_command", metavar="IMU_COMMAND", required=True)
     c = imu_sub.add_parser(
         "characterize",
@@ -62,6 +65,7 @@ def add_imu(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--name", help="device name in the YAML [LOG name]")
     add_config_options(c, "CharacterizeConfig", "block_size=500")
     c.set_defaults(func=run_characterize)
+    add_consistency(imu_sub)
 
 
 def run_characterize(args: argparse.Namespace) -> int:
