@@ -122,7 +122,9 @@ def right_jacobian_so3(theta: np.ndarray) -> np.ndarray:
 
 
 def window_starts(gt: Trajectory, conf: ConsistencyConfig) -> np.ndarray:
-    """Window start times over the flight, the same for every length."""
+    """Window start times over the flight, the same for every length, snapped to
+    ground-truth samples (ends are samples too when the lengths are multiples of the
+    ground truth's period)."""
     t = gt.timestamps
     lo, hi = t[0], t[-1]
     if conf.flight_speed_m_s > 0:
@@ -141,6 +143,9 @@ def window_starts(gt: Trajectory, conf: ConsistencyConfig) -> np.ndarray:
     starts = np.arange(
         lo + conf.margin_s, hi - max(conf.windows_s) - conf.margin_s, conf.spacing_s
     )
+    # on ground-truth samples: interpolating a 20 Hz ground truth between them adds
+    # its own error (on V1_01 it raises the 0.25 s position NEES by ~40 %)
+    starts = np.unique(t[np.clip(np.searchsorted(t, starts), 0, len(t) - 1)])
     if len(starts) < 3:
         raise InputError(
             f"only {len(starts)} windows of {max(conf.windows_s)} s fit in the"
@@ -158,7 +163,7 @@ def _error(pred: gtsam.NavState, T0: np.ndarray, T1: np.ndarray) -> np.ndarray:
 
 def _window(
     conf: ConsistencyConfig,
-    params: gtsam.PreintegrationParams,
+    params: gtsam.PreintegrationCombinedParams,
     seq: Sequence,
     t0: float,
     length_s: float,
@@ -171,6 +176,7 @@ def _window(
     pim = preintegrate(
         params, seq.imu, t0, t0 + length_s, bias, conf.substeps, combined=False
     )
+    assert isinstance(pim, gtsam.PreintegratedImuMeasurements)
     state0 = gtsam.NavState(gtsam.Pose3(T0), v0)
     r = _error(pim.predict(state0, bias), T0, T1)
     zeta = pim.preintegrated()
@@ -199,7 +205,7 @@ def _window(
 
 def window_nees(
     conf: ConsistencyConfig,
-    params: gtsam.PreintegrationParams,
+    params: gtsam.PreintegrationCombinedParams,
     seq: Sequence,
     length_s: float,
     starts: np.ndarray,
