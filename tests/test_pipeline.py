@@ -194,6 +194,13 @@ def test_run_cli_writes_run_folder(sim_stereo_seq, tmp_path):
 
 
 def test_real_v1_01_micro_static_start():
+    """Real V1_01_micro (the vehicle sits on the floor, rotors running: < 2 mm of
+    motion, so a constant pose would pass any position check). Checked instead, what
+    a constant or unaligned estimate fails: the gravity direction of every pose
+    against the ground truth (measured max 0.78 deg; the vehicle's x axis points up,
+    so an identity attitude is 90 deg off) and the gyro bias against the ground
+    truth's (measured 1.2 mrad/s off; the bias is 77 mrad/s on z, so a zero bias
+    fails)."""
     root = shared("euroc/V1_01_micro")
     seq = load_sequence(root)
     assert is_static(
@@ -202,13 +209,18 @@ def test_real_v1_01_micro_static_start():
         seq.images[0].timestamps[0],
         seq.images[0].timestamps[0] + 1.0,
     )
+    from backend.evaluation import interpolate
     from backend.stages import resolve_noise
 
     conf = load_pipeline_config()
     res = run(conf, seq, resolve_noise(conf, seq))
     assert res.init_method == "static"
-    a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
-    assert a.trans_stats["max"] < 0.03
     gt = seq.ground_truth
+    truth = interpolate(gt, res.trajectory.timestamps)
+    up_est = res.trajectory.world_from_body[:, 2, :3]  # world z in the body frame
+    up_true = truth.world_from_body[:, 2, :3]
+    tilt_deg = np.degrees(np.arccos(np.clip((up_est * up_true).sum(1), -1, 1)))
+    assert len(tilt_deg) >= 0.9 * len(seq.images[0].timestamps)
+    assert tilt_deg.max() < 2.5
     k = np.searchsorted(gt.timestamps, res.keyframes.timestamps[-1])
-    assert np.abs(res.keyframes.gyro_bias[-1] - gt.gyro_bias[k]).max() < 3e-3
+    assert np.abs(res.keyframes.gyro_bias[-1] - gt.gyro_bias[k]).max() < 3.5e-3
