@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -15,10 +16,14 @@ DEVICES = ROOT / "configs" / "devices"
 
 
 def shared(relative: str) -> Path:
-    """A path in ../shared/data, or skip the test with the reason."""
+    """A path in ../shared/data, or skip the test with the reason; under CI=true
+    (CI has the data) a missing path fails the test instead."""
     path = SHARED_DATA / relative
     if not path.exists():
-        pytest.skip(f"real data not available: {path} (see ../shared/data/README.md)")
+        reason = f"real data not available: {path} (see ../shared/data/README.md)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(f"{reason}; CI=true requires it")
+        pytest.skip(reason)
     return path
 
 

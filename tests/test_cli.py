@@ -11,6 +11,7 @@ from .conftest import run_cli
         ["info"],
         ["imu"],
         ["imu", "characterize"],
+        ["imu", "consistency"],
         ["run"],
         ["sfm"],
         ["eval"],
@@ -26,3 +27,16 @@ def test_help(args):
 def test_unknown_command():
     result = run_cli("fly")
     assert result.returncode == 2 and "invalid choice" in result.stderr
+
+
+def test_missing_real_data_fails_under_ci(monkeypatch):
+    """`shared()` skips a test whose ../shared/data file is missing, but fails it
+    under CI=true (CI has the data: a lost folder must not pass silently)."""
+    from .conftest import shared
+
+    monkeypatch.delenv("CI", raising=False)
+    with pytest.raises(pytest.skip.Exception):
+        shared("no/such/file")
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="CI=true"):
+        shared("no/such/file")
