@@ -213,6 +213,11 @@ def window_nees(
     """Errors and mapped covariances of the windows [t0, t0 + length_s]."""
     if seq.ground_truth is None:
         raise InputError(f"{seq.root}: no ground truth to check the noise model with")
+    if seq.ground_truth.position_only:
+        raise InputError(
+            f"{seq.root}: the ground truth has positions only (leica0); the check"
+            " needs full poses and velocities"
+        )
     rows = [_window(conf, params, seq, float(t0), length_s) for t0 in starts]
     return WindowNees(
         length_s,

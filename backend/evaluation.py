@@ -80,7 +80,7 @@ def interpolate(traj: Trajectory, t: np.ndarray) -> Trajectory:
     ).as_matrix()
     from frontend.geometry import make_pose
 
-    return Trajectory(t, make_pose(R, p))
+    return Trajectory(t, make_pose(R, p), point_in_body=traj.point_in_body)
 
 
 AnyTrajectory: TypeAlias = Trajectory | PoseTrajectory3D | PosePath3D
@@ -132,6 +132,9 @@ def ate(
         and isinstance(est, Trajectory)
     ):
         ref = interpolate(ref, est.timestamps)
+    position_only = ref.point_in_body is not None
+    if ref.point_in_body is not None:  # the estimate's prism vs it: translation only
+        est = _point_trajectory(est, ref.point_in_body)
     r, e = associate(ref, est, max_diff_s)
     e = copy.deepcopy(e)
     scale, T = 1.0, np.eye(4)
@@ -144,18 +147,31 @@ def ate(
     trans.process_data((r, e))
     rot = metrics.APE(metrics.PoseRelation.rotation_angle_deg)
     rot.process_data((r, e))
+    rot_stats = {  # a position-only reference has no rotations to compare
+        k: float("nan") if position_only else float(v)
+        for k, v in rot.get_all_statistics().items()
+    }
     return AteResult(
         alignment.value,
         r.num_poses,
         float(scale),
         {k: float(v) for k, v in trans.get_all_statistics().items()},
-        {k: float(v) for k, v in rot.get_all_statistics().items()},
+        rot_stats,
         trans.error.copy(),
         getattr(r, "timestamps", np.arange(r.num_poses, dtype=float)).copy(),
         e,
         r,
         T,
     )
+
+
+def _point_trajectory(traj: Trajectory, point_in_body: np.ndarray) -> Trajectory:
+    """The track of a point fixed in the body (identity rotations)."""
+    from frontend.geometry import make_pose
+
+    p = traj.positions + traj.world_from_body[:, :3, :3] @ point_in_body
+    R = np.broadcast_to(np.eye(3), (len(traj), 3, 3))
+    return Trajectory(traj.timestamps, make_pose(R, p), point_in_body=point_in_body)
 
 
 def rpe(

@@ -192,9 +192,15 @@ class Trajectory:
     velocity: np.ndarray | None = None  # (N, 3) float64, m/s, world frame
     gyro_bias: np.ndarray | None = None  # (N, 3) float64, rad/s
     accel_bias: np.ndarray | None = None  # (N, 3) float64, m/s^2
+    point_in_body: np.ndarray | None = None
+    """(3,) m: the positions are of this point of the body (a Leica prism), not of
+    its origin, and the rotations are unknown (identity): evaluate translation only.
+    None: full poses of the body origin."""
 
     def __post_init__(self) -> None:
         _check_timestamps("trajectory timestamps", self.timestamps)
+        if self.point_in_body is not None:
+            _check_shape("trajectory point_in_body", self.point_in_body, (3,))
         n = len(self.timestamps)
         _check_shape("trajectory world_from_body", self.world_from_body, (n, 4, 4))
         for name in ("velocity", "gyro_bias", "accel_bias"):
@@ -209,6 +215,11 @@ class Trajectory:
     def positions(self) -> np.ndarray:
         """(N, 3) body origins in world, metres."""
         return self.world_from_body[:, :3, 3]
+
+    @property
+    def position_only(self) -> bool:
+        """True when only positions (of `point_in_body`) are known."""
+        return self.point_in_body is not None
 
     @property
     def path_length_m(self) -> float:

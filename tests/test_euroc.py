@@ -167,3 +167,85 @@ def test_opencv_yaml_matrix_tag(tmp_path):
     )
     cam = euroc.read_camera_calibration(path, "cam0")
     np.testing.assert_array_equal(cam.body_from_cam, np.eye(4))
+
+
+def _move_ground_truth(root, name):
+    mav0 = root / "mav0"
+    shutil.move(mav0 / "state_groundtruth_estimate0", mav0 / name)
+    return mav0 / name
+
+
+def _write_sensor_yaml(path, body_from_sensor):
+    data = ", ".join(f"{x:.17g}" for x in body_from_sensor.ravel())
+    path.write_text(f"%YAML:1.0\nT_BS:\n  cols: 4\n  rows: 4\n  data: [{data}]\n")
+
+
+def test_vicon0_ground_truth_is_brought_to_the_body(small_asl):
+    """vicon0 holds marker poses; its T_BS (body_from_marker) gives body poses back.
+    Fails if T_BS is ignored (the marker is 20 cm and 0.5 rad away)."""
+    root, _, gt, _, _ = small_asl
+    body_from_marker = make_pose(exp_so3(np.array([0.3, -0.4, 0.2])), [0.1, 0.2, -0.1])
+    folder = _move_ground_truth(root, "vicon0")
+    marker = Trajectory(
+        gt.timestamps, gt.world_from_body @ body_from_marker
+    )  # 8 columns, as EuRoC's vicon0
+    ns = np.round(gt.timestamps * 1e9).astype(np.int64)
+    euroc.write_ground_truth(folder / "data.csv", marker, ns)
+    _write_sensor_yaml(folder / "sensor.yaml", body_from_marker)
+    seq = euroc.load_sequence(root)
+    np.testing.assert_allclose(
+        seq.ground_truth.world_from_body, gt.world_from_body, atol=1e-9
+    )
+
+
+def test_leica0_positions_evaluate_translation_only(small_asl):
+    """leica0: prism positions only. The exact body trajectory scores 0 against it
+    (its prism is compared, by T_BS's lever arm); rotation errors are not defined.
+    Fails if the lever arm is ignored (error 0.15 m) or leica0 aborts the load."""
+    from backend.evaluation import Alignment, ate
+
+    root, _, gt, _, _ = small_asl
+    folder = _move_ground_truth(root, "leica0")
+    lever = np.array([0.07, -0.02, -0.12])
+    prism = gt.positions + gt.world_from_body[:, :3, :3] @ lever
+    ns = np.round(gt.timestamps * 1e9).astype(np.int64)
+    with open(folder / "data.csv", "w") as f:
+        f.write("#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m]\n")
+        for stamp, p in zip(ns, prism, strict=True):
+            f.write(f"{stamp},{p[0]:.17g},{p[1]:.17g},{p[2]:.17g}\n")
+    _write_sensor_yaml(folder / "sensor.yaml", make_pose(np.eye(3), lever))
+    seq = euroc.load_sequence(root)
+    assert seq.ground_truth.position_only
+    est = Trajectory(gt.timestamps, gt.world_from_body)
+    a = ate(seq.ground_truth, est, Alignment.NONE)
+    assert a.trans_stats["max"] < 1e-9 and np.isnan(a.rot_stats["rmse"])
+    body_only = ate(
+        Trajectory(
+            gt.timestamps,
+            make_pose(np.broadcast_to(np.eye(3), (len(gt), 3, 3)), prism),
+        ),
+        est,
+        Alignment.NONE,
+    )
+    assert body_only.trans_stats["mean"] > 0.1  # what ignoring the lever arm costs
+
+
+def test_mocap0_is_found(small_asl):
+    """TUM-VI keeps its ground truth in mav0/mocap0."""
+    root, _, gt, _, _ = small_asl
+    _move_ground_truth(root, "mocap0")
+    seq = euroc.load_sequence(root)
+    np.testing.assert_allclose(seq.ground_truth.positions, gt.positions, atol=1e-12)
+
+
+def test_imu_not_at_body_is_refused(small_asl):
+    """imu0/sensor.yaml with a non-identity T_BS: one line naming the file, exit 2
+    (the body frame is the IMU's; silently assuming it mis-frames everything)."""
+    root = small_asl[0]
+    _write_sensor_yaml(
+        root / "mav0" / "imu0" / "sensor.yaml",
+        make_pose(exp_so3(np.array([0.0, 0.0, 0.5])), [0.0, 0.0, 0.0]),
+    )
+    result = run_cli("info", str(root))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "imu0/sensor.yaml" in result.stderr and "T_BS" in result.stderr

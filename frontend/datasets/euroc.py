@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from pathlib import Path
 
@@ -9,7 +10,11 @@ import numpy as np
 import yaml
 
 from ..errors import InputError, MissingInputError
-from ..geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
+from ..geometry import (
+    inverse,
+    make_pose,
+    matrix_from_quat_wxyz,
+)
 from ..noise import ImuNoiseModel, sigma_from_density
 from ..types import (
     CameraCalibration,
@@ -21,11 +26,24 @@ from ..types import (
 )
 from .csvio import check_increasing, read_numeric_csv
 from .device import load_device
+from .euroc_write import (  # noqa: F401  (the writers, re-exported)
+    write_camera_yaml,
+    write_ground_truth,
+    write_image_list,
+    write_imu,
+    write_imu_yaml,
+)
 from .registry import register_reader
 
 logger = logging.getLogger(__name__)
 
-GROUND_TRUTH_DIRS = ("state_groundtruth_estimate0", "groundtruth", "vicon0", "leica0")
+GROUND_TRUTH_DIRS = (
+    "state_groundtruth_estimate0",
+    "groundtruth",
+    "mocap0",  # TUM-VI
+    "vicon0",
+    "leica0",  # positions only
+)
 
 
 class _OpenCvYamlLoader(yaml.SafeLoader):
@@ -124,6 +142,49 @@ def read_ground_truth(path: Path) -> Trajectory:
     return Trajectory(ns * 1e-9, world_from_body, **extra)
 
 
+def _body_from_sensor(folder: Path) -> np.ndarray:
+    """`T_BS` of `folder/sensor.yaml` (identity when the file is absent)."""
+    path = folder / "sensor.yaml"
+    if not path.is_file():
+        return np.eye(4)
+    data = read_sensor_yaml(path)
+    return _matrix4(path, data["T_BS"]) if "T_BS" in data else np.eye(4)
+
+
+def read_leica(path: Path, body_from_prism: np.ndarray) -> Trajectory:
+    """`leica0/data.csv`: ns, prism position (m); positions only."""
+    ns, values = read_numeric_csv(path, 4, int_first_column=True)
+    check_increasing(path, ns)
+    n = len(ns)
+    return Trajectory(
+        ns * 1e-9,
+        make_pose(np.broadcast_to(np.eye(3), (n, 3, 3)), values[:, 0:3]),
+        point_in_body=body_from_prism[:3, 3].copy(),
+    )
+
+
+def read_ground_truth_dir(folder: Path) -> Trajectory:
+    """A ground-truth folder: `state_groundtruth_estimate0`/`mocap0` (body poses),
+    `vicon0` (marker poses, brought to the body by its `T_BS`), `leica0` (prism
+    positions only)."""
+    path = folder / "data.csv"
+    body_from_sensor = _body_from_sensor(folder)
+    if folder.name == "leica0":
+        return read_leica(path, body_from_sensor)
+    traj = read_ground_truth(path)
+    if np.allclose(body_from_sensor, np.eye(4)):
+        return traj
+    if traj.velocity is not None and np.linalg.norm(body_from_sensor[:3, 3]) > 0:
+        raise InputError(
+            f"{folder / 'sensor.yaml'}: T_BS has a lever arm but {path} has"
+            " velocities: moving them to the body is not supported; remove one"
+        )
+    sensor_from_body = inverse(body_from_sensor)  # world_from_body = w_f_s @ s_f_b
+    return dataclasses.replace(
+        traj, world_from_body=traj.world_from_body @ sensor_from_body
+    )
+
+
 def read_image_stream(cam_dir: Path) -> ImageStream:
     """`camN/data.csv` + `camN/data/`; listed images that do not exist are skipped."""
     csv_path = cam_dir / "data.csv"
@@ -218,6 +279,18 @@ def read_imu_noise(root: Path) -> ImuNoiseModel | None:
         raise InputError(f"{path}: bad IMU noise value ({exc})") from None
 
 
+def _check_imu_is_body(imu_dir: Path) -> None:
+    """The body frame is the IMU frame (cameras' and ground truth's `T_BS` are
+    relative to it): refuse an `imu0/sensor.yaml` whose `T_BS` says otherwise."""
+    body_from_imu = _body_from_sensor(imu_dir)
+    if not np.allclose(body_from_imu, np.eye(4), atol=1e-9):
+        raise InputError(
+            f"{imu_dir / 'sensor.yaml'}: T_BS is not the identity; mobivio's body"
+            " frame is the IMU's: re-express the cameras' and ground truth's T_BS"
+            " relative to the IMU and set imu0's T_BS to the identity"
+        )
+
+
 def load_sequence(root: Path) -> Sequence:
     """Load an ASL folder (`root/mav0/...` or `root` itself being `mav0`)."""
     root = Path(root)
@@ -229,6 +302,7 @@ def load_sequence(root: Path) -> Sequence:
             f"{root}: no mav0/imu0 folder; a sequence must use the EuRoC ASL layout"
         )
     imu = read_imu(mav0 / "imu0" / "data.csv")
+    _check_imu_is_body(mav0 / "imu0")
     cam_dirs = sorted(p for p in mav0.glob("cam[0-9]") if p.is_dir())
     cameras = tuple(
         read_camera_calibration(d / "sensor.yaml", d.name) for d in cam_dirs
@@ -245,7 +319,7 @@ def read_ground_truth_of(root: Path) -> Trajectory | None:
     mav0 = asl_dir(root)
     for name in GROUND_TRUTH_DIRS:
         if (mav0 / name / "data.csv").is_file():
-            return read_ground_truth(mav0 / name / "data.csv")
+            return read_ground_truth_dir(mav0 / name)
     return None
 
 
@@ -255,100 +329,3 @@ register_reader(
     load_sequence,
     "EuRoC/ASL folder with mav0/imu0, mav0/camN (also TUM-VI)",
 )
-
-
-# --- writing -------------------------------------------------------------------------
-
-
-def _ns(t: np.ndarray) -> np.ndarray:
-    return np.round(np.asarray(t) * 1e9).astype(np.int64)
-
-
-def _write_rows(path: Path, header: str, ns: np.ndarray, values: np.ndarray) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8") as f:
-        f.write(header + "\n")
-        for stamp, row in zip(ns, values, strict=True):
-            f.write(f"{stamp}," + ",".join(f"{x:.17g}" for x in row) + "\n")
-
-
-def write_imu(path: Path, imu: ImuSamples, ns: np.ndarray | None = None) -> None:
-    """Write `imu0/data.csv`; pass `ns` to keep exact nanosecond stamps."""
-    header = (
-        "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
-        "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"
-    )
-    stamps = _ns(imu.timestamps) if ns is None else ns
-    _write_rows(path, header, stamps, np.hstack([imu.gyro, imu.accel]))
-
-
-def write_ground_truth(
-    path: Path, traj: Trajectory, ns: np.ndarray | None = None
-) -> None:
-    """Write the 17-column (or shorter, by what `traj` holds) EuRoC ground truth CSV."""
-    n = len(traj)
-    quat_wxyz = quat_wxyz_from_matrix(traj.world_from_body[:, :3, :3])
-    cols = [traj.positions, quat_wxyz]
-    header = "#timestamp," + ",".join(
-        [f"p_RS_R_{c} [m]" for c in "xyz"] + [f"q_RS_{c} []" for c in "wxyz"]
-    )
-    if traj.velocity is not None:
-        cols.append(traj.velocity)
-        header += ",v_RS_R_x [m s^-1],v_RS_R_y [m s^-1],v_RS_R_z [m s^-1]"
-        if traj.gyro_bias is not None and traj.accel_bias is not None:
-            cols += [traj.gyro_bias, traj.accel_bias]
-            header += (
-                ",b_w_RS_S_x [rad s^-1],b_w_RS_S_y [rad s^-1],b_w_RS_S_z [rad s^-1]"
-                ",b_a_RS_S_x [m s^-2],b_a_RS_S_y [m s^-2],b_a_RS_S_z [m s^-2]"
-            )
-    stamps = _ns(traj.timestamps) if ns is None else ns
-    assert len(stamps) == n
-    _write_rows(path, header, stamps, np.hstack(cols))
-
-
-def _yaml_list(values: np.ndarray) -> str:
-    return "[" + ", ".join(f"{float(x):.12g}" for x in np.ravel(values)) + "]"
-
-
-def write_camera_yaml(path: Path, cam: CameraCalibration) -> None:
-    """Write `camN/sensor.yaml` in the EuRoC/Kalibr layout (with the OpenCV header)."""
-    m = cam.model
-    text = (
-        "%YAML:1.0\n"
-        "sensor_type: camera\n"
-        f"comment: {cam.name}\n"
-        "T_BS:\n  cols: 4\n  rows: 4\n"
-        f"  data: {_yaml_list(cam.body_from_cam)}\n"
-        f"rate_hz: {cam.rate_hz:.12g}\n"
-        f"resolution: [{m.width}, {m.height}]\n"
-        "camera_model: pinhole\n"
-        f"intrinsics: {_yaml_list(m.intrinsics)}  # fu, fv, cu, cv\n"
-        f"distortion_model: {m.distortion_model.value}\n"
-        f"distortion_coefficients: {_yaml_list(m.distortion_coeffs)}\n"
-    )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
-
-
-def write_imu_yaml(path: Path, rate_hz: float, noise: dict[str, float]) -> None:
-    """Write `imu0/sensor.yaml` with Kalibr-style scalar noise values."""
-    lines = [
-        "%YAML:1.0",
-        "sensor_type: imu",
-        "comment: mobivio",
-        "T_BS:\n  cols: 4\n  rows: 4",
-        f"  data: {_yaml_list(np.eye(4))}",
-        f"rate_hz: {rate_hz:.12g}",
-    ] + [f"{k}: {v:.6g}" for k, v in noise.items()]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-
-
-def write_image_list(cam_dir: Path, ns: np.ndarray) -> list[Path]:
-    """Write `camN/data.csv` and return the image paths to fill, named `<ns>.png`."""
-    cam_dir.joinpath("data").mkdir(parents=True, exist_ok=True)
-    with open(cam_dir / "data.csv", "w", encoding="utf-8") as f:
-        f.write("#timestamp [ns],filename\n")
-        for stamp in ns:
-            f.write(f"{stamp},{stamp}.png\n")
-    return [cam_dir / "data" / f"{stamp}.png" for stamp in ns]
