@@ -192,7 +192,7 @@ def write_report(
     if "ate" in metrics:
         m = metrics["ate"]
         lines += [
-            "## Accuracy (evo, SE(3) alignment)",
+            "## Accuracy (evo, SE(3) alignment; 4-DoF below)",
             "",
             "| ATE RMSE (m) | % of path | mean (m) | max (m) | rotation RMSE (deg) |"
             " path (m) |",
@@ -203,6 +203,15 @@ def write_report(
             f" {m['rot_rmse_deg']:.3f} | {m['path_length_m']:.2f} |",
             "",
         ]
+        if "ate_posyaw" in metrics:
+            p = metrics["ate_posyaw"]
+            lines += [
+                "4-DoF (position + yaw) alignment, the VIO convention:"
+                f" ATE RMSE {p['rmse_m']:.4f} m ({p['rmse_percent_of_path']:.3f} % of"
+                f" path), max {p['max_m']:.4f} m, rotation RMSE"
+                f" {p['rot_rmse_deg']:.3f} deg.",
+                "",
+            ]
         kf = metrics.get("ate_keyframes", {})
         if kf:
             labels = {

@@ -157,6 +157,18 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
             "rmse_percent_of_path": 100 * a.trans_stats["rmse"] / max(path, 1e-9),
         }
         metrics["ate_segments"] = _segment_ates(gt, result)
+        # VIO convention (rpg_trajectory_evaluation): gravity makes roll and pitch
+        # observable, so 4-DoF (position + yaw) alignment beside SE(3)
+        posyaw = ate(
+            gt, result.trajectory, Alignment.POSYAW, interpolate_reference=True
+        )
+        metrics["ate_posyaw"] = {
+            "alignment": "posyaw",
+            "rmse_m": posyaw.trans_stats["rmse"],
+            "max_m": posyaw.trans_stats["max"],
+            "rot_rmse_deg": posyaw.rot_stats["rmse"],
+            "rmse_percent_of_path": 100 * posyaw.trans_stats["rmse"] / max(path, 1e-9),
+        }
         metrics["rpe"] = {
             f"{d:g}m": rpe(gt, result.trajectory, d, interpolate_reference=True)
             for d in RPE_DELTAS_M

@@ -97,7 +97,7 @@ def main() -> None:
         ax.set_xlabel("preintegration window (s)")
         ax.set_ylabel(what)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper left" if ax is axs[0] else "lower right")
     fig.suptitle(
         f"EuRoC V1_01 in flight, {n} windows per length, ground-truth biases:"
         " the error, and its NEES against three noise models (3 if consistent)"

@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 
 from backend.compare import camera_trajectory
-from backend.evaluation import Alignment, ate, interpolate
+from backend.evaluation import Alignment, ate
 from backend.sfm import Matching, SfmConfig, reconstruct, world_from_cam
 from frontend.datasets import load_sequence
-from frontend.datasets.tum import read_tum
 from frontend.geometry import inverse, make_pose
 from frontend.types import Trajectory
 
@@ -116,31 +115,74 @@ def compared(sim_stereo_seq, tmp_path_factory):
     return out
 
 
-def test_compare_end_to_end(compared, sim_stereo_seq):
+def _tum_poses(rows: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    out = np.tile(np.eye(4), (len(rows), 1, 1))
+    out[:, :3, :3] = Rotation.from_quat(rows[:, 4:8]).as_matrix()  # x y z w
+    out[:, :3, 3] = rows[:, 1:4]
+    return out
+
+
+def _write_tum(path, t, world_from_x):
+    from scipy.spatial.transform import Rotation
+
+    q = Rotation.from_matrix(world_from_x[:, :3, :3]).as_quat()
+    rows = np.column_stack([t, world_from_x[:, :3, 3], q])
+    np.savetxt(path, rows, fmt="%.12f")
+
+
+def _evo_ape_rmse(gt, body_from_cam, est_path, flags, tmp_path):
+    """evo_ape's RMSE of est_path against the ground-truth camera at its times."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from scipy.spatial.transform import Rotation, Slerp
+
+    t = np.loadtxt(est_path)[:, 0]
+    t = t[(t >= gt.timestamps[0]) & (t <= gt.timestamps[-1])]
+    R = Slerp(gt.timestamps, Rotation.from_matrix(gt.world_from_body[:, :3, :3]))(t)
+    world_from_body = np.tile(np.eye(4), (len(t), 1, 1))
+    world_from_body[:, :3, :3] = R.as_matrix()
+    world_from_body[:, :3, 3] = np.column_stack(
+        [np.interp(t, gt.timestamps, gt.positions[:, i]) for i in range(3)]
+    )
+    ref_path = tmp_path / f"gt_{est_path.stem}.txt"
+    _write_tum(ref_path, t, world_from_body @ body_from_cam)
+    evo = Path(sys.executable).with_name("evo_ape")
+    out = subprocess.run(
+        [str(evo), "tum", str(ref_path), str(est_path), flags, "--no_warnings"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    return float(next(ln.split()[1] for ln in out.splitlines() if "rmse" in ln))
+
+
+def test_compare_end_to_end(compared, sim_stereo_seq, tmp_path):
+    """The report's ATE numbers equal evo_ape's on files (an independent tool); a
+    report that aligned differently, scored bodies instead of cameras or used
+    nearest-stamp ground truth would differ by far more than 1e-6."""
     numbers = json.loads((compared / "report" / "comparison.json").read_text())
     assert numbers["colmap"]["registered_percent"] >= 95
     for name in ("trajectories.png", "errors.png", "points.png"):
         assert (compared / "report" / "figures" / name).stat().st_size > 10_000
-    # the report's numbers are evo's: recompute directly
+    # independent reference: the evo_ape executable on TUM files, the ground-truth
+    # cameras composed here (numpy, scipy's Slerp) at the estimate's times
     seq = load_sequence(sim_stereo_seq)
     body_from_cam = seq.cameras[0].body_from_cam
-    colmap = read_tum(compared / "sfm" / "camera_trajectory.txt")
-    gt_cam = camera_trajectory(
-        interpolate(seq.ground_truth, colmap.timestamps), body_from_cam
-    )
-    direct = ate(gt_cam, colmap, Alignment.SIM3)
+    colmap_path = compared / "sfm" / "camera_trajectory.txt"
     assert numbers["colmap"]["ate_rmse_m"] == pytest.approx(
-        direct.trans_stats["rmse"], rel=1e-9
+        _evo_ape_rmse(seq.ground_truth, body_from_cam, colmap_path, "-as", tmp_path),
+        rel=1e-6,
     )
-    assert numbers["colmap"]["sim3_scale"] == pytest.approx(direct.scale, rel=1e-9)
-    vio = camera_trajectory(
-        read_tum(compared / "run" / "trajectory.txt"), body_from_cam
-    )
-    gt_vio = camera_trajectory(
-        interpolate(seq.ground_truth, vio.timestamps), body_from_cam
-    )
+    vio_cam = tmp_path / "vio_camera.txt"
+    vio = np.loadtxt(compared / "run" / "trajectory.txt")
+    _write_tum(vio_cam, vio[:, 0], _tum_poses(vio) @ body_from_cam)
     assert numbers["vio"]["ate_rmse_m"] == pytest.approx(
-        ate(gt_vio, vio, Alignment.SE3).trans_stats["rmse"], rel=1e-9
+        _evo_ape_rmse(seq.ground_truth, body_from_cam, vio_cam, "-a", tmp_path),
+        rel=1e-6,
     )
     assert numbers["colmap"]["ate_rmse_m"] < 0.01 * numbers["path_length_m"]
     assert "nn_distance_m" in numbers["point_clouds"]
