@@ -75,6 +75,7 @@ def test_reproduces_published_adis16405_allan_deviation():
     checked = 0
     for axis, tau, _avar, adev, *_ in rows:
         i, c = taus.index(float(tau)), columns[axis] - 1
-        assert res.adev[i, c] == pytest.approx(float(adev), rel=0.01), (axis, tau)
+        # measured: within 0.16 % everywhere (docs/results.md); bound ~3x
+        assert res.adev[i, c] == pytest.approx(float(adev), rel=0.005), (axis, tau)
         checked += 1
     assert checked == 6 * 18

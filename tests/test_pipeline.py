@@ -30,23 +30,26 @@ def stereo_run(sim_stereo_seq):
 
 
 def test_stereo_vio_accuracy(stereo_run):
+    """Bounds at ~3x the measured 0.30 % of path (causal), 0.077 % (batch) and
+    0.21 mrad/s (gyro bias); a constant pose scores ~40 % of path."""
     seq, res = stereo_run
     a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
     path = seq.ground_truth.path_length_m
-    assert a.trans_stats["rmse"] < 0.01 * path
+    assert a.trans_stats["rmse"] < 0.009 * path
     b = ate(seq.ground_truth, res.batch, interpolate_reference=True)
-    assert b.trans_stats["rmse"] < 0.01 * path
+    assert b.trans_stats["rmse"] < 0.0025 * path
     assert not res.smoother.recoveries
     # biases converge towards the simulated truth
     gt = seq.ground_truth
-    np.testing.assert_allclose(res.keyframes.gyro_bias[-1], gt.gyro_bias[-1], atol=3e-3)
+    np.testing.assert_allclose(res.keyframes.gyro_bias[-1], gt.gyro_bias[-1], atol=7e-4)
 
 
 @pytest.mark.parametrize(
     "bias_model, imu_factor", [("random_walk", "imu"), ("constant", "imu")]
 )
 def test_bias_models(sim_stereo_seq, bias_model, imu_factor):
-    """ImuFactor + between-factor, and one bias shared per 1 s segment."""
+    """ImuFactor + between-factor, and one bias shared per 1 s segment (both measured
+    0.30 % of path; bound ~3x)."""
     seq = load_sequence(sim_stereo_seq)
     noise = load_device(sim_stereo_seq / "device.yaml")
     conf = load_pipeline_config(
@@ -59,7 +62,7 @@ def test_bias_models(sim_stereo_seq, bias_model, imu_factor):
     )
     res = run(conf, seq, noise)
     a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
-    assert a.trans_stats["rmse"] < 0.01 * seq.ground_truth.path_length_m
+    assert a.trans_stats["rmse"] < 0.009 * seq.ground_truth.path_length_m
     distinct = len(np.unique(res.smoothed.gyro_bias, axis=0))
     span = res.smoothed.timestamps[-1] - res.smoothed.timestamps[0]
     segments = np.ceil(span / 1.0) + 1
@@ -72,7 +75,7 @@ def test_bias_models(sim_stereo_seq, bias_model, imu_factor):
 def test_mono_moving_start(sim_stereo_seq):
     """0.2 s of rest is too short for a static start: the visual-inertial alignment
     (scale, gravity, velocity, gyro bias) starts mono VIO, far better than the
-    approximate start it falls back to."""
+    approximate start it falls back to (measured 0.36 % of path vs 5.4 %)."""
     seq = load_sequence(sim_stereo_seq)
     noise = load_device(sim_stereo_seq / "device.yaml")
     mono = ["vision.use_stereo=false", "frontend.stereo.enabled=false"]
@@ -88,11 +91,12 @@ def test_mono_moving_start(sim_stereo_seq):
         expected = "visual_inertial" if name == "aligned" else "moving_approximate"
         assert res.init_method == expected
     assert errors["aligned"] < 0.01 * seq.ground_truth.path_length_m
-    assert errors["aligned"] < 0.5 * errors["approximate"]
+    assert errors["aligned"] < 0.2 * errors["approximate"]
 
 
 def test_stereo_moving_start(sim_stereo_seq):
-    """Started 0.5 s in (moving), stereo VIO aligns metrically and stays accurate."""
+    """Started 0.5 s in (moving), stereo VIO aligns metrically and stays accurate
+    (measured 0.37 % of path)."""
     seq = load_sequence(sim_stereo_seq)
     noise = load_device(sim_stereo_seq / "device.yaml")
     res = run(load_pipeline_config([], ["start_s=0.5"]), seq, noise)
@@ -140,7 +144,8 @@ def test_alignment_recovers_gravity_velocity_scale(sim_stereo_seq):
 
 
 def test_wrong_noise_model_shows(sim_stereo_seq):
-    """10x too small noise makes the IMU overconfident: the estimate gets worse."""
+    """10x too small noise makes the IMU overconfident: the estimate gets worse
+    (measured 4.7x the ATE)."""
     seq = load_sequence(sim_stereo_seq)
     noise = load_device(sim_stereo_seq / "device.yaml")
     errs = {}
@@ -157,7 +162,7 @@ def test_wrong_noise_model_shows(sim_stereo_seq):
         errs[inflation] = ate(
             seq.ground_truth, res.trajectory, interpolate_reference=True
         ).trans_stats["rmse"]
-    assert errs[0.1] > errs[1.0]
+    assert errs[0.1] > 1.5 * errs[1.0]
 
 
 def test_run_cli_writes_run_folder(sim_stereo_seq, tmp_path):
@@ -177,7 +182,10 @@ def test_run_cli_writes_run_folder(sim_stereo_seq, tmp_path):
     ):
         assert (out / name).is_file(), name
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["ate"]["rmse_percent_of_path"] < 1.0
+    assert metrics["ate"]["rmse_percent_of_path"] < 0.9  # measured 0.31
+    # 4-DoF alignment (VIO convention) has fewer degrees of freedom than SE(3)
+    posyaw = metrics["ate_posyaw"]["rmse_m"]
+    assert metrics["ate"]["rmse_m"] <= posyaw + 1e-12 < 3 * metrics["ate"]["rmse_m"]
     traj = read_tum(out / "trajectory.txt")
     assert len(traj) == metrics["num_frames"]
     bad = run_cli(
