@@ -136,6 +136,7 @@ def _evo_ape_rmse(gt, body_from_cam, est_path, flags, tmp_path):
     """evo_ape's RMSE of est_path against the ground-truth camera at its times."""
     import subprocess
     import sys
+    import zipfile
     from pathlib import Path
 
     from scipy.spatial.transform import Rotation, Slerp
@@ -151,13 +152,15 @@ def _evo_ape_rmse(gt, body_from_cam, est_path, flags, tmp_path):
     ref_path = tmp_path / f"gt_{est_path.stem}.txt"
     _write_tum(ref_path, t, world_from_body @ body_from_cam)
     evo = Path(sys.executable).with_name("evo_ape")
-    out = subprocess.run(
-        [str(evo), "tum", str(ref_path), str(est_path), flags, "--no_warnings"],
+    results = tmp_path / f"ape_{est_path.stem}.zip"
+    subprocess.run(
+        [str(evo), "tum", str(ref_path), str(est_path), flags, "--no_warnings"]
+        + ["--save_results", str(results)],
         capture_output=True,
-        text=True,
         check=True,
-    ).stdout
-    return float(next(ln.split()[1] for ln in out.splitlines() if "rmse" in ln))
+    )
+    with zipfile.ZipFile(results) as z:  # the printout is rounded; the file is not
+        return float(json.loads(z.read("stats.json"))["rmse"])
 
 
 def test_compare_end_to_end(compared, sim_stereo_seq, tmp_path):
