@@ -132,9 +132,12 @@ def ate(
         and isinstance(est, Trajectory)
     ):
         ref = interpolate(ref, est.timestamps)
-    position_only = ref.point_in_body is not None
-    if ref.point_in_body is not None:  # the estimate's prism vs it: translation only
-        est = _point_trajectory(est, ref.point_in_body)
+    point = getattr(ref, "point_in_body", None)  # evo paths have none
+    position_only = point is not None
+    if point is not None:  # the estimate's prism vs it: translation only
+        if not isinstance(est, Trajectory):
+            raise InputError("a position-only reference needs a Trajectory estimate")
+        est = _point_trajectory(est, point)
     r, e = associate(ref, est, max_diff_s)
     e = copy.deepcopy(e)
     scale, T = 1.0, np.eye(4)
