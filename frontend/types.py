@@ -237,6 +237,7 @@ class Trajectory:
             pick(self.velocity),
             pick(self.gyro_bias),
             pick(self.accel_bias),
+            self.point_in_body,
         )
 
     def between(self, t0: float, t1: float) -> Trajectory:
