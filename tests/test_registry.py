@@ -80,8 +80,12 @@ def test_euroc_reader_still_default(sim_stereo_seq, fake_format):
 
 
 def test_no_asl_layout_outside_the_euroc_reader():
-    """Library code names `mav0` only in the EuRoC reader (the seam's one place)."""
-    allowed = {ROOT / "frontend" / "datasets" / "euroc.py"}
+    """Library code names `mav0` only in the EuRoC reader and writer (the seam's one
+    place)."""
+    allowed = {
+        ROOT / "frontend" / "datasets" / "euroc.py",
+        ROOT / "frontend" / "datasets" / "euroc_write.py",
+    }
     offenders = [
         str(p.relative_to(ROOT))
         for folder in ("frontend", "backend", "scripts")

@@ -95,7 +95,9 @@ def run_consistency(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     seq = load_sequence(args.sequence)
     if seq.ground_truth is None:
-        raise InputError(f"{args.sequence}: no ground truth (mav0/*/data.csv) to test")
+        raise InputError(
+            f"{args.sequence}: the sequence has no ground truth to test against"
+        )
     noise = resolve_noise(PipelineConfig(noise=conf.noise), seq)
     params = preintegration_params(conf.noise, noise)
     c = conf.consistency
