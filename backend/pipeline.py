@@ -54,7 +54,6 @@ class RunResult:
     # (tracking, initializing, reinitializing, no_image, no_imu)
     frame_log: list[tuple[float, int, str]]
     keyframe_td: np.ndarray  # (K,) camera-IMU clock offset used at each keyframe, s
-    td_history: list[tuple[float, float]]  # (t, td) after each online td update
 
     @property
     def tracks_file(self) -> Path:
@@ -263,5 +262,4 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
         np.asarray(est.kf_segment, dtype=int),
         sorted(est.frame_log),
         np.asarray(est.kf_td),
-        est.timing.history,
     )

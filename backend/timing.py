@@ -44,7 +44,6 @@ class CameraTiming:
         self.td = conf.td_s
         self.prev: tuple[float, np.ndarray, np.ndarray] | None = None
         self.velocity: dict[int, np.ndarray] = {}
-        self.history: list[tuple[float, float]] = []  # (t, td) of each change
 
     @property
     def active(self) -> bool:
