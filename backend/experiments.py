@@ -20,6 +20,7 @@ import yaml
 
 from frontend.config import dump_yaml, from_dict, load_yaml, merge
 from frontend.errors import InputError
+from frontend.paths import checked_name
 
 from .config import PipelineConfig
 from .resources import DEFAULT_PIPELINE, sim_preset_path
@@ -103,6 +104,7 @@ def _sequences(path: Path, items: Any) -> tuple[SequenceSpec, ...]:
         raise InputError(f"{path}: 'sequences' must be a non-empty list")
     out = []
     for i, item in enumerate(items):
+        where = f"sequences[{i}]"
         if not isinstance(item, dict):
             raise InputError(
                 f"{path}: sequences[{i}] must be a mapping with 'path' or 'simulate'"
@@ -121,7 +123,8 @@ def _sequences(path: Path, items: Any) -> tuple[SequenceSpec, ...]:
                     f"{path}: sequences[{i}].path {p} is not an ASL sequence folder"
                     " (no mav0/)"
                 )
-            out.append(SequenceSpec(item.get("label", p.name), path=p))
+            label = checked_name(item.get("label", p.name), f"{path}: {where}.label")
+            out.append(SequenceSpec(label, path=p))
         elif "simulate" in item:
             sim = item["simulate"]
             if not isinstance(sim, dict) or "preset" not in sim:
@@ -141,7 +144,10 @@ def _sequences(path: Path, items: Any) -> tuple[SequenceSpec, ...]:
                 raise InputError(
                     f"{path}: sequences[{i}].simulate.preset: {exc}"
                 ) from None
-            label = item.get("label", f"{sim['preset']}_s{sim.get('seed', 0)}")
+            label = checked_name(
+                item.get("label", f"{sim['preset']}_s{sim.get('seed', 0)}"),
+                f"{path}: {where}.label",
+            )
             out.append(
                 SequenceSpec(
                     label,
@@ -233,7 +239,7 @@ def load_experiment(path: Path, quick: bool = False) -> Experiment:
                 f"{path}: plot x {plot['x']!r} is not a swept key ({', '.join(swept)})"
             )
     return Experiment(
-        str(data.get("name", path.stem)),
+        checked_name(str(data.get("name", path.stem)), f"{path}: name"),
         path,
         sequences,
         tuple(runs),

@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from frontend.config import StrEnum
 from frontend.datasets.atomic import write_text_atomic
+from frontend.paths import checked_name, inside
 
 from .experiments import Experiment, RunSpec, SequenceSpec
 
@@ -39,7 +40,10 @@ def sequence_dir(data_dir: Path, seq: SequenceSpec) -> Path:
         return seq.path
     import hashlib
 
-    return data_dir / f"{seq.label}_{hashlib.sha1(seq.key().encode()).hexdigest()[:8]}"
+    name = f"{checked_name(seq.label, 'sequence label')}_"
+    name += hashlib.sha1(seq.key().encode()).hexdigest()[:8]
+    data_dir.mkdir(parents=True, exist_ok=True)
+    return inside(data_dir / name, data_dir, f"sequence {seq.label}")
 
 
 def prepare_sequences(exp: Experiment, data_dir: Path) -> dict[str, Path]:
@@ -222,7 +226,7 @@ def run_experiment(
     seq_dirs = prepare_sequences(exp, out_dir / "data")
     todo = []
     for r in exp.runs:
-        run_dir = runs_dir / r.run_id
+        run_dir = inside(runs_dir / r.run_id, runs_dir, f"run {r.run_id}")
         if is_done(run_dir):
             continue
         shutil.rmtree(run_dir, ignore_errors=True)  # unfinished: redo from scratch

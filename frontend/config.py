@@ -11,7 +11,9 @@ from typing import Any, TypeVar
 
 import yaml
 
+from .config_ranges import check_order, check_value
 from .errors import InputError, MissingInputError
+from .safe_yaml import parse_yaml, read_yaml_file
 
 C = TypeVar("C")
 
@@ -49,7 +51,10 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InputError(f"{where}: expected a number, got {value!r}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            raise InputError(f"{where}: {value} is too large") from None
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise InputError(f"{where}: expected an integer, got {value!r}")
@@ -76,10 +81,14 @@ def from_dict(cls: type[C], data: dict[str, Any], where: str = "config") -> C:
         )
     hints = typing.get_type_hints(cls)
     kwargs = {k: _convert(hints[k], v, f"{where}.{k}") for k, v in data.items()}
+    for k, v in kwargs.items():
+        check_value(cls.__name__, k, v, f"{where}.{k}")
     try:
-        return cls(**kwargs)
+        conf = cls(**kwargs)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{where}: {exc}") from None
+    check_order(cls.__name__, {k: getattr(conf, k) for k in fields}, where)
+    return conf
 
 
 def merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
@@ -103,14 +112,24 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
             raise InputError(
                 f"--set {item!r}: expected KEY=VALUE, e.g. smoother.lag_s=3.0"
             )
-        try:
-            value = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            raise InputError(f"--set {item!r}: value is not valid YAML") from None
+        value = parse_yaml(raw, f"--set {item!r}")
         node = out
         *parents, leaf = key.split(".")
-        for p in parents:
+        if not all(parents + [leaf]):
+            raise InputError(f"--set {item!r}: empty part in key {key!r}")
+        for i, p in enumerate(parents):
             node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                done = ".".join(parents[: i + 1])
+                raise InputError(
+                    f"--set {item!r}: {done} was set to a value by an earlier --set;"
+                    f" set either {done} or its keys, not both"
+                )
+        if isinstance(node.get(leaf), dict) and not isinstance(value, dict):
+            raise InputError(
+                f"--set {item!r}: keys of {key} were set by an earlier --set;"
+                f" set either {key} or its keys, not both"
+            )
         node[leaf] = value
     return out
 
@@ -120,10 +139,7 @@ def load_yaml(path: Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise MissingInputError(f"{path}: config file not found")
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    except yaml.YAMLError as exc:
-        raise InputError(f"{path}: not valid YAML ({exc})") from None
+    data = read_yaml_file(path) or {}
     if not isinstance(data, dict):
         raise InputError(f"{path}: expected a mapping of config keys")
     return data

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..safe_yaml import read_yaml_file
 from ..errors import InputError, MissingInputError
 from ..noise import ImuNoiseModel, sigma_from_density
 
@@ -92,10 +93,7 @@ def load_device(path: Path) -> ImuNoiseModel:
     path = Path(path)
     if not path.is_file():
         raise MissingInputError(f"{path}: device file not found")
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise InputError(f"{path}: not valid YAML ({exc})") from None
+    data = read_yaml_file(path)
     if not isinstance(data, dict):
         raise InputError(
             f"{path}: expected a mapping with rate_hz, accelerometer, gyroscope"

@@ -9,6 +9,8 @@ import numpy as np
 import yaml
 
 from ..errors import InputError, MissingInputError
+from ..paths import checked_name
+from ..safe_yaml import parse_yaml
 from ..geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from ..types import (
     CameraCalibration,
@@ -40,13 +42,13 @@ def read_sensor_yaml(path: Path) -> dict:
     """Parse a Kalibr/EuRoC `sensor.yaml`, including OpenCV's `%YAML:1.0` header."""
     if not path.is_file():
         raise MissingInputError(f"{path}: file not found")
-    text = path.read_text(encoding="utf-8")
-    if text.startswith("%YAML:"):  # OpenCV writes a directive PyYAML rejects
-        text = text.split("\n", 1)[1] if "\n" in text else ""
     try:
-        data = yaml.load(text, Loader=_OpenCvYamlLoader)
-    except yaml.YAMLError as exc:
-        raise InputError(f"{path}: not valid YAML ({exc})") from None
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a UTF-8 text file") from None
+    if text.startswith("%YAML:"):  # OpenCV writes a directive PyYAML rejects
+        text = "\n" + text.split("\n", 1)[1] if "\n" in text else ""  # keep lines
+    data = parse_yaml(text, str(path), _OpenCvYamlLoader)
     if not isinstance(data, dict):
         raise InputError(f"{path}: expected a mapping of sensor fields")
     return data
@@ -138,7 +140,7 @@ def read_image_stream(cam_dir: Path) -> ImageStream:
                     f"{line.strip()!r}"
                 )
             ns_list.append(int(fields[0]))
-            names.append(fields[1])
+            names.append(checked_name(fields[1], f"{csv_path}: line {lineno}"))
     ns = np.array(ns_list, dtype=np.int64)
     if np.any(
         np.diff(ns) <= 0
