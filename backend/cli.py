@@ -8,9 +8,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
+import threading
+from typing import Any
 
 from frontend import __version__
+from frontend.datasets.atomic import release_all
 from frontend.errors import InputError
 
 from . import commands
@@ -44,14 +48,37 @@ def main(argv: list[str] | None = None) -> int:
     name = " ".join(
         n for n in ("mobivio", args.command, getattr(args, "imu_command", None)) if n
     )
+    previous = _terminate_cleanly()
     try:
         return int(args.func(args) or 0)
     except InputError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the environment: permissions, a full disk, ...
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"{name}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except MemoryError:
+        print(f"{name}: error: out of memory", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"{name}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        release_all()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt  # unwinds: temporaries removed, children stopped
+
+
+def _terminate_cleanly() -> Any:
+    """SIGTERM unwinds like Ctrl-C (Python's default would skip all clean-up)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 if __name__ == "__main__":

@@ -5,11 +5,13 @@ from __future__ import annotations
 import dataclasses
 import logging
 import multiprocessing as mp
+import os
 import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from queue import Empty
 from typing import Any
 
 import gtsam
@@ -17,6 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 from frontend.noise import ImuNoiseModel
+from frontend.process import die_with_parent, put_watched
 from frontend.tracking import FrameResult, FrontendStats, run_frontend
 from frontend.types import FrameStatus, Sequence, Trajectory
 
@@ -96,15 +99,17 @@ def _stack(
     )
 
 
-def _frontend_process(conf, seq: Sequence, tracks_file: Path, queue) -> None:
-    """Runs in a spawned process; the track table goes to a file, not the queue."""
+def _frontend_process(conf, seq: Sequence, tracks_file: Path, queue, parent: int):
+    """Runs in a spawned process that dies with its parent; the track table goes to
+    a file, not the queue."""
+    die_with_parent(parent)
     try:
         _, stats = run_frontend(
-            conf, seq, lambda frame: queue.put(("frame", frame)), tracks_file
+            conf, seq, lambda f: put_watched(queue, ("frame", f), parent), tracks_file
         )
-        queue.put(("done", stats))
+        put_watched(queue, ("done", stats), parent)
     except BaseException as exc:  # hand every failure to the parent, which re-raises
-        queue.put(("error", exc))
+        put_watched(queue, ("error", exc), parent)
 
 
 def _frames(
@@ -127,18 +132,28 @@ def _frames(
     queue = ctx.Queue(maxsize=64)
     proc = ctx.Process(
         target=_frontend_process,
-        args=(conf.frontend, seq, tracks_file, queue),
+        args=(conf.frontend, seq, tracks_file, queue, os.getpid()),
         daemon=True,
     )
     proc.start()
     try:
         while True:
-            kind, payload = queue.get()
+            try:
+                kind, payload = queue.get(timeout=1.0)
+            except Empty:
+                if proc.is_alive():
+                    continue
+                raise RuntimeError(
+                    f"the frontend process died (exit code {proc.exitcode})"
+                ) from None
             if kind == "error":
                 raise payload
             yield kind, payload
             if kind == "done":
                 break
+    except BaseException:
+        proc.terminate()  # it may be blocked on a full queue
+        raise
     finally:
         proc.join(timeout=10)
         if proc.is_alive():
@@ -163,8 +178,14 @@ def _covered(seq: Sequence, t: float) -> bool:
     return bool(len(ts) > 1 and ts[0] <= t <= ts[-1])
 
 
-def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
-    """Estimate the trajectory of a sequence."""
+def run(
+    conf: PipelineConfig,
+    seq: Sequence,
+    noise: ImuNoiseModel,
+    work_dir: Path | None = None,
+) -> RunResult:
+    """Estimate the trajectory of a sequence (temporaries in `work_dir`, else the
+    system's temporary folder)."""
     start = time.perf_counter()
     seq = _trim(seq, conf.start_s, conf.max_duration_s)
     lag = conf.smoother.lag_s or noise.suggested_lag_s or 3.0
@@ -172,7 +193,7 @@ def run(conf: PipelineConfig, seq: Sequence, noise: ImuNoiseModel) -> RunResult:
     est = Estimator(conf, seq, noise, params, lag)
     backend_s = 0.0
     fstats, first_ok, last_ok = None, None, None  # times of usable frames
-    tracks_dir = tempfile.TemporaryDirectory(prefix="mobivio-tracks-")
+    tracks_dir = tempfile.TemporaryDirectory(prefix="mobivio-tracks-", dir=work_dir)
     frames = _frames(conf, seq, Path(tracks_dir.name) / "tracks.npz")
     for kind, payload in tqdm(
         frames, desc="estimate", unit="frame", disable=None, leave=False

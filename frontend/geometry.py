@@ -27,6 +27,13 @@ def inverse(b_from_a: np.ndarray) -> np.ndarray:
 def matrix_from_quat_wxyz(quat_wxyz: np.ndarray) -> np.ndarray:
     """(N, 4) w, x, y, z -> (N, 3, 3); the quaternion need not be normalized."""
     q = np.asarray(quat_wxyz, float)
+    norm = np.linalg.norm(q, axis=-1)
+    bad = ~np.isfinite(norm) | (norm < 1e-6)
+    if np.any(bad):
+        from .errors import InputError
+
+        i = int(np.flatnonzero(np.ravel(bad))[0])
+        raise InputError(f"quaternion {i} has zero or non-finite norm")
     return Rotation.from_quat(q[..., [1, 2, 3, 0]]).as_matrix()
 
 

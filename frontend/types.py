@@ -22,6 +22,10 @@ class DistortionModel(str, Enum):
         return self.value
 
 
+class ImageSizeError(InputError):
+    """An image's size differs from its camera's calibrated resolution."""
+
+
 def _check_shape(name: str, array: np.ndarray, shape: tuple[int | None, ...]) -> None:
     ok = array.ndim == len(shape) and all(
         s is None or s == a for s, a in zip(shape, array.shape, strict=True)
@@ -29,6 +33,33 @@ def _check_shape(name: str, array: np.ndarray, shape: tuple[int | None, ...]) ->
     if not ok:
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
         raise InputError(f"{name} has shape {array.shape}, expected {want}")
+
+
+MAX_ACCEL_M_S2 = 1e4
+"""Largest plausible specific force (about 1000 g), m/s^2: beyond it a log is garbage."""
+MAX_GYRO_RAD_S = 1e3
+"""Largest plausible angular rate, rad/s."""
+
+
+def _check_finite(name: str, array: np.ndarray, limit: float = np.inf) -> None:
+    bad = ~np.isfinite(array) | (np.abs(array) > limit)
+    if np.any(bad):
+        i = np.unravel_index(int(np.flatnonzero(bad)[0]), array.shape)
+        where = ", ".join(str(int(j)) for j in i)
+        what = "not finite" if not np.isfinite(array[i]) else f"beyond +-{limit:g}"
+        raise InputError(f"{name} is {what} at [{where}]: {float(array[i])}")
+
+
+def _check_rigid(name: str, b_from_a: np.ndarray) -> None:
+    """A 4x4 rigid transform: finite, bottom row [0 0 0 1], rotation block."""
+    _check_finite(name, b_from_a)
+    if not np.allclose(b_from_a[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+        raise InputError(
+            f"{name} bottom row is {b_from_a[3].tolist()}, expected [0, 0, 0, 1]"
+        )
+    R = b_from_a[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-5) or np.linalg.det(R) < 0:
+        raise InputError(f"{name} rotation is not a rotation matrix")
 
 
 def _check_timestamps(name: str, t: np.ndarray) -> None:
@@ -57,6 +88,8 @@ class ImuSamples:
         n = len(self.timestamps)
         _check_shape("IMU gyro", self.gyro, (n, 3))
         _check_shape("IMU accel", self.accel, (n, 3))
+        _check_finite("IMU gyro (rad/s)", self.gyro, MAX_GYRO_RAD_S)
+        _check_finite("IMU accel (m/s^2)", self.accel, MAX_ACCEL_M_S2)
 
     def __len__(self) -> int:
         return len(self.timestamps)
@@ -97,6 +130,8 @@ class CameraModel:
     def __post_init__(self) -> None:
         _check_shape("camera K", self.K, (3, 3))
         _check_shape("camera distortion_coeffs", self.distortion_coeffs, (4,))
+        _check_finite("camera K", self.K)
+        _check_finite("camera distortion_coeffs", self.distortion_coeffs)
         if self.width <= 0 or self.height <= 0:
             raise InputError(
                 f"camera resolution {self.width}x{self.height} must be > 0"
@@ -144,11 +179,9 @@ class CameraCalibration:
 
     def __post_init__(self) -> None:
         _check_shape(f"{self.name} body_from_cam", self.body_from_cam, (4, 4))
-        R = self.body_from_cam[:3, :3]
-        if not np.allclose(R @ R.T, np.eye(3), atol=1e-5) or np.linalg.det(R) < 0:
-            raise InputError(
-                f"{self.name} body_from_cam rotation is not a rotation matrix"
-            )
+        _check_rigid(f"{self.name} body_from_cam (T_BS)", self.body_from_cam)
+        if not (np.isfinite(self.rate_hz) and self.rate_hz >= 0):
+            raise InputError(f"{self.name} rate_hz {self.rate_hz} must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -158,6 +191,8 @@ class ImageStream:
     camera: str  # camera name, e.g. "cam0"
     timestamps: np.ndarray  # (N,) float64, seconds
     paths: tuple[Path, ...]  # N image files
+    size: tuple[int, int] | None = None
+    """(width, height) every image must have (the calibration's), pixels."""
 
     def __post_init__(self) -> None:
         _check_timestamps(f"{self.camera} image timestamps", self.timestamps)
@@ -179,6 +214,12 @@ class ImageStream:
             raise InputError(
                 f"{self.paths[i]}: cannot read image (missing or corrupt file)"
             )
+        if self.size is not None and image.shape[::-1] != tuple(self.size):
+            w, h = self.size
+            raise ImageSizeError(
+                f"{self.paths[i]}: image is {image.shape[1]}x{image.shape[0]},"
+                f" the calibration says {w}x{h}; fix sensor.yaml resolution"
+            )
         return image
 
 
@@ -196,6 +237,7 @@ class Trajectory:
         _check_timestamps("trajectory timestamps", self.timestamps)
         n = len(self.timestamps)
         _check_shape("trajectory world_from_body", self.world_from_body, (n, 4, 4))
+        _check_finite("trajectory world_from_body", self.world_from_body)
         for name in ("velocity", "gyro_bias", "accel_bias"):
             value = getattr(self, name)
             if value is not None:
@@ -244,6 +286,8 @@ class Sequence:
     cameras: tuple[CameraCalibration, ...]
     images: tuple[ImageStream, ...]  # one per camera, same order
     ground_truth: Trajectory | None = None
+    frames_without_imu: int = 0
+    """cam0 frames dropped at load because the IMU does not cover their time."""
 
     def __post_init__(self) -> None:
         if len(self.cameras) != len(self.images):

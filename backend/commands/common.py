@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from frontend.config import load_yaml, merge, parse_overrides
-from frontend.errors import InputError
+from frontend.datasets.atomic import OutputClaim, claim_output
 
 
 def add_config_options(
@@ -52,9 +52,8 @@ def layered_config(
     return merge(data, absolutize(parse_overrides(overrides), path_keys, Path.cwd()))
 
 
-def check_output_dir(path: Path, overwrite: bool) -> None:
-    """Refuse to replace an existing output folder unless asked to."""
-    if path.exists() and not overwrite:
-        raise InputError(f"{path}: already exists; pass --overwrite to replace it")
-    if path.exists() and not path.is_dir():
-        raise InputError(f"{path}: exists and is not a folder")
+def check_output_dir(path: Path, overwrite: bool) -> OutputClaim:
+    """Claim an output folder for this command: refuse to replace an existing one
+    unless asked to, and fail if another mobivio process is writing it (the claim is
+    released when the command ends, see `backend.cli.main`)."""
+    return claim_output(path, overwrite)

@@ -96,12 +96,18 @@ def run_run(args: argparse.Namespace) -> int:
     many = len(args.sequences) > 1
     base = args.out or Path("runs")
     outs = [base / s.name if many or args.out is None else base for s in args.sequences]
-    for out in outs:
-        check_output_dir(out, args.overwrite)
-    for seq_dir, out in zip(args.sequences, outs, strict=True):
+    if len(set(outs)) < len(outs):
+        raise InputError(
+            "two SEQUENCE folders have the same name and would share a run folder;"
+            " run them separately with --out"
+        )
+    claims = [check_output_dir(out, args.overwrite) for out in outs]
+    inputs = []  # every sequence is loaded and checked before the first run starts
+    for seq_dir in args.sequences:
         seq = load_sequence(seq_dir)
-        noise = resolve_noise(conf, seq_dir)
-        result = run(conf, seq, noise)
+        inputs.append((seq, resolve_noise(conf, seq_dir)))
+    for (seq, noise), out, claim in zip(inputs, outs, claims, strict=True):
+        result = run(conf, seq, noise, work_dir=claim.work_dir)
         metrics = write_run(out, conf, seq, result)
         ate_text = ""
         if "ate" in metrics:

@@ -1,42 +1,213 @@
-"""Atomic outputs: a folder or file appears complete or not at all."""
+"""Atomic outputs: a folder or file appears complete or not at all, one writer at a
+time.
+
+A writer first claims its output folder (`claim_output`): an exclusive lock on
+`.<name>.lock` next to it (a second mobivio writing the same folder fails at once),
+and a staging folder `.<name>.tmp-<pid>/` holding `out/` (what becomes the folder)
+and `work/` (temporaries of the computation, e.g. the frontend's track table). The
+lock holder removes staging folders of killed writers, with a warning. At commit a
+folder that appeared after the claim is replaced only if the claim allowed it
+(`--overwrite`); otherwise the new result is kept beside it and named in the error.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
+import json
+import logging
+import math
 import os
 import shutil
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+
+logger = logging.getLogger(__name__)
+
+
+class OutputBusyError(InputError):
+    """Another process holds the output folder's lock."""
+
+
+@dataclass
+class OutputClaim:
+    """This process's right to write `out_dir` (see the module docstring)."""
+
+    out_dir: Path
+    replace_ok: bool  # may an existing folder be replaced at commit
+    lock_path: Path
+    lock_fd: int
+    staging: Path  # .<name>.tmp-<pid>
+
+    @property
+    def work_dir(self) -> Path:
+        """Temporaries of the computation, removed with the claim."""
+        path = self.staging / "work"
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+
+
+_CLAIMS: dict[str, OutputClaim] = {}
+
+
+def _lock(lock_path: Path, out_dir: Path) -> int:
+    while True:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise OutputBusyError(
+                f"{out_dir}: another mobivio process (pid {holder}) is writing it;"
+                " wait for it to finish or choose another output folder"
+            ) from None
+        try:  # the file may have been unlinked by its previous holder meanwhile
+            same = os.stat(lock_path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            return fd
+        os.close(fd)
+
+
+def _remove_stale(out_dir: Path) -> None:
+    for stale in sorted(out_dir.parent.glob(f".{out_dir.name}.tmp-*")):
+        logger.warning("%s: removing the temporary folder of a killed run", stale)
+        shutil.rmtree(stale, ignore_errors=True)
+
+
+def claim_output(out_dir: Path, overwrite: bool) -> OutputClaim:
+    """Lock `out_dir` for this process until `release` (re-entrant per process).
+
+    InputError if it exists and `overwrite` is false, if it is not a folder, or if
+    another process holds it.
+    """
+    out_dir = Path(os.path.abspath(out_dir))
+    if str(out_dir) in _CLAIMS:
+        return _CLAIMS[str(out_dir)]
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    lock_path = out_dir.with_name(f".{out_dir.name}.lock")
+    fd = _lock(lock_path, out_dir)
+    claim = OutputClaim(
+        out_dir,
+        overwrite,
+        lock_path,
+        fd,
+        out_dir.with_name(f".{out_dir.name}.tmp-{os.getpid()}"),
+    )
+    try:
+        if os.path.lexists(out_dir) and not overwrite:
+            raise InputError(f"{out_dir}: already exists; pass --overwrite to replace it")
+        if os.path.lexists(out_dir) and not out_dir.is_dir():
+            raise InputError(f"{out_dir}: exists and is not a folder")
+        _remove_stale(out_dir)
+    except BaseException:
+        _unlock(claim)
+        raise
+    _CLAIMS[str(out_dir)] = claim
+    return claim
+
+
+def _unlock(claim: OutputClaim) -> None:
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(claim.lock_path)
+    os.close(claim.lock_fd)
+
+
+def release(claim: OutputClaim) -> None:
+    """Remove the staging folder and the lock."""
+    if _CLAIMS.pop(str(claim.out_dir), None) is None:
+        return
+    shutil.rmtree(claim.staging, ignore_errors=True)
+    _unlock(claim)
+
+
+def release_all() -> None:
+    """Release every claim of this process (the CLI does this on exit)."""
+    for claim in list(_CLAIMS.values()):
+        release(claim)
+
+
+def _commit(claim: OutputClaim, staged: Path) -> None:
+    out_dir = claim.out_dir
+    if os.path.lexists(out_dir) and claim.replace_ok:
+        old = claim.staging / "old"
+        os.replace(out_dir, old)
+        os.replace(staged, out_dir)
+        shutil.rmtree(old)
+        return
+    try:
+        if os.path.lexists(out_dir):
+            raise FileExistsError(errno.EEXIST, "exists", str(out_dir))
+        os.rename(staged, out_dir)  # fails on a non-empty folder that appeared
+    except OSError as exc:
+        if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY, errno.ENOTDIR):
+            raise
+        kept = out_dir.with_name(f"{out_dir.name}.new-{os.getpid()}")
+        os.replace(staged, kept)
+        raise InputError(
+            f"{out_dir}: appeared while this run was writing (not replaced without"
+            f" --overwrite); this run's result is in {kept}"
+        ) from None
 
 
 @contextlib.contextmanager
 def atomic_dir(out_dir: Path) -> Iterator[Path]:
-    """Yield a temporary sibling folder; on success it replaces `out_dir`.
+    """Yield an empty staging folder; on success it becomes `out_dir`.
 
-    On any exception the temporary folder is removed and `out_dir` is left as it was.
+    Uses this process's claim on `out_dir` if it has one (its `overwrite` decides
+    whether a folder that appeared meanwhile is replaced); else claims it for the
+    duration, replacing an existing folder. On any exception the staging folder is
+    removed and `out_dir` is left as it was.
     """
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_dir.with_name(f".{out_dir.name}.tmp-{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
+    key = os.path.abspath(out_dir)
+    own = key not in _CLAIMS
+    claim = claim_output(Path(key), overwrite=True) if own else _CLAIMS[key]
+    staged = claim.staging / "out"
+    shutil.rmtree(staged, ignore_errors=True)
+    staged.mkdir(parents=True)
     try:
-        yield tmp
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
-            os.replace(out_dir, old)
-            os.replace(tmp, out_dir)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, out_dir)
+        yield staged
+        _commit(claim, staged)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.rmtree(staged, ignore_errors=True)
         raise
+    finally:
+        if own:
+            release(claim)
 
 
 def write_text_atomic(path: Path, text: str) -> None:
     """Write a text file through a temporary file and a rename."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def json_text(data: Any) -> str:
+    """Strict JSON (non-finite numbers become null, which every parser reads)."""
+    return json.dumps(_finite(data), indent=1, allow_nan=False)

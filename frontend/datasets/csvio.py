@@ -113,3 +113,30 @@ def check_increasing(
             f"{path}: line {line}: {what} not increasing ({t[i - 1]} then {t[i]}); "
             "sort the file and remove duplicate rows"
         )
+
+
+def rotations_from_rows(path: Path, quat_wxyz: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations of quaternion rows; InputError naming the file line of a
+    zero or non-finite quaternion."""
+    norm = np.linalg.norm(quat_wxyz, axis=1)
+    bad = np.flatnonzero(~np.isfinite(norm) | (norm < 1e-6))
+    if bad.size:
+        line = line_of_data_row(path, int(bad[0]))
+        raise InputError(
+            f"{path}: line {line}: quaternion {quat_wxyz[bad[0]].tolist()} has zero"
+            " norm; fix or remove that row"
+        )
+    from ..geometry import matrix_from_quat_wxyz
+
+    return matrix_from_quat_wxyz(quat_wxyz)
+
+
+def check_nonnegative(path: Path, t: np.ndarray, what: str = "timestamps") -> None:
+    """Raise InputError naming the file line of the first negative time stamp."""
+    bad = np.flatnonzero(t < 0)
+    if bad.size:
+        line = line_of_data_row(path, int(bad[0]))
+        raise InputError(
+            f"{path}: line {line}: negative {what} ({t[bad[0]]}); stamps count from"
+            " an epoch and must be >= 0"
+        )

@@ -11,7 +11,7 @@ import yaml
 from ..errors import InputError, MissingInputError
 from ..paths import checked_name
 from ..safe_yaml import parse_yaml
-from ..geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
+from ..geometry import make_pose, quat_wxyz_from_matrix
 from ..types import (
     CameraCalibration,
     CameraModel,
@@ -20,7 +20,13 @@ from ..types import (
     Sequence,
     Trajectory,
 )
-from .csvio import check_increasing, read_numeric_csv
+from .checks import check_sequence
+from .csvio import (
+    check_increasing,
+    check_nonnegative,
+    read_numeric_csv,
+    rotations_from_rows,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -97,6 +103,7 @@ def read_imu(path: Path) -> ImuSamples:
     """`imu0/data.csv`: ns, gyro xyz (rad/s), accel xyz (m/s^2)."""
     ns, values = read_numeric_csv(path, 7, int_first_column=True)
     check_increasing(path, ns)
+    check_nonnegative(path, ns)
     return ImuSamples(ns * 1e-9, values[:, 0:3].copy(), values[:, 3:6].copy())
 
 
@@ -113,7 +120,8 @@ def read_ground_truth(path: Path) -> Trajectory:
         )
     ns, values = read_numeric_csv(path, num_cols, int_first_column=True)
     check_increasing(path, ns)
-    world_from_body = make_pose(matrix_from_quat_wxyz(values[:, 3:7]), values[:, 0:3])
+    check_nonnegative(path, ns)
+    world_from_body = make_pose(rotations_from_rows(path, values[:, 3:7]), values[:, 0:3])
     extra = {}
     if num_cols >= 11:
         extra["velocity"] = values[:, 7:10].copy()
@@ -190,7 +198,7 @@ def load_sequence(root: Path) -> Sequence:
             ground_truth = read_ground_truth(mav0 / name / "data.csv")
             break
     name = root.name if root.name != "mav0" else root.parent.name
-    return Sequence(name, root, imu, cameras, images, ground_truth)
+    return check_sequence(Sequence(name, root, imu, cameras, images, ground_truth))
 
 
 # --- writing -------------------------------------------------------------------------

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
+from ..geometry import make_pose, quat_wxyz_from_matrix
 from ..types import Trajectory
-from .csvio import check_increasing, read_numeric_csv
+from .csvio import check_increasing, read_numeric_csv, rotations_from_rows
 
 logger = logging.getLogger(__name__)
 
@@ -32,7 +32,7 @@ def read_tum(path: Path) -> Trajectory:
     check_increasing(path, t)
     quat_xyzw = values[:, 3:7]
     quat_wxyz = quat_xyzw[:, [3, 0, 1, 2]]
-    return Trajectory(t, make_pose(matrix_from_quat_wxyz(quat_wxyz), values[:, 0:3]))
+    return Trajectory(t, make_pose(rotations_from_rows(path, quat_wxyz), values[:, 0:3]))
 
 
 def format_tum(traj: Trajectory) -> str:
