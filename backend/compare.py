@@ -318,9 +318,9 @@ def report_markdown(n: dict[str, Any]) -> str:
 def write_comparison(
     out_dir: Path, numbers: dict[str, Any], arrays: dict[str, Any]
 ) -> None:
-    from frontend.datasets.atomic import atomic_dir
+    from frontend.datasets.atomic import atomic_dir, json_text
 
     with atomic_dir(out_dir) as tmp:
         write_figures(tmp, arrays)
-        write_text_atomic(tmp / "comparison.json", json.dumps(numbers, indent=1))
+        write_text_atomic(tmp / "comparison.json", json_text(numbers))
         write_text_atomic(tmp / "report.md", report_markdown(numbers))

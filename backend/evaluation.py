@@ -10,6 +10,7 @@ from typing import TypeAlias
 
 import numpy as np
 from evo.core import filters, metrics, sync
+from evo.core.geometry import GeometryException
 from evo.core.trajectory import PosePath3D, PoseTrajectory3D
 
 from frontend.config import StrEnum
@@ -103,7 +104,15 @@ def associate(
                 f" {e.num_poses})"
             )
         return r, e
-    r, e = sync.associate_trajectories(r, e, max_diff=max_diff_s)
+    try:
+        r, e = sync.associate_trajectories(r, e, max_diff=max_diff_s)
+    except sync.SyncException:
+        raise InputError(
+            f"no time stamps match within {max_diff_s:g} s (reference"
+            f" {r.timestamps[0]:.3f} to {r.timestamps[-1]:.3f} s, estimate"
+            f" {e.timestamps[0]:.3f} to {e.timestamps[-1]:.3f} s): both must use"
+            " the same clock, in seconds"
+        ) from None
     if r.num_poses < 3:
         raise InputError(
             f"only {r.num_poses} poses associated within {max_diff_s} s: check the"
@@ -136,7 +145,15 @@ def ate(
     e = copy.deepcopy(e)
     scale, T = 1.0, np.eye(4)
     if alignment in (Alignment.SE3, Alignment.SIM3):
-        rot, trans_vec, scale = e.align(r, correct_scale=alignment is Alignment.SIM3)
+        try:
+            rot, trans_vec, scale = e.align(
+                r, correct_scale=alignment is Alignment.SIM3
+            )
+        except GeometryException:
+            raise InputError(
+                f"{alignment.value} alignment is degenerate: the reference or the"
+                " estimate does not move (static); use --align none"
+            ) from None
         T[:3, :3], T[:3, 3] = rot, trans_vec
     elif alignment is Alignment.POSYAW:
         T = _posyaw_align(r, e)

@@ -148,6 +148,7 @@ def _sequences(path: Path, items: Any) -> tuple[SequenceSpec, ...]:
                 item.get("label", f"{sim['preset']}_s{sim.get('seed', 0)}"),
                 f"{path}: {where}.label",
             )
+            _check_simulate(path, where, sim)
             out.append(
                 SequenceSpec(
                     label,
@@ -159,6 +160,78 @@ def _sequences(path: Path, items: Any) -> tuple[SequenceSpec, ...]:
         else:
             raise InputError(f"{path}: sequences[{i}] needs 'path' or 'simulate'")
     return tuple(out)
+
+
+def _check_simulate(path: Path, where: str, sim: dict[str, Any]) -> None:
+    """The simulator keys and seed of one simulated sequence, before any folder."""
+    from frontend.sim import SimulatorConfig
+
+    seed, overrides = sim.get("seed", 0), sim.get("set", {})
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"{path}: {where}.simulate.seed must be an integer >= 0")
+    if not isinstance(overrides, dict):
+        raise InputError(f"{path}: {where}.simulate.set must map simulator keys")
+    if any(not isinstance(k, str) for k in overrides):
+        raise InputError(f"{path}: {where}.simulate.set keys must be strings")
+    from_dict(
+        SimulatorConfig,
+        dotted_to_nested(overrides),
+        where=f"{path}: {where}.simulate.set",
+    )
+
+
+METRIC_KEYS: dict[str, set[str] | None] = {
+    "sequence": set(),
+    "sequence_path": set(),
+    "init_method": set(),
+    "lag_s": set(),
+    "num_frames": set(),
+    "num_keyframes": set(),
+    "num_landmarks": set(),
+    "dropped_frames": None,
+    "frames_without_imu": set(),
+    "frontend_resets": set(),
+    "recoveries": None,
+    "num_recoveries": set(),
+    "zupt_keyframes": set(),
+    "timing": None,
+    "ate": {
+        "alignment",
+        "reference",
+        "rmse_m",
+        "mean_m",
+        "median_m",
+        "max_m",
+        "rot_rmse_deg",
+        "num_pairs",
+        "path_length_m",
+        "rmse_percent_of_path",
+    },
+    "rpe": None,
+    "ate_keyframes": None,
+    "wall_s": set(),
+    "colmap": {"ate_rmse_m", "sim3_scale", "registered_percent", "run_time_s"},
+    "vio_vs_colmap": {"vio_ate_rmse_m", "vio_scale_error_percent", "time_ratio"},
+}
+"""Metric names of `metrics.json` (and the experiment runner's additions): the
+second level is listed where it is fixed (None: free, set(): a leaf)."""
+
+
+def _check_metrics(path: Path, metrics: Any) -> tuple[str, ...]:
+    if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
+        raise InputError(f"{path}: 'metrics' must be a list of dotted metric names")
+    for m in metrics:
+        root, _, rest = m.partition(".")
+        if root not in METRIC_KEYS:
+            raise InputError(
+                f"{path}: metrics: unknown metric {m!r}; known:"
+                f" {', '.join(sorted(METRIC_KEYS))}"
+            )
+        sub = METRIC_KEYS[root]
+        if sub is not None and ((not sub and rest) or (sub and rest.split(".")[0] not in sub)):
+            known = ", ".join(f"{root}.{k}" for k in sorted(sub)) or root
+            raise InputError(f"{path}: metrics: unknown metric {m!r}; known: {known}")
+    return tuple(metrics)
 
 
 def _override_sets(path: Path, data: dict[str, Any]) -> list[dict[str, Any]]:
@@ -227,7 +300,7 @@ def load_experiment(path: Path, quick: bool = False) -> Experiment:
             rid = run_id(seq, {**resolved, "sfm_config": sfm_config}, with_sfm)
             runs.append(RunSpec(seq, overrides, resolved, rid, with_sfm, sfm_config))
     swept = tuple(dict.fromkeys(k for r in runs for k in r.overrides))
-    metrics = tuple(data.get("metrics") or DEFAULT_METRICS)
+    metrics = _check_metrics(path, list(data.get("metrics") or DEFAULT_METRICS))
     plots = tuple(data.get("plots") or [{"x": k, "y": metrics[0]} for k in swept])
     for plot in plots:
         if not isinstance(plot, dict) or "x" not in plot or "y" not in plot:

@@ -151,6 +151,8 @@ def _frames(
             yield kind, payload
             if kind == "done":
                 break
+    except GeneratorExit:  # the consumer is done with the stream
+        raise
     except BaseException:
         proc.terminate()  # it may be blocked on a full queue
         raise

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from frontend.config import dump_yaml
-from frontend.datasets.atomic import atomic_dir, write_text_atomic
+from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic
 from frontend.datasets.tum import format_tum
 from frontend.geometry import quat_wxyz_from_matrix
 from frontend.types import Sequence, Trajectory
@@ -121,6 +121,7 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
         "num_keyframes": s.num_keyframes,
         "num_landmarks": s.num_landmarks,
         "dropped_frames": {k: v for k, v in f.frame_status.items() if k != "ok"},
+        "frames_without_imu": seq.frames_without_imu,
         "frontend_resets": f.num_resets,
         "recoveries": dict(s.recoveries),
         "num_recoveries": int(sum(s.recoveries.values())),
@@ -231,5 +232,5 @@ def write_run(
             json.dumps(dataclasses.asdict(result.frontend), indent=1),
         )
         write_report(tmp, seq, result, metrics)
-        write_text_atomic(tmp / "metrics.json", json.dumps(metrics, indent=1))
+        write_text_atomic(tmp / "metrics.json", json_text(metrics))
     return metrics

@@ -22,7 +22,7 @@ from typing import Any
 from tqdm import tqdm
 
 from frontend.config import StrEnum
-from frontend.datasets.atomic import write_text_atomic
+from frontend.datasets.atomic import json_text, write_text_atomic
 from frontend.paths import checked_name, inside
 
 from .experiments import Experiment, RunSpec, SequenceSpec
@@ -134,7 +134,7 @@ def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
         metrics["wall_s"] = time.perf_counter() - start
         write_text_atomic(
             out / "result.json",
-            json.dumps({"status": "done", "metrics": metrics}, indent=1),
+            json_text({"status": "done", "metrics": metrics}),
         )
         return {"status": "done", "metrics": metrics}
     except Exception as exc:  # one failed run must not stop the others: record it

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from frontend.errors import InputError
 
 from ..evaluation import Alignment, ate, rpe
 from ..trajectory_io import load_for_evaluation
@@ -53,7 +54,20 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_eval)
 
 
+def _check_numbers(args: argparse.Namespace) -> None:
+    if not args.max_diff >= 0:  # also NaN
+        raise InputError(f"--max-diff {args.max_diff:g}: must be >= 0 seconds")
+    for d in args.delta:
+        if not (d > 0 and d < float("inf")):
+            raise InputError(f"--delta {d:g}: segment lengths must be > 0 metres")
+
+
+def _row(name: str, stats: dict[str, float], keys: tuple[str, ...]) -> str:
+    return f"{name:22}" + "".join(f" {stats[k]:11.6g}" for k in keys)
+
+
 def run_eval(args: argparse.Namespace) -> int:
+    _check_numbers(args)
     gt, est = load_for_evaluation(args.gt), load_for_evaluation(args.est)
     align = Alignment(args.align)
     a = ate(gt, est, align, args.max_diff, args.interpolate_gt)
@@ -74,22 +88,14 @@ def run_eval(args: argparse.Namespace) -> int:
         + (f", scale {a.scale:.6f}" if align is Alignment.SIM3 else "")
     )
     keys = ("rmse", "mean", "median", "std", "min", "max", "sse")
-    print(f"{'metric':22}" + "".join(f"{k:>12}" for k in keys))
-    print(
-        f"{'ATE translation (m)':22}"
-        + "".join(f"{a.trans_stats[k]:12.6f}" for k in keys)
-    )
-    print(
-        f"{'ATE rotation (deg)':22}" + "".join(f"{a.rot_stats[k]:12.6f}" for k in keys)
-    )
+    print(f"{'metric':22}" + "".join(f" {k:>11}" for k in keys))
+    print(_row("ATE translation (m)", a.trans_stats, keys))
+    print(_row("ATE rotation (deg)", a.rot_stats, keys))
     for name, stats in rpe_m.items():
         if stats is not None:
-            print(
-                f"{'RPE ' + name + ' (m)':22}"
-                + "".join(f"{stats[k]:12.6f}" for k in keys)
-            )
+            print(_row(f"RPE {name} (m)", stats, keys))
     if args.json:
-        from frontend.datasets.atomic import write_text_atomic
+        from frontend.datasets.atomic import json_text, write_text_atomic
 
-        write_text_atomic(args.json, json.dumps(out, indent=1))
+        write_text_atomic(args.json, json_text(out))
     return 0

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
+from frontend.datasets.atomic import claim_output
 from frontend.errors import InputError
 
 from ..resources import CONFIGS_DIR
@@ -55,6 +57,9 @@ def run_experiment_command(args: argparse.Namespace) -> int:
 
     exp = load_experiment(args.file, quick=args.quick)  # validated before anything runs
     out = args.out or Path("experiments") / exp.name
+    if args.jobs < 1:
+        raise InputError(f"--jobs {args.jobs}: must be at least 1")
+    claim_output(out, overwrite=True)  # the lock only: one writer per experiment
     if out.exists() and any(out.iterdir()):
         if args.overwrite:
             shutil.rmtree(out)
@@ -63,11 +68,19 @@ def run_experiment_command(args: argparse.Namespace) -> int:
                 f"{out}: already exists; pass --resume to continue it or --overwrite"
                 " to restart"
             )
-    if args.jobs < 1:
-        raise InputError(f"--jobs {args.jobs}: must be at least 1")
     rows = run_experiment(
         exp, out, Executor(args.executor), args.jobs, args.address, args.resume
     )
-    failed = sum(r["status"] != "done" for r in rows)
-    print(f"wrote {out}: {len(rows)} runs ({failed} failed); see {out / 'results.md'}")
-    return 0
+    failed = [r for r in rows if r["status"] != "done"]
+    print(
+        f"wrote {out}: {len(rows)} runs ({len(failed)} failed); see"
+        f" {out / 'results.md'}"
+    )
+    for r in failed:
+        error = str(r.get("error", r["status"])).splitlines()[0]
+        print(
+            f"failed run {r['run_id']} ({r['sequence']}): {error};"
+            f" details in {out / 'runs' / r['run_id'] / 'error.json'}",
+            file=sys.stderr,
+        )
+    return 1 if failed else 0

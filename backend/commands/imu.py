@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from frontend.config import from_dict
+from frontend.errors import InputError
 from frontend.datasets.atomic import atomic_dir
 from frontend.datasets.imu_log import (
     AccelUnit,
@@ -72,6 +73,13 @@ def run_characterize(args: argparse.Namespace) -> int:
     from frontend.imu_noise.export import write_outputs
     from frontend.imu_noise.figures import write_figures
 
+    for flag, value in (
+        ("--rate", args.rate),
+        ("--accel-lsb-per-g", args.accel_lsb_per_g),
+        ("--gyro-lsb-per-dps", args.gyro_lsb_per_dps),
+    ):
+        if value is not None and not 0 < value < float("inf"):
+            raise InputError(f"{flag} {value:g}: must be a positive number")
     stem = args.log.name.split(".")[0]
     out_dir = args.out or Path(f"imu_noise_{stem}")
     check_output_dir(out_dir, args.overwrite)

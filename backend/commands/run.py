@@ -85,6 +85,30 @@ def resolve_noise(conf: PipelineConfig, seq_root: Path) -> ImuNoiseModel:
         raise InputError(
             f"{path}: missing {exc.args[0]}; or pass --set noise.device=NAME"
         ) from None
+    except (TypeError, ValueError) as exc:  # a non-numeric or out-of-range value
+        key = next(
+            (k for k in _NOISE_KEYS if not _is_number(data.get(k))), "a noise value"
+        )
+        raise InputError(
+            f"{path}: {key} must be a positive number ({exc}); or pass"
+            " --set noise.device=NAME"
+        ) from None
+
+
+_NOISE_KEYS = (
+    "rate_hz",
+    "accelerometer_noise_density",
+    "gyroscope_noise_density",
+    "accelerometer_random_walk",
+    "gyroscope_random_walk",
+)
+
+
+def _is_number(value: object) -> bool:
+    try:
+        return float(value) > 0  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
 
 
 def run_run(args: argparse.Namespace) -> int:

@@ -43,6 +43,7 @@ class OutputClaim:
     lock_path: Path
     lock_fd: int
     staging: Path  # .<name>.tmp-<pid>
+    created: list[Path]  # parent folders made by the claim, removed if left empty
 
     @property
     def work_dir(self) -> Path:
@@ -93,15 +94,21 @@ def claim_output(out_dir: Path, overwrite: bool) -> OutputClaim:
     out_dir = Path(os.path.abspath(out_dir))
     if str(out_dir) in _CLAIMS:
         return _CLAIMS[str(out_dir)]
+    created = [p for p in out_dir.parents if not p.exists()]
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     lock_path = out_dir.with_name(f".{out_dir.name}.lock")
-    fd = _lock(lock_path, out_dir)
+    try:
+        fd = _lock(lock_path, out_dir)
+    except BaseException:
+        _remove_empty(created)
+        raise
     claim = OutputClaim(
         out_dir,
         overwrite,
         lock_path,
         fd,
         out_dir.with_name(f".{out_dir.name}.tmp-{os.getpid()}"),
+        created,
     )
     try:
         if os.path.lexists(out_dir) and not overwrite:
@@ -116,10 +123,17 @@ def claim_output(out_dir: Path, overwrite: bool) -> OutputClaim:
     return claim
 
 
+def _remove_empty(folders: list[Path]) -> None:
+    for folder in folders:  # deepest first
+        with contextlib.suppress(OSError):
+            folder.rmdir()
+
+
 def _unlock(claim: OutputClaim) -> None:
     with contextlib.suppress(FileNotFoundError):
         os.unlink(claim.lock_path)
     os.close(claim.lock_fd)
+    _remove_empty(claim.created)
 
 
 def release(claim: OutputClaim) -> None:
@@ -132,7 +146,7 @@ def release(claim: OutputClaim) -> None:
 
 def release_all() -> None:
     """Release every claim of this process (the CLI does this on exit)."""
-    for claim in list(_CLAIMS.values()):
+    for claim in reversed(list(_CLAIMS.values())):  # a later one may sit inside
         release(claim)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import io
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -16,8 +17,16 @@ def open_text(path: Path) -> io.TextIOBase:
     """Open a text file, transparently decompressing `.gz`."""
     if not path.is_file():
         raise MissingInputError(f"{path}: file not found")
-    if path.suffix == ".gz":
-        return io.TextIOWrapper(gzip.open(path, "rb"), encoding="utf-8")
+    if path.suffix == ".gz":  # decompressed whole, so a damaged file fails here
+        try:
+            text = gzip.decompress(path.read_bytes()).decode("utf-8")
+        except (gzip.BadGzipFile, EOFError, zlib.error) as exc:
+            raise InputError(
+                f"{path}: not a complete gzip file ({exc}); re-copy or re-compress it"
+            ) from None
+        except UnicodeDecodeError as exc:
+            raise InputError(f"{path}: not a text file ({exc.reason})") from None
+        return io.StringIO(text)
     return open(path, encoding="utf-8")
 
 

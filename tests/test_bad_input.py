@@ -1,0 +1,369 @@
+"""A corpus of bad (and borderline) inputs over every command, run in-process.
+
+Each case either succeeds (and its output is checked) or ends with exactly one line
+`mobivio CMD: error: ...` naming the file or field, exit code 2, no traceback, and
+nothing new on disk. The inputs are built here from one tiny simulated sequence
+(2 s, 320x240), the shared real data and small generated files.
+
+Deliberately broken checks this catches (each verified once by reverting the fix):
+a `label: ../x` that writes outside the experiment (fails the containment cases), a
+T_BS with bottom row [0 0 1 1] accepted (exit 0), `smoother.lag_s: -1` accepted,
+a YAML alias bomb that is expanded (MemoryError or a minute of parsing).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from backend.cli import main
+
+from .conftest import SHARED_DATA
+
+BOMB = "\n".join(
+    ["a0: &a0 {x: 1, y: 2}"]
+    + [
+        f"a{i}: &a{i} {{" + ", ".join(f"k{j}: *a{i - 1}" for j in range(9)) + "}"
+        for i in range(1, 10)
+    ]
+    + ["smoother: *a9"]
+)
+
+
+def cli(argv: list[str], cwd: Path) -> tuple[int, str, str]:
+    """`mobivio ARGV` in this process: (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    old = Path.cwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main(argv)
+            except SystemExit as exc:  # argparse
+                code = int(exc.code or 0)
+    finally:
+        os.chdir(old)
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="session")
+def tiny_seq(tmp_path_factory) -> Path:
+    """2 s of hand-held mono at 30 Hz, 320x240, static start (built once)."""
+    root = tmp_path_factory.mktemp("corpus")
+    out = root / "seq"
+    code, _, err = cli(
+        [
+            "simulate",
+            str(out),
+            "--seed",
+            "2",
+            "--set",
+            "duration_s=2.0",
+            "--set",
+            "camera.width=320",
+            "--set",
+            "camera.height=240",
+            "--set",
+            "camera.intrinsics=[250, 250, 159.5, 119.5]",
+            "--set",
+            "motion.handheld.static_start_s=0.6",
+        ],
+        root,
+    )
+    assert code == 0, err
+    return out
+
+
+def copy_seq(src: Path, dst: Path) -> Path:
+    """A copy whose files can be edited; image folders are symlinked (read only)."""
+    for path in src.rglob("*"):
+        rel = path.relative_to(src)
+        if path.is_dir():
+            if path.name == "data" and path.parent.name.startswith("cam"):
+                (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+                (dst / rel).symlink_to(path)
+            continue
+        if any(p.name == "data" and p.parent.name.startswith("cam") for p in rel.parents):
+            continue
+        (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(path, dst / rel)
+    return dst
+
+
+def edit(path: Path, fn: Callable[[str], str]) -> None:
+    path.write_text(fn(path.read_text()))
+
+
+def rows(path: Path, fn: Callable[[list[str]], list[str]]) -> None:
+    lines = path.read_text().splitlines()
+    head = [ln for ln in lines if ln.startswith("#")]
+    data = [ln for ln in lines if not ln.startswith("#")]
+    path.write_text("\n".join(head + fn(data)) + "\n")
+
+
+def set_col(col: int, value: str, row: int | None = None):
+    def fn(data: list[str]) -> list[str]:
+        out = []
+        for i, ln in enumerate(data):
+            f = ln.split(",")
+            if row is None or i == row:
+                f[col] = value
+            out.append(",".join(f))
+        return out
+
+    return fn
+
+
+IMU = "mav0/imu0/data.csv"
+GT = "mav0/state_groundtruth_estimate0/data.csv"
+CAM = "mav0/cam0/sensor.yaml"
+CAMCSV = "mav0/cam0/data.csv"
+STATIC_LOG = "imu_static/mpu6050/static_100s_100Hz.csv"
+
+
+@dataclass(frozen=True)
+class Case:
+    id: str
+    build: Callable[[Path, Path], list[str]]  # (tiny sequence, case folder) -> argv
+    expect: str | None  # substring of the one-line error; None: must succeed
+
+
+def seq_case(id_: str, mutate: Callable[[Path], None], expect: str, cmd="info"):
+    """A mutated copy of the tiny sequence given to `cmd` (info loads and checks)."""
+
+    def build(src: Path, d: Path) -> list[str]:
+        seq = copy_seq(src, d / "seq")
+        mutate(seq)
+        if cmd == "run":
+            return ["run", str(seq), "--out", str(d / "out")]
+        return [cmd, str(seq)]
+
+    return Case(id_, build, expect)
+
+
+def run_set(id_: str, expect: str, *sets: str) -> Case:
+    def build(src: Path, d: Path) -> list[str]:
+        args = ["run", str(src), "--out", str(d / "out")]
+        for s in sets:
+            args += ["--set", s]
+        return args
+
+    return Case(id_, build, expect)
+
+
+def sim_set(id_: str, expect: str, *args: str) -> Case:
+    return Case(id_, lambda src, d: ["simulate", str(d / "out"), *args], expect)
+
+
+def with_file(name: str, text: str | bytes, argv: Callable[[Path, Path, Path], list]):
+    def build(src: Path, d: Path) -> list[str]:
+        f = d / name
+        if isinstance(text, bytes):
+            f.write_bytes(text)
+        else:
+            f.write_text(text)
+        return [str(a) for a in argv(src, d, f)]
+
+    return build
+
+
+def experiment(id_: str, text: str, expect: str, *extra: str) -> Case:
+    def argv(src, d, f):
+        return ["experiment", f, "--out", d / "out", *extra]
+
+    return Case(id_, with_file("exp.yaml", text.replace("SEQ", "{SEQ}"), argv), expect)
+
+
+def tum_of(src: Path, path: Path, fn=None) -> Path:
+    """The tiny sequence's ground truth as a TUM file (optionally edited)."""
+    data = np.loadtxt(src / GT, delimiter=",", comments="#")
+    t = data[:, 0] * 1e-9
+    rows_ = np.column_stack([t, data[:, 1:4], data[:, [5, 6, 7, 4]]])
+    if fn is not None:
+        rows_ = fn(rows_)
+    np.savetxt(path, rows_, fmt="%.9f")
+    return path
+
+
+def eval_case(id_: str, expect: str | None, fn=None, *extra: str) -> Case:
+    def build(src: Path, d: Path) -> list[str]:
+        est = tum_of(src, d / "est.txt", fn)
+        return ["eval", str(src / GT), str(est), *extra]
+
+    return Case(id_, build, expect)
+
+
+def log_case(id_: str, content: bytes | None, expect: str, *extra: str) -> Case:
+    def build(src: Path, d: Path) -> list[str]:
+        if content is None:
+            log = SHARED_DATA / STATIC_LOG
+            if not log.exists():
+                pytest.skip(f"real data not available: {log}")
+        else:
+            log = d / "log.csv.gz"
+            log.write_bytes(content)
+        return ["imu", "characterize", str(log), "--out", str(d / "out"), *extra]
+
+    return Case(id_, build, expect)
+
+
+def _gz_truncated() -> bytes:
+    import gzip
+
+    text = "".join(f"{i * 10**7},0,0,0,0,0,9.81\n" for i in range(2000))
+    return gzip.compress(text.encode())[:300]
+
+
+def _remove_device(seq: Path) -> None:
+    (seq / "device.yaml").unlink()
+
+
+CASES: list[Case] = [
+    # --- sequence folders, checked at load (`info` loads like `run` does)
+    Case("missing-folder", lambda s, d: ["info", str(d / "nope")], "not found"),
+    seq_case("no-imu0", lambda q: shutil.rmtree(q / "mav0/imu0"), "mav0/imu0"),
+    seq_case("imu-binary", lambda q: (q / IMU).write_bytes(b"\x00\xff" * 99), "data.csv"),
+    seq_case("imu-short-row", lambda q: rows(q / IMU, lambda r: r[:5] + ["1,2"]), "line"),
+    seq_case("imu-nan", lambda q: rows(q / IMU, set_col(4, "nan", 3)), "NaN"),
+    seq_case("imu-1e300", lambda q: rows(q / IMU, set_col(4, "1e300", 3)), "accel"),
+    seq_case("imu-inf", lambda q: rows(q / IMU, set_col(1, "inf", 3)), "infinite"),
+    seq_case("imu-negative-t", lambda q: rows(q / IMU, lambda r: ["-5" + r[0][r[0].index(","):]] + r[1:]), "negative"),
+    seq_case("imu-unsorted", lambda q: rows(q / IMU, lambda r: [r[1], r[0], *r[2:]]), "not increasing"),
+    seq_case("imu-one-sample", lambda q: rows(q / IMU, lambda r: r[:1]), "1 sample"),
+    seq_case("imu-after-images", lambda q: rows(q / IMU, lambda r: [str(int(x.split(",")[0]) + 10**10) + x[x.index(","):] for x in r]), "covers 0"),
+    seq_case("imu-empty", lambda q: rows(q / IMU, lambda r: []), "no data rows"),
+    seq_case("tbs-bottom-row", lambda q: edit(q / CAM, lambda t: t.replace("0, 0, 0, 1]", "0, 0, 1, 1]")), "bottom row"),
+    seq_case("tbs-nan", lambda q: edit(q / CAM, lambda t: t.replace("data: [1,", "data: [.nan,")), "T_BS"),
+    seq_case("tbs-15-numbers", lambda q: edit(q / CAM, lambda t: t.replace("data: [1, ", "data: [")), "16 numbers"),
+    seq_case("tbs-not-rotation", lambda q: edit(q / CAM, lambda t: t.replace("data: [1, ", "data: [2, ")), "rotation"),
+    seq_case("resolution-wrong", lambda q: edit(q / CAM, lambda t: t.replace("[320, 240]", "[640, 480]")), "resolution"),
+    seq_case("intrinsics-nan", lambda q: edit(q / CAM, lambda t: t.replace("intrinsics: [250", "intrinsics: [.nan")), "finite"),
+    seq_case("focal-negative", lambda q: edit(q / CAM, lambda t: t.replace("intrinsics: [250", "intrinsics: [-250")), "focal"),
+    seq_case("no-intrinsics", lambda q: edit(q / CAM, lambda t: t.replace("intrinsics:", "intrinsix:")), "intrinsics"),
+    seq_case("sensor-yaml-bomb", lambda q: (q / CAM).write_text(BOMB), "aliases"),
+    seq_case("sensor-yaml-binary", lambda q: (q / CAM).write_bytes(b"\x89PNG\x00\xff\xfe"), "sensor.yaml"),
+    seq_case("sensor-yaml-broken", lambda q: edit(q / CAM, lambda t: t + "\nresolution: [1, 2\n"), "line"),
+    seq_case("image-name-dotdot", lambda q: rows(q / CAMCSV, lambda r: [r[0].split(",")[0] + ",../../evil.png", *r[1:]]), "line"),
+    seq_case("image-name-absolute", lambda q: rows(q / CAMCSV, lambda r: [r[0].split(",")[0] + ",/etc/passwd", *r[1:]]), "plain"),
+    seq_case("image-csv-3-columns", lambda q: rows(q / CAMCSV, lambda r: [r[0] + ",x", *r[1:]]), "timestamp_ns,filename"),
+    seq_case("gt-zero-quaternion", lambda q: rows(q / GT, set_col(4, "0", 2) if False else (lambda r: [",".join(f if not 4 <= i <= 7 else "0" for i, f in enumerate(x.split(","))) if k == 2 else x for k, x in enumerate(r)])), "quaternion"),
+    seq_case("gt-5-columns", lambda q: rows(q / GT, lambda r: [",".join(x.split(",")[:5]) for x in r]), "columns"),
+    seq_case("gt-nan", lambda q: rows(q / GT, set_col(2, "nan", 4)), "NaN"),
+    # --- run: configuration
+    run_set("lag-negative", "lag_s", "smoother.lag_s=-1"),
+    run_set("lag-nan", "lag_s", "smoother.lag_s=.nan"),
+    run_set("lag-string", "lag_s", "smoother.lag_s=abc"),
+    run_set("block-size-0", "block_size", "frontend.detector.block_size=0"),
+    run_set("max-features-1e12", "max_features", "frontend.detector.max_features=1000000000000"),
+    run_set("max-features-float", "max_features", "frontend.detector.max_features=1.0e12"),
+    run_set("set-conflict", "smoother", "smoother=3", "smoother.lag_s=1"),
+    run_set("set-conflict-reversed", "smoother", "smoother.lag_s=1", "smoother=3"),
+    run_set("set-unknown-key", "smootherr", "smootherr.lag_s=1"),
+    run_set("set-no-equals", "KEY=VALUE", "smoother.lag_s"),
+    run_set("set-empty-part", "empty part", "smoother..lag_s=1"),
+    run_set("set-bomb-value", "not valid YAML", "smoother.lag_s=[1, 2"),
+    run_set("unknown-device", "device", "noise.device=no_such_device"),
+    run_set("inflation-zero", "inflation", "noise.inflation=0"),
+    run_set("min-over-max", "min_interval_s", "frontend.keyframes.min_interval_s=2", "frontend.keyframes.max_interval_s=1"),
+    run_set("confidence-1", "confidence", "frontend.outliers.confidence=1"),
+    run_set("start-after-end", "start_s", "start_s=100"),
+    Case("config-bomb", with_file("c.yaml", BOMB, lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"]), "aliases"),
+    Case("config-binary", with_file("c.yaml", b"\x00\x01\xff" * 50, lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"]), "c.yaml"),
+    Case("config-list", with_file("c.yaml", "- 1\n- 2\n", lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"]), "mapping"),
+    Case("config-missing", lambda s, d: ["run", str(s), "--config", str(d / "no.yaml"), "--out", str(d / "out")], "not found"),
+    Case("config-multiline-error", with_file("c.yaml", "smoother:\n  lag_s: [1,\n", lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"]), "line"),
+    seq_case("imu-sensor-yaml-noise-text", lambda q: (_remove_device(q), edit(q / "mav0/imu0/sensor.yaml", lambda t: t.replace("gyroscope_noise_density: ", "gyroscope_noise_density: abc #")))[-1], "gyroscope_noise_density", cmd="run"),
+    seq_case("imu-sensor-yaml-noise-missing", lambda q: (_remove_device(q), edit(q / "mav0/imu0/sensor.yaml", lambda t: t.replace("gyroscope_random_walk", "gyro_rw")))[-1], "gyroscope_random_walk", cmd="run"),
+    seq_case("run-resolution-wrong", lambda q: edit(q / CAM, lambda t: t.replace("[320, 240]", "[640, 480]")), "resolution", cmd="run"),
+    Case("run-same-names", lambda s, d: ["run", str(s), str(copy_seq(s, d / "x" / s.name)), "--out", str(d / "out")], "same name"),
+    Case("run-second-bad", lambda s, d: ["run", str(s), str(d / "nope"), "--out", str(d / "out")], "not found"),
+    # --- simulate
+    sim_set("sim-duration-negative", "duration_s", "--set", "duration_s=-4"),
+    sim_set("sim-rate-zero", "rate_hz", "--set", "camera.rate_hz=0"),
+    sim_set("sim-seed-negative", "seed", "--seed", "-1"),
+    sim_set("sim-imu-rate-nan", "rate_hz", "--set", "imu.rate_hz=.nan"),
+    sim_set("sim-width-huge", "width", "--set", "camera.width=100000"),
+    sim_set("sim-ambient", "ambient", "--set", "scene.ambient=2"),
+    sim_set("sim-unknown-key", "durationn_s", "--set", "durationn_s=3"),
+    sim_set("sim-unknown-preset", "preset", "--preset", "no_such_preset"),
+    sim_set("sim-conflict", "motion", "--set", "motion=3", "--set", "motion.start_s=1"),
+    Case("sim-config-bomb", with_file("c.yaml", BOMB.replace("smoother", "scene"), lambda s, d, f: ["simulate", d / "out", "--config", f]), "aliases"),
+    Case("sim-out-exists", lambda s, d: ["simulate", str(s)], "already exists"),
+    # --- eval
+    eval_case("eval-identity", None),
+    eval_case("eval-no-overlap", "no time stamps match", lambda r: np.column_stack([r[:, 0] + 1e4, r[:, 1:]])),
+    eval_case("eval-static", "static", lambda r: np.column_stack([r[:, :1], np.zeros_like(r[:, 1:4]), r[:, 4:]])),
+    eval_case("eval-zero-quaternion", "quaternion", lambda r: np.where(np.arange(len(r))[:, None] == 3, np.r_[r[3, :4], 0, 0, 0, 0], r)),
+    eval_case("eval-delta-negative", "--delta", None, "--delta", "-1"),
+    eval_case("eval-delta-zero", "--delta", None, "--delta", "0"),
+    eval_case("eval-max-diff-negative", "--max-diff", None, "--max-diff", "-1"),
+    Case("eval-missing", lambda s, d: ["eval", str(d / "gt.txt"), str(d / "est.txt")], "not found"),
+    # --- imu characterize
+    log_case("log-gz-binary", b"\x1f\x8b\x08\x00garbage" * 10, "log.csv.gz"),
+    log_case("log-gz-truncated", _gz_truncated(), "log.csv.gz"),
+    log_case("log-block-size-0", None, "block_size", "--set", "block_size=0"),
+    log_case("log-rate-zero", None, "--rate", "--rate", "0"),
+    log_case("log-lsb-negative", None, "--accel-lsb-per-g", "--accel-lsb-per-g", "-1"),
+    Case("log-missing", lambda s, d: ["imu", "characterize", str(d / "no.csv"), "--out", str(d / "out")], "not found"),
+    # --- track, sfm, compare
+    Case("track-bad-window", lambda s, d: ["track", str(s), "--out", str(d / "out"), "--set", "klt.window_px=1"], "window_px"),
+    Case("track-missing", lambda s, d: ["track", str(d / "nope"), "--out", str(d / "out")], "not found"),
+    Case("sfm-camera-5", lambda s, d: ["sfm", str(s), "--out", str(d / "out"), "--set", "camera=5"], "camera"),
+    Case("sfm-missing", lambda s, d: ["sfm", str(d / "nope"), "--out", str(d / "out")], "not found"),
+    Case("compare-missing", lambda s, d: ["compare", str(d / "a"), str(d / "b"), "--out", str(d / "out")], "a"),
+    # --- experiment: names from the file stay inside the output folder
+    experiment("exp-name-dotdot", "name: ../../evil\nsequences: [{path: SEQ}]\n", "name", "--overwrite"),
+    Case("exp-name-absolute", with_file("exp.yaml", "name: /tmp/evil\nsequences: [{path: SEQ}]\n", lambda s, d, f: ["experiment", f]), "name"),
+    experiment("exp-label-dotdot", "sequences: [{simulate: {preset: tablet}, label: ../../evil}]\n", "label"),
+    experiment("exp-label-slash", "sequences: [{simulate: {preset: tablet}, label: a/b}]\n", "label"),
+    experiment("exp-label-absolute", "sequences: [{simulate: {preset: tablet}, label: /tmp/x}]\n", "label"),
+    experiment("exp-sim-set-unknown", "sequences: [{simulate: {preset: tablet, set: {durationn_s: 2}}}]\n", "durationn_s"),
+    experiment("exp-sim-set-range", "sequences: [{simulate: {preset: tablet, set: {duration_s: -1}}}]\n", "duration_s"),
+    experiment("exp-sim-seed", "sequences: [{simulate: {preset: tablet, seed: -1}}]\n", "seed"),
+    experiment("exp-metric-unknown", "sequences: [{simulate: {preset: tablet}}]\nmetrics: [ate.rmse]\n", "ate.rmse"),
+    experiment("exp-metric-root", "sequences: [{simulate: {preset: tablet}}]\nmetrics: [atee.rmse_m]\n", "atee"),
+    experiment("exp-grid-range", "sequences: [{simulate: {preset: tablet}}]\ngrid: {smoother.lag_s: [1, -1]}\n", "lag_s"),
+    experiment("exp-bomb", BOMB.replace("smoother", "base"), "aliases"),
+    experiment("exp-jobs-0", "sequences: [{simulate: {preset: tablet}}]\n", "--jobs", "--jobs", "0"),
+    experiment("exp-not-mapping", "- 1\n", "mapping"),
+]
+
+
+def _snapshot(d: Path) -> set[str]:
+    return {str(p.relative_to(d)) for p in d.rglob("*")}
+
+
+def _fill(case: Case, src: Path, d: Path) -> list[str]:
+    argv = case.build(src, d)
+    return [a.replace("{SEQ}", str(src)) for a in argv]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_bad_input(case: Case, tiny_seq: Path, tmp_path: Path) -> None:
+    """One line naming the field, exit 2, no traceback, nothing left behind."""
+    exp_file = tmp_path / "exp.yaml"
+    argv = _fill(case, tiny_seq, tmp_path)
+    if exp_file.exists():
+        exp_file.write_text(exp_file.read_text().replace("{SEQ}", str(tiny_seq)))
+    before = _snapshot(tmp_path)
+    seq_before = _snapshot(tiny_seq)
+    code, out, err = cli(argv, tmp_path)
+    assert "Traceback" not in err
+    if case.expect is None:
+        assert code == 0, err
+        return
+    errors = [ln for ln in err.splitlines() if ": error: " in ln]
+    assert code == 2, (code, err)
+    assert len(errors) == 1 and err.strip().splitlines()[-1] == errors[0], err
+    assert case.expect in errors[0], errors[0]
+    assert _snapshot(tmp_path) == before, "left files behind"
+    assert _snapshot(tiny_seq) == seq_before
+    assert not (tmp_path.parent / "evil").exists()
