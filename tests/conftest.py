@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -64,4 +67,50 @@ def sim_stereo_seq(tmp_path_factory) -> Path:
         "motion.handheld.static_start_s=0.2",
     )
     assert result.returncode == 0, result.stderr
+    return out
+
+
+def cli(argv: list[str], cwd: Path) -> tuple[int, str, str]:
+    """`mobivio ARGV` in this process: (exit code, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    old = Path.cwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                from backend.cli import main
+
+                code = main(argv)
+            except SystemExit as exc:  # argparse
+                code = int(exc.code or 0)
+    finally:
+        os.chdir(old)
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="session")
+def tiny_seq(tmp_path_factory) -> Path:
+    """2 s of hand-held mono at 30 Hz, 320x240, static start (built once)."""
+    root = tmp_path_factory.mktemp("corpus")
+    out = root / "seq"
+    code, _, err = cli(
+        [
+            "simulate",
+            str(out),
+            "--seed",
+            "2",
+            "--set",
+            "duration_s=2.0",
+            "--set",
+            "camera.width=320",
+            "--set",
+            "camera.height=240",
+            "--set",
+            "camera.intrinsics=[250, 250, 159.5, 119.5]",
+            "--set",
+            "motion.handheld.static_start_s=0.6",
+        ],
+        root,
+    )
+    assert code == 0, err
     return out

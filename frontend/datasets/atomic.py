@@ -12,6 +12,7 @@ folder that appeared after the claim is replaced only if the claim allowed it
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import errno
 import fcntl
@@ -54,6 +55,7 @@ class OutputClaim:
 
 
 _CLAIMS: dict[str, OutputClaim] = {}
+atexit.register(lambda: release_all())  # a process that ends normally leaves no lock
 
 
 def _lock(lock_path: Path, out_dir: Path) -> int:
