@@ -161,6 +161,7 @@ RANGES: dict[str, Range] = {
     "CameraSimConfig.intrinsics": between(-1e5, 1e5),
     "CameraSimConfig.distortion_coeffs": between(-10, 10),
     "CameraSimConfig.body_from_cam": between(-1e3, 1e3),
+    "CameraSimConfig.body_from_cam1": between(-1e3, 1e3),
     "CameraSimConfig.baseline_m": pos(100),
     "CameraSimConfig.time_offset_s": between(-1, 1),
     "SceneConfig.room_size_m": pos(1000),
