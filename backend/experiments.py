@@ -228,7 +228,9 @@ def _check_metrics(path: Path, metrics: Any) -> tuple[str, ...]:
                 f" {', '.join(sorted(METRIC_KEYS))}"
             )
         sub = METRIC_KEYS[root]
-        if sub is not None and ((not sub and rest) or (sub and rest.split(".")[0] not in sub)):
+        if sub is not None and (
+            (not sub and rest) or (sub and rest.split(".")[0] not in sub)
+        ):
             known = ", ".join(f"{root}.{k}" for k in sorted(sub)) or root
             raise InputError(f"{path}: metrics: unknown metric {m!r}; known: {known}")
     return tuple(metrics)

@@ -22,8 +22,14 @@ from typing import Any
 from tqdm import tqdm
 
 from frontend.config import StrEnum
-from frontend.datasets.atomic import json_text, write_text_atomic
+from frontend.datasets.atomic import (
+    claim_output,
+    json_text,
+    release,
+    write_text_atomic,
+)
 from frontend.paths import checked_name, inside
+from frontend.process import die_with_parent
 
 from .experiments import Experiment, RunSpec, SequenceSpec
 
@@ -101,12 +107,13 @@ def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
         conf = from_dict(PipelineConfig, run.config)
         seq = load_sequence(Path(seq_dir))
         vio_dir = out / "vio" if run.with_sfm else out
-        metrics = write_run(
-            vio_dir,
-            conf,
-            seq,
-            run_pipeline(conf, seq, resolve_noise(conf, Path(seq_dir))),
-        )
+        claim = claim_output(vio_dir, overwrite=True)  # temporaries beside the run
+        try:
+            noise = resolve_noise(conf, Path(seq_dir))
+            result = run_pipeline(conf, seq, noise, work_dir=claim.work_dir)
+            metrics = write_run(vio_dir, conf, seq, result)
+        finally:
+            release(claim)
         if run.with_sfm:
             from frontend.config import from_dict as build
 
@@ -202,7 +209,12 @@ def _local_run(runs: list[tuple[RunSpec, str, str]], jobs: int):
     spawn = multiprocessing.get_context("spawn")  # fresh interpreters see the env
     with (
         _one_math_thread_per_process(),
-        ProcessPoolExecutor(max_workers=jobs, mp_context=spawn) as pool,
+        ProcessPoolExecutor(
+            max_workers=jobs,
+            mp_context=spawn,
+            initializer=die_with_parent,  # no orphan workers after kill -9
+            initargs=(os.getpid(),),
+        ) as pool,
     ):
         futures = {pool.submit(execute_run, *r): r for r in runs}
         for fut in as_completed(futures):

@@ -201,7 +201,9 @@ def check_value(cls_name: str, name: str, value: Any, where: str) -> None:
             raise InputError(f"{where}: {x} is not a finite number")
         rng = RANGES.get(f"{cls_name}.{name}")
         if rng is not None and not rng.holds(x):
-            raise InputError(f"{where}: {x:g} is out of range; use a value {rng.text()}")
+            raise InputError(
+                f"{where}: {x:g} is out of range; use a value {rng.text()}"
+            )
 
 
 def check_order(cls_name: str, values: dict[str, Any], where: str) -> None:

@@ -36,7 +36,7 @@ def _check_shape(name: str, array: np.ndarray, shape: tuple[int | None, ...]) ->
 
 
 MAX_ACCEL_M_S2 = 1e4
-"""Largest plausible specific force (about 1000 g), m/s^2: beyond it a log is garbage."""
+"""Largest plausible specific force (about 1000 g), m/s^2: beyond, a log is garbage."""
 MAX_GYRO_RAD_S = 1e3
 """Largest plausible angular rate, rad/s."""
 

@@ -42,7 +42,9 @@ def copy_seq(src: Path, dst: Path) -> Path:
                 (dst / rel).parent.mkdir(parents=True, exist_ok=True)
                 (dst / rel).symlink_to(path)
             continue
-        if any(p.name == "data" and p.parent.name.startswith("cam") for p in rel.parents):
+        if any(
+            p.name == "data" and p.parent.name.startswith("cam") for p in rel.parents
+        ):
             continue
         (dst / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(path, dst / rel)
@@ -181,40 +183,157 @@ CASES: list[Case] = [
     # --- sequence folders, checked at load (`info` loads like `run` does)
     Case("missing-folder", lambda s, d: ["info", str(d / "nope")], "not found"),
     seq_case("no-imu0", lambda q: shutil.rmtree(q / "mav0/imu0"), "mav0/imu0"),
-    seq_case("imu-binary", lambda q: (q / IMU).write_bytes(b"\x00\xff" * 99), "data.csv"),
-    seq_case("imu-short-row", lambda q: rows(q / IMU, lambda r: r[:5] + ["1,2"]), "line"),
+    seq_case(
+        "imu-binary", lambda q: (q / IMU).write_bytes(b"\x00\xff" * 99), "data.csv"
+    ),
+    seq_case(
+        "imu-short-row", lambda q: rows(q / IMU, lambda r: r[:5] + ["1,2"]), "line"
+    ),
     seq_case("imu-nan", lambda q: rows(q / IMU, set_col(4, "nan", 3)), "NaN"),
     seq_case("imu-1e300", lambda q: rows(q / IMU, set_col(4, "1e300", 3)), "accel"),
     seq_case("imu-inf", lambda q: rows(q / IMU, set_col(1, "inf", 3)), "infinite"),
-    seq_case("imu-negative-t", lambda q: rows(q / IMU, lambda r: ["-5" + r[0][r[0].index(","):]] + r[1:]), "negative"),
-    seq_case("imu-unsorted", lambda q: rows(q / IMU, lambda r: [r[1], r[0], *r[2:]]), "not increasing"),
+    seq_case(
+        "imu-negative-t",
+        lambda q: rows(q / IMU, lambda r: ["-5" + r[0][r[0].index(",") :]] + r[1:]),
+        "negative",
+    ),
+    seq_case(
+        "imu-unsorted",
+        lambda q: rows(q / IMU, lambda r: [r[1], r[0], *r[2:]]),
+        "not increasing",
+    ),
     seq_case("imu-one-sample", lambda q: rows(q / IMU, lambda r: r[:1]), "1 sample"),
-    seq_case("imu-after-images", lambda q: rows(q / IMU, lambda r: [str(int(x.split(",")[0]) + 10**10) + x[x.index(","):] for x in r]), "covers 0"),
+    seq_case(
+        "imu-after-images",
+        lambda q: rows(
+            q / IMU,
+            lambda r: [
+                str(int(x.split(",")[0]) + 10**10) + x[x.index(",") :] for x in r
+            ],
+        ),
+        "covers 0",
+    ),
+    seq_case(
+        "imu-all-zero",
+        lambda q: rows(
+            q / IMU, lambda r: [x.split(",")[0] + ",0,0,0,0,0,0" for x in r]
+        ),
+        "zero",
+    ),
     seq_case("imu-empty", lambda q: rows(q / IMU, lambda r: []), "no data rows"),
-    seq_case("tbs-bottom-row", lambda q: edit(q / CAM, lambda t: t.replace("0, 0, 0, 1]", "0, 0, 1, 1]")), "bottom row"),
-    seq_case("tbs-nan", lambda q: edit(q / CAM, lambda t: t.replace("data: [1,", "data: [.nan,")), "T_BS"),
-    seq_case("tbs-15-numbers", lambda q: edit(q / CAM, lambda t: t.replace("data: [1, ", "data: [")), "16 numbers"),
-    seq_case("tbs-not-rotation", lambda q: edit(q / CAM, lambda t: t.replace("data: [1, ", "data: [2, ")), "rotation"),
-    seq_case("resolution-wrong", lambda q: edit(q / CAM, lambda t: t.replace("[320, 240]", "[640, 480]")), "resolution"),
-    seq_case("intrinsics-nan", lambda q: edit(q / CAM, lambda t: t.replace("intrinsics: [250", "intrinsics: [.nan")), "finite"),
-    seq_case("focal-negative", lambda q: edit(q / CAM, lambda t: t.replace("intrinsics: [250", "intrinsics: [-250")), "focal"),
-    seq_case("no-intrinsics", lambda q: edit(q / CAM, lambda t: t.replace("intrinsics:", "intrinsix:")), "intrinsics"),
+    seq_case(
+        "tbs-bottom-row",
+        lambda q: edit(q / CAM, lambda t: t.replace("0, 0, 0, 1]", "0, 0, 1, 1]")),
+        "bottom row",
+    ),
+    seq_case(
+        "tbs-nan",
+        lambda q: edit(q / CAM, lambda t: t.replace("data: [1,", "data: [.nan,")),
+        "T_BS",
+    ),
+    seq_case(
+        "tbs-15-numbers",
+        lambda q: edit(q / CAM, lambda t: t.replace("data: [1, ", "data: [")),
+        "16 numbers",
+    ),
+    seq_case(
+        "tbs-not-rotation",
+        lambda q: edit(q / CAM, lambda t: t.replace("data: [1, ", "data: [2, ")),
+        "rotation",
+    ),
+    seq_case(
+        "resolution-wrong",
+        lambda q: edit(q / CAM, lambda t: t.replace("[320, 240]", "[640, 480]")),
+        "resolution",
+    ),
+    seq_case(
+        "intrinsics-nan",
+        lambda q: edit(
+            q / CAM, lambda t: t.replace("intrinsics: [250", "intrinsics: [.nan")
+        ),
+        "finite",
+    ),
+    seq_case(
+        "focal-negative",
+        lambda q: edit(
+            q / CAM, lambda t: t.replace("intrinsics: [250", "intrinsics: [-250")
+        ),
+        "focal",
+    ),
+    seq_case(
+        "no-intrinsics",
+        lambda q: edit(q / CAM, lambda t: t.replace("intrinsics:", "intrinsix:")),
+        "intrinsics",
+    ),
     seq_case("sensor-yaml-bomb", lambda q: (q / CAM).write_text(BOMB), "aliases"),
-    seq_case("sensor-yaml-binary", lambda q: (q / CAM).write_bytes(b"\x89PNG\x00\xff\xfe"), "sensor.yaml"),
-    seq_case("sensor-yaml-broken", lambda q: edit(q / CAM, lambda t: t + "\nresolution: [1, 2\n"), "line"),
-    seq_case("image-name-dotdot", lambda q: rows(q / CAMCSV, lambda r: [r[0].split(",")[0] + ",../../evil.png", *r[1:]]), "line"),
-    seq_case("image-name-absolute", lambda q: rows(q / CAMCSV, lambda r: [r[0].split(",")[0] + ",/etc/passwd", *r[1:]]), "plain"),
-    seq_case("image-csv-3-columns", lambda q: rows(q / CAMCSV, lambda r: [r[0] + ",x", *r[1:]]), "timestamp_ns,filename"),
-    seq_case("gt-zero-quaternion", lambda q: rows(q / GT, set_col(4, "0", 2) if False else (lambda r: [",".join(f if not 4 <= i <= 7 else "0" for i, f in enumerate(x.split(","))) if k == 2 else x for k, x in enumerate(r)])), "quaternion"),
-    seq_case("gt-5-columns", lambda q: rows(q / GT, lambda r: [",".join(x.split(",")[:5]) for x in r]), "columns"),
+    seq_case(
+        "sensor-yaml-binary",
+        lambda q: (q / CAM).write_bytes(b"\x89PNG\x00\xff\xfe"),
+        "sensor.yaml",
+    ),
+    seq_case(
+        "sensor-yaml-broken",
+        lambda q: edit(q / CAM, lambda t: t + "\nresolution: [1, 2\n"),
+        "line",
+    ),
+    seq_case(
+        "image-name-dotdot",
+        lambda q: rows(
+            q / CAMCSV, lambda r: [r[0].split(",")[0] + ",../../evil.png", *r[1:]]
+        ),
+        "line",
+    ),
+    seq_case(
+        "image-name-absolute",
+        lambda q: rows(
+            q / CAMCSV, lambda r: [r[0].split(",")[0] + ",/etc/passwd", *r[1:]]
+        ),
+        "plain",
+    ),
+    seq_case(
+        "image-csv-3-columns",
+        lambda q: rows(q / CAMCSV, lambda r: [r[0] + ",x", *r[1:]]),
+        "timestamp_ns,filename",
+    ),
+    seq_case(
+        "gt-zero-quaternion",
+        lambda q: rows(
+            q / GT,
+            set_col(4, "0", 2)
+            if False
+            else (
+                lambda r: [
+                    ",".join(
+                        f if not 4 <= i <= 7 else "0"
+                        for i, f in enumerate(x.split(","))
+                    )
+                    if k == 2
+                    else x
+                    for k, x in enumerate(r)
+                ]
+            ),
+        ),
+        "quaternion",
+    ),
+    seq_case(
+        "gt-5-columns",
+        lambda q: rows(q / GT, lambda r: [",".join(x.split(",")[:5]) for x in r]),
+        "columns",
+    ),
     seq_case("gt-nan", lambda q: rows(q / GT, set_col(2, "nan", 4)), "NaN"),
     # --- run: configuration
     run_set("lag-negative", "lag_s", "smoother.lag_s=-1"),
     run_set("lag-nan", "lag_s", "smoother.lag_s=.nan"),
     run_set("lag-string", "lag_s", "smoother.lag_s=abc"),
     run_set("block-size-0", "block_size", "frontend.detector.block_size=0"),
-    run_set("max-features-1e12", "max_features", "frontend.detector.max_features=1000000000000"),
-    run_set("max-features-float", "max_features", "frontend.detector.max_features=1.0e12"),
+    run_set(
+        "max-features-1e12",
+        "max_features",
+        "frontend.detector.max_features=1000000000000",
+    ),
+    run_set(
+        "max-features-float", "max_features", "frontend.detector.max_features=1.0e12"
+    ),
     run_set("set-conflict", "smoother", "smoother=3", "smoother.lag_s=1"),
     run_set("set-conflict-reversed", "smoother", "smoother.lag_s=1", "smoother=3"),
     run_set("set-unknown-key", "smootherr", "smootherr.lag_s=1"),
@@ -223,19 +342,110 @@ CASES: list[Case] = [
     run_set("set-bomb-value", "not valid YAML", "smoother.lag_s=[1, 2"),
     run_set("unknown-device", "device", "noise.device=no_such_device"),
     run_set("inflation-zero", "inflation", "noise.inflation=0"),
-    run_set("min-over-max", "min_interval_s", "frontend.keyframes.min_interval_s=2", "frontend.keyframes.max_interval_s=1"),
+    run_set(
+        "min-over-max",
+        "min_interval_s",
+        "frontend.keyframes.min_interval_s=2",
+        "frontend.keyframes.max_interval_s=1",
+    ),
     run_set("confidence-1", "confidence", "frontend.outliers.confidence=1"),
     run_set("start-after-end", "start_s", "start_s=100"),
-    Case("config-bomb", with_file("c.yaml", BOMB, lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"]), "aliases"),
-    Case("config-binary", with_file("c.yaml", b"\x00\x01\xff" * 50, lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"]), "c.yaml"),
-    Case("config-list", with_file("c.yaml", "- 1\n- 2\n", lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"]), "mapping"),
-    Case("config-missing", lambda s, d: ["run", str(s), "--config", str(d / "no.yaml"), "--out", str(d / "out")], "not found"),
-    Case("config-multiline-error", with_file("c.yaml", "smoother:\n  lag_s: [1,\n", lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"]), "line"),
-    seq_case("imu-sensor-yaml-noise-text", lambda q: (_remove_device(q), edit(q / "mav0/imu0/sensor.yaml", lambda t: t.replace("gyroscope_noise_density: ", "gyroscope_noise_density: abc #")))[-1], "gyroscope_noise_density", cmd="run"),
-    seq_case("imu-sensor-yaml-noise-missing", lambda q: (_remove_device(q), edit(q / "mav0/imu0/sensor.yaml", lambda t: t.replace("gyroscope_random_walk", "gyro_rw")))[-1], "gyroscope_random_walk", cmd="run"),
-    seq_case("run-resolution-wrong", lambda q: edit(q / CAM, lambda t: t.replace("[320, 240]", "[640, 480]")), "resolution", cmd="run"),
-    Case("run-same-names", lambda s, d: ["run", str(s), str(copy_seq(s, d / "x" / s.name)), "--out", str(d / "out")], "same name"),
-    Case("run-second-bad", lambda s, d: ["run", str(s), str(d / "nope"), "--out", str(d / "out")], "not found"),
+    Case(
+        "config-bomb",
+        with_file(
+            "c.yaml",
+            BOMB,
+            lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"],
+        ),
+        "aliases",
+    ),
+    Case(
+        "config-binary",
+        with_file(
+            "c.yaml",
+            b"\x00\x01\xff" * 50,
+            lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"],
+        ),
+        "c.yaml",
+    ),
+    Case(
+        "config-list",
+        with_file(
+            "c.yaml",
+            "- 1\n- 2\n",
+            lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"],
+        ),
+        "mapping",
+    ),
+    Case(
+        "config-missing",
+        lambda s, d: [
+            "run",
+            str(s),
+            "--config",
+            str(d / "no.yaml"),
+            "--out",
+            str(d / "out"),
+        ],
+        "not found",
+    ),
+    Case(
+        "config-multiline-error",
+        with_file(
+            "c.yaml",
+            "smoother:\n  lag_s: [1,\n",
+            lambda s, d, f: ["run", s, "--config", f, "--out", d / "out"],
+        ),
+        "line",
+    ),
+    seq_case(
+        "imu-sensor-yaml-noise-text",
+        lambda q: (
+            _remove_device(q),
+            edit(
+                q / "mav0/imu0/sensor.yaml",
+                lambda t: t.replace(
+                    "gyroscope_noise_density: ", "gyroscope_noise_density: abc #"
+                ),
+            ),
+        )[-1],
+        "gyroscope_noise_density",
+        cmd="run",
+    ),
+    seq_case(
+        "imu-sensor-yaml-noise-missing",
+        lambda q: (
+            _remove_device(q),
+            edit(
+                q / "mav0/imu0/sensor.yaml",
+                lambda t: t.replace("gyroscope_random_walk", "gyro_rw"),
+            ),
+        )[-1],
+        "gyroscope_random_walk",
+        cmd="run",
+    ),
+    seq_case(
+        "run-resolution-wrong",
+        lambda q: edit(q / CAM, lambda t: t.replace("[320, 240]", "[640, 480]")),
+        "resolution",
+        cmd="run",
+    ),
+    Case(
+        "run-same-names",
+        lambda s, d: [
+            "run",
+            str(s),
+            str(copy_seq(s, d / "x" / s.name)),
+            "--out",
+            str(d / "out"),
+        ],
+        "same name",
+    ),
+    Case(
+        "run-second-bad",
+        lambda s, d: ["run", str(s), str(d / "nope"), "--out", str(d / "out")],
+        "not found",
+    ),
     # --- simulate
     sim_set("sim-duration-negative", "duration_s", "--set", "duration_s=-4"),
     sim_set("sim-rate-zero", "rate_hz", "--set", "camera.rate_hz=0"),
@@ -246,44 +456,160 @@ CASES: list[Case] = [
     sim_set("sim-unknown-key", "durationn_s", "--set", "durationn_s=3"),
     sim_set("sim-unknown-preset", "preset", "--preset", "no_such_preset"),
     sim_set("sim-conflict", "motion", "--set", "motion=3", "--set", "motion.start_s=1"),
-    Case("sim-config-bomb", with_file("c.yaml", BOMB.replace("smoother", "scene"), lambda s, d, f: ["simulate", d / "out", "--config", f]), "aliases"),
+    Case(
+        "sim-config-bomb",
+        with_file(
+            "c.yaml",
+            BOMB.replace("smoother", "scene"),
+            lambda s, d, f: ["simulate", d / "out", "--config", f],
+        ),
+        "aliases",
+    ),
     Case("sim-out-exists", lambda s, d: ["simulate", str(s)], "already exists"),
     # --- eval
     eval_case("eval-identity", None),
-    eval_case("eval-no-overlap", "no time stamps match", lambda r: np.column_stack([r[:, 0] + 1e4, r[:, 1:]])),
-    eval_case("eval-static", "static", lambda r: np.column_stack([r[:, :1], np.zeros_like(r[:, 1:4]), r[:, 4:]])),
-    eval_case("eval-zero-quaternion", "quaternion", lambda r: np.where(np.arange(len(r))[:, None] == 3, np.r_[r[3, :4], 0, 0, 0, 0], r)),
+    eval_case(
+        "eval-no-overlap",
+        "no time stamps match",
+        lambda r: np.column_stack([r[:, 0] + 1e4, r[:, 1:]]),
+    ),
+    eval_case(
+        "eval-static",
+        "static",
+        lambda r: np.column_stack([r[:, :1], np.zeros_like(r[:, 1:4]), r[:, 4:]]),
+    ),
+    eval_case(
+        "eval-zero-quaternion",
+        "quaternion",
+        lambda r: np.where(
+            np.arange(len(r))[:, None] == 3, np.r_[r[3, :4], 0, 0, 0, 0], r
+        ),
+    ),
     eval_case("eval-delta-negative", "--delta", None, "--delta", "-1"),
     eval_case("eval-delta-zero", "--delta", None, "--delta", "0"),
     eval_case("eval-max-diff-negative", "--max-diff", None, "--max-diff", "-1"),
-    Case("eval-missing", lambda s, d: ["eval", str(d / "gt.txt"), str(d / "est.txt")], "not found"),
+    Case(
+        "eval-missing",
+        lambda s, d: ["eval", str(d / "gt.txt"), str(d / "est.txt")],
+        "not found",
+    ),
     # --- imu characterize
     log_case("log-gz-binary", b"\x1f\x8b\x08\x00garbage" * 10, "log.csv.gz"),
     log_case("log-gz-truncated", _gz_truncated(), "log.csv.gz"),
     log_case("log-block-size-0", None, "block_size", "--set", "block_size=0"),
     log_case("log-rate-zero", None, "--rate", "--rate", "0"),
     log_case("log-lsb-negative", None, "--accel-lsb-per-g", "--accel-lsb-per-g", "-1"),
-    Case("log-missing", lambda s, d: ["imu", "characterize", str(d / "no.csv"), "--out", str(d / "out")], "not found"),
+    Case(
+        "log-missing",
+        lambda s, d: [
+            "imu",
+            "characterize",
+            str(d / "no.csv"),
+            "--out",
+            str(d / "out"),
+        ],
+        "not found",
+    ),
     # --- track, sfm, compare
-    Case("track-bad-window", lambda s, d: ["track", str(s), "--out", str(d / "out"), "--set", "klt.window_px=1"], "window_px"),
-    Case("track-missing", lambda s, d: ["track", str(d / "nope"), "--out", str(d / "out")], "not found"),
-    Case("sfm-camera-5", lambda s, d: ["sfm", str(s), "--out", str(d / "out"), "--set", "camera=5"], "camera"),
-    Case("sfm-missing", lambda s, d: ["sfm", str(d / "nope"), "--out", str(d / "out")], "not found"),
-    Case("compare-missing", lambda s, d: ["compare", str(d / "a"), str(d / "b"), "--out", str(d / "out")], "a"),
+    Case(
+        "track-bad-window",
+        lambda s, d: [
+            "track",
+            str(s),
+            "--out",
+            str(d / "out"),
+            "--set",
+            "klt.window_px=1",
+        ],
+        "window_px",
+    ),
+    Case(
+        "track-missing",
+        lambda s, d: ["track", str(d / "nope"), "--out", str(d / "out")],
+        "not found",
+    ),
+    Case(
+        "sfm-camera-5",
+        lambda s, d: ["sfm", str(s), "--out", str(d / "out"), "--set", "camera=5"],
+        "camera",
+    ),
+    Case(
+        "sfm-missing",
+        lambda s, d: ["sfm", str(d / "nope"), "--out", str(d / "out")],
+        "not found",
+    ),
+    Case(
+        "compare-missing",
+        lambda s, d: ["compare", str(d / "a"), str(d / "b"), "--out", str(d / "out")],
+        "a",
+    ),
     # --- experiment: names from the file stay inside the output folder
-    experiment("exp-name-dotdot", "name: ../../evil\nsequences: [{path: SEQ}]\n", "name", "--overwrite"),
-    Case("exp-name-absolute", with_file("exp.yaml", "name: /tmp/evil\nsequences: [{path: SEQ}]\n", lambda s, d, f: ["experiment", f]), "name"),
-    experiment("exp-label-dotdot", "sequences: [{simulate: {preset: tablet}, label: ../../evil}]\n", "label"),
-    experiment("exp-label-slash", "sequences: [{simulate: {preset: tablet}, label: a/b}]\n", "label"),
-    experiment("exp-label-absolute", "sequences: [{simulate: {preset: tablet}, label: /tmp/x}]\n", "label"),
-    experiment("exp-sim-set-unknown", "sequences: [{simulate: {preset: tablet, set: {durationn_s: 2}}}]\n", "durationn_s"),
-    experiment("exp-sim-set-range", "sequences: [{simulate: {preset: tablet, set: {duration_s: -1}}}]\n", "duration_s"),
-    experiment("exp-sim-seed", "sequences: [{simulate: {preset: tablet, seed: -1}}]\n", "seed"),
-    experiment("exp-metric-unknown", "sequences: [{simulate: {preset: tablet}}]\nmetrics: [ate.rmse]\n", "ate.rmse"),
-    experiment("exp-metric-root", "sequences: [{simulate: {preset: tablet}}]\nmetrics: [atee.rmse_m]\n", "atee"),
-    experiment("exp-grid-range", "sequences: [{simulate: {preset: tablet}}]\ngrid: {smoother.lag_s: [1, -1]}\n", "lag_s"),
+    experiment(
+        "exp-name-dotdot",
+        "name: ../../evil\nsequences: [{path: SEQ}]\n",
+        "name",
+        "--overwrite",
+    ),
+    Case(
+        "exp-name-absolute",
+        with_file(
+            "exp.yaml",
+            "name: /tmp/evil\nsequences: [{path: SEQ}]\n",
+            lambda s, d, f: ["experiment", f],
+        ),
+        "name",
+    ),
+    experiment(
+        "exp-label-dotdot",
+        "sequences: [{simulate: {preset: tablet}, label: ../../evil}]\n",
+        "label",
+    ),
+    experiment(
+        "exp-label-slash",
+        "sequences: [{simulate: {preset: tablet}, label: a/b}]\n",
+        "label",
+    ),
+    experiment(
+        "exp-label-absolute",
+        "sequences: [{simulate: {preset: tablet}, label: /tmp/x}]\n",
+        "label",
+    ),
+    experiment(
+        "exp-sim-set-unknown",
+        "sequences: [{simulate: {preset: tablet, set: {durationn_s: 2}}}]\n",
+        "durationn_s",
+    ),
+    experiment(
+        "exp-sim-set-range",
+        "sequences: [{simulate: {preset: tablet, set: {duration_s: -1}}}]\n",
+        "duration_s",
+    ),
+    experiment(
+        "exp-sim-seed", "sequences: [{simulate: {preset: tablet, seed: -1}}]\n", "seed"
+    ),
+    experiment(
+        "exp-metric-unknown",
+        "sequences: [{simulate: {preset: tablet}}]\nmetrics: [ate.rmse]\n",
+        "ate.rmse",
+    ),
+    experiment(
+        "exp-metric-root",
+        "sequences: [{simulate: {preset: tablet}}]\nmetrics: [atee.rmse_m]\n",
+        "atee",
+    ),
+    experiment(
+        "exp-grid-range",
+        "sequences: [{simulate: {preset: tablet}}]\ngrid: {smoother.lag_s: [1, -1]}\n",
+        "lag_s",
+    ),
     experiment("exp-bomb", BOMB.replace("smoother", "base"), "aliases"),
-    experiment("exp-jobs-0", "sequences: [{simulate: {preset: tablet}}]\n", "--jobs", "--jobs", "0"),
+    experiment(
+        "exp-jobs-0",
+        "sequences: [{simulate: {preset: tablet}}]\n",
+        "--jobs",
+        "--jobs",
+        "0",
+    ),
     experiment("exp-not-mapping", "- 1\n", "mapping"),
 ]
 
@@ -318,3 +644,24 @@ def test_bad_input(case: Case, tiny_seq: Path, tmp_path: Path) -> None:
     assert _snapshot(tmp_path) == before, "left files behind"
     assert _snapshot(tiny_seq) == seq_before
     assert not (tmp_path.parent / "evil").exists()
+
+
+def test_imu_ending_early_drops_frames(tiny_seq: Path, tmp_path: Path) -> None:
+    """An IMU that stops 0.5 s before the last image: those frames are dropped at
+    load with a warning and counted in metrics.json; the run stays accurate.
+
+    Fails when the frames are kept (they were integrated over a missing IMU: the
+    error grew to metres) or when the drop is not counted.
+    """
+    import json
+
+    seq = copy_seq(tiny_seq, tmp_path / "seq")
+    t_last = int((seq / CAMCSV).read_text().splitlines()[-1].split(",")[0])
+    rows(
+        seq / IMU, lambda r: [x for x in r if int(x.split(",")[0]) < t_last - 5 * 10**8]
+    )
+    code, _, err = cli(["run", str(seq), "--out", str(tmp_path / "out")], tmp_path)
+    assert code == 0, err
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert 13 <= metrics["frames_without_imu"] <= 16  # 0.5 s at 30 Hz
+    assert metrics["ate"]["rmse_m"] < 0.05

@@ -33,7 +33,7 @@ def test_small_aliases_still_work():
     assert data["a2"]["k0"]["k1"] == {"x": 1, "y": [1, 2, 3]}
     assert data["top"]["k2"]["k0"]["y"] == [1, 2, 3]
     # the limit is the expanded size: 3 levels of 9 is 9^3 * 5 nodes
-    assert 9**3 * 5 < MAX_NODES
+    assert MAX_NODES > 9**3 * 5
 
 
 def test_recursive_alias_and_errors():

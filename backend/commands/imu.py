@@ -7,7 +7,6 @@ import time
 from pathlib import Path
 
 from frontend.config import from_dict
-from frontend.errors import InputError
 from frontend.datasets.atomic import atomic_dir
 from frontend.datasets.imu_log import (
     AccelUnit,
@@ -16,6 +15,7 @@ from frontend.datasets.imu_log import (
     LogFormat,
     read_imu_log,
 )
+from frontend.errors import InputError
 from frontend.imu_noise.characterize import CharacterizeConfig, characterize
 
 from .common import add_config_options, check_output_dir, layered_config

@@ -114,7 +114,9 @@ def claim_output(out_dir: Path, overwrite: bool) -> OutputClaim:
     )
     try:
         if os.path.lexists(out_dir) and not overwrite:
-            raise InputError(f"{out_dir}: already exists; pass --overwrite to replace it")
+            raise InputError(
+                f"{out_dir}: already exists; pass --overwrite to replace it"
+            )
         if os.path.lexists(out_dir) and not out_dir.is_dir():
             raise InputError(f"{out_dir}: exists and is not a folder")
         _remove_stale(out_dir)

@@ -45,8 +45,7 @@ def imu_coverage(seq: Sequence) -> Sequence:
     if dropped == 0 and all(c.all() for c in covered):
         return seq
     logger.warning(
-        "%s: %d of %d cam0 frames lie outside the IMU's %.3f to %.3f s and are"
-        " dropped",
+        "%s: %d of %d cam0 frames lie outside the IMU's %.3f to %.3f s and are dropped",
         seq.root,
         dropped,
         len(covered[0]),
@@ -55,6 +54,21 @@ def imu_coverage(seq: Sequence) -> Sequence:
     )
     images = tuple(_keep(s, c) for s, c in zip(seq.images, covered, strict=True))
     return dataclasses.replace(seq, images=images, frames_without_imu=dropped)
+
+
+def imu_signal(seq: Sequence) -> None:
+    """InputError for an IMU log that holds no signal (all zeros: a dead sensor or a
+    placeholder file; raw specific force at rest reads about 9.81 m/s^2)."""
+    imu = seq.imu
+    if (
+        len(imu)
+        and np.all(np.abs(imu.accel) < 1e-9)
+        and np.all(np.abs(imu.gyro) < 1e-9)
+    ):
+        raise InputError(
+            f"{seq.root}: every IMU sample is zero (gyro and accel); the IMU log"
+            " holds no measurements"
+        )
 
 
 def image_sizes(seq: Sequence) -> Sequence:
@@ -77,4 +91,5 @@ def image_sizes(seq: Sequence) -> Sequence:
 
 def check_sequence(seq: Sequence) -> Sequence:
     """The sequence with the checks above applied (a new object)."""
+    imu_signal(seq)
     return image_sizes(imu_coverage(seq))

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..safe_yaml import read_yaml_file
 from ..errors import InputError, MissingInputError
 from ..noise import ImuNoiseModel, sigma_from_density
+from ..safe_yaml import read_yaml_file
 
 _SENSOR_KEYS = {
     "sigma_per_sample",

@@ -9,9 +9,9 @@ import numpy as np
 import yaml
 
 from ..errors import InputError, MissingInputError
+from ..geometry import make_pose, quat_wxyz_from_matrix
 from ..paths import checked_name
 from ..safe_yaml import parse_yaml
-from ..geometry import make_pose, quat_wxyz_from_matrix
 from ..types import (
     CameraCalibration,
     CameraModel,
@@ -121,7 +121,9 @@ def read_ground_truth(path: Path) -> Trajectory:
     ns, values = read_numeric_csv(path, num_cols, int_first_column=True)
     check_increasing(path, ns)
     check_nonnegative(path, ns)
-    world_from_body = make_pose(rotations_from_rows(path, values[:, 3:7]), values[:, 0:3])
+    world_from_body = make_pose(
+        rotations_from_rows(path, values[:, 3:7]), values[:, 0:3]
+    )
     extra = {}
     if num_cols >= 11:
         extra["velocity"] = values[:, 7:10].copy()

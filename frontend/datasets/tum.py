@@ -32,7 +32,9 @@ def read_tum(path: Path) -> Trajectory:
     check_increasing(path, t)
     quat_xyzw = values[:, 3:7]
     quat_wxyz = quat_xyzw[:, [3, 0, 1, 2]]
-    return Trajectory(t, make_pose(rotations_from_rows(path, quat_wxyz), values[:, 0:3]))
+    return Trajectory(
+        t, make_pose(rotations_from_rows(path, quat_wxyz), values[:, 0:3])
+    )
 
 
 def format_tum(traj: Trajectory) -> str:
