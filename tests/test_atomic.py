@@ -179,3 +179,60 @@ def test_stale_staging_removed_and_reported(tmp_path: Path, caplog):
     release(claim)
     assert not stale.exists()
     assert "killed run" in caplog.text
+
+
+def test_killed_experiment_resumes_without_loss(tiny_seq: Path, tmp_path: Path):
+    """kill -9 of `experiment` while its second run is tracking: no orphan after 5 s;
+    `--resume` keeps the finished run (not redone), redoes the killed one and leaves
+    no staging folder or lock behind.
+
+    Fails if the resume recomputes the finished run or a killed run's staging folder
+    survives it.
+    """
+    exp = tmp_path / "exp.yaml"
+    exp.write_text(
+        f"name: k\nsequences: [{{path: {tiny_seq}}}]\n"
+        "grid: {zupt.enabled: [true, false]}\n"
+    )
+    runs = tmp_path / "e" / "runs"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "backend.cli",
+            "experiment",
+            str(exp),
+            "--out",
+            str(tmp_path / "e"),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    t_end = time.monotonic() + 300
+    while time.monotonic() < t_end:
+        assert proc.poll() is None, proc.communicate()
+        done = list(runs.glob("*/result.json"))
+        tracking = list(runs.glob(".*.tmp-*/work/mobivio-tracks-*/*.rows"))
+        kids = [k for k in _children(proc.pid) if _alive(k)]
+        if done and tracking and kids:
+            break
+        time.sleep(0.2)
+    else:
+        raise AssertionError("the second run did not start")
+    finished = done[0].stat().st_mtime_ns
+    proc.kill()
+    proc.wait(timeout=30)
+    t_end = time.monotonic() + 5
+    while any(_alive(k) for k in kids) and time.monotonic() < t_end:
+        time.sleep(0.1)
+    assert not any(_alive(k) for k in kids), "orphaned child"
+    code, out, err = cli(
+        ["experiment", str(exp), "--out", str(tmp_path / "e"), "--resume"], tmp_path
+    )
+    assert code == 0, err
+    assert "2 runs (0 failed)" in out
+    assert done[0].stat().st_mtime_ns == finished
+    assert len(list(runs.glob("*/result.json"))) == 2
+    assert [p.name for p in runs.iterdir() if p.name.startswith(".")] == []

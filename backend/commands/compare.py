@@ -99,9 +99,9 @@ def _run_both(
         SfmConfig, layered_config([], args.sfm_set, set()), where="sfm config"
     )
     seq = load_sequence(seq_dir)
-    metrics = write_run(
-        run_dir, conf, seq, run(conf, seq, resolve_noise(conf, seq_dir))
-    )
+    claim = check_output_dir(run_dir, args.overwrite)  # temporaries beside the run
+    result = run(conf, seq, resolve_noise(conf, seq_dir), work_dir=claim.work_dir)
+    metrics = write_run(run_dir, conf, seq, result)
     print(
         f"wrote {run_dir}: ATE "
         f"{metrics.get('ate', {}).get('rmse_m', float('nan')) * 100:.2f} cm"
