@@ -12,6 +12,7 @@ import hashlib
 import itertools
 import json
 import logging
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -194,6 +195,16 @@ METRIC_KEYS: dict[str, set[str] | None] = {
     "recoveries": None,
     "num_recoveries": set(),
     "zupt_keyframes": set(),
+    "first_frame_t": set(),
+    "num_segments": set(),
+    "num_reinitializations": set(),
+    "startup_latency_s": set(),
+    "time_initializing_s": set(),
+    "time_lost_s": set(),
+    "frames_tracking": set(),
+    "frames_not_tracking": set(),
+    "segments": None,
+    "ate_segments": None,
     "timing": None,
     "ate": {
         "alignment",
@@ -221,6 +232,10 @@ def _check_metrics(path: Path, metrics: Any) -> tuple[str, ...]:
     if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
         raise InputError(f"{path}: 'metrics' must be a list of dotted metric names")
     for m in metrics:
+        if not re.fullmatch(r"[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)*", m):
+            raise InputError(
+                f"{path}: metrics: {m!r} is not a dotted name (letters, digits, _)"
+            )
         root, _, rest = m.partition(".")
         if root not in METRIC_KEYS:
             raise InputError(

@@ -172,6 +172,19 @@ def world_from_cam(image) -> np.ndarray:  # image: pycolmap.Image
     return inverse(make_pose(pose.rotation.matrix(), pose.translation))
 
 
+def _readable(stream, idx: list[int]) -> list[int]:  # stream: ImageStream
+    """The images `run` would use: unreadable, truncated or wrongly sized ones are
+    skipped with a warning (COLMAP would read a truncated PNG's first rows)."""
+    ok = []
+    for i in idx:
+        try:
+            stream.load(i)
+            ok.append(i)
+        except InputError as exc:
+            logger.warning("%s frame %d skipped: %s", stream.camera, i, exc)
+    return ok
+
+
 def run_sfm(conf: SfmConfig, seq: Sequence, work_dir: Path) -> SfmResult:
     """Reconstruct the images of one camera; `work_dir` receives database and model."""
     if conf.camera >= len(seq.images):
@@ -179,7 +192,8 @@ def run_sfm(conf: SfmConfig, seq: Sequence, work_dir: Path) -> SfmResult:
             f"{seq.root}: no camera {conf.camera} (the sequence has {len(seq.images)})"
         )
     stream = seq.images[conf.camera]
-    idx = list(range(0, len(stream), conf.frame_step))[: conf.max_frames]
+    idx = _readable(stream, list(range(0, len(stream), conf.frame_step)))
+    idx = idx[: conf.max_frames]
     if len(idx) < 3:
         raise InputError(
             f"{seq.root}: only {len(idx)} images selected; COLMAP needs at least 3"

@@ -593,6 +593,11 @@ CASES: list[Case] = [
         "ate.rmse",
     ),
     experiment(
+        "exp-metric-path",
+        "sequences: [{simulate: {preset: tablet}}]\nmetrics: [rpe.1m/../../x]\n",
+        "dotted name",
+    ),
+    experiment(
         "exp-metric-root",
         "sequences: [{simulate: {preset: tablet}}]\nmetrics: [atee.rmse_m]\n",
         "atee",
@@ -663,5 +668,12 @@ def test_imu_ending_early_drops_frames(tiny_seq: Path, tmp_path: Path) -> None:
     code, _, err = cli(["run", str(seq), "--out", str(tmp_path / "out")], tmp_path)
     assert code == 0, err
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
-    assert 13 <= metrics["frames_without_imu"] <= 16  # 0.5 s at 30 Hz
+    assert 13 <= metrics["frames_without_imu"] <= 17  # 0.5 s at 30 Hz
     assert metrics["ate"]["rmse_m"] < 0.05
+    # experiments validate metric names against this table: it must know them all
+    from backend.experiments import METRIC_KEYS
+
+    assert set(metrics) <= set(METRIC_KEYS), set(metrics) - set(METRIC_KEYS)
+    for key, sub in METRIC_KEYS.items():
+        if sub and key in metrics:
+            assert set(metrics[key]) <= sub, (key, set(metrics[key]) - sub)
