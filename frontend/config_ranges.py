@@ -108,7 +108,7 @@ RANGES: dict[str, Range] = {
     "AlignmentConfig.max_gravity_error": pos(),
     "AlignmentConfig.max_scale_error": pos(),
     "AlignmentConfig.accel_bias_sigma": pos(),
-    "AlignmentConfig.give_up_s": pos(DAY_S),
+    "AlignmentConfig.give_up_s": nonneg(DAY_S),
     "AlignmentConfig.max_bootstrap_pairs": between(1, 1000),
     "SfmConfig.camera": between(0, 9),
     "SfmConfig.frame_step": COUNT,
