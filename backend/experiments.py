@@ -205,6 +205,7 @@ METRIC_KEYS: dict[str, set[str] | None] = {
     "frames_not_tracking": set(),
     "segments": None,
     "ate_segments": None,
+    "camera_timing": None,
     "timing": None,
     "ate": {
         "alignment",
