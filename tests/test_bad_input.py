@@ -5,10 +5,10 @@ Each case either succeeds (and its output is checked) or ends with exactly one l
 nothing new on disk. The inputs are built here from one tiny simulated sequence
 (2 s, 320x240), the shared real data and small generated files.
 
-Deliberately broken checks this catches (each verified once by reverting the fix):
-a `label: ../x` that writes outside the experiment (fails the containment cases), a
-T_BS with bottom row [0 0 1 1] accepted (exit 0), `smoother.lag_s: -1` accepted,
-a YAML alias bomb that is expanded (MemoryError or a minute of parsing).
+Verified by disabling each check once: without `checked_name` on labels a
+`label: ../../evil` simulates outside the experiment (exp-label-dotdot fails), without
+the bottom-row check a T_BS ending [0 0 1 1] loads (tbs-bottom-row exits 0), without
+the range table `smoother.lag_s=-1` starts a run (lag-negative fails).
 """
 
 from __future__ import annotations
