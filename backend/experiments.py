@@ -12,6 +12,7 @@ import hashlib
 import itertools
 import json
 import logging
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ import yaml
 from frontend.config import dump_yaml, from_dict, layered, load_yaml, merge
 from frontend.datasets import is_sequence
 from frontend.errors import InputError
+from frontend.paths import checked_name
 
 from .config import PipelineConfig
 from .resources import sim_preset_path
@@ -49,6 +51,8 @@ class SimulateEntry:
     def __post_init__(self) -> None:
         if not self.preset:
             raise ValueError("needs a preset (e.g. tablet)")
+        if self.seed < 0:
+            raise ValueError(f"seed {self.seed} must be an integer >= 0")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -156,6 +160,7 @@ def dotted_to_nested(overrides: dict[str, Any]) -> dict[str, Any]:
 def _sequences(path: Path, items: tuple[SequenceEntry, ...]):
     out = []
     for i, item in enumerate(items):
+        where = f"sequences[{i}]"
         if item.path is not None:
             p = (path.parent / item.path).resolve()
             if not is_sequence(p):
@@ -163,7 +168,8 @@ def _sequences(path: Path, items: tuple[SequenceEntry, ...]):
                     f"{path}: sequences[{i}].path {p} is not a sequence folder in a"
                     " known format (e.g. EuRoC ASL)"
                 )
-            out.append(SequenceSpec(item.label or p.name, path=p))
+            label = checked_name(item.label or p.name, f"{path}: {where}.label")
+            out.append(SequenceSpec(label, path=p))
             continue
         sim = item.simulate
         assert sim is not None  # SequenceEntry checks one of the two is given
@@ -172,8 +178,101 @@ def _sequences(path: Path, items: tuple[SequenceEntry, ...]):
         except InputError as exc:
             raise InputError(f"{path}: sequences[{i}].simulate.preset: {exc}") from None
         label = item.label or f"{sim.preset}_s{sim.seed}"
+        label = checked_name(label, f"{path}: {where}.label")
+        _check_simulate(path, where, sim)
         out.append(SequenceSpec(label, None, sim.preset, sim.seed, dict(sim.set)))
     return tuple(out)
+
+
+def _check_simulate(path: Path, where: str, sim: SimulateEntry) -> None:
+    """The simulator keys of one simulated sequence, before any folder is made."""
+    from frontend.sim import SimulatorConfig
+
+    if any(not isinstance(k, str) for k in sim.set):
+        raise InputError(f"{path}: {where}.simulate.set keys must be strings")
+    from_dict(
+        SimulatorConfig,
+        dotted_to_nested(sim.set),
+        where=f"{path}: {where}.simulate.set",
+    )
+
+
+METRIC_KEYS: dict[str, set[str] | None] = {
+    "sequence": set(),
+    "sequence_path": set(),
+    "init_method": set(),
+    "lag_s": set(),
+    "num_frames": set(),
+    "num_keyframes": set(),
+    "num_landmarks": set(),
+    "dropped_frames": None,
+    "frames_without_imu": set(),
+    "frontend_resets": set(),
+    "recoveries": None,
+    "num_recoveries": set(),
+    "zupt_keyframes": set(),
+    "first_frame_t": set(),
+    "num_segments": set(),
+    "num_reinitializations": set(),
+    "startup_latency_s": set(),
+    "time_initializing_s": set(),
+    "time_lost_s": set(),
+    "frames_tracking": set(),
+    "frames_not_tracking": set(),
+    "segments": None,
+    "ate_segments": None,
+    "camera_timing": None,
+    "timing": None,
+    "ate": {
+        "alignment",
+        "reference",
+        "rmse_m",
+        "mean_m",
+        "median_m",
+        "max_m",
+        "rot_rmse_deg",
+        "num_pairs",
+        "path_length_m",
+        "rmse_percent_of_path",
+    },
+    "ate_posyaw": {
+        "alignment",
+        "rmse_m",
+        "max_m",
+        "rot_rmse_deg",
+        "rmse_percent_of_path",
+    },
+    "rpe": None,
+    "ate_keyframes": None,
+    "wall_s": set(),
+    "colmap": {"ate_rmse_m", "sim3_scale", "registered_percent", "run_time_s"},
+    "vio_vs_colmap": {"vio_ate_rmse_m", "vio_scale_error_percent", "time_ratio"},
+}
+"""Metric names of `metrics.json` (and the experiment runner's additions): the
+second level is listed where it is fixed (None: free, set(): a leaf)."""
+
+
+def _check_metrics(path: Path, metrics: Any) -> tuple[str, ...]:
+    if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
+        raise InputError(f"{path}: 'metrics' must be a list of dotted metric names")
+    for m in metrics:
+        if not re.fullmatch(r"[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)*", m):
+            raise InputError(
+                f"{path}: metrics: {m!r} is not a dotted name (letters, digits, _)"
+            )
+        root, _, rest = m.partition(".")
+        if root not in METRIC_KEYS:
+            raise InputError(
+                f"{path}: metrics: unknown metric {m!r}; known:"
+                f" {', '.join(sorted(METRIC_KEYS))}"
+            )
+        sub = METRIC_KEYS[root]
+        if sub is not None and (
+            (not sub and rest) or (sub and rest.split(".")[0] not in sub)
+        ):
+            known = ", ".join(f"{root}.{k}" for k in sorted(sub)) or root
+            raise InputError(f"{path}: metrics: unknown metric {m!r}; known: {known}")
+    return tuple(metrics)
 
 
 def _override_sets(spec: ExperimentFile) -> list[dict[str, Any]]:
@@ -222,7 +321,7 @@ def load_experiment(path: Path, quick: bool = False) -> Experiment:
             rid = run_id(seq, {**resolved, "sfm_config": sfm}, spec.sfm)
             runs.append(RunSpec(seq, overrides, resolved, rid, spec.sfm, sfm))
     swept = tuple(dict.fromkeys(k for r in runs for k in r.overrides))
-    metrics = spec.metrics
+    metrics = _check_metrics(path, list(spec.metrics))
     plots = spec.plots or tuple({"x": k, "y": metrics[0]} for k in swept)
     for plot in plots:
         if "x" not in plot or "y" not in plot:
@@ -233,5 +332,5 @@ def load_experiment(path: Path, quick: bool = False) -> Experiment:
             raise InputError(
                 f"{path}: plot x {plot['x']!r} is not a swept key ({', '.join(swept)})"
             )
-    name = spec.name or path.stem
+    name = checked_name(spec.name or path.stem, f"{path}: name")
     return Experiment(name, path, sequences, tuple(runs), swept, metrics, plots)

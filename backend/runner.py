@@ -22,7 +22,14 @@ from typing import Any
 from tqdm import tqdm
 
 from frontend.config import StrEnum
-from frontend.datasets.atomic import write_text_atomic
+from frontend.datasets.atomic import (
+    claim_output,
+    json_text,
+    release,
+    write_text_atomic,
+)
+from frontend.paths import checked_name, inside
+from frontend.process import die_with_parent
 
 from .experiments import Experiment, RunSpec, SequenceSpec
 
@@ -42,7 +49,10 @@ def sequence_dir(data_dir: Path, seq: SequenceSpec) -> Path:
         return seq.path
     import hashlib
 
-    return data_dir / f"{seq.label}_{hashlib.sha1(seq.key().encode()).hexdigest()[:8]}"
+    name = f"{checked_name(seq.label, 'sequence label')}_"
+    name += hashlib.sha1(seq.key().encode()).hexdigest()[:8]
+    data_dir.mkdir(parents=True, exist_ok=True)
+    return inside(data_dir / name, data_dir, f"sequence {seq.label}")
 
 
 def prepare_sequences(exp: Experiment, data_dir: Path) -> dict[str, Path]:
@@ -92,17 +102,23 @@ def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
                 " mounts at the same path"
             )
         conf = from_dict(PipelineConfig, run.config)
-        if run.with_sfm:
-            vio, _, comparison = run_and_compare(seq_dir, out, conf, run.sfm_config)
-            metrics = vio.metrics
-            metrics.update(_comparison_metrics(comparison.numbers))
-        else:
-            vio = run_sequence(seq_dir, conf)
-            vio.write(out)
-            metrics = vio.metrics
+        claim = claim_output(out, overwrite=True)  # temporaries beside the run
+        try:
+            if run.with_sfm:
+                vio, _, comparison = run_and_compare(
+                    seq_dir, out, conf, run.sfm_config, work_dir=claim.work_dir
+                )
+                metrics = vio.metrics
+                metrics.update(_comparison_metrics(comparison.numbers))
+            else:
+                vio = run_sequence(seq_dir, conf, work_dir=claim.work_dir)
+                vio.write(out)
+                metrics = vio.metrics
+        finally:
+            release(claim)
         metrics["wall_s"] = time.perf_counter() - start
         done = {"status": "done", "metrics": metrics, "executed_on": _worker_label()}
-        write_text_atomic(out / "result.json", json.dumps(done, indent=1))
+        write_text_atomic(out / "result.json", json_text(done))
         return {"status": "done", "metrics": metrics}
     except Exception as exc:  # one failed run must not stop the others: record it
         out.mkdir(parents=True, exist_ok=True)
@@ -187,7 +203,12 @@ def _local_run(runs: list[tuple[RunSpec, str, str]], jobs: int):
     spawn = multiprocessing.get_context("spawn")  # fresh interpreters see the env
     with (
         _one_math_thread_per_process(),
-        ProcessPoolExecutor(max_workers=jobs, mp_context=spawn) as pool,
+        ProcessPoolExecutor(
+            max_workers=jobs,
+            mp_context=spawn,
+            initializer=die_with_parent,  # no orphan workers after kill -9
+            initargs=(os.getpid(),),
+        ) as pool,
     ):
         futures = {pool.submit(execute_run, *r): r for r in runs}
         for fut in as_completed(futures):
@@ -212,7 +233,7 @@ def run_experiment(
     seq_dirs = prepare_sequences(exp, out_dir / "data")
     todo = []
     for r in exp.runs:
-        run_dir = runs_dir / r.run_id
+        run_dir = inside(runs_dir / r.run_id, runs_dir, f"run {r.run_id}")
         if is_done(run_dir):
             continue
         shutil.rmtree(run_dir, ignore_errors=True)  # unfinished: redo from scratch

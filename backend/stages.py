@@ -143,14 +143,16 @@ def run_sequence(
     sequence: Sequence | str | Path,
     config: PipelineConfig | str | Path | None = None,
     overrides: Seq[str] = (),
+    work_dir: Path | None = None,
 ) -> Run:
-    """VIO on one sequence: `run_sequence("seq").write("runs/seq")`."""
+    """VIO on one sequence: `run_sequence("seq").write("runs/seq")`. Temporaries (the
+    track table) go to `work_dir`, else to the system's temporary folder."""
     from .pipeline import run
     from .run_io import compute_metrics
 
     conf = pipeline_config(config, overrides)
     seq = as_sequence(sequence)
-    result = run(conf, seq, resolve_noise(conf, seq))
+    result = run(conf, seq, resolve_noise(conf, seq), work_dir=work_dir)
     return Run(conf, seq, result, compute_metrics(result, seq))
 
 
@@ -199,13 +201,15 @@ def sfm_sequence(
     sequence: Sequence | str | Path,
     config: ConfigSource = None,
     overrides: Seq[str] = (),
+    work_dir: Path | None = None,
 ) -> Sfm:
-    """SIFT, sequential matching and incremental mapping with pycolmap."""
+    """SIFT, sequential matching and incremental mapping with pycolmap (database and
+    model in `work_dir`, else in the system's temporary folder)."""
     from .sfm import SfmConfig, run_sfm
 
     conf = layered(SfmConfig, config_layers(config), overrides, where="sfm config")
     seq = as_sequence(sequence)
-    work = tempfile.TemporaryDirectory(prefix="mobivio-sfm-")
+    work = tempfile.TemporaryDirectory(prefix="mobivio-sfm-", dir=work_dir)
     return Sfm(conf, seq, run_sfm(conf, seq, Path(work.name) / "colmap"), work)
 
 
@@ -244,13 +248,15 @@ def run_and_compare(
     sfm_config: ConfigSource = None,
     overrides: Seq[str] = (),
     sfm_overrides: Seq[str] = (),
+    work_dir: Path | None = None,
 ) -> tuple[Run, Sfm, Comparison]:
-    """The whole chain into `out_dir`/run, /sfm and /report."""
+    """The whole chain into `out_dir`/run, /sfm and /report (temporaries in
+    `work_dir`, else in the system's temporary folder)."""
     out_dir = Path(out_dir)
     seq = as_sequence(sequence)
-    run = run_sequence(seq, config, overrides)
+    run = run_sequence(seq, config, overrides, work_dir)
     run.write(out_dir / "run")
-    sfm = sfm_sequence(seq, sfm_config, sfm_overrides)
+    sfm = sfm_sequence(seq, sfm_config, sfm_overrides, work_dir)
     sfm.write(out_dir / "sfm")
     comparison = compare_runs(out_dir / "run", out_dir / "sfm", seq)
     comparison.write(out_dir / "report")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from frontend.errors import InputError
+from frontend.datasets.atomic import OutputClaim, claim_output
 
 
 def add_config_options(
@@ -32,9 +32,8 @@ def config_file(args: argparse.Namespace) -> Path | None:
     return getattr(args, "config", None)
 
 
-def check_output_dir(path: Path, overwrite: bool) -> None:
-    """Refuse to replace an existing output folder unless asked to."""
-    if path.exists() and not overwrite:
-        raise InputError(f"{path}: already exists; pass --overwrite to replace it")
-    if path.exists() and not path.is_dir():
-        raise InputError(f"{path}: exists and is not a folder")
+def check_output_dir(path: Path, overwrite: bool) -> OutputClaim:
+    """Claim an output folder for this command: refuse to replace an existing one
+    unless asked to, and fail if another mobivio process is writing it (the claim is
+    released when the command ends, see `backend.cli.main`)."""
+    return claim_output(path, overwrite)

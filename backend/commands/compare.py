@@ -52,9 +52,9 @@ def run_compare(args: argparse.Namespace) -> int:
     if len(args.inputs) == 1 and is_sequence(args.inputs[0]):
         seq_dir = args.inputs[0]
         out = args.out or seq_dir.with_name(seq_dir.name + "_compare")
-        check_output_dir(out, args.overwrite)
+        claim = check_output_dir(out, args.overwrite)  # temporaries beside it
         run, sfm, comparison = run_and_compare(
-            seq_dir, out, args.config, None, args.set, args.sfm_set
+            seq_dir, out, args.config, None, args.set, args.sfm_set, claim.work_dir
         )
         report_dir = out / "report"
         ate_cm = run.metrics.get("ate", {}).get("rmse_m", float("nan")) * 100

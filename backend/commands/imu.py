@@ -12,6 +12,7 @@ from frontend.datasets.imu_log import (
     LogConfig,
     LogFormat,
 )
+from frontend.errors import InputError
 
 from .common import add_config_options, check_output_dir
 from .imu_consistency import add_consistency
@@ -73,6 +74,13 @@ def run_characterize(args: argparse.Namespace) -> int:
 
     from ..stages import characterize_imu
 
+    for flag, value in (
+        ("--rate", args.rate),
+        ("--accel-lsb-per-g", args.accel_lsb_per_g),
+        ("--gyro-lsb-per-dps", args.gyro_lsb_per_dps),
+    ):
+        if value is not None and not 0 < value < float("inf"):
+            raise InputError(f"{flag} {value:g}: must be a positive number")
     stem = args.log.name.split(".")[0]
     out_dir = args.out or Path(f"imu_noise_{stem}")
     check_output_dir(out_dir, args.overwrite)

@@ -52,16 +52,28 @@ def add_run(sub: argparse._SubParsersAction) -> None:
 
 
 def run_run(args: argparse.Namespace) -> int:
-    from ..stages import pipeline_config, run_sequence
+    from frontend.datasets import load_sequence
+    from frontend.errors import InputError
+
+    from ..stages import pipeline_config, resolve_noise, run_sequence
 
     conf = pipeline_config(args.config, args.set)
     many = len(args.sequences) > 1
     base = args.out or Path("runs")
     outs = [base / s.name if many or args.out is None else base for s in args.sequences]
-    for out in outs:
-        check_output_dir(out, args.overwrite)
-    for seq_dir, out in zip(args.sequences, outs, strict=True):
-        run = run_sequence(seq_dir, conf)
+    if len(set(outs)) < len(outs):
+        raise InputError(
+            "two SEQUENCE folders have the same name and would share a run folder;"
+            " run them separately with --out"
+        )
+    claims = [check_output_dir(out, args.overwrite) for out in outs]
+    seqs = []  # every sequence is loaded and checked before the first run starts
+    for seq_dir in args.sequences:
+        seq = load_sequence(seq_dir)
+        resolve_noise(conf, seq)
+        seqs.append(seq)
+    for seq, out, claim in zip(seqs, outs, claims, strict=True):
+        run = run_sequence(seq, conf, work_dir=claim.work_dir)
         run.write(out)
         metrics = run.metrics
         ate_text = ""

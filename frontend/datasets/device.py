@@ -10,6 +10,7 @@ import yaml
 
 from ..errors import InputError, MissingInputError
 from ..noise import ImuNoiseModel, sigma_from_density
+from ..safe_yaml import read_yaml_file
 
 _SENSOR_KEYS = {
     "sigma_per_sample",
@@ -92,10 +93,7 @@ def load_device(path: Path) -> ImuNoiseModel:
     path = Path(path)
     if not path.is_file():
         raise MissingInputError(f"{path}: device file not found")
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise InputError(f"{path}: not valid YAML ({exc})") from None
+    data = read_yaml_file(path)
     if not isinstance(data, dict):
         raise InputError(
             f"{path}: expected a mapping with rate_hz, accelerometer, gyroscope"

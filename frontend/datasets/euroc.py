@@ -10,12 +10,10 @@ import numpy as np
 import yaml
 
 from ..errors import InputError, MissingInputError
-from ..geometry import (
-    inverse,
-    make_pose,
-    matrix_from_quat_wxyz,
-)
+from ..geometry import inverse, make_pose
 from ..noise import ImuNoiseModel, sigma_from_density
+from ..paths import checked_name
+from ..safe_yaml import parse_yaml
 from ..types import (
     CameraCalibration,
     CameraModel,
@@ -24,7 +22,13 @@ from ..types import (
     Sequence,
     Trajectory,
 )
-from .csvio import check_increasing, read_numeric_csv
+from .checks import check_sequence
+from .csvio import (
+    check_increasing,
+    check_nonnegative,
+    read_numeric_csv,
+    rotations_from_rows,
+)
 from .device import load_device
 from .euroc_write import (  # noqa: F401  (the writers, re-exported)
     write_camera_yaml,
@@ -61,13 +65,13 @@ def read_sensor_yaml(path: Path) -> dict:
     """Parse a Kalibr/EuRoC `sensor.yaml`, including OpenCV's `%YAML:1.0` header."""
     if not path.is_file():
         raise MissingInputError(f"{path}: file not found")
-    text = path.read_text(encoding="utf-8")
-    if text.startswith("%YAML:"):  # OpenCV writes a directive PyYAML rejects
-        text = text.split("\n", 1)[1] if "\n" in text else ""
     try:
-        data = yaml.load(text, Loader=_OpenCvYamlLoader)
-    except yaml.YAMLError as exc:
-        raise InputError(f"{path}: not valid YAML ({exc})") from None
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a UTF-8 text file") from None
+    if text.startswith("%YAML:"):  # OpenCV writes a directive PyYAML rejects
+        text = "\n" + text.split("\n", 1)[1] if "\n" in text else ""  # keep lines
+    data = parse_yaml(text, str(path), _OpenCvYamlLoader)
     if not isinstance(data, dict):
         raise InputError(f"{path}: expected a mapping of sensor fields")
     return data
@@ -116,6 +120,7 @@ def read_imu(path: Path) -> ImuSamples:
     """`imu0/data.csv`: ns, gyro xyz (rad/s), accel xyz (m/s^2)."""
     ns, values = read_numeric_csv(path, 7, int_first_column=True)
     check_increasing(path, ns)
+    check_nonnegative(path, ns)
     return ImuSamples(ns * 1e-9, values[:, 0:3].copy(), values[:, 3:6].copy())
 
 
@@ -132,7 +137,10 @@ def read_ground_truth(path: Path) -> Trajectory:
         )
     ns, values = read_numeric_csv(path, num_cols, int_first_column=True)
     check_increasing(path, ns)
-    world_from_body = make_pose(matrix_from_quat_wxyz(values[:, 3:7]), values[:, 0:3])
+    check_nonnegative(path, ns)
+    world_from_body = make_pose(
+        rotations_from_rows(path, values[:, 3:7]), values[:, 0:3]
+    )
     extra = {}
     if num_cols >= 11:
         extra["velocity"] = values[:, 7:10].copy()
@@ -202,7 +210,7 @@ def read_image_stream(cam_dir: Path) -> ImageStream:
                     f"{line.strip()!r}"
                 )
             ns_list.append(int(fields[0]))
-            names.append(fields[1])
+            names.append(checked_name(fields[1], f"{csv_path}: line {lineno}"))
     ns = np.array(ns_list, dtype=np.int64)
     if np.any(
         np.diff(ns) <= 0
@@ -261,8 +269,14 @@ def read_imu_noise(root: Path) -> ImuNoiseModel | None:
         "accelerometer_random_walk",
         "gyroscope_random_walk",
     )
-    if not all(k in data for k in keys):
-        return None
+    missing = [k for k in keys if k not in data]
+    if len(missing) == len(keys):
+        return None  # states no noise: a device file must name it
+    if missing:
+        raise InputError(
+            f"{path}: missing {missing[0]} (the other noise values are given); add"
+            " it, or pass --set noise.device=NAME"
+        )
     try:
         rate = float(data["rate_hz"])
         return ImuNoiseModel(
@@ -275,8 +289,19 @@ def read_imu_noise(root: Path) -> ImuNoiseModel | None:
             accel_random_walk=np.full(3, float(data["accelerometer_random_walk"])),
             gyro_random_walk=np.full(3, float(data["gyroscope_random_walk"])),
         )
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{path}: bad IMU noise value ({exc})") from None
+    except (TypeError, ValueError) as exc:  # a non-numeric or out-of-range value
+        key = next((k for k in keys if not _positive(data[k])), "a noise value")
+        raise InputError(
+            f"{path}: {key} must be a positive number ({exc}); or pass"
+            " --set noise.device=NAME"
+        ) from None
+
+
+def _positive(value: object) -> bool:
+    try:
+        return float(value) > 0  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
 
 
 def _check_imu_is_body(imu_dir: Path) -> None:
@@ -311,7 +336,9 @@ def load_sequence(root: Path) -> Sequence:
     ground_truth = read_ground_truth_of(root)
     name = root.name if root.name != "mav0" else root.parent.name
     noise = read_imu_noise(root if mav0 != root else root.parent)
-    return Sequence(name, root, imu, cameras, images, ground_truth, noise)
+    return check_sequence(
+        Sequence(name, root, imu, cameras, images, ground_truth, noise)
+    )
 
 
 def read_ground_truth_of(root: Path) -> Trajectory | None:
