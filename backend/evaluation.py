@@ -68,10 +68,19 @@ def _posyaw_align(ref: PoseTrajectory3D, est: PoseTrajectory3D) -> np.ndarray:
 
 
 def interpolate(traj: Trajectory, t: np.ndarray) -> Trajectory:
-    """Poses at times t inside traj's span (positions linear, rotations slerp)."""
+    """Poses at times t inside traj's span (positions linear, rotations slerp), but
+    not across a gap of the reference (TUM-VI's mocap has the rig leaving the room):
+    times whose neighbouring samples are more than max(0.1 s, 5 median intervals)
+    apart are left out."""
     from scipy.spatial.transform import Rotation, Slerp
 
-    inside = (t >= traj.timestamps[0]) & (t <= traj.timestamps[-1])
+    ts = traj.timestamps
+    inside = (t >= ts[0]) & (t <= ts[-1])
+    if len(ts) > 2:
+        dt = np.diff(ts)
+        max_gap_s = max(0.1, 5 * float(np.median(dt)))
+        j = np.clip(np.searchsorted(ts, t, side="right"), 1, len(ts) - 1)
+        inside &= (ts[j] - ts[j - 1] <= max_gap_s) | np.isin(t, ts)
     t = t[inside]
     p = np.column_stack(
         [np.interp(t, traj.timestamps, traj.positions[:, i]) for i in range(3)]

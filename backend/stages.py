@@ -11,6 +11,7 @@ the shipped defaults); `overrides` are `--set`-style `key.sub=value` strings.
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 import tempfile
 from collections.abc import Sequence as Seq
@@ -27,6 +28,8 @@ from frontend.types import Sequence, Trajectory
 
 from .config import PipelineConfig
 from .resources import device_path, sim_preset_path
+
+logger = logging.getLogger(__name__)
 
 ConfigSource = Any  # a config dataclass instance, a YAML path, a mapping, or None
 
@@ -58,6 +61,21 @@ def resolve_noise(conf: PipelineConfig, seq: Sequence) -> ImuNoiseModel:
             " noise.device=NAME (a file in configs/devices or a path)"
         )
     return seq.noise
+
+
+def resolve_timing(conf: PipelineConfig, seq: Sequence) -> PipelineConfig:
+    """The camera-IMU offset prior: `timing.td_s` when set (non-zero), else the one
+    the sequence states (Kalibr's `timeshift_cam_imu`, same sign: t_imu = t_cam +
+    td). The run's saved config holds the value used."""
+    import dataclasses
+
+    if seq.td_s is None or conf.timing.td_s != 0.0 or seq.td_s == 0.0:
+        return conf
+    logger.info(
+        "%s: camera-IMU offset td = %.6f s (from the sequence)", seq.root, seq.td_s
+    )
+    timing = dataclasses.replace(conf.timing, td_s=seq.td_s)
+    return dataclasses.replace(conf, timing=timing)
 
 
 # --- simulate -> sequence folder -----------------------------------------------------
@@ -150,8 +168,8 @@ def run_sequence(
     from .pipeline import run
     from .run_io import compute_metrics
 
-    conf = pipeline_config(config, overrides)
     seq = as_sequence(sequence)
+    conf = resolve_timing(pipeline_config(config, overrides), seq)
     result = run(conf, seq, resolve_noise(conf, seq), work_dir=work_dir)
     return Run(conf, seq, result, compute_metrics(result, seq))
 

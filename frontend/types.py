@@ -302,6 +302,9 @@ class Sequence:
     noise: ImuNoiseModel | None = None  # the IMU noise the source states, if any
     frames_without_imu: int = 0
     """cam0 frames dropped at load because the IMU does not cover their time."""
+    td_s: float | None = None
+    """Camera-IMU clock offset the source states, t_imu = t_cam + td (Kalibr's
+    `timeshift_cam_imu` of cam0), seconds; None when it states none."""
 
     def __post_init__(self) -> None:
         if len(self.cameras) != len(self.images):

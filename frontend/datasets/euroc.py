@@ -22,6 +22,7 @@ from ..types import (
     Sequence,
     Trajectory,
 )
+from . import tumvi
 from .checks import check_sequence
 from .csvio import (
     check_increasing,
@@ -254,13 +255,14 @@ def asl_dir(root: Path) -> Path:
 
 def read_imu_noise(root: Path) -> ImuNoiseModel | None:
     """The IMU noise a sequence states: `device.yaml` beside `mav0/` (written by
-    `mobivio simulate`), else Kalibr-style densities in `imu0/sensor.yaml`."""
+    `mobivio simulate` and `mobivio import`), else Kalibr-style densities in
+    `imu0/sensor.yaml`, else TUM-VI's `dso/imu_config.yaml`."""
     root = Path(root)
     if (root / "device.yaml").is_file():
         return load_device(root / "device.yaml")
     path = asl_dir(root) / "imu0" / "sensor.yaml"
     if not path.is_file():
-        return None
+        return tumvi.dso_noise(root)
     data = read_sensor_yaml(path)
     keys = (
         "rate_hz",
@@ -271,7 +273,7 @@ def read_imu_noise(root: Path) -> ImuNoiseModel | None:
     )
     missing = [k for k in keys if k not in data]
     if len(missing) == len(keys):
-        return None  # states no noise: a device file must name it
+        return tumvi.dso_noise(root)  # None: a device file must name the noise
     if missing:
         raise InputError(
             f"{path}: missing {missing[0]} (the other noise values are given); add"
@@ -329,16 +331,51 @@ def load_sequence(root: Path) -> Sequence:
     imu = read_imu(mav0 / "imu0" / "data.csv")
     _check_imu_is_body(mav0 / "imu0")
     cam_dirs = sorted(p for p in mav0.glob("cam[0-9]") if p.is_dir())
+    images = tuple(read_image_stream(d) for d in cam_dirs)
+    seq_root = root if mav0 != root else root.parent
+    cameras, td_s = _cameras(seq_root, cam_dirs, images)
+    ground_truth = read_ground_truth_of(root)
+    name = root.name if root.name != "mav0" else root.parent.name
+    noise = read_imu_noise(seq_root)
+    return check_sequence(
+        Sequence(name, root, imu, cameras, images, ground_truth, noise, td_s=td_s)
+    )
+
+
+def _cameras(
+    seq_root: Path, cam_dirs: list[Path], images: tuple[ImageStream, ...]
+) -> tuple[tuple[CameraCalibration, ...], float | None]:
+    """Each camera's `sensor.yaml`; TUM-VI ships none: its `dso/camchain.yaml`.
+    Also cam0's `timeshift_cam_imu` (t_imu = t_cam + td), if stated."""
+    if cam_dirs and not (cam_dirs[0] / "sensor.yaml").is_file():
+        if tumvi.has_dso_calibration(seq_root):
+            rates = [_rate_hz(s.timestamps) for s in images]
+            return tumvi.dso_cameras(seq_root, [d.name for d in cam_dirs], rates)
+        raise MissingInputError(
+            f"{cam_dirs[0] / 'sensor.yaml'}: file not found (and no TUM-VI"
+            f" {seq_root / tumvi.CAMCHAIN}); add the calibration, or import the"
+            " recording with mobivio import --calib CAMCHAIN_YAML"
+        )
     cameras = tuple(
         read_camera_calibration(d / "sensor.yaml", d.name) for d in cam_dirs
     )
-    images = tuple(read_image_stream(d) for d in cam_dirs)
-    ground_truth = read_ground_truth_of(root)
-    name = root.name if root.name != "mav0" else root.parent.name
-    noise = read_imu_noise(root if mav0 != root else root.parent)
-    return check_sequence(
-        Sequence(name, root, imu, cameras, images, ground_truth, noise)
-    )
+    td_s = None
+    if cam_dirs:
+        path = cam_dirs[0] / "sensor.yaml"
+        shift = read_sensor_yaml(path).get("timeshift_cam_imu")
+        if shift is not None:
+            bad = isinstance(shift, bool) or not isinstance(shift, (int, float))
+            if bad or not abs(shift) < 1.0:
+                raise InputError(
+                    f"{path}: timeshift_cam_imu must be a clock offset in seconds"
+                    f" below 1, got {shift!r}"
+                )
+            td_s = float(shift)
+    return cameras, td_s
+
+
+def _rate_hz(t: np.ndarray) -> float:
+    return float((len(t) - 1) / (t[-1] - t[0])) if len(t) > 1 else 0.0
 
 
 def read_ground_truth_of(root: Path) -> Trajectory | None:

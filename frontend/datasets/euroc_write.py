@@ -9,6 +9,16 @@ import numpy as np
 from ..geometry import quat_wxyz_from_matrix
 from ..types import CameraCalibration, ImuSamples, Trajectory
 
+IMU_HEADER = (
+    "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+    "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"
+)
+"""Header of `imu0/data.csv`."""
+POSE_HEADER = "#timestamp," + ",".join(
+    [f"p_RS_R_{c} [m]" for c in "xyz"] + [f"q_RS_{c} []" for c in "wxyz"]
+)
+"""Header of an 8-column ground-truth CSV (ns, position, quaternion wxyz)."""
+
 
 def _ns(t: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(t) * 1e9).astype(np.int64)
@@ -24,12 +34,8 @@ def _write_rows(path: Path, header: str, ns: np.ndarray, values: np.ndarray) -> 
 
 def write_imu(path: Path, imu: ImuSamples, ns: np.ndarray | None = None) -> None:
     """Write `imu0/data.csv`; pass `ns` to keep exact nanosecond stamps."""
-    header = (
-        "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
-        "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"
-    )
     stamps = _ns(imu.timestamps) if ns is None else ns
-    _write_rows(path, header, stamps, np.hstack([imu.gyro, imu.accel]))
+    _write_rows(path, IMU_HEADER, stamps, np.hstack([imu.gyro, imu.accel]))
 
 
 def write_ground_truth(
@@ -39,9 +45,7 @@ def write_ground_truth(
     n = len(traj)
     quat_wxyz = quat_wxyz_from_matrix(traj.world_from_body[:, :3, :3])
     cols = [traj.positions, quat_wxyz]
-    header = "#timestamp," + ",".join(
-        [f"p_RS_R_{c} [m]" for c in "xyz"] + [f"q_RS_{c} []" for c in "wxyz"]
-    )
+    header = POSE_HEADER
     if traj.velocity is not None:
         cols.append(traj.velocity)
         header += ",v_RS_R_x [m s^-1],v_RS_R_y [m s^-1],v_RS_R_z [m s^-1]"
@@ -60,8 +64,11 @@ def _yaml_list(values: np.ndarray) -> str:
     return "[" + ", ".join(f"{float(x):.12g}" for x in np.ravel(values)) + "]"
 
 
-def write_camera_yaml(path: Path, cam: CameraCalibration) -> None:
-    """Write `camN/sensor.yaml` in the EuRoC/Kalibr layout (with the OpenCV header)."""
+def write_camera_yaml(
+    path: Path, cam: CameraCalibration, td_s: float | None = None
+) -> None:
+    """Write `camN/sensor.yaml` in the EuRoC/Kalibr layout (with the OpenCV header);
+    `td_s` (t_imu = t_cam + td) is kept as Kalibr's `timeshift_cam_imu`."""
     m = cam.model
     text = (
         "%YAML:1.0\n"
@@ -76,6 +83,8 @@ def write_camera_yaml(path: Path, cam: CameraCalibration) -> None:
         f"distortion_model: {m.distortion_model.value}\n"
         f"distortion_coefficients: {_yaml_list(m.distortion_coeffs)}\n"
     )
+    if td_s is not None:
+        text += f"timeshift_cam_imu: {td_s:.17g}  # s, t_imu = t_cam + td\n"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text, encoding="utf-8")
 
