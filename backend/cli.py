@@ -29,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     commands.add_simulate(sub)
     commands.add_info(sub)
+    commands.add_import(sub)
     commands.add_imu(sub)
     commands.add_track(sub)
     commands.add_run(sub)

@@ -4,6 +4,7 @@ outputs."""
 from .compare import add_compare
 from .eval import add_eval
 from .experiment import add_experiment
+from .import_ import add_import
 from .imu import add_imu
 from .info import add_info
 from .run import add_run
@@ -16,6 +17,7 @@ __all__ = [
     "add_eval",
     "add_experiment",
     "add_imu",
+    "add_import",
     "add_info",
     "add_run",
     "add_sfm",

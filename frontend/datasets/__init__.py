@@ -4,7 +4,7 @@
 The built-in readers register themselves when imported here.
 """
 
-from . import euroc  # noqa: F401  (registers the EuRoC/ASL reader)
+from . import bag_cache, euroc  # noqa: F401  (register the EuRoC/ASL and bag readers)
 from .registry import is_sequence, load_sequence, register_reader
 from .tum import read_tum, write_tum
 
