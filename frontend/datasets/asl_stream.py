@@ -169,8 +169,8 @@ class AslStreamWriter:
             rate = self.stats.cameras[i].rate_hz
             calib = dataclasses.replace(cam, name=f"cam{i}", rate_hz=rate)
             write_camera_yaml(self.asl / f"cam{i}" / "sensor.yaml", calib, td_s)
-        values: dict[str, float] = {}
-        if noise is not None:
+        if noise is not None:  # without, no imu0/sensor.yaml: a rate alone reads
+            # as a partial noise statement
             values = {
                 "gyroscope_noise_density": float(np.max(noise.gyro_density)),
                 "gyroscope_random_walk": float(np.max(noise.gyro_random_walk)),
@@ -178,7 +178,6 @@ class AslStreamWriter:
                 "accelerometer_random_walk": float(np.max(noise.accel_random_walk)),
             }
             save_device(self.root / "device.yaml", noise, "written by mobivio import")
-        write_imu_yaml(
-            self.asl / "imu0" / "sensor.yaml", self.stats.imu.rate_hz or 1.0, values
-        )
+            rate = self.stats.imu.rate_hz or noise.rate_hz
+            write_imu_yaml(self.asl / "imu0" / "sensor.yaml", rate, values)
         return self.stats
