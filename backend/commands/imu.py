@@ -35,7 +35,7 @@ def add_imu(sub: argparse._SubParsersAction) -> None:
         type=Path,
         metavar="LOG",
         help="EuRoC imu0/data.csv, CSV with header (t [s] + 6 columns), "
-        "MPU-6050 counts; .gz accepted",
+        "MPU-6050 counts (.gz accepted), or a ROS bag (.bag, ROS 2 folder)",
     )
     c.add_argument("--out", type=Path, help="output folder [imu_noise_<LOG name>]")
     c.add_argument(
@@ -63,6 +63,7 @@ def add_imu(sub: argparse._SubParsersAction) -> None:
     c.add_argument(
         "--gyro-lsb-per-dps", type=float, default=131.0, help="MPU-6050 [131]"
     )
+    c.add_argument("--imu-topic", metavar="T", help="ROS bags: the IMU topic")
     c.add_argument("--name", help="device name in the YAML [LOG name]")
     add_config_options(c, "CharacterizeConfig", "block_size=500")
     c.set_defaults(func=run_characterize)
@@ -91,6 +92,7 @@ def run_characterize(args: argparse.Namespace) -> int:
         accel_unit=AccelUnit(args.accel_unit),
         accel_lsb_per_g=args.accel_lsb_per_g,
         gyro_lsb_per_dps=args.gyro_lsb_per_dps,
+        imu_topic=args.imu_topic,
     )
     start = time.perf_counter()
     found = characterize_imu(args.log, args.config, args.set, log_conf, args.name)

@@ -25,6 +25,7 @@ class LogFormat(StrEnum):
     EUROC = "euroc"
     CSV = "csv"
     MPU6050 = "mpu6050"
+    BAG = "bag"
 
 
 class GyroUnit(StrEnum):
@@ -56,6 +57,8 @@ class LogConfig:
     """MPU-6050 accelerometer scale, counts per g (±2 g range)."""
     gyro_lsb_per_dps: float = 131.0
     """MPU-6050 gyroscope scale, counts per deg/s (±250 deg/s range)."""
+    imu_topic: str | None = None
+    """ROS bags: the `sensor_msgs/Imu` topic (None: the bag's only one)."""
 
 
 @dataclass(frozen=True)
@@ -151,6 +154,10 @@ def _finish(
 def read_imu_log(path: Path, conf: LogConfig = LogConfig()) -> ImuLog:
     """Read a static log (plain or .gz) into SI units."""
     path = Path(path)
+    from .rosbag import is_bag
+
+    if conf.format is LogFormat.BAG or (conf.format is LogFormat.AUTO and is_bag(path)):
+        return _read_bag(path, conf)
     fmt, head = _sniff(path)
     if conf.format is not LogFormat.AUTO:
         fmt = conf.format
@@ -216,3 +223,20 @@ def _read_mpu6050(path: Path, head: list[str], conf: LogConfig) -> ImuLog:
     )
     notes = (f"no timestamps in the file: t = index / {rate:g} Hz",)
     return _finish(path, t, gyro, accel, LogFormat.MPU6050, units, True, notes)
+
+
+def _read_bag(path: Path, conf: LogConfig) -> ImuLog:
+    from .bag_import import read_bag_imu
+
+    samples, topic, repeats = read_bag_imu(path, conf.imu_topic)
+    notes: tuple[str, ...] = (f"ROS bag topic {topic}, header stamps",)
+    if repeats:
+        notes += (f"{repeats} samples with a repeated stamp were dropped",)
+    synthesized = conf.rate_hz is not None
+    if synthesized:
+        assert conf.rate_hz is not None
+        t = np.arange(len(samples)) / conf.rate_hz
+        samples = ImuSamples(t, samples.gyro, samples.accel)
+        notes += (f"timestamps replaced by index / {conf.rate_hz:g} Hz (--rate)",)
+    units = "sensor_msgs/Imu: rad/s, m/s^2"
+    return ImuLog(path, samples, LogFormat.BAG, units, repeats, synthesized, notes)
