@@ -50,7 +50,9 @@ class BagWriter:
     def _type(self, name: str) -> Any:
         return self.ts.types[name]
 
-    def _write(self, topic: str, msgtype: str, ns: int, msg: Any) -> None:
+    def _write(
+        self, topic: str, msgtype: str, ns: int, msg: Any, log_ns: int | None = None
+    ) -> None:
         if topic not in self.conns:
             self.conns[topic] = self.writer.add_connection(
                 topic, msgtype, typestore=self.ts
@@ -59,7 +61,9 @@ class BagWriter:
             data = self.ts.serialize_ros1(msg, msgtype)
         else:
             data = self.ts.serialize_cdr(msg, msgtype)
-        self.writer.write(self.conns[topic], int(ns), data)
+        self.writer.write(
+            self.conns[topic], int(ns if log_ns is None else log_ns), data
+        )
 
     def _header(self, ns: int, frame: str) -> Any:
         stamp = self._type("builtin_interfaces/msg/Time")(
@@ -75,8 +79,16 @@ class BagWriter:
         x, y, z = (float(c) for c in v)
         return self._type("geometry_msgs/msg/Vector3")(x=x, y=y, z=z)
 
-    def imu(self, topic: str, ns: int, gyro: np.ndarray, accel: np.ndarray) -> None:
-        """One IMU sample (rad/s, m/s^2); orientation marked unknown (cov[0] = -1)."""
+    def imu(
+        self,
+        topic: str,
+        ns: int,
+        gyro: np.ndarray,
+        accel: np.ndarray,
+        log_ns: int | None = None,
+    ) -> None:
+        """One IMU sample (rad/s, m/s^2) stamped `ns` (recorded at `log_ns`, default
+        `ns`); orientation marked unknown (covariance[0] = -1)."""
         quat = self._type("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=0.0, w=1.0)
         unknown = np.zeros(9)
         unknown[0] = -1.0
@@ -90,7 +102,7 @@ class BagWriter:
             linear_acceleration=self._vec(accel),
             linear_acceleration_covariance=np.zeros(9),
         )
-        self._write(topic, msgtype, ns, msg)
+        self._write(topic, msgtype, ns, msg, log_ns)
 
     def image(
         self, topic: str, ns: int, image: np.ndarray, compressed: bool = False

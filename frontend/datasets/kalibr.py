@@ -42,7 +42,7 @@ _DISTORTIONS = {
 _MODEL_NAMES = {
     "ds": "double sphere",
     "eucm": "extended unified",
-    "omni": "omnidirectional (Mei)",
+    "omni": "omnidirectional, Mei",
 }
 _FIX = "recalibrate with Kalibr's --models pinhole-radtan or pinhole-equi"
 IMU_KEYS = (
