@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -21,6 +22,7 @@ from frontend.datasets.kalibr import (
 )
 from frontend.errors import InputError
 from frontend.geometry import inverse
+from frontend.types import CameraCalibration, CameraModel
 
 from .conftest import cli
 
@@ -211,3 +213,230 @@ def test_sequence_td_becomes_the_timing_prior(tiny_seq):
     assert resolve_timing(pipeline_config(), seq).timing.td_s == -0.012
     conf = pipeline_config(overrides=["timing.td_s=0.003"])
     assert resolve_timing(conf, seq).timing.td_s == 0.003
+
+
+# TUM-VI's dso/camchain.yaml as its 512_16 sequences ship it (resolution as is)
+TUMVI_CAMCHAIN = """cam0:
+  T_cam_imu:
+  - [-0.9995250378696743, 0.029615343885863205, -0.008522328211654736, 0.04727988224914392]
+  - [0.0075019185074052044, -0.03439736061393144, -0.9993800792498829, -0.047443232143367084]
+  - [-0.02989013031643309, -0.998969345370175, 0.03415885127385616, -0.0681999605066297]
+  - [0.0, 0.0, 0.0, 1.0]
+  cam_overlaps: [1]
+  camera_model: pinhole
+  distortion_coeffs: [0.0034823894022493434, 0.0007150348452162257, -0.0020532361418706202,
+    0.00020293673591811182]
+  distortion_model: equidistant
+  intrinsics: [190.97847715128717, 190.9733070521226, 254.93170605935475, 256.8974428996504]
+  resolution: [512, 512]
+  rostopic: /cam0/image_raw
+cam1:
+  T_cam_imu:
+  - [-0.9995110484978581, 0.030299116376600627, -0.0077218830287333565, -0.053697434688869734]
+  - [0.008104079263822521, 0.012511643720192351, -0.9998888851620987, -0.046131737923635924]
+  - [-0.030199136245891378, -0.9994625667418545, -0.012751072573940885, -0.07149261284195751]
+  - [0.0, 0.0, 0.0, 1.0]
+  T_cn_cnm1:
+  - [0.9999994457734953, -0.0008233639921576076, -0.0006561436136444361, -0.10106110275180535]
+  - [0.0007916877528168117, 0.9988994619156757, -0.04689603624058988, -0.0019764575873431013]
+  - [0.0006940340102242531, 0.04689549078870055, 0.9988995601463054, -0.0011756424802046581]
+  - [0.0, 0.0, 0.0, 1.0]
+  cam_overlaps: [0]
+  camera_model: pinhole
+  distortion_coeffs: [0.0034003170790442797, 0.001766278153469831, -0.00266312569781606,
+    0.0003299517423931039]
+  distortion_model: equidistant
+  intrinsics: [190.44236969414825, 190.4344384721956, 252.59949716835982, 254.91723064636983]
+  resolution: [512, 512]
+  rostopic: /cam1/image_raw
+"""  # noqa: E501
+TUMVI_IMU = """rostopic: /imu0
+update_rate: 200.0  # Hz
+
+#accelerometer_noise_density: 0.0014     # m/s^1.5
+accelerometer_noise_density: 0.0028     # m/s^1.5
+accelerometer_random_walk:   0.00086    # m/s^2.5
+gyroscope_noise_density:     0.00016    # rad/s^0.5
+gyroscope_random_walk:       0.000022   # rad/s^1.5
+"""
+
+
+def tumvi_sequence(root: Path, bits: int = 16) -> Path:
+    """A TUM-VI sequence as its tarball extracts: no sensor.yaml, dso/ beside mav0,
+    512x512 PNGs, mocap0 with a 2 s gap (the rig left the room)."""
+    seq = root / "dataset-room1_512_16"
+    (seq / "dso").mkdir(parents=True)
+    (seq / "dso/camchain.yaml").write_text(TUMVI_CAMCHAIN)
+    (seq / "dso/imu_config.yaml").write_text(TUMVI_IMU)
+    t0 = 1520530308199447626
+    stamps = [t0 + i * 50_000_000 for i in range(4)]
+    rng = np.random.default_rng(0)
+    for cam in ("cam0", "cam1"):
+        (seq / f"mav0/{cam}/data").mkdir(parents=True)
+        for t in stamps:
+            top = 65535 if bits == 16 else 255
+            frame = (rng.random((512, 512)) * top).astype(
+                np.uint16 if bits == 16 else np.uint8
+            )
+            cv2.imwrite(str(seq / f"mav0/{cam}/data/{t}.png"), frame)
+        (seq / f"mav0/{cam}/data.csv").write_text(
+            "#timestamp [ns],filename\n" + "".join(f"{t},{t}.png\n" for t in stamps)
+        )
+    (seq / "mav0/imu0").mkdir()
+    (seq / "mav0/imu0/data.csv").write_text(
+        "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+        "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]\n"
+        + "".join(
+            f"{t0 - 20_000_000 + 5_000_000 * k},0.1,-0.08,0.02,-0.35,0.0,9.92\n"
+            for k in range(60)
+        )
+    )
+    (seq / "mav0/mocap0").mkdir()
+    mocap = [t0 + k * 8_333_333 for k in range(6)] + [
+        t0 + 2_100_000_000 + k * 8_333_333 for k in range(3)
+    ]
+    (seq / "mav0/mocap0/data.csv").write_text(
+        "#timestamp [ns], p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m],"
+        " q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z []\n"
+        + "".join(
+            f"{t},{0.84 + 0.01 * k},-0.22,1.25,0.9996,0.0037,0.0097,-0.0243\n"
+            for k, t in enumerate(mocap)
+        )
+    )
+    return seq
+
+
+@pytest.mark.parametrize("bits", [16, 8])
+def test_tumvi_as_distributed(tmp_path, bits):
+    """TUM-VI's folder reads as is: cameras from dso/camchain.yaml (equidistant,
+    T_cam_imu inverted, its T_cn_cnm1 consistent), noise from dso/imu_config.yaml,
+    16-bit images as their high byte, mocap0 as ground truth; evaluation does not
+    interpolate across the mocap gap."""
+    from backend.evaluation import interpolate
+
+    seq = load_sequence(tumvi_sequence(tmp_path, bits))
+    assert [c.model.distortion_model.value for c in seq.cameras] == ["equidistant"] * 2
+    cam_from_imu = np.array(yaml_matrix(TUMVI_CAMCHAIN, "cam1"))
+    np.testing.assert_allclose(
+        seq.cameras[1].body_from_cam @ cam_from_imu, np.eye(4), atol=1e-12
+    )
+    assert seq.cameras[0].rate_hz == pytest.approx(20.0)
+    assert seq.noise is not None
+    np.testing.assert_allclose(seq.noise.accel_sigma, 0.0028 * np.sqrt(200.0))
+    np.testing.assert_allclose(seq.noise.gyro_random_walk, 0.000022)
+    raw = cv2.imread(str(seq.images[0].paths[1]), cv2.IMREAD_UNCHANGED)
+    expected = (raw >> 8).astype(np.uint8) if bits == 16 else raw
+    np.testing.assert_array_equal(seq.images[0].load(1), expected)
+    gt = seq.ground_truth
+    assert gt is not None and len(gt) == 9
+    t = np.array([gt.timestamps[2] + 0.001, gt.timestamps[5] + 1.0, gt.timestamps[7]])
+    kept = interpolate(gt, t).timestamps
+    np.testing.assert_array_equal(kept, t[[0, 2]])
+
+
+def yaml_matrix(text: str, cam: str) -> list:
+    import yaml
+
+    return yaml.safe_load(text)[cam]["T_cam_imu"]
+
+
+def one_camera_camchain(path: Path, width: int = 64, height: int = 48) -> Path:
+    model = CameraModel.from_intrinsics(width, height, [50, 50, 31.5, 23.5])
+    cam = CameraCalibration("cam0", model, np.eye(4), 0.0)
+    path.write_text(camchain_text([cam], -0.015))
+    return path
+
+
+def write_video(path: Path, frames: list[np.ndarray]) -> None:
+    h, w = frames[0].shape
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 30, (w, h))
+    assert writer.isOpened()
+    for f in frames:
+        writer.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
+    writer.release()
+
+
+def test_opencamera_sensors_export(tmp_path):
+    """OpenCamera Sensors' files (no header, x,y,z,t_ns; own gyro and accel clocks;
+    an mp4 and its frame stamps): the IMU is put on the gyro's irregular 48.53 Hz
+    stamps with the accelerometer interpolated, frames i <-> stamp i, the camchain's
+    timeshift kept."""
+    rng = np.random.default_rng(1)
+    rec = tmp_path / "20240101_120000"
+    rec.mkdir()
+    t0 = 7_000_000_000
+    n = 12
+    frames = [
+        np.full((48, 64), 20 * i, np.uint8)
+        + (rng.random((48, 64)) * 20).astype(np.uint8)
+        for i in range(n)
+    ]
+    write_video(tmp_path / "VID_1.mp4", frames)  # in the parent, as the app puts it
+    frame_ns = [t0 + i * 33_333_333 for i in range(n)]
+    (rec / "VID_1_imu_timestamps.csv").write_text("".join(f"{t}\n" for t in frame_ns))
+    gyro_ns = t0 - 40_000_000 + np.cumsum(rng.uniform(0.7, 1.3, 25) * 1e9 / 48.53)
+    gyro_ns = gyro_ns.astype(np.int64)
+    accel_ns = np.arange(t0 - 80_000_000, t0 + 700_000_000, 19_000_000)
+    (rec / "VID_1_gyro.csv").write_text(
+        "".join(f"0.1,0.2,{k * 0.01},{t}\n" for k, t in enumerate(gyro_ns))
+    )
+    ramp = (accel_ns - t0) * 1e-9  # accel z = 9.8 + t: interpolation is exact
+    (rec / "VID_1_accel.csv").write_text(
+        "".join(f"0,0,{9.8 + r},{t}\n" for r, t in zip(ramp, accel_ns, strict=True))
+    )
+    calib = one_camera_camchain(tmp_path / "camchain.yaml")
+    code, out, err = cli(
+        ["import", str(rec), str(tmp_path / "asl"), "--calib", str(calib)], tmp_path
+    )
+    assert code == 0, err
+    seq = load_sequence(tmp_path / "asl")
+    inside = (gyro_ns >= accel_ns[0]) & (gyro_ns <= accel_ns[-1])
+    np.testing.assert_array_equal(seq.imu.timestamps, gyro_ns[inside] * 1e-9)
+    np.testing.assert_allclose(
+        seq.imu.accel[:, 2], 9.8 + (gyro_ns[inside] - t0) * 1e-9, atol=1e-12
+    )
+    assert 40 < seq.imu.rate_hz < 60
+    np.testing.assert_array_equal(seq.images[0].timestamps, np.array(frame_ns) * 1e-9)
+    brightness = [seq.images[0].load(i).mean() for i in range(n)]
+    np.testing.assert_allclose(brightness, [f.mean() for f in frames], atol=3)
+    assert seq.td_s == -0.015
+
+
+@pytest.mark.parametrize("form", ["images", "video"])
+def test_generic_phone_layout(tmp_path, form):
+    """imu.csv or gyro.csv + accel.csv, frames.csv with t_s or t_ns, images/ or one
+    video.*: the README's generic layout."""
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    frames = [np.full((48, 64), 10 * i + 40, np.uint8) for i in range(6)]
+    frame_t = [10.0 + i / 15 for i in range(6)]
+    if form == "images":
+        (rec / "images").mkdir()
+        for i, f in enumerate(frames):
+            cv2.imwrite(str(rec / "images" / f"f{i}.png"), f)
+        (rec / "frames.csv").write_text(
+            "t_s,filename\n" + "".join(f"{t},f{i}.png\n" for i, t in enumerate(frame_t))
+        )
+        imu = "".join(f"{9.9 + k * 0.02},0,0,0.5,0,0,9.81\n" for k in range(40))
+        (rec / "imu.csv").write_text("t_s,gx,gy,gz,ax,ay,az\n" + imu)
+    else:
+        write_video(rec / "video.mp4", frames)
+        (rec / "frames.csv").write_text(
+            "t_ns\n" + "".join(f"{round(t * 1e9)}\n" for t in frame_t)
+        )
+        gyro = "".join(f"{round((9.9 + k * 0.02) * 1e9)},0,0,0.5\n" for k in range(40))
+        (rec / "gyro.csv").write_text("t_ns,x,y,z\n" + gyro)
+        accel = "".join(
+            f"{round((9.85 + k * 0.03) * 1e9)},0,0,9.81\n" for k in range(30)
+        )
+        (rec / "accel.csv").write_text("t_ns,x,y,z\n" + accel)
+    calib = one_camera_camchain(tmp_path / "camchain.yaml")
+    code, out, err = cli(
+        ["import", str(rec), str(tmp_path / "asl"), "--calib", str(calib)], tmp_path
+    )
+    assert code == 0, err
+    seq = load_sequence(tmp_path / "asl")
+    np.testing.assert_allclose(seq.images[0].timestamps, frame_t, atol=1e-9)
+    np.testing.assert_allclose(seq.imu.gyro[:, 2], 0.5)
+    np.testing.assert_allclose(seq.imu.accel[:, 2], 9.81)
+    assert abs(seq.images[0].load(3).mean() - 70) < 3
