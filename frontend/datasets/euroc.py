@@ -11,7 +11,7 @@ import yaml
 
 from ..errors import InputError, MissingInputError
 from ..geometry import inverse, make_pose
-from ..noise import ImuNoiseModel, sigma_from_density
+from ..noise import ImuNoiseModel
 from ..paths import checked_name
 from ..safe_yaml import parse_yaml
 from ..types import (
@@ -38,6 +38,7 @@ from .euroc_write import (  # noqa: F401  (the writers, re-exported)
     write_imu,
     write_imu_yaml,
 )
+from .kalibr import noise_from_densities
 from .registry import register_reader
 
 logger = logging.getLogger(__name__)
@@ -280,17 +281,7 @@ def read_imu_noise(root: Path) -> ImuNoiseModel | None:
             " it, or pass --set noise.device=NAME"
         )
     try:
-        rate = float(data["rate_hz"])
-        return ImuNoiseModel(
-            name=f"{root.name} imu0",
-            rate_hz=rate,
-            accel_sigma=sigma_from_density(
-                float(data["accelerometer_noise_density"]), rate
-            ),
-            gyro_sigma=sigma_from_density(float(data["gyroscope_noise_density"]), rate),
-            accel_random_walk=np.full(3, float(data["accelerometer_random_walk"])),
-            gyro_random_walk=np.full(3, float(data["gyroscope_random_walk"])),
-        )
+        return noise_from_densities(f"{root.name} imu0", data["rate_hz"], data)
     except (TypeError, ValueError) as exc:  # a non-numeric or out-of-range value
         key = next((k for k in keys if not _positive(data[k])), "a noise value")
         raise InputError(

@@ -20,8 +20,10 @@ from __future__ import annotations
 import logging
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -224,22 +226,30 @@ def read_kalibr_imu(path: Path, name: str | None = None) -> tuple[ImuNoiseModel,
                 f"{path}: {prefix}T_i_b is not the identity; mobivio's body frame is"
                 " this IMU's: use the file of the reference IMU (imu0)"
             )
-    rate = float(data["update_rate"])
     try:
-        noise = ImuNoiseModel(
-            name=name or path.stem,
-            rate_hz=rate,
-            accel_sigma=sigma_from_density(
-                float(data["accelerometer_noise_density"]), rate
-            ),
-            gyro_sigma=sigma_from_density(float(data["gyroscope_noise_density"]), rate),
-            accel_random_walk=np.full(3, float(data["accelerometer_random_walk"])),
-            gyro_random_walk=np.full(3, float(data["gyroscope_random_walk"])),
-        )
+        noise = noise_from_densities(name or path.stem, data["update_rate"], data)
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
     topic = data.get("rostopic")
     return noise, "" if topic is None else str(topic)
+
+
+def noise_from_densities(
+    name: str, rate_hz: Any, values: Mapping[str, Any]
+) -> ImuNoiseModel:
+    """A device model from Kalibr's four scalars (continuous time: per-sample sigma =
+    density * sqrt(rate)); TypeError/ValueError for a value that is not a number."""
+    rate = float(rate_hz)
+    return ImuNoiseModel(
+        name=name,
+        rate_hz=rate,
+        accel_sigma=sigma_from_density(
+            float(values["accelerometer_noise_density"]), rate
+        ),
+        gyro_sigma=sigma_from_density(float(values["gyroscope_noise_density"]), rate),
+        accel_random_walk=np.full(3, float(values["accelerometer_random_walk"])),
+        gyro_random_walk=np.full(3, float(values["gyroscope_random_walk"])),
+    )
 
 
 def _rows(m: np.ndarray) -> str:

@@ -74,11 +74,11 @@ def _rows(path: Path, cols: int, time_col: int, unit: str | None) -> tuple:
     with open_text(path) as f:
         for lineno, line in enumerate(f, start=1):
             text = line.strip()
-            if not text or text.startswith("#"):
-                continue
             fields = [x.strip() for x in text.split(",")]
-            if unit is None:  # the header names the unit
+            if text and unit is None:  # the header (maybe `#t_ns,...`) names the unit
                 unit = _unit(path, fields[0])
+                continue
+            if not text or text.startswith("#"):
                 continue
             if len(fields) < cols:
                 raise InputError(
