@@ -67,7 +67,7 @@ def is_bag(path: Path) -> bool:
 @contextlib.contextmanager
 def open_bag(path: Path) -> Iterator[Any]:
     """An opened `rosbags` AnyReader; InputError for an unreadable bag."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     root = bag_root(path)
@@ -80,10 +80,11 @@ def open_bag(path: Path) -> Iterator[Any]:
             f"{root}: a ROS 2 storage file without its metadata.yaml; run"
             " `ros2 bag reindex` on its folder or copy metadata.yaml beside it"
         )
-    reader = AnyReader([root], default_typestore=get_typestore(Stores.LATEST))
+    errors: tuple[type[BaseException], ...] = (*_read_errors(), OSError)
     try:
+        reader = AnyReader([root], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
-    except (AnyReaderError, OSError, KeyError, ValueError, EOFError) as exc:
+    except errors as exc:
         raise InputError(
             f"{root}: not a readable ROS bag ({_short(exc)}); re-copy it, or reindex"
             " it (rosbag reindex / ros2 bag reindex)"
@@ -185,22 +186,64 @@ class BagMessage:
     stamped: bool = True  # False: the header stamp was 0, the receive time is used
 
 
+def _read_errors() -> tuple[type[BaseException], ...]:
+    """What rosbags and its storage libraries raise on damaged data."""
+    import sqlite3
+    import struct
+
+    import apsw  # rosbags' sqlite3 storage
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Reader1Error
+    from rosbags.rosbag2 import ReaderError as Reader2Error
+
+    return (
+        AnyReaderError,
+        Reader1Error,
+        Reader2Error,
+        sqlite3.DatabaseError,
+        apsw.Error,
+        struct.error,
+        EOFError,
+        ValueError,
+        KeyError,
+        IndexError,
+    )
+
+
+def _raw(reader: Any, conns: list, where: Path) -> Iterator[tuple]:
+    """`reader.messages`, with a damaged bag turned into one InputError."""
+    errors = _read_errors()
+    stream = iter(reader.messages(connections=conns))
+    count = 0
+    while True:
+        try:
+            item = next(stream)
+        except StopIteration:
+            return
+        except errors as exc:
+            raise InputError(
+                f"{where}: damaged after {count} messages ({_short(exc)}); re-copy the"
+                " bag, or reindex it (rosbag reindex / ros2 bag reindex)"
+            ) from None
+        count += 1
+        yield item
+
+
 def messages(reader: Any, topics: list[str], where: Path) -> Iterator[BagMessage]:
     """The messages of `topics`, decoded, each topic in header-stamp order (sorted
     within `REORDER_WINDOW_NS` of receive time; memory bounded by that window)."""
-    from rosbags.highlevel import AnyReaderError
-
+    errors = _read_errors()
     conns = [c for c in reader.connections if c.topic in topics]
     counter = itertools.count()
     seen: dict[str, int] = dict.fromkeys(topics, 0)
     heap: list[tuple[int, int, BagMessage]] = []
     newest = -(2**63)
-    for conn, log_ns, raw in reader.messages(connections=conns):
+    for conn, log_ns, raw in _raw(reader, conns, where):
         i = seen[conn.topic]
         seen[conn.topic] += 1
         try:
             msg = reader.deserialize(raw, conn.msgtype)
-        except (AnyReaderError, ValueError, IndexError, KeyError) as exc:
+        except errors as exc:
             raise InputError(
                 f"{where}: topic {conn.topic} message {i}: cannot be decoded as"
                 f" {conn.msgtype} ({_short(exc)}); the bag is damaged"
