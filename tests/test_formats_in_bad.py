@@ -100,6 +100,25 @@ def truncated(d: Path) -> list[str]:
     return ["import", str(src), str(d / "out"), "--calib", str(camchain(d))]
 
 
+def damaged(d: Path) -> list[str]:
+    """64 bytes flipped inside a chunk: the index reads, a message header does not."""
+    src = bag(d)
+    data = bytearray(src.read_bytes())
+    off = len(data) * 12 // 20
+    data[off : off + 64] = bytes(b ^ 0x5A for b in data[off : off + 64])
+    src.write_bytes(bytes(data))
+    return ["import", str(src), str(d / "out"), "--calib", str(camchain(d))]
+
+
+def metadata_bomb(d: Path) -> list[str]:
+    folder = bag(d, storage="mcap")
+    lines = ["a0: &a0 [x, y]"] + [
+        f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 10)
+    ]
+    (folder / "metadata.yaml").write_text("\n".join(lines) + "\n")
+    return ["import", str(folder), str(d / "out"), "--calib", str(camchain(d))]
+
+
 def mcap_alone(d: Path) -> list[str]:
     folder = bag(d, storage="mcap")
     (folder / "metadata.yaml").unlink()
@@ -121,7 +140,9 @@ IMU_OK = "t_ns,gx,gy,gz,ax,ay,az\n" + "".join(
 
 CASES: dict[str, tuple[Callable[[Path], list[str]], str]] = {
     "bag-truncated": (truncated, "not a readable ROS bag"),
+    "bag-damaged-chunk": (damaged, "damaged after 133 messages"),
     "mcap-without-metadata": (mcap_alone, "metadata.yaml"),
+    "mcap-metadata-bomb": (metadata_bomb, "YAML aliases expand to more than"),
     "bag-two-imu-topics": (
         imports(imu_topics=("/imu0", "/imu1")),
         "2 sensor_msgs/Imu topics (/imu0, /imu1); choose one with --imu-topic",

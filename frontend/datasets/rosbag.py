@@ -80,6 +80,10 @@ def open_bag(path: Path) -> Iterator[Any]:
             f"{root}: a ROS 2 storage file without its metadata.yaml; run"
             " `ros2 bag reindex` on its folder or copy metadata.yaml beside it"
         )
+    if root.is_dir():  # rosbags parses it with ruamel: check size and aliases first
+        from ..safe_yaml import read_yaml_file
+
+        read_yaml_file(root / "metadata.yaml")
     errors: tuple[type[BaseException], ...] = (*_read_errors(), OSError)
     try:
         reader = AnyReader([root], default_typestore=get_typestore(Stores.LATEST))
