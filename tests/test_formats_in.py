@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from frontend.datasets import load_sequence
-from frontend.datasets.bag_write import write_sequence_bag
+from frontend.datasets.bag_write import BagWriter, write_sequence_bag
 from frontend.datasets.kalibr import (
     camchain_text,
     kalibr_imu_text,
@@ -440,3 +440,28 @@ def test_generic_phone_layout(tmp_path, form):
     np.testing.assert_allclose(seq.imu.gyro[:, 2], 0.5)
     np.testing.assert_allclose(seq.imu.accel[:, 2], 9.81)
     assert abs(seq.images[0].load(3).mean() - 70) < 3
+
+
+def test_imu_log_reads_a_bag(tmp_path):
+    """`mobivio imu characterize BAG` reads the bag's IMU topic like a CSV log:
+    header stamps (not receive times) from 0, repeated stamps dropped and counted.
+    (The CLI path on a bag is exercised by tests/test_formats_in_bad.py.)"""
+    from frontend.datasets.imu_log import LogConfig, read_imu_log
+
+    rng = np.random.default_rng(3)
+    path = tmp_path / "static"
+    gyro = rng.normal(0, 0.001, (300, 3))
+    with BagWriter(path, "sqlite3") as bag:
+        for k in range(300):
+            stamp = 10**9 + k * 10**7
+            late = stamp + 3_000_000  # recorded 3 ms after the stamp
+            bag.imu("/imu/data", stamp, gyro[k], np.array([0, 0, 9.81]), late)
+            if k == 10:
+                bag.imu("/imu/data", stamp, gyro[k], np.array([0, 0, 9.81]), late + 1)
+        bag.imu("/other", 10**9, np.zeros(3), np.zeros(3))
+    log = read_imu_log(path, LogConfig(imu_topic="/imu/data"))
+    np.testing.assert_allclose(
+        log.samples.timestamps, np.arange(300) * 0.01, atol=1e-12
+    )
+    np.testing.assert_array_equal(log.samples.gyro, gyro)
+    assert log.num_duplicates_dropped == 1 and log.format.value == "bag"
