@@ -84,9 +84,13 @@ def test_bags_import_and_run_to_the_asl_trajectory(tiny_seq, tmp_path, monkeypat
     assert code == 0, err
     assert "ground truth" in out and "/cam0/image_raw" in out
     got = load_sequence(asl)
-    np.testing.assert_array_equal(got.imu.timestamps, seq.imu.timestamps)
+    # the bag writer stamps from float seconds: exact to a few 100 ns at epoch times
+    np.testing.assert_allclose(
+        got.imu.timestamps, seq.imu.timestamps, rtol=0, atol=1e-6
+    )
     np.testing.assert_array_equal(got.imu.accel, seq.imu.accel)
-    np.testing.assert_array_equal(got.images[0].timestamps, seq.images[0].timestamps)
+    t_images = got.images[0].timestamps
+    np.testing.assert_allclose(t_images, seq.images[0].timestamps, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(got.images[0].load(5), seq.images[0].load(5))
     np.testing.assert_allclose(
         got.cameras[0].body_from_cam, seq.cameras[0].body_from_cam, atol=1e-12
@@ -96,9 +100,15 @@ def test_bags_import_and_run_to_the_asl_trajectory(tiny_seq, tmp_path, monkeypat
         got.ground_truth.world_from_body, seq.ground_truth.world_from_body, atol=1e-9
     )
     assert got.noise is not None and got.noise.rate_hz == pytest.approx(48.53)
-    base = run_ate(tiny_seq, tmp_path / "run_asl")["ate"]["rmse_m"]
+    imu_noise, _ = read_kalibr_imu(imu_yaml)
+    np.testing.assert_allclose(got.noise.accel_sigma, imu_noise.accel_sigma)
+    # one noise model for all three: imu.yaml holds Kalibr's scalar densities (the
+    # RMS of the tablet's per-axis ones) and no turn-on bias, which alone moved the
+    # ATE by 1.2 % here; what is compared is the import
+    device = f"noise.device={tiny_seq / 'device.yaml'}"
+    base = run_ate(tiny_seq, tmp_path / "run_asl", device)["ate"]["rmse_m"]
     for source, name in ((asl, "run_ros1"), (mcap, "run_mcap")):
-        ate = run_ate(source, tmp_path / name)["ate"]["rmse_m"]
+        ate = run_ate(source, tmp_path / name, device)["ate"]["rmse_m"]
         assert abs(ate - base) <= 0.01 * base, (name, ate, base)
     assert len(list((tmp_path / "cache" / "bags").iterdir())) == 1
 

@@ -160,7 +160,9 @@ def write_sequence_bag(
     seq: Sequence, path: Path, storage: str, compressed: bool = False
 ) -> dict[str, str]:
     """The IMU (`/imu0`), cameras (`/camN/image_raw`) and ground truth
-    (`/groundtruth/pose`) of `seq` as a bag, in time order; returns topic -> role."""
+    (`/groundtruth/pose`) of `seq` as a bag, in time order; returns topic -> role.
+    Stamps come from the sequence's float seconds: exact to a few hundred ns at Unix
+    epoch times (float64), not to the nanosecond."""
     import cv2
 
     from ..geometry import quat_wxyz_from_matrix

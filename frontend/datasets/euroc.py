@@ -38,7 +38,7 @@ from .euroc_write import (  # noqa: F401  (the writers, re-exported)
     write_imu,
     write_imu_yaml,
 )
-from .kalibr import noise_from_densities
+from .kalibr import as_number, noise_from_densities
 from .registry import register_reader
 
 logger = logging.getLogger(__name__)
@@ -355,13 +355,13 @@ def _cameras(
         path = cam_dirs[0] / "sensor.yaml"
         shift = read_sensor_yaml(path).get("timeshift_cam_imu")
         if shift is not None:
-            bad = isinstance(shift, bool) or not isinstance(shift, (int, float))
-            if bad or not abs(shift) < 1.0:
+            value = as_number(shift)
+            if value is None or not abs(value) < 1.0:
                 raise InputError(
                     f"{path}: timeshift_cam_imu must be a clock offset in seconds"
                     f" below 1, got {shift!r}"
                 )
-            td_s = float(shift)
+            td_s = value
     return cameras, td_s
 
 

@@ -174,11 +174,11 @@ def read_camchain(path: Path) -> Camchain:
             calib = CameraCalibration(cam, model, inverse(cam_from_imu), 0.0)
         except InputError as exc:
             raise InputError(f"{path}: {cam}.T_cam_imu: {exc}") from None
-        shift = block.get("timeshift_cam_imu", 0.0)
-        if isinstance(shift, bool) or not isinstance(shift, (int, float)):
+        shift = as_number(block.get("timeshift_cam_imu", 0.0))
+        if shift is None:
             raise InputError(
                 f"{path}: {cam}.timeshift_cam_imu must be a number of seconds,"
-                f" got {shift!r}"
+                f" got {block.get('timeshift_cam_imu')!r}"
             )
         if not (math.isfinite(shift) and abs(shift) < 1.0):
             raise InputError(
@@ -199,6 +199,21 @@ def read_camchain(path: Path) -> Camchain:
     return Camchain(path, tuple(cameras), shifts[0], tuple(topics))
 
 
+def as_number(value: object) -> float | None:
+    """A YAML scalar as a float, or None. PyYAML (YAML 1.1) reads `5e-05`, without a
+    decimal point, as a string; Kalibr's files and hand-written ones have both."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, (int, float)):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return None
+    return None
+
+
 def _index(name: str) -> int:
     return int(str(name)[3:])
 
@@ -211,14 +226,17 @@ def read_kalibr_imu(path: Path, name: str | None = None) -> tuple[ImuNoiseModel,
     prefix = ""
     if "imu0" in data and isinstance(data["imu0"], dict):
         data, prefix = data["imu0"], "imu0."
+    values = {}
     for key in IMU_KEYS:
-        value = data.get(key)
-        if value is None:
+        raw = data.get(key)
+        if raw is None:
             raise InputError(f"{path}: {prefix}{key} is missing; add it (Kalibr units)")
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise InputError(f"{path}: {prefix}{key} must be a number, got {value!r}")
+        value = as_number(raw)
+        if value is None:
+            raise InputError(f"{path}: {prefix}{key} must be a number, got {raw!r}")
         if not (math.isfinite(value) and value > 0):
-            raise InputError(f"{path}: {prefix}{key} must be > 0, got {value!r}")
+            raise InputError(f"{path}: {prefix}{key} must be > 0, got {raw!r}")
+        values[key] = value
     if "T_i_b" in data:
         imu_from_body = _matrix(path, f"{prefix}T_i_b", data["T_i_b"])
         if not np.allclose(imu_from_body, np.eye(4), atol=1e-9):
@@ -227,7 +245,7 @@ def read_kalibr_imu(path: Path, name: str | None = None) -> tuple[ImuNoiseModel,
                 " this IMU's: use the file of the reference IMU (imu0)"
             )
     try:
-        noise = noise_from_densities(name or path.stem, data["update_rate"], data)
+        noise = noise_from_densities(name or path.stem, values["update_rate"], values)
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
     topic = data.get("rostopic")
@@ -298,10 +316,10 @@ def kalibr_imu_text(noise: ImuNoiseModel, topic: str = "/imu0") -> str:
         return float(np.sqrt(np.mean(np.asarray(v) ** 2)))
 
     return (
-        f"accelerometer_noise_density: {rms(noise.accel_density):.9g}\n"
-        f"accelerometer_random_walk: {rms(noise.accel_random_walk):.9g}\n"
-        f"gyroscope_noise_density: {rms(noise.gyro_density):.9g}\n"
-        f"gyroscope_random_walk: {rms(noise.gyro_random_walk):.9g}\n"
+        f"accelerometer_noise_density: {rms(noise.accel_density):.9e}\n"
+        f"accelerometer_random_walk: {rms(noise.accel_random_walk):.9e}\n"
+        f"gyroscope_noise_density: {rms(noise.gyro_density):.9e}\n"
+        f"gyroscope_random_walk: {rms(noise.gyro_random_walk):.9e}\n"
         f"rostopic: {topic}\n"
-        f"update_rate: {noise.rate_hz:.9g}\n"
+        f"update_rate: {noise.rate_hz:.9e}\n"
     )
