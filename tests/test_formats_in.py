@@ -106,9 +106,10 @@ def test_bags_import_and_run_to_the_asl_trajectory(tiny_seq, tmp_path, monkeypat
     # RMS of the tablet's per-axis ones) and no turn-on bias, which alone moved the
     # ATE by 1.2 % here; what is compared is the import
     device = f"noise.device={tiny_seq / 'device.yaml'}"
-    base = run_ate(tiny_seq, tmp_path / "run_asl", device)["ate"]["rmse_m"]
+    device_sets = (device, "parallel_frontend=false")
+    base = run_ate(tiny_seq, tmp_path / "run_asl", *device_sets)["ate"]["rmse_m"]
     for source, name in ((asl, "run_ros1"), (mcap, "run_mcap")):
-        ate = run_ate(source, tmp_path / name, device)["ate"]["rmse_m"]
+        ate = run_ate(source, tmp_path / name, *device_sets)["ate"]["rmse_m"]
         assert abs(ate - base) <= 0.01 * base, (name, ate, base)
     assert len(list((tmp_path / "cache" / "bags").iterdir())) == 1
 
