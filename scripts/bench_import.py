@@ -1,10 +1,10 @@
 """Import benchmark (issue 15): a large ROS bag imports in constant memory.
 
 Writes a bag of the given size (IMU at 200 Hz, mono8 752x480 images at 20 Hz, a
-textured scene drifting across the frame), then runs `mobivio import` on it in a
-child process and prints the bag size, write and import times and the import's peak
-resident memory (`resource.getrusage`, the child's own ru_maxrss). Several sizes in
-one call show whether memory grows with the bag:
+blurred-blob scene with sensor noise drifting across the frame), then runs `mobivio
+import` on it in a child process and prints the bag size, write and import times and
+the import's peak resident memory (`resource.getrusage`, the child's own ru_maxrss).
+Several sizes in one call show whether memory grows with the bag:
 
     .venv/bin/python scripts/bench_import.py --size-gb 0.1 0.5 [--storage mcap]
     .venv/bin/python scripts/bench_import.py --size-gb 2      # the issue's 2 GB bag
@@ -34,8 +34,14 @@ def write_bag(path: Path, size_gb: float, storage: str) -> tuple[int, float]:
     from frontend.datasets.bag_write import BagWriter
 
     num_frames = max(2, int(size_gb * 1e9 / (WIDTH * HEIGHT)))
+    import cv2
+
     rng = np.random.default_rng(0)
-    texture = (rng.random((HEIGHT, 2 * WIDTH)) * 255).astype(np.uint8)
+    # a camera-like scene: blurred blobs plus sensor noise (pure noise would make
+    # PNG encoding, and so the import, several times slower than real images)
+    blobs = cv2.GaussianBlur(rng.random((HEIGHT, 2 * WIDTH)), (0, 0), 4)
+    blobs = (blobs - blobs.min()) / (blobs.max() - blobs.min()) * 230
+    texture = np.clip(blobs + rng.normal(0, 2, blobs.shape), 0, 255).astype(np.uint8)
     start = time.perf_counter()
     t0 = 1_700_000_000_000_000_000
     with BagWriter(path, storage) as bag:
