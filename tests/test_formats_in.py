@@ -112,6 +112,9 @@ def test_bags_import_and_run_to_the_asl_trajectory(tiny_seq, tmp_path, monkeypat
         ate = run_ate(source, tmp_path / name, *device_sets)["ate"]["rmse_m"]
         assert abs(ate - base) <= 0.01 * base, (name, ate, base)
     assert len(list((tmp_path / "cache" / "bags").iterdir())) == 1
+    code, out, err = cli(["info", str(mcap)], tmp_path)  # any command, same cache
+    assert code == 0 and "Traceback" not in err, err
+    assert len(list((tmp_path / "cache" / "bags").iterdir())) == 1
 
 
 KALIBR_T_CAM_IMU = [  # cam0 of Kalibr's own example camchain-imucam-camera_imu.yaml
@@ -476,3 +479,35 @@ def test_imu_log_reads_a_bag(tmp_path):
     )
     np.testing.assert_array_equal(log.samples.gyro, gyro)
     assert log.num_duplicates_dropped == 1 and log.format.value == "bag"
+
+
+def test_image_messages_decode(tmp_path):
+    """mono16 (either byte order), rgb8/bgr8 with row padding, and a compressed PNG
+    decode to the grayscale the ASL folder stores (16-bit kept as 16-bit)."""
+    from types import SimpleNamespace
+
+    from frontend.datasets.rosbag import COMPRESSED, IMAGE, image_array
+
+    rng = np.random.default_rng(4)
+    mono16 = (rng.random((6, 5)) * 65535).astype(np.uint16)
+    for big in (0, 1):
+        raw = mono16.astype(">u2" if big else "<u2").tobytes()
+        padded = b"".join(raw[r * 10 : r * 10 + 10] + b"\0\0" for r in range(6))
+        msg = SimpleNamespace(
+            height=6, width=5, step=12, encoding="mono16", is_bigendian=big,
+            data=np.frombuffer(padded, np.uint8),
+        )  # fmt: skip
+        got = image_array(msg, IMAGE, "t")
+        assert got.dtype == np.uint16
+        np.testing.assert_array_equal(got, mono16)
+    bgr = (rng.random((6, 5, 3)) * 255).astype(np.uint8)
+    gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+    for encoding, pixels in (("bgr8", bgr), ("rgb8", bgr[:, :, ::-1])):
+        msg = SimpleNamespace(
+            height=6, width=5, step=15, encoding=encoding, is_bigendian=0,
+            data=np.ascontiguousarray(pixels).ravel(),
+        )  # fmt: skip
+        np.testing.assert_array_equal(image_array(msg, IMAGE, "t"), gray)
+    ok, png = cv2.imencode(".png", bgr)
+    msg = SimpleNamespace(format="png", data=png.ravel())
+    np.testing.assert_array_equal(image_array(msg, COMPRESSED, "t"), gray)
