@@ -511,3 +511,8 @@ def test_image_messages_decode(tmp_path):
     ok, png = cv2.imencode(".png", bgr)
     msg = SimpleNamespace(format="png", data=png.ravel())
     np.testing.assert_array_equal(image_array(msg, COMPRESSED, "t"), gray)
+
+
+def test_import_help(tmp_path):
+    code, out, _ = cli(["import", "--help"], tmp_path)
+    assert code == 0 and "--cam-topic" in out and "timeshift_cam_imu" in out
