@@ -10,15 +10,16 @@ from pathlib import Path
 from typing import Any
 
 from frontend.config import Layer, layered, to_dict
-from frontend.detect import DetectorConfig
-from frontend.stereo import StereoConfig
-from frontend.tracking import FrontendConfig
+from frontend.tracking.detect import DetectorConfig
+from frontend.tracking.stereo import StereoConfig
+from frontend.tracking.tracker import FrontendConfig
 
-from .health import RecoveryConfig
-from .initialization import InitConfig
-from .noise_model import NoiseConfig
-from .smoother import SmootherConfig, VisionConfig, ZuptConfig
-from .timing import TimingConfig
+from .vio.health import RecoveryConfig
+from .vio.initialization import InitConfig
+from .vio.landmarks import VisionConfig
+from .vio.noise_model import NoiseConfig
+from .vio.smoother import SmootherConfig, ZuptConfig
+from .vio.timing import TimingConfig
 
 
 def _pipeline_frontend() -> FrontendConfig:

@@ -126,7 +126,7 @@ class Run:
 
     def write(self, out_dir: Path) -> Path:
         """Write the run folder (trajectory.txt, states.csv, metrics.json, ...)."""
-        from .run_io import write_run
+        from .evaluation.run_io import write_run
 
         write_run(Path(out_dir), self.config, self.sequence, self.result, self.metrics)
         return Path(out_dir)
@@ -147,8 +147,8 @@ def run_sequence(
 ) -> Run:
     """VIO on one sequence: `run_sequence("seq").write("runs/seq")`. Temporaries (the
     track table) go to `work_dir`, else to the system's temporary folder."""
-    from .pipeline import run
-    from .run_io import compute_metrics
+    from .evaluation.run_io import compute_metrics
+    from .vio.pipeline import run
 
     conf = pipeline_config(config, overrides)
     seq = as_sequence(sequence)
@@ -185,7 +185,7 @@ class Sfm:
         """sparse/ (COLMAP model), camera_trajectory.txt, points.ply, sfm.json."""
         from frontend.datasets.tum import format_tum
 
-        from .run_io import write_ply
+        from .evaluation.run_io import write_ply
 
         with atomic_dir(Path(out_dir)) as tmp:
             shutil.copytree(self.result.model_dir, tmp / "sparse")
@@ -205,7 +205,7 @@ def sfm_sequence(
 ) -> Sfm:
     """SIFT, sequential matching and incremental mapping with pycolmap (database and
     model in `work_dir`, else in the system's temporary folder)."""
-    from .sfm import SfmConfig, run_sfm
+    from .baselines.sfm import SfmConfig, run_sfm
 
     conf = layered(SfmConfig, config_layers(config), overrides, where="sfm config")
     seq = as_sequence(sequence)
@@ -225,7 +225,7 @@ class Comparison:
 
     def write(self, out_dir: Path) -> Path:
         """comparison.json, report.md, figures/."""
-        from .compare import write_comparison
+        from .baselines.compare import write_comparison
 
         write_comparison(Path(out_dir), self.numbers, self.arrays)
         return Path(out_dir)
@@ -235,7 +235,7 @@ def compare_runs(
     run_dir: Path, sfm_dir: Path, sequence: Sequence | str | Path | None = None
 ) -> Comparison:
     """Compare a run folder and an SfM folder (the sequence: from the run's metrics)."""
-    from .compare import compare
+    from .baselines.compare import compare
 
     seq = None if sequence is None else as_sequence(sequence)
     return Comparison(*compare(Path(run_dir), Path(sfm_dir), seq))

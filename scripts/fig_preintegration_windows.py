@@ -2,10 +2,11 @@
 V1_01 in flight (ground-truth biases), error and NEES against window length.
 
 Left: the position error itself (median, 10-90 %). Middle and right: the mean NEES of
-position and rotation (`backend/consistency.py`, ground-truth error included) for the
-ADIS16448 datasheet densities, the same x 10, and the noise measured on the vehicle
-at rest with its rotors running (`configs/devices/euroc_mav_rotors.yaml`), with the
-chi^2 99.73 % band of a mean over the windows. Prints the table docs/results.md quotes.
+position and rotation (`backend/evaluation/consistency.py`, ground-truth error
+included) for the ADIS16448 datasheet densities, the same x 10, and the noise
+measured on the vehicle at rest with its rotors running
+(`configs/devices/euroc_mav_rotors.yaml`), with the chi^2 99.73 % band of a mean
+over the windows. Prints the table docs/results.md quotes.
 
     .venv/bin/python scripts/fig_preintegration_windows.py [--sequence DIR] [--out PNG]
 """
@@ -22,14 +23,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.stats import chi2  # noqa: E402
 
-from backend.consistency import (  # noqa: E402
+from backend.evaluation.consistency import (  # noqa: E402
     COVERAGE,
     ConsistencyConfig,
     window_nees,
     window_starts,
 )
-from backend.noise_model import NoiseConfig, preintegration_params  # noqa: E402
 from backend.resources import device_path  # noqa: E402
+from backend.vio.noise_model import NoiseConfig, preintegration_params  # noqa: E402
 from frontend.datasets import load_sequence  # noqa: E402
 from frontend.datasets.device import load_device  # noqa: E402
 

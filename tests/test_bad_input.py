@@ -671,7 +671,7 @@ def test_imu_ending_early_drops_frames(tiny_seq: Path, tmp_path: Path) -> None:
     assert 13 <= metrics["frames_without_imu"] <= 17  # 0.5 s at 30 Hz
     assert metrics["ate"]["rmse_m"] < 0.05
     # experiments validate metric names against this table: it must know them all
-    from backend.experiments import METRIC_KEYS
+    from backend.experiments.spec import METRIC_KEYS
 
     assert set(metrics) <= set(METRIC_KEYS), set(metrics) - set(METRIC_KEYS)
     for key, sub in METRIC_KEYS.items():

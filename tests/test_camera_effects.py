@@ -113,8 +113,8 @@ def test_rolling_shutter_and_clock_offset_compensated(tmp_path):
     well under half of the uncompensated one (measured separately on 8 s: readout
     alone 1.04 -> 0.26 cm, td alone 3.05 -> 0.24 cm)."""
     from backend.config import load_pipeline_config
-    from backend.evaluation import ate
-    from backend.pipeline import run
+    from backend.evaluation.metrics import ate
+    from backend.vio.pipeline import run
     from frontend.datasets import load_sequence
     from frontend.datasets.device import load_device
 

@@ -8,8 +8,8 @@ import typing
 
 import pytest
 
+from backend.baselines.sfm import SfmConfig
 from backend.config import PipelineConfig
-from backend.sfm import SfmConfig
 from frontend.config import from_dict
 from frontend.config_ranges import RANGES
 from frontend.datasets.imu_log import LogConfig

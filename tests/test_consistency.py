@@ -1,5 +1,6 @@
-"""NEES of preintegration windows (`backend/consistency.py`, `mobivio imu consistency`)
-against analytic chi^2 values and an independent computation on real EuRoC data."""
+"""NEES of preintegration windows (`backend/evaluation/consistency.py`, `mobivio imu
+consistency`) against analytic chi^2 values and an independent computation on real
+EuRoC data."""
 
 import json
 
@@ -7,12 +8,12 @@ import gtsam
 import numpy as np
 import pytest
 
-from backend.consistency import (
+from backend.evaluation.consistency import (
     ConsistencyConfig,
     recommended_inflation,
     window_nees,
 )
-from backend.noise_model import NoiseConfig, preintegration_params
+from backend.vio.noise_model import NoiseConfig, preintegration_params
 from frontend.geometry import make_pose
 from frontend.noise import ImuNoiseModel
 from frontend.types import ImuSamples, Sequence, Trajectory

@@ -202,7 +202,7 @@ def test_leica0_positions_evaluate_translation_only(small_asl):
     """leica0: prism positions only. The exact body trajectory scores 0 against it
     (its prism is compared, by T_BS's lever arm); rotation errors are not defined.
     Fails if the lever arm is ignored (error 0.15 m) or leica0 aborts the load."""
-    from backend.evaluation import Alignment, ate
+    from backend.evaluation.metrics import Alignment, ate
 
     root, _, gt, _, _ = small_asl
     folder = _move_ground_truth(root, "leica0")

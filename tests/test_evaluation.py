@@ -8,8 +8,8 @@ import pytest
 from evo.core import metrics, sync
 from evo.tools import file_interface
 
-from backend.evaluation import Alignment, ate, rpe
-from backend.trajectory_io import load_for_evaluation as load_trajectory
+from backend.evaluation.metrics import Alignment, ate, rpe
+from backend.evaluation.trajectory_io import load_for_evaluation as load_trajectory
 from frontend.geometry import exp_so3, make_pose
 from frontend.types import Trajectory
 

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from backend.experiments import load_experiment
+from backend.experiments.spec import load_experiment
 from frontend.errors import InputError
 
 from .conftest import ROOT, run_cli

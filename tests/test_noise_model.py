@@ -2,7 +2,7 @@ import gtsam
 import numpy as np
 import pytest
 
-from backend.noise_model import (
+from backend.vio.noise_model import (
     NoiseConfig,
     continuous_covariances,
     preintegration_params,

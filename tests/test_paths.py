@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from backend.experiments import SequenceSpec
-from backend.runner import sequence_dir
+from backend.experiments.runner import sequence_dir
+from backend.experiments.spec import SequenceSpec
 from frontend.errors import InputError
 from frontend.paths import checked_name, inside
 

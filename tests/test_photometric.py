@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 
 from frontend.datasets import load_sequence
-from frontend.photometric import normalize
-from frontend.tracking import FrontendConfig, run_frontend
+from frontend.tracking.photometric import normalize
+from frontend.tracking.tracker import FrontendConfig, run_frontend
 
 from .conftest import shared
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from backend.config import load_pipeline_config
-from backend.evaluation import ate
-from backend.initialization import InitConfig, gravity_aligned_rotation, is_static
-from backend.pipeline import run
+from backend.evaluation.metrics import ate
+from backend.vio.initialization import InitConfig, gravity_aligned_rotation, is_static
+from backend.vio.pipeline import run
 from frontend.datasets import load_sequence
 from frontend.datasets.device import load_device
 from frontend.datasets.tum import read_tum
@@ -110,9 +110,9 @@ def test_alignment_recovers_gravity_velocity_scale(sim_stereo_seq):
     """Alignment of a ground-truth camera structure at an unknown scale with the IMU."""
     import dataclasses
 
-    from backend.alignment import AlignmentConfig, VisualStructure, align
-    from backend.initialization import _interpolate_truth
-    from backend.noise_model import NoiseConfig, preintegration_params
+    from backend.vio.alignment import AlignmentConfig, VisualStructure, align
+    from backend.vio.initialization import _interpolate_truth
+    from backend.vio.noise_model import NoiseConfig, preintegration_params
     from frontend.geometry import inverse
 
     seq = load_sequence(sim_stereo_seq)
@@ -217,7 +217,7 @@ def test_real_v1_01_micro_static_start():
         seq.images[0].timestamps[0],
         seq.images[0].timestamps[0] + 1.0,
     )
-    from backend.evaluation import interpolate
+    from backend.evaluation.metrics import interpolate
     from backend.stages import resolve_noise
 
     conf = load_pipeline_config()

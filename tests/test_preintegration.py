@@ -1,8 +1,8 @@
 import gtsam
 import numpy as np
 
-from backend.noise_model import NoiseConfig, preintegration_params
-from backend.preintegration import preintegrate
+from backend.vio.noise_model import NoiseConfig, preintegration_params
+from backend.vio.preintegration import preintegrate
 from frontend.geometry import log_so3
 from frontend.noise import ImuNoiseModel
 from frontend.sim import SimulatorConfig, simulate
@@ -105,7 +105,11 @@ def test_noise_model_consistency_on_real_data():
     ground-truth error caps it); the rest model of `rest_noise_model` is far above
     the datasheet. Fails if the vibration is lost from the measured model (NEES 36)
     or the datasheet were consistent."""
-    from backend.consistency import ConsistencyConfig, rest_noise_model, window_nees
+    from backend.evaluation.consistency import (
+        ConsistencyConfig,
+        rest_noise_model,
+        window_nees,
+    )
     from backend.resources import device_path
     from frontend.datasets import load_sequence
     from frontend.datasets.device import load_device

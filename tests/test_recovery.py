@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from backend.config import load_pipeline_config
-from backend.pipeline import run
-from backend.run_io import compute_metrics
+from backend.evaluation.run_io import compute_metrics
+from backend.vio.pipeline import run
 from frontend.datasets import load_sequence
 from frontend.datasets.device import load_device
 

@@ -6,7 +6,7 @@ import re
 import numpy as np
 import pytest
 
-from backend.trajectory_io import load_trajectory
+from backend.evaluation.trajectory_io import load_trajectory
 from frontend.datasets import is_sequence, load_sequence, register_reader
 from frontend.datasets.registry import readers, unregister_reader
 from frontend.errors import MissingInputError

@@ -3,9 +3,9 @@ import json
 import numpy as np
 import pytest
 
-from backend.compare import camera_trajectory
-from backend.evaluation import Alignment, ate
-from backend.sfm import Matching, SfmConfig, reconstruct, world_from_cam
+from backend.baselines.compare import camera_trajectory
+from backend.baselines.sfm import Matching, SfmConfig, reconstruct, world_from_cam
+from backend.evaluation.metrics import Alignment, ate
 from frontend.datasets import load_sequence
 from frontend.geometry import inverse, make_pose
 from frontend.types import Trajectory

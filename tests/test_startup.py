@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from backend.alignment import AlignmentConfig, align
-from backend.health import HealthMonitor, KeyframeSignals, RecoveryConfig
-from backend.noise_model import NoiseConfig, preintegration_params
-from backend.observations import KeyframeObservations
-from backend.structure import VisualStructure, visual_structure
+from backend.vio.alignment import AlignmentConfig, align
+from backend.vio.health import HealthMonitor, KeyframeSignals, RecoveryConfig
+from backend.vio.noise_model import NoiseConfig, preintegration_params
+from backend.vio.observations import KeyframeObservations
+from backend.vio.structure import VisualStructure, visual_structure
 from frontend.geometry import exp_so3, inverse, make_pose
 from frontend.sim.imu import simulate_imu
 from frontend.sim.motion import motion_from_poses

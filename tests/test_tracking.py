@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from frontend.datasets import load_sequence
-from frontend.klt import KltConfig, track
-from frontend.refine import local_affines, neighbour_affines
 from frontend.sim.scene import make_texture
-from frontend.stereo import StereoRig
-from frontend.tracking import FrontendConfig, run_frontend
+from frontend.tracking.klt import KltConfig, track
+from frontend.tracking.refine import local_affines, neighbour_affines
+from frontend.tracking.stereo import StereoRig
+from frontend.tracking.tracker import FrontendConfig, run_frontend
 from frontend.types import CameraModel, FrameStatus, Tracks
 
 from .conftest import run_cli, shared
@@ -175,7 +175,7 @@ def test_real_euroc_feature_counts():
 
 
 def test_detection_tolerates_points_outside_the_image(rng):
-    from frontend.detect import DetectorConfig, detect
+    from frontend.tracking.detect import DetectorConfig, detect
 
     image = np.clip(make_texture(240, 320, rng), 0, 255).astype(np.uint8)
     existing = np.array([[-0.4, 10.0], [319.6, 239.9], [100.0, -0.2]])

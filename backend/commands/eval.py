@@ -7,8 +7,8 @@ from pathlib import Path
 
 from frontend.errors import InputError
 
-from ..evaluation import Alignment, ate, rpe
-from ..trajectory_io import load_for_evaluation
+from ..evaluation.metrics import Alignment, ate, rpe
+from ..evaluation.trajectory_io import load_for_evaluation
 
 DELTAS_M = (1.0, 2.0, 5.0, 10.0)
 

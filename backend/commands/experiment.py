@@ -54,8 +54,8 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
 def run_experiment_command(args: argparse.Namespace) -> int:
     import shutil
 
-    from ..experiments import load_experiment
-    from ..runner import Executor, run_experiment
+    from ..experiments.runner import Executor, run_experiment
+    from ..experiments.spec import load_experiment
 
     exp = load_experiment(
         experiment_path(args.file), quick=args.quick

@@ -63,15 +63,15 @@ def _windows(text: str) -> tuple[float, ...]:
 
 def run_consistency(args: argparse.Namespace) -> int:
     from ..config import PipelineConfig
-    from ..consistency import (
+    from ..evaluation.consistency import (
         ConsistencyRunConfig,
         recommended_inflation,
         window_nees,
         window_starts,
     )
-    from ..consistency_report import consistency_numbers, write_consistency
-    from ..noise_model import preintegration_params
+    from ..evaluation.consistency_report import consistency_numbers, write_consistency
     from ..stages import resolve_noise
+    from ..vio.noise_model import preintegration_params
 
     out_dir = args.out or Path(f"consistency_{args.sequence.resolve().name}")
     check_output_dir(out_dir, args.overwrite)

@@ -13,8 +13,8 @@ import cv2
 from frontend.config import dump_yaml, layered
 from frontend.datasets import load_sequence
 from frontend.datasets.atomic import atomic_dir, write_text_atomic
-from frontend.overlay import draw_tracks
-from frontend.tracking import FrontendConfig, run_frontend
+from frontend.tracking.overlay import draw_tracks
+from frontend.tracking.tracker import FrontendConfig, run_frontend
 
 from .common import add_config_options, check_output_dir, config_file
 

@@ -167,7 +167,7 @@ def stereo_depth_accuracy(
     band_m: tuple[float, float] = (2.5, 3.5),
 ) -> StereoAccuracy:
     """Depth triangulated at each track's first stereo match vs the rendered truth."""
-    from ..stereo import triangulate
+    from ..tracking.stereo import triangulate
 
     cams = tracks.cameras()
     assert tracks.xy is not None

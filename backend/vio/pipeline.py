@@ -20,13 +20,13 @@ from tqdm import tqdm
 
 from frontend.noise import ImuNoiseModel
 from frontend.process import die_with_parent, put_watched
-from frontend.tracking import FrameResult, FrontendStats, run_frontend
+from frontend.tracking.tracker import FrameResult, FrontendStats, run_frontend
 from frontend.types import FrameStatus, Sequence, Trajectory
 
-from .config import PipelineConfig
+from ..config import PipelineConfig
+from ..processes import main_module_hidden
 from .estimator import Estimator, Segment
 from .noise_model import preintegration_params
-from .processes import main_module_hidden
 from .smoother import SmootherMode, SmootherStats, VioSmoother
 
 __all__ = ["RunResult", "run"]
@@ -246,7 +246,7 @@ def run(
     if conf.smoother.mode is SmootherMode.BATCH and batch is not None:
         trajectory = batch  # offline: the smoothed keyframe trajectory is the product
         trajectory_segment = np.asarray(batch_segment, dtype=int)
-    points = [p for sm in smoothers for p in sm.points.values()]
+    points = [p for sm in smoothers for p in sm.landmarks.points.values()]
     landmarks = np.array(points) if points else np.empty((0, 3))
     total = time.perf_counter() - start
     assert first_ok is not None and last_ok is not None

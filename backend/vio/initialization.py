@@ -1,5 +1,5 @@
 """First state of the estimator: static start (gravity and gyro bias at rest), moving
-start (visual-inertial alignment, `backend/alignment.py`; approximate if it fails),
+start (visual-inertial alignment, `backend/vio/alignment.py`; approximate if it fails),
 or ground truth (for experiments, clearly labelled)."""
 
 from __future__ import annotations

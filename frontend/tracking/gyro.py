@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import exp_so3
-from .types import ImuSamples
+from ..geometry import exp_so3
+from ..types import ImuSamples
 
 
 def body_rotation(

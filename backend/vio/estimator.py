@@ -26,11 +26,11 @@ import numpy as np
 
 from frontend.geometry import make_pose
 from frontend.noise import ImuNoiseModel
-from frontend.tracking import FrameResult
+from frontend.tracking.tracker import FrameResult
 from frontend.types import Sequence
 
+from ..config import PipelineConfig
 from .alignment import visual_inertial_alignment
-from .config import PipelineConfig
 from .factors import to_pose3
 from .health import HealthMonitor
 from .initialization import (

@@ -24,8 +24,8 @@ from frontend.datasets import is_sequence
 from frontend.errors import InputError
 from frontend.paths import checked_name
 
-from .config import PipelineConfig
-from .resources import sim_preset_path
+from ..config import PipelineConfig
+from ..resources import sim_preset_path
 
 logger = logging.getLogger(__name__)
 
@@ -303,7 +303,7 @@ def load_experiment(path: Path, quick: bool = False) -> Experiment:
     if quick and spec.quick:
         spec = from_dict(ExperimentFile, {**data, **spec.quick}, where=str(path))
     sequences = _sequences(path, spec.sequences)
-    from .sfm import SfmConfig
+    from ..baselines.sfm import SfmConfig
 
     from_dict(SfmConfig, spec.sfm_config, where=f"{path}: sfm_config")
     runs = []

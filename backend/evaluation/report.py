@@ -14,8 +14,8 @@ import numpy as np  # noqa: E402
 from frontend.datasets.atomic import write_text_atomic  # noqa: E402
 from frontend.types import Sequence  # noqa: E402
 
-from .evaluation import Alignment, ate  # noqa: E402
-from .pipeline import RunResult  # noqa: E402
+from ..vio.pipeline import RunResult  # noqa: E402
+from .metrics import Alignment, ate  # noqa: E402
 
 
 def plot_top_and_side(

@@ -1,11 +1,11 @@
 """Visual-inertial fixed-lag smoother (iSAM2 based) over keyframes, with a batch mode.
 
-States X(k), V(k) per keyframe and bias keys B(k): one per keyframe (random walk,
-through CombinedImuFactor or ImuFactor + a between-factor) or one per segment shared
-by its keyframes (constant within the window); IMU factors join consecutive keyframes;
-explicit landmarks L(j) with projection factors from cam0 (and cam1), a weak prior
-each and a robust loss. The window is `lag_s` seconds: older states and landmarks
-not seen since are marginalized, so cost per keyframe stays flat.
+States X(k), V(k) per keyframe and bias keys B(k); IMU factors join consecutive
+keyframes, as the bias model says (`imu_links.py`: one bias per keyframe with a
+random walk, or one per segment); explicit landmarks L(j) with projection factors
+(`landmarks.py`). The window is `lag_s` seconds: older states and landmarks not seen
+since are marginalized, so cost per keyframe stays flat. After an indeterminate
+update the window restarts from the predicted state with the `reset_*` priors.
 """
 
 from __future__ import annotations
@@ -16,36 +16,27 @@ from dataclasses import dataclass, field
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, L, V, X
+from gtsam.symbol_shorthand import B, V, X
 
 from frontend.config import StrEnum
-from frontend.stereo import StereoRig, triangulate
 from frontend.types import CameraCalibration, ImuSamples
 
 from . import factors
-from .factors import RobustLoss, to_pose3
+from .factors import to_pose3
 from .health import KeyframeSignals
+from .imu_links import BiasModel, ImuFactorType, imu_link
 from .initialization import InitialState
+from .landmarks import Landmarks, VisionConfig
 from .noise_model import inflated_params
 from .observations import KeyframeObservations
 from .preintegration import largest_gap_s, preintegrate
 
-__all__ = ["KeyframeObservations", "SmootherConfig", "VioSmoother"]
+__all__ = ["KeyframeObservations", "SmootherConfig", "VioSmoother", "VisionConfig"]
 
 logger = logging.getLogger(__name__)
 
 State = tuple[np.ndarray, np.ndarray, gtsam.imuBias.ConstantBias]
 """A keyframe's (world_from_body (4, 4), velocity (3,) m/s, bias)."""
-
-
-class BiasModel(StrEnum):
-    RANDOM_WALK = "random_walk"
-    CONSTANT = "constant"
-
-
-class ImuFactorType(StrEnum):
-    COMBINED = "combined"
-    IMU = "imu"
 
 
 class SmootherMode(StrEnum):
@@ -99,34 +90,6 @@ class SmootherConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
-class VisionConfig:
-    pixel_sigma_px: float = 1.0
-    """Measurement noise of an undistorted feature, pixels."""
-    robust_loss: RobustLoss = RobustLoss.HUBER
-    """Robust loss on reprojection errors."""
-    robust_k: float = 1.345
-    """Robust loss parameter, in units of the pixel sigma."""
-    max_reprojection_error_px: float = 5.0
-    """Observations of known landmarks further off than this are not added, pixels."""
-    landmark_prior_sigma_m: float = 10.0
-    """Weak prior on each landmark (keeps iSAM2 determinate), metres."""
-    min_depth_m: float = 0.2
-    """Landmarks triangulated closer are rejected, metres."""
-    max_depth_m: float = 30.0
-    """Landmarks triangulated farther are rejected, metres."""
-    min_parallax_deg: float = 2.0
-    """Mono landmarks need this much angle between their first and last rays,
-    degrees."""
-    min_mono_observations: int = 3
-    """Keyframes a mono track needs before it becomes a landmark."""
-    use_stereo: bool = True
-    """Use cam1 observations (triangulation and factors) when present."""
-    max_new_landmarks: int = 1000
-    """At most this many landmarks are created per keyframe, mono or stereo (bounds
-    the update cost)."""
-
-
-@dataclass(frozen=True, kw_only=True)
 class ZuptConfig:
     enabled: bool = True
     """Zero-velocity factors while the device rests."""
@@ -163,51 +126,26 @@ class VioSmoother:
         cameras: tuple[CameraCalibration, ...],
         init: InitialState,
     ):
-        self.conf, self.vision, self.zupt, self.lag_s = conf, vision, zupt, lag_s
-        self.params, self.imu, self.cams = params, imu, cameras
-        self.K = [factors.calibration(c) for c in cameras]
-        self.body_from_cam = [to_pose3(c.body_from_cam) for c in cameras]
-        self.rig = (
-            StereoRig.from_calibrations(cameras[0], cameras[1])
-            if len(cameras) > 1 and vision.use_stereo
-            else None
-        )
-        self.noise = factors.pixel_noise(
-            vision.pixel_sigma_px, vision.robust_loss, vision.robust_k
-        )
+        self.conf, self.zupt, self.lag_s = conf, zupt, lag_s
+        self.params, self.imu = params, imu
         self.stats = SmootherStats()
         self.times: list[float] = []
-        self.estimates: dict[
-            int, tuple[np.ndarray, np.ndarray, gtsam.imuBias.ConstantBias]
-        ] = {}
-        self.landmarks: dict[int, int] = {}  # track id -> landmark index, while active
-        self.points: dict[int, np.ndarray] = {}  # landmark index -> latest estimate
-        self.mono: dict[
-            int, list[tuple[int, np.ndarray]]
-        ] = {}  # track id -> (kf, xy) buffer
-        self.next_landmark = 0
-        self.bias_of: dict[int, int] = {}  # keyframe -> index of its bias key B(.)
-        self.combined = (
-            conf.bias_model is BiasModel.RANDOM_WALK
-            and conf.imu_factor is ImuFactorType.COMBINED
+        self.estimates: dict[int, State] = {}
+        self.landmarks = Landmarks(
+            vision, cameras, lambda k: self.estimates[k][0], self.times.__getitem__
         )
-        self.random_walk = np.sqrt(
-            np.concatenate(
-                [
-                    np.diag(params.getBiasAccCovariance()),
-                    np.diag(params.getBiasOmegaCovariance()),
-                ]
-            )
-        )  # (6,) accel then gyro, per sqrt(s)
+        self.link = imu_link(
+            conf.bias_model, conf.imu_factor, params, conf.bias_segment_s or lag_s
+        )
         self.full_graph = gtsam.NonlinearFactorGraph()
         self.full_values = gtsam.Values()
         self.keep_full = conf.mode is SmootherMode.BATCH or conf.also_batch
         self.init = init
         self.bridged_params = inflated_params(params, conf.gap_variance_factor)
         self.signals: KeyframeSignals | None = None  # of the newest keyframe
-        self._known = self._rejected = self._vision_factors = 0
         self._reset = False
-        self._gate_px = vision.max_reprojection_error_px
+        self._base_gate_px = vision.max_reprojection_error_px
+        self._gate_px = self._base_gate_px
         self._wide_gate_until = -1
         self._new_smoother()
 
@@ -275,7 +213,6 @@ class VioSmoother:
         """Reinitialize the window at keyframe k from the last good state."""
         self._new_smoother()
         self.landmarks.clear()
-        self.mono.clear()
         c = self.conf
         cov = np.diag(
             [c.reset_rotation_sigma_rad**2] * 3 + [c.reset_position_sigma_m**2] * 3
@@ -288,153 +225,12 @@ class VioSmoother:
         vals.insert(X(k), to_pose3(T))
         vals.insert(V(k), v)
         vals.insert(B(k), bias)
-        self.bias_of[k] = k
+        self.link.start(k)
         self.smoother.update(g, vals, {X(k): t, V(k): t, B(k): t})
         if self.keep_full:  # the batch problem restarts here too
             self.full_graph.push_back(g)
             self.full_values.insert(vals)
         self.estimates[k] = (T, v, bias)
-
-    # --- vision --------------------------------------------------------------------
-
-    def _add_projection(self, graph, k: int, j: int, cam: int, xy: np.ndarray) -> None:
-        graph.add(
-            factors.projection_factor(
-                k,
-                j,
-                factors.to_pixels(self.cams[cam], xy),
-                self.noise,
-                self.K[cam],
-                self.body_from_cam[cam],
-            )
-        )
-        self.stats.num_vision_factors += 1
-        self._vision_factors += 1
-
-    def _reprojection_px(
-        self, T: np.ndarray, point: np.ndarray, cam: int, xy: np.ndarray
-    ) -> float:
-        cam_from_world = np.linalg.inv(T @ self.cams[cam].body_from_cam)
-        pc = cam_from_world[:3, :3] @ point + cam_from_world[:3, 3]
-        if pc[2] <= 1e-3:
-            return np.inf
-        return float(np.linalg.norm(pc[:2] / pc[2] - xy) * self.cams[cam].model.K[0, 0])
-
-    def _new_landmark(self, graph, values, point: np.ndarray) -> int:
-        j = self.next_landmark
-        self.next_landmark += 1
-        values.insert(L(j), point)
-        graph.add(factors.landmark_prior(j, point, self.vision.landmark_prior_sigma_m))
-        self.points[j] = point
-        self.stats.num_landmarks += 1
-        return j
-
-    def _stereo_point(
-        self, T: np.ndarray, xy: np.ndarray, xy_right: np.ndarray
-    ) -> np.ndarray | None:
-        assert self.rig is not None
-        p = triangulate(self.rig, xy[None], xy_right[None])[0]
-        if not (self.vision.min_depth_m < p[2] < self.vision.max_depth_m):
-            return None
-        world_from_cam = T @ self.cams[0].body_from_cam
-        return world_from_cam[:3, :3] @ p + world_from_cam[:3, 3]
-
-    def _mono_point(self, buffer: list[tuple[int, np.ndarray]]) -> np.ndarray | None:
-        """Multi-view DLT from buffered keyframe observations and current pose
-        estimates."""
-        rows, rays = [], []
-        for k, xy in buffer:
-            cam_from_world = np.linalg.inv(
-                self.estimates[k][0] @ self.cams[0].body_from_cam
-            )
-            P = cam_from_world[:3, :]
-            rows += [xy[0] * P[2] - P[0], xy[1] * P[2] - P[1]]
-            rays.append(cam_from_world[:3, :3].T @ np.array([xy[0], xy[1], 1.0]))
-        a, b = rays[0] / np.linalg.norm(rays[0]), rays[-1] / np.linalg.norm(rays[-1])
-        if np.degrees(np.arccos(np.clip(a @ b, -1, 1))) < self.vision.min_parallax_deg:
-            return None
-        _, _, vt = np.linalg.svd(np.asarray(rows))
-        X_h = vt[-1]
-        if abs(X_h[3]) < 1e-12:
-            return None
-        point = X_h[:3] / X_h[3]
-        for k, xy in buffer:  # in front of and consistent with every view
-            if (
-                self._reprojection_px(self.estimates[k][0], point, 0, xy)
-                > self.vision.max_reprojection_error_px
-            ):
-                return None
-            cam_from_world = np.linalg.inv(
-                self.estimates[k][0] @ self.cams[0].body_from_cam
-            )
-            depth = (cam_from_world[:3, :3] @ point + cam_from_world[:3, 3])[2]
-            if not (self.vision.min_depth_m < depth < self.vision.max_depth_m):
-                return None
-        return point
-
-    def _vision(
-        self,
-        k: int,
-        t: float,
-        T_pred: np.ndarray,
-        obs: KeyframeObservations,
-        graph,
-        values,
-        stamps,
-    ) -> None:
-        oldest = (
-            t - 0.8 * self.lag_s
-        )  # keyframes older than this may leave the window now
-        new_count = 0
-        for tid in [
-            tid for tid, buf in self.mono.items() if self.times[buf[-1][0]] < oldest
-        ]:
-            del self.mono[
-                tid
-            ]  # tracks that ended before the window: forget (memory stays flat)
-        for tid, xy, xr in zip(obs.ids.tolist(), obs.xy, obs.xy_right, strict=True):
-            j = self.landmarks.get(tid)
-            stereo = self.rig is not None and np.all(np.isfinite(xr))
-            if j is not None:
-                self._known += 1
-                if self._reprojection_px(T_pred, self.points[j], 0, xy) > self._gate_px:
-                    self._rejected += 1
-                    continue
-                self._add_projection(graph, k, j, 0, xy)
-                if (
-                    stereo
-                    and self._reprojection_px(T_pred, self.points[j], 1, xr)
-                    < self._gate_px
-                ):
-                    self._add_projection(graph, k, j, 1, xr)
-                stamps[L(j)] = t
-                continue
-            if new_count >= self.vision.max_new_landmarks:
-                continue
-            if stereo:
-                new_count += 1
-                point = self._stereo_point(T_pred, xy, xr)
-                if point is not None:
-                    j = self._new_landmark(graph, values, point)
-                    self._add_projection(graph, k, j, 0, xy)
-                    self._add_projection(graph, k, j, 1, xr)
-                    self.landmarks[tid], stamps[L(j)] = j, t
-                continue
-            buf = [
-                (kk, v) for kk, v in self.mono.get(tid, []) if self.times[kk] >= oldest
-            ] + [(k, xy)]
-            self.mono[tid] = buf
-            if len(buf) < self.vision.min_mono_observations:
-                continue
-            point = self._mono_point(buf)
-            if point is None:
-                continue
-            new_count += 1
-            j = self._new_landmark(graph, values, point)
-            for kk, v in buf:
-                self._add_projection(graph, kk, j, 0, v)
-            self.landmarks[tid], stamps[L(j)] = j, t
-            del self.mono[tid]
 
     # --- public --------------------------------------------------------------------
 
@@ -444,9 +240,8 @@ class VioSmoother:
         """Add keyframe at time t; returns its index."""
         k = len(self.times)
         self.times.append(t)
-        self._known = self._rejected = self._vision_factors = 0
         self._reset = False
-        self._gate_px = self.vision.max_reprojection_error_px
+        self._gate_px = self._base_gate_px
         if k <= self._wide_gate_until:
             self._gate_px *= self.conf.gap_gate_factor
         graph, values, stamps = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
@@ -465,7 +260,7 @@ class VioSmoother:
                 )
             )
             T_pred, v_pred = i0.world_from_body, i0.velocity
-            self.bias_of[0] = 0
+            self.link.start(0)
             values.insert(B(0), bias)
             stamps[B(0)] = t
         else:
@@ -478,9 +273,7 @@ class VioSmoother:
                 # until the next interval: known landmarks must not be gated out by
                 # them for a few keyframes (vision is what re-anchors the state)
                 self._wide_gate_until = k + 2
-                self._gate_px = (
-                    self.vision.max_reprojection_error_px * self.conf.gap_gate_factor
-                )
+                self._gate_px = self._base_gate_px * self.conf.gap_gate_factor
                 self.stats.recoveries["imu_gap_bridged"] += 1
                 logger.info("IMU gap before keyframe %d (t=%.3f): bridged", k, t)
             pim = preintegrate(
@@ -490,11 +283,12 @@ class VioSmoother:
                 t,
                 bias,
                 self.conf.substeps,
-                combined=self.combined,
+                combined=self.link.combined,
             )
             nav = pim.predict(gtsam.NavState(to_pose3(T_prev), v_prev), bias)
             T_pred, v_pred = nav.pose().matrix(), nav.velocity()
-            self._imu(k, t, pim, graph, values, stamps)
+            t_of_key = self.times[self.link.bias_of[k - 1]]
+            self.link.link(k, t, t_of_key, pim, bias, graph, values, stamps)
             if still and self.zupt.enabled:
                 for f in factors.zero_motion(k - 1, k, self.zupt.sigma_velocity, 1e-3):
                     graph.add(f)
@@ -503,7 +297,12 @@ class VioSmoother:
         values.insert(V(k), v_pred)
         stamps.update({X(k): t, V(k): t})
         self.estimates[k] = (T_pred, v_pred, bias)  # provisional, for triangulation
-        self._vision(k, t, T_pred, obs, graph, values, stamps)
+        oldest_t = t - 0.8 * self.lag_s  # keyframes older may leave the window now
+        counts = self.landmarks.observe(
+            k, t, T_pred, obs, oldest_t, self._gate_px, graph, values, stamps
+        )
+        self.stats.num_vision_factors += counts.factors
+        self.stats.num_landmarks = self.landmarks.num_created
         if not self._update(graph, values, stamps):
             self._restart(k, t, T_pred, v_pred, bias)
         else:
@@ -515,33 +314,12 @@ class VioSmoother:
             v,
             b.accelerometer(),
             b.gyroscope(),
-            self._known,
-            self._rejected,
-            self._vision_factors,
+            counts.known,
+            counts.rejected,
+            counts.factors,
             self._reset,
         )
         return k
-
-    def _imu(self, k: int, t: float, pim, graph, values, stamps) -> None:
-        """IMU factor k-1 -> k and the bias key keyframe k uses (new or shared)."""
-        prev = self.bias_of[k - 1]
-        bias = self.estimates[k - 1][2]
-        if self.conf.bias_model is BiasModel.CONSTANT:
-            segment = self.conf.bias_segment_s or self.lag_s
-            if t - self.times[prev] < segment:  # same segment: share B(prev)
-                self.bias_of[k] = prev
-                stamps[B(prev)] = t  # still in use: not marginalized yet
-                graph.add(factors.imu_factor(k - 1, k, prev, pim))
-                return
-        self.bias_of[k] = k
-        values.insert(B(k), bias)
-        stamps[B(k)] = t
-        if self.combined:
-            graph.add(factors.combined_imu_factor(k - 1, k, pim))
-            return
-        graph.add(factors.imu_factor(k - 1, k, prev, pim))
-        span = t - self.times[prev]  # random walk since the previous bias key's time
-        graph.add(factors.bias_between(prev, k, self.random_walk * np.sqrt(span)))
 
     def _read_estimate(self, k: int) -> None:
         est = self.smoother.calculateEstimate()
@@ -552,14 +330,10 @@ class VioSmoother:
             self.estimates[kk] = (
                 est.atPose3(X(kk)).matrix(),
                 est.atVector(V(kk)),
-                est.atConstantBias(B(self.bias_of[kk])),
+                est.atConstantBias(B(self.link.bias_of[kk])),
             )
             kk -= 1
-        for tid, j in list(self.landmarks.items()):
-            if est.exists(L(j)):
-                self.points[j] = est.atPoint3(L(j))
-            else:  # marginalized with the window
-                del self.landmarks[tid]
+        self.landmarks.refresh(est)
 
     def state(
         self, k: int
@@ -581,8 +355,8 @@ class VioSmoother:
                 initial.insert(key, self.estimates[i][1])
             elif c == "b" and i in self.estimates:
                 initial.insert(key, self.estimates[i][2])
-            elif c == "l" and i in self.points:
-                initial.insert(key, self.points[i])
+            elif c == "l" and i in self.landmarks.points:
+                initial.insert(key, self.landmarks.points[i])
             else:
                 initial.insert(
                     key,
@@ -605,9 +379,7 @@ class VioSmoother:
                 out[k] = (
                     result.atPose3(X(k)).matrix(),
                     result.atVector(V(k)),
-                    result.atConstantBias(B(self.bias_of[k])),
+                    result.atConstantBias(B(self.link.bias_of[k])),
                 )
-        for j in list(self.points):
-            if result.exists(L(j)):
-                self.points[j] = result.atPoint3(L(j))
+        self.landmarks.take_batch(result)
         return out

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .types import Tracks
+from ..types import Tracks
 
 # row fields of `Tracks`, in file order: (dtype, per-row shape)
 ROW_FIELDS: dict[str, tuple[type, tuple[int, ...]]] = {

@@ -14,9 +14,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .camera import project, undistort_points
+from ..camera import project, undistort_points
+from ..types import CameraModel
 from .klt import KltConfig
-from .types import CameraModel
 
 PATCH_PX = 31  # mosaic cell side; the KLT window must fit inside it
 STEP_PX = 2.0

@@ -18,8 +18,8 @@ from frontend.datasets.tum import read_tum  # noqa: E402
 from frontend.errors import InputError, MissingInputError  # noqa: E402
 from frontend.types import Sequence, Trajectory  # noqa: E402
 
-from .evaluation import Alignment, AteResult, ate, interpolate, rpe  # noqa: E402
-from .report import GT_STYLE, VIO_STYLE, plot_top_and_side  # noqa: E402
+from ..evaluation.metrics import Alignment, AteResult, ate, interpolate, rpe  # noqa: E402
+from ..evaluation.report import GT_STYLE, VIO_STYLE, plot_top_and_side  # noqa: E402
 
 
 def camera_trajectory(traj: Trajectory, body_from_cam: np.ndarray) -> Trajectory:

@@ -17,9 +17,9 @@ from frontend.datasets.tum import format_tum
 from frontend.geometry import quat_wxyz_from_matrix
 from frontend.types import Sequence, Trajectory
 
-from .config import PipelineConfig
-from .evaluation import Alignment, ate, rpe
-from .pipeline import RunResult
+from ..config import PipelineConfig
+from ..vio.pipeline import RunResult
+from .metrics import Alignment, ate, rpe
 
 RPE_DELTAS_M = (1.0, 2.0, 5.0, 10.0)
 

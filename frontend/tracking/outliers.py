@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .geometry import log_so3
+from ..geometry import log_so3
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -20,9 +20,10 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from .camera import project, undistort_points
+from ..camera import project, undistort_points
+from ..errors import InputError
+from ..types import CameraCalibration, FrameStatus, Sequence, Tracks
 from .detect import DetectorConfig, detect
-from .errors import InputError
 from .gyro import body_rotation, camera_rotation
 from .keyframes import KeyframeConfig, is_keyframe, rotation_compensated_parallax
 from .klt import KltConfig, track
@@ -31,7 +32,6 @@ from .photometric import normalize
 from .refine import refine
 from .stereo import StereoConfig, StereoRig, match
 from .track_table import TrackTableBuilder
-from .types import CameraCalibration, FrameStatus, Sequence, Tracks
 
 logger = logging.getLogger(__name__)
 
@@ -65,9 +65,9 @@ class FrontendConfig:
     max_stereo_dt_s: float = 0.002
     """Left and right images further apart in time than this are not paired, seconds."""
     photometric_sigma_px: float = 0.0
-    """Track on locally standardized images (frontend/photometric.py): invariant to
-    the gain and offset changes of auto exposure. Gaussian neighbourhood sigma, pixels
-    (0 = off: raw images)."""
+    """Track on locally standardized images (`tracking/photometric.py`): invariant
+    to the gain and offset changes of auto exposure. Gaussian neighbourhood sigma,
+    pixels (0 = off: raw images)."""
     stereo_clahe_clip_limit: float = 0.0
     """Contrast-limited histogram equalization of both images for stereo matching only
     (0 = off, then the right image's gain and offset are matched to the left's). CLAHE

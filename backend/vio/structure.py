@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from frontend.geometry import exp_so3, inverse, make_pose
-from frontend.stereo import StereoRig, triangulate
+from frontend.tracking.stereo import StereoRig, triangulate
 from frontend.types import CameraCalibration, ImuSamples
 
 from .observations import Keyframe

@@ -31,7 +31,7 @@ from frontend.datasets.atomic import (
 from frontend.paths import checked_name, inside
 from frontend.process import die_with_parent
 
-from .experiments import Experiment, RunSpec, SequenceSpec
+from .spec import Experiment, RunSpec, SequenceSpec
 
 logger = logging.getLogger(__name__)
 
@@ -59,8 +59,8 @@ def prepare_sequences(exp: Experiment, data_dir: Path) -> dict[str, Path]:
     """Simulate every preset sequence that is not there yet (atomic, resumable)."""
     from frontend.datasets import is_sequence
 
-    from .experiments import dotted_to_nested
-    from .stages import simulate_sequence
+    from ..stages import simulate_sequence
+    from .spec import dotted_to_nested
 
     out = {}
     for seq in exp.sequences:
@@ -92,8 +92,8 @@ def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
         from frontend.config import from_dict
         from frontend.errors import MissingInputError
 
-        from .config import PipelineConfig
-        from .stages import run_and_compare, run_sequence
+        from ..config import PipelineConfig
+        from ..stages import run_and_compare, run_sequence
 
         if not Path(seq_dir).exists():
             raise MissingInputError(
@@ -189,7 +189,7 @@ def _one_math_thread_per_process() -> contextlib.AbstractContextManager[None]:
     """Environment for worker processes: one BLAS/OpenMP thread each (as on Ray), so
     `jobs` runs share the cores without oversubscription and the numbers equal Ray's
     to the last digit (threaded BLAS reorders sums). Values set by the user stay."""
-    from .processes import patched
+    from ..processes import patched
 
     unset = {k: "1" for k in _MATH_THREAD_VARS if k not in os.environ}
     return patched(os.environ, unset)
@@ -306,7 +306,7 @@ def _fmt(v: Any) -> str:
 
 
 def write_results(exp: Experiment, out_dir: Path, rows: list[dict[str, Any]]) -> None:
-    from .experiment_plots import plot_results
+    from .plots import plot_results
 
     columns = ["run_id", "sequence", *exp.swept, *exp.metrics, "status", "error"]
     buf = io.StringIO()

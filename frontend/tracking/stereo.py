@@ -8,10 +8,10 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from .camera import project, undistort_points
-from .geometry import inverse, skew
+from ..camera import project, undistort_points
+from ..geometry import inverse, skew
+from ..types import CameraCalibration
 from .klt import KltConfig, track
-from .types import CameraCalibration
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .types import Sequence, Tracks
+from ..types import Sequence, Tracks
 
 
 def _trails(tracks: Tracks, frame: int, history: int) -> dict[int, np.ndarray]:

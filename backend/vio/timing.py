@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from frontend.tracking import FrameResult
+from frontend.tracking.tracker import FrameResult
 from frontend.types import CameraCalibration
 
 

@@ -48,7 +48,7 @@ def load_for_evaluation(path: Path):  # -> PoseTrajectory3D | PosePath3D
         for name in RUN_FILES:
             if (path / name).is_file():
                 return load_for_evaluation(path / name)
-        from backend.evaluation import to_evo
+        from backend.evaluation.metrics import to_evo
 
         return to_evo(load_trajectory(path))
     if not path.is_file():

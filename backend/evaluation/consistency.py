@@ -40,9 +40,9 @@ from frontend.imu_noise.allan import overlapping_adev
 from frontend.noise import ImuNoiseModel
 from frontend.types import Sequence, Trajectory
 
-from .initialization import _interpolate_truth
-from .noise_model import NoiseConfig
-from .preintegration import preintegrate
+from ..vio.initialization import _interpolate_truth
+from ..vio.noise_model import NoiseConfig
+from ..vio.preintegration import preintegrate
 
 COVERAGE = 0.9973
 """Two-sided 3-sigma probability: a window is inside when its NEES is below the

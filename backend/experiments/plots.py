@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from .experiments import Experiment  # noqa: E402
+from .spec import Experiment  # noqa: E402
 
 
 def _is_number(v: Any) -> bool:

@@ -1,0 +1,266 @@
+"""The landmarks of one smoother window: creation, gating and projection factors.
+
+A track becomes a landmark L(j) when it can be placed: at once from a stereo pair
+(triangulated in cam0, depth-bounded), or, in mono, from a multi-view DLT over the
+keyframes that saw it once it has `min_mono_observations` of them with enough
+parallax (checked in front of and consistent with every view). A landmark gets a weak
+prior (iSAM2 needs it determinate) and one projection factor per observation; a new
+observation of a known landmark is gated on its reprojection error from the
+predicted pose. Landmarks leave with the window: `refresh` forgets those the
+fixed-lag smoother marginalized, and mono buffers of tracks that ended before the
+window are dropped, so memory stays flat with sequence length.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import L
+
+from frontend.tracking.stereo import StereoRig, triangulate
+from frontend.types import CameraCalibration
+
+from . import factors
+from .factors import RobustLoss, to_pose3
+from .observations import KeyframeObservations
+
+
+@dataclass(frozen=True, kw_only=True)
+class VisionConfig:
+    pixel_sigma_px: float = 1.0
+    """Measurement noise of an undistorted feature, pixels."""
+    robust_loss: RobustLoss = RobustLoss.HUBER
+    """Robust loss on reprojection errors."""
+    robust_k: float = 1.345
+    """Robust loss parameter, in units of the pixel sigma."""
+    max_reprojection_error_px: float = 5.0
+    """Observations of known landmarks further off than this are not added, pixels."""
+    landmark_prior_sigma_m: float = 10.0
+    """Weak prior on each landmark (keeps iSAM2 determinate), metres."""
+    min_depth_m: float = 0.2
+    """Landmarks triangulated closer are rejected, metres."""
+    max_depth_m: float = 30.0
+    """Landmarks triangulated farther are rejected, metres."""
+    min_parallax_deg: float = 2.0
+    """Mono landmarks need this much angle between their first and last rays,
+    degrees."""
+    min_mono_observations: int = 3
+    """Keyframes a mono track needs before it becomes a landmark."""
+    use_stereo: bool = True
+    """Use cam1 observations (triangulation and factors) when present."""
+    max_new_landmarks: int = 1000
+    """At most this many landmarks are created per keyframe, mono or stereo (bounds
+    the update cost)."""
+
+
+@dataclass
+class VisionCounts:
+    """What one keyframe's observations did (the health monitor reads these)."""
+
+    known: int = 0  # observations of landmarks already in the window
+    rejected: int = 0  # ... of which the reprojection gate refused
+    factors: int = 0  # projection factors added
+
+
+class Landmarks:
+    """Landmarks and their factors for one window (see the module docstring).
+
+    `pose_of(k)` gives keyframe k's current world_from_body estimate and `time_of(k)`
+    its time; both belong to the smoother that owns this object.
+    """
+
+    def __init__(
+        self,
+        conf: VisionConfig,
+        cameras: tuple[CameraCalibration, ...],
+        pose_of: Callable[[int], np.ndarray],
+        time_of: Callable[[int], float],
+    ):
+        self.conf, self.cams = conf, cameras
+        self.pose_of, self.time_of = pose_of, time_of
+        self.K = [factors.calibration(c) for c in cameras]
+        self.body_from_cam = [to_pose3(c.body_from_cam) for c in cameras]
+        self.rig = (
+            StereoRig.from_calibrations(cameras[0], cameras[1])
+            if len(cameras) > 1 and conf.use_stereo
+            else None
+        )
+        self.noise = factors.pixel_noise(
+            conf.pixel_sigma_px, conf.robust_loss, conf.robust_k
+        )
+        self.active: dict[int, int] = {}  # track id -> landmark index, in the window
+        self.points: dict[int, np.ndarray] = {}  # landmark index -> latest estimate
+        self.mono: dict[int, list[tuple[int, np.ndarray]]] = {}  # track -> (kf, xy)
+        self.next_index = 0
+        self.num_created = 0
+        self.num_factors = 0
+
+    def clear(self) -> None:
+        """Forget the window's landmarks (the smoother restarted); points stay."""
+        self.active.clear()
+        self.mono.clear()
+
+    # --- geometry ------------------------------------------------------------------
+
+    def reprojection_px(
+        self, T: np.ndarray, point: np.ndarray, cam: int, xy: np.ndarray
+    ) -> float:
+        """Reprojection error of `point` seen at normalized `xy` from body pose T."""
+        cam_from_world = np.linalg.inv(T @ self.cams[cam].body_from_cam)
+        pc = cam_from_world[:3, :3] @ point + cam_from_world[:3, 3]
+        if pc[2] <= 1e-3:
+            return np.inf
+        return float(np.linalg.norm(pc[:2] / pc[2] - xy) * self.cams[cam].model.K[0, 0])
+
+    def stereo_point(
+        self, T: np.ndarray, xy: np.ndarray, xy_right: np.ndarray
+    ) -> np.ndarray | None:
+        """World point of a stereo observation from body pose T (None: bad depth)."""
+        assert self.rig is not None
+        p = triangulate(self.rig, xy[None], xy_right[None])[0]
+        if not (self.conf.min_depth_m < p[2] < self.conf.max_depth_m):
+            return None
+        world_from_cam = T @ self.cams[0].body_from_cam
+        return world_from_cam[:3, :3] @ p + world_from_cam[:3, 3]
+
+    def mono_point(self, buffer: list[tuple[int, np.ndarray]]) -> np.ndarray | None:
+        """Multi-view DLT from buffered keyframe observations and current pose
+        estimates (None: too little parallax, or inconsistent with a view)."""
+        rows, rays = [], []
+        for k, xy in buffer:
+            cam_from_world = np.linalg.inv(self.pose_of(k) @ self.cams[0].body_from_cam)
+            P = cam_from_world[:3, :]
+            rows += [xy[0] * P[2] - P[0], xy[1] * P[2] - P[1]]
+            rays.append(cam_from_world[:3, :3].T @ np.array([xy[0], xy[1], 1.0]))
+        a, b = rays[0] / np.linalg.norm(rays[0]), rays[-1] / np.linalg.norm(rays[-1])
+        if np.degrees(np.arccos(np.clip(a @ b, -1, 1))) < self.conf.min_parallax_deg:
+            return None
+        _, _, vt = np.linalg.svd(np.asarray(rows))
+        X_h = vt[-1]
+        if abs(X_h[3]) < 1e-12:
+            return None
+        point = X_h[:3] / X_h[3]
+        for k, xy in buffer:  # in front of and consistent with every view
+            T = self.pose_of(k)
+            if (
+                self.reprojection_px(T, point, 0, xy)
+                > self.conf.max_reprojection_error_px
+            ):
+                return None
+            cam_from_world = np.linalg.inv(T @ self.cams[0].body_from_cam)
+            depth = (cam_from_world[:3, :3] @ point + cam_from_world[:3, 3])[2]
+            if not (self.conf.min_depth_m < depth < self.conf.max_depth_m):
+                return None
+        return point
+
+    # --- factors -------------------------------------------------------------------
+
+    def _projection(
+        self, graph, k: int, j: int, cam: int, xy: np.ndarray, counts: VisionCounts
+    ) -> None:
+        graph.add(
+            factors.projection_factor(
+                k,
+                j,
+                factors.to_pixels(self.cams[cam], xy),
+                self.noise,
+                self.K[cam],
+                self.body_from_cam[cam],
+            )
+        )
+        self.num_factors += 1
+        counts.factors += 1
+
+    def _create(self, graph, values, point: np.ndarray) -> int:
+        j = self.next_index
+        self.next_index += 1
+        values.insert(L(j), point)
+        graph.add(factors.landmark_prior(j, point, self.conf.landmark_prior_sigma_m))
+        self.points[j] = point
+        self.num_created += 1
+        return j
+
+    def observe(
+        self,
+        k: int,
+        t: float,
+        T_pred: np.ndarray,
+        obs: KeyframeObservations,
+        oldest_t: float,
+        gate_px: float,
+        graph: gtsam.NonlinearFactorGraph,
+        values: gtsam.Values,
+        stamps: dict[int, float],
+    ) -> VisionCounts:
+        """Add keyframe k's observations (predicted pose T_pred): factors for known
+        landmarks that pass the gate, new landmarks where they can be placed.
+        Keyframes before `oldest_t` may leave the window with this update."""
+        counts = VisionCounts()
+        stale = [
+            tid for tid, b in self.mono.items() if self.time_of(b[-1][0]) < oldest_t
+        ]
+        for tid in stale:  # tracks that ended before the window: forget
+            del self.mono[tid]
+        new_count = 0
+        for tid, xy, xr in zip(obs.ids.tolist(), obs.xy, obs.xy_right, strict=True):
+            j = self.active.get(tid)
+            stereo = self.rig is not None and bool(np.all(np.isfinite(xr)))
+            if j is not None:
+                counts.known += 1
+                if self.reprojection_px(T_pred, self.points[j], 0, xy) > gate_px:
+                    counts.rejected += 1
+                    continue
+                self._projection(graph, k, j, 0, xy, counts)
+                if (
+                    stereo
+                    and self.reprojection_px(T_pred, self.points[j], 1, xr) < gate_px
+                ):
+                    self._projection(graph, k, j, 1, xr, counts)
+                stamps[L(j)] = t
+                continue
+            if new_count >= self.conf.max_new_landmarks:
+                continue
+            if stereo:
+                new_count += 1
+                point = self.stereo_point(T_pred, xy, xr)
+                if point is not None:
+                    j = self._create(graph, values, point)
+                    self._projection(graph, k, j, 0, xy, counts)
+                    self._projection(graph, k, j, 1, xr, counts)
+                    self.active[tid], stamps[L(j)] = j, t
+                continue
+            buf = [
+                (kk, v)
+                for kk, v in self.mono.get(tid, [])
+                if self.time_of(kk) >= oldest_t
+            ] + [(k, xy)]
+            self.mono[tid] = buf
+            if len(buf) < self.conf.min_mono_observations:
+                continue
+            point = self.mono_point(buf)
+            if point is None:
+                continue
+            new_count += 1
+            j = self._create(graph, values, point)
+            for kk, v in buf:
+                self._projection(graph, kk, j, 0, v, counts)
+            self.active[tid], stamps[L(j)] = j, t
+            del self.mono[tid]
+        return counts
+
+    def refresh(self, est: gtsam.Values) -> None:
+        """Take the smoother's estimates; forget landmarks it marginalized."""
+        for tid, j in list(self.active.items()):
+            if est.exists(L(j)):
+                self.points[j] = est.atPoint3(L(j))
+            else:
+                del self.active[tid]
+
+    def take_batch(self, result: gtsam.Values) -> None:
+        """Points from a batch solution (every landmark ever created)."""
+        for j in list(self.points):
+            if result.exists(L(j)):
+                self.points[j] = result.atPoint3(L(j))
