@@ -90,30 +90,27 @@ def test_malformed_experiment_rejected_before_running(tmp_path, text, message):
     assert not (tmp_path / "out").exists()
 
 
-def test_local_and_ray_give_identical_tables(tmp_path):
-    exp = write_grid(tmp_path / "grid.yaml")
+def test_grid_runs_and_refuses_to_rerun(tmp_path):
+    """Every grid combination runs once per sequence, the table and figures appear,
+    and a second run into the same folder needs --resume. (The Ray executor is
+    checked against this local executor in tests/test_ray_cluster.py.)"""
+    exp = write_grid(
+        tmp_path / "grid.yaml",
+        seeds=(0, 1),
+        grid="smoother.lag_s: [1, 3]\n  noise.inflation: [1, 3]",
+    )
     local = run_cli(
         "experiment", str(exp), "--out", str(tmp_path / "local"), "--jobs", "2"
     )
     assert local.returncode == 0, local.stderr
     rows = table(tmp_path / "local")
-    assert len(rows) == 12 and all(r["status"] == "done" for r in rows)
+    assert len(rows) == 8 and all(r["status"] == "done" for r in rows)
+    combos = {(r["sequence"], r["smoother.lag_s"], r["noise.inflation"]) for r in rows}
+    assert len(combos) == 8
     assert (tmp_path / "local" / "results.md").is_file() and (
         tmp_path / "local" / "metadata.json"
     ).is_file()
     assert list((tmp_path / "local" / "figures").glob("*.png"))
-    ray = run_cli(
-        "experiment",
-        str(exp),
-        "--out",
-        str(tmp_path / "ray"),
-        "--executor",
-        "ray",
-        "--jobs",
-        "2",
-    )
-    assert ray.returncode == 0, ray.stderr
-    assert_same_tables(table(tmp_path / "ray"), rows)
     again = run_cli("experiment", str(exp), "--out", str(tmp_path / "local"))
     assert again.returncode == 2 and "--resume" in again.stderr
 
