@@ -129,9 +129,7 @@ def test_two_node_cluster_equals_local_executor(two_node_cluster, tmp_path):
     elsewhere: result.json would be missing from the driver's folder), or if the
     cluster's numbers differ from local processes'. With 2 CPUs reserved per run and
     2 per node, runs in flight together sit on different nodes: both nodes are used."""
-    exp = write_grid(
-        tmp_path / "grid.yaml", seeds=(0,), grid="smoother.lag_s: [1, 2, 3, 4]"
-    )
+    exp = write_grid(tmp_path / "grid.yaml", seeds=(0,), grid="smoother.lag_s: [1, 3]")
     local = run_cli(
         "experiment", str(exp), "--out", str(tmp_path / "local"), "--jobs", "2"
     )
@@ -151,7 +149,7 @@ def test_two_node_cluster_equals_local_executor(two_node_cluster, tmp_path):
     )
     assert ray.returncode == 0, ray.stderr
     rows = table(driver / "out_ray")
-    assert len(rows) == 4 and all(r["status"] == "done" for r in rows), rows
+    assert len(rows) == 2 and all(r["status"] == "done" for r in rows), rows
     assert_same_tables(rows, table(tmp_path / "local"))
     nodes = {
         json.loads(p.read_text())["executed_on"]

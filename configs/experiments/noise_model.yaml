@@ -16,5 +16,5 @@ quick:
   sequences:
     - simulate: {preset: tablet, seed: 0, set: {duration_s: 3, camera.rate_hz: 15, motion.handheld.static_start_s: 0.5}}
   grid:
-    noise.device: [asus_tf201, tablet_datasheet]
+    noise.device: [asus_tf201]
     noise.inflation: [1, 10]

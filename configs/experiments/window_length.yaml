@@ -20,4 +20,4 @@ quick:
     - simulate: {preset: tablet, seed: 0, set: {duration_s: 3, camera.rate_hz: 15, motion.handheld.static_start_s: 0.5}}
   grid:
     smoother.lag_s: [1, 3]
-    smoother.bias_model: [constant, random_walk]
+    smoother.bias_model: [random_walk]
