@@ -326,7 +326,7 @@ def test_tumvi_as_distributed(tmp_path, bits):
     T_cam_imu inverted, its T_cn_cnm1 consistent), noise from dso/imu_config.yaml,
     16-bit images as their high byte, mocap0 as ground truth; evaluation does not
     interpolate across the mocap gap."""
-    from backend.evaluation import interpolate
+    from backend.evaluation.metrics import interpolate
 
     seq = load_sequence(tumvi_sequence(tmp_path, bits))
     assert [c.model.distortion_model.value for c in seq.cameras] == ["equidistant"] * 2
