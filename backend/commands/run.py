@@ -26,7 +26,7 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         type=Path,
         nargs="+",
         metavar="SEQUENCE",
-        help="sequence folder(s), e.g. EuRoC ASL",
+        help="sequence folder(s) (EuRoC ASL, TUM-VI) or ROS bag(s) with Kalibr files",
     )
     p.add_argument(
         "--config",

@@ -17,7 +17,9 @@ def add_sfm(sub: argparse._SubParsersAction) -> None:
         "camera_trajectory.txt (TUM, world_from_cam, COLMAP scale), points.ply,"
         " sfm.json.",
     )
-    p.add_argument("sequence", type=Path, metavar="SEQUENCE", help="sequence folder")
+    p.add_argument(
+        "sequence", type=Path, metavar="SEQUENCE", help="sequence folder or ROS bag"
+    )
     p.add_argument("--out", type=Path, help="output folder [<SEQUENCE>_sfm]")
     add_config_options(p, "SfmConfig", "max_num_features=4096")
     p.set_defaults(func=run_sfm_command)
