@@ -119,6 +119,11 @@ def metadata_bomb(d: Path) -> list[str]:
     return ["import", str(folder), str(d / "out"), "--calib", str(camchain(d))]
 
 
+def no_suffix(d: Path) -> list[str]:
+    src = bag(d)
+    return ["imu", "characterize", str(src.rename(d / "rec")), "--out", str(d / "out")]
+
+
 def mcap_alone(d: Path) -> list[str]:
     folder = bag(d, storage="mcap")
     (folder / "metadata.yaml").unlink()
@@ -141,6 +146,17 @@ IMU_OK = "t_ns,gx,gy,gz,ax,ay,az\n" + "".join(
 CASES: dict[str, tuple[Callable[[Path], list[str]], str]] = {
     "bag-truncated": (truncated, "not a readable ROS bag"),
     "bag-damaged-chunk": (damaged, "damaged after 133 messages"),
+    "bag-without-suffix": (no_suffix, "rename it to rec.bag"),
+    "characterize-binary-log": (
+        lambda d: [
+            "imu",
+            "characterize",
+            str(_write_bytes(d / "log.csv", b"\x00\xbf\xff" * 50)),
+            "--out",
+            str(d / "out"),
+        ],
+        "not a text file",
+    ),
     "mcap-without-metadata": (mcap_alone, "metadata.yaml"),
     "mcap-metadata-bomb": (metadata_bomb, "YAML aliases expand to more than"),
     "bag-two-imu-topics": (
@@ -219,6 +235,11 @@ CASES: dict[str, tuple[Callable[[Path], list[str]], str]] = {
         "choose one with --imu-topic",
     ),
 }
+
+
+def _write_bytes(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path
 
 
 def _write(path: Path, text: str) -> Path:

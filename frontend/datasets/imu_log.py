@@ -77,8 +77,13 @@ class ImuLog:
 
 
 def _sniff(path: Path) -> tuple[LogFormat, list[str]]:
-    with open_text(path) as f:
-        head = [f.readline() for _ in range(8)]
+    try:
+        with open_text(path) as f:
+            head = [f.readline() for _ in range(8)]
+    except UnicodeDecodeError:
+        raise InputError(
+            f"{path}: not a text file; expected a CSV log or a ROS bag"
+        ) from None
     head = [h.strip() for h in head if h.strip()]
     if not head:
         raise InputError(f"{path}: empty file")

@@ -47,10 +47,10 @@ REORDER_WINDOW_NS = 500_000_000
 
 
 def bag_root(path: Path) -> Path | None:
-    """The bag at `path` (a `.bag` file, a ROS 2 bag folder, or a `.db3`/`.mcap`
-    file inside one), or None."""
+    """The bag at `path` (a `.bag` file or any file starting `#ROSBAG V2.0`, a ROS 2
+    bag folder, or a `.db3`/`.mcap` file inside one), or None."""
     path = Path(path)
-    if path.is_file() and path.suffix == ".bag":
+    if path.is_file() and (path.suffix == ".bag" or _ros1_magic(path)):
         return path
     if path.is_dir() and (path / "metadata.yaml").is_file():
         return path
@@ -59,8 +59,16 @@ def bag_root(path: Path) -> Path | None:
     return None
 
 
+def _ros1_magic(path: Path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            return f.read(13) == b"#ROSBAG V2.0\n"
+    except OSError:
+        return False
+
+
 def is_bag(path: Path) -> bool:
-    """True for what `bag_root` recognizes (looks at names only)."""
+    """True for what `bag_root` recognizes (names, and a ROS 1 file's first line)."""
     return bag_root(Path(path)) is not None
 
 
@@ -79,6 +87,10 @@ def open_bag(path: Path) -> Iterator[Any]:
         raise InputError(
             f"{root}: a ROS 2 storage file without its metadata.yaml; run"
             " `ros2 bag reindex` on its folder or copy metadata.yaml beside it"
+        )
+    if root.is_file() and root.suffix != ".bag":  # rosbags tells ROS 1 by the name
+        raise InputError(
+            f"{root}: a ROS 1 bag without the .bag suffix; rename it to {root.name}.bag"
         )
     if root.is_dir():  # rosbags parses it with ruamel: check size and aliases first
         from ..safe_yaml import read_yaml_file
