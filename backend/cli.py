@@ -36,6 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
     commands.add_sfm(sub)
     commands.add_compare(sub)
     commands.add_experiment(sub)
+    commands.add_export(sub)
+    commands.add_export_noise(sub)
+    commands.add_view(sub)
     return parser
 
 

@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 from frontend.datasets import load_sequence  # noqa: E402
 from frontend.datasets.atomic import write_text_atomic  # noqa: E402
 from frontend.datasets.tum import read_tum  # noqa: E402
-from frontend.errors import InputError, MissingInputError  # noqa: E402
+from frontend.errors import MissingInputError  # noqa: E402
 from frontend.types import Sequence, Trajectory  # noqa: E402
 
 from .evaluation import Alignment, AteResult, ate, interpolate, rpe  # noqa: E402
@@ -80,8 +80,10 @@ def compare(
     run_metrics = _read_json(run_dir / "metrics.json")
     sfm_info = _read_json(sfm_dir / "sfm.json")
     seq = seq or load_sequence(Path(run_metrics["sequence_path"]))
-    if seq.ground_truth is None:
-        raise InputError(f"{seq.root}: the comparison needs ground truth")
+    if seq.ground_truth is None:  # COLMAP becomes the reference
+        from .compare_reference import compare_to_colmap
+
+        return compare_to_colmap(run_dir, sfm_dir, seq, run_metrics, sfm_info)
     body_from_cam = seq.cameras[sfm_info["camera"]].body_from_cam
     vio_cam = camera_trajectory(read_tum(run_dir / "trajectory.txt"), body_from_cam)
     colmap_cam = read_tum(sfm_dir / "camera_trajectory.txt")
@@ -320,6 +322,11 @@ def write_comparison(
 ) -> None:
     from frontend.datasets.atomic import atomic_dir, json_text
 
+    if numbers.get("reference") == "colmap":  # no ground truth
+        from . import compare_reference
+
+        compare_reference.write_comparison(out_dir, numbers, arrays)
+        return
     with atomic_dir(out_dir) as tmp:
         write_figures(tmp, arrays)
         write_text_atomic(tmp / "comparison.json", json_text(numbers))

@@ -57,8 +57,9 @@ def run_compare(args: argparse.Namespace) -> int:
             seq_dir, out, args.config, None, args.set, args.sfm_set, claim.work_dir
         )
         report_dir = out / "report"
-        ate_cm = run.metrics.get("ate", {}).get("rmse_m", float("nan")) * 100
-        print(f"wrote {out / 'run'}: ATE {ate_cm:.2f} cm")
+        ate = run.metrics.get("ate")
+        ate_text = f"ATE {ate['rmse_m'] * 100:.2f} cm" if ate else "no ground truth"
+        print(f"wrote {out / 'run'}: {ate_text}")
         info = sfm.info
         print(
             f"wrote {out / 'sfm'}: {info['num_registered']}/{info['num_images']}"
@@ -74,6 +75,14 @@ def run_compare(args: argparse.Namespace) -> int:
         raise InputError(
             "compare takes RUN_DIR SFM_DIR, or one SEQUENCE folder (e.g. EuRoC ASL)"
         )
+    if comparison.numbers.get("reference") == "colmap":
+        d = comparison.numbers["vio_vs_colmap"]
+        print(
+            f"wrote {report_dir}: no ground truth, COLMAP is the reference: VIO vs"
+            f" COLMAP {d['ate_rmse_m'] * 100:.2f} cm after Sim(3) (COLMAP scale"
+            f" {d['colmap_scale_m_per_unit']:.4f} m/unit)"
+        )
+        return 0
     v, c = comparison.numbers["vio"], comparison.numbers["colmap"]
     print(
         f"wrote {report_dir}: VIO ATE {v['ate_rmse_m'] * 100:.2f} cm (SE(3), scale"

@@ -1,0 +1,127 @@
+"""The VIO's camera poses as a COLMAP model (cameras, images; points optional), so a
+COLMAP user can seed `point_triangulator` (sparse from known poses) and dense
+reconstruction with them.
+
+Images are the frames with a pose in the run's trajectory file, for every camera of
+the sequence: cam_from_world = inverse(world_from_body @ body_from_cam). The model's
+points2D are empty, as COLMAP's "reconstruct sparse model from known poses" recipe
+expects (feature_extractor, matcher, then point_triangulator on this model). Image
+names are relative to the common folder of the cameras' image folders, recorded as
+`image_path` in export.json (pass it to COLMAP's `--image_path`).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from frontend.errors import InputError
+from frontend.geometry import inverse
+from frontend.types import Sequence, Trajectory
+
+from .sfm import colmap_camera
+
+logger = logging.getLogger(__name__)
+
+MAX_STAMP_DIFF_S = 1e-3
+"""A pose belongs to the image whose stamp is this close (run frames are stamped with
+the image time)."""
+
+
+@dataclass(frozen=True)
+class ColmapExport:
+    """What was put into the model."""
+
+    image_path: Path  # root the image names are relative to
+    num_images: dict[str, int]  # camera name -> images with a pose
+    num_points: int
+
+
+def _image_root(seq: Sequence) -> Path:
+    folders = [str(Path(s.paths[0]).parent.resolve()) for s in seq.images if s.paths]
+    if not folders:
+        raise InputError(f"{seq.root}: the sequence has no images")
+    return Path(os.path.commonpath(folders))
+
+
+def matched_frames(traj: Trajectory, stamps: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(pose rows, image indices) of poses whose time matches an image stamp."""
+    if len(stamps) == 0:
+        return np.empty(0, int), np.empty(0, int)
+    j = np.clip(np.searchsorted(stamps, traj.timestamps), 1, len(stamps) - 1)
+    j = np.where(
+        np.abs(stamps[j - 1] - traj.timestamps) <= np.abs(stamps[j] - traj.timestamps),
+        j - 1,
+        j,
+    )
+    j = np.where(len(stamps) == 1, 0, j)
+    ok = np.abs(stamps[j] - traj.timestamps) <= MAX_STAMP_DIFF_S
+    return np.flatnonzero(ok), j[ok]
+
+
+def build_reconstruction(
+    traj: Trajectory,
+    seq: Sequence,
+    points: np.ndarray | None = None,
+):  # -> tuple[pycolmap.Reconstruction, ColmapExport]
+    """A pycolmap Reconstruction with one camera per sequence camera and one posed
+    image per matched frame (COLMAP ids start at 1)."""
+    import pycolmap
+
+    if not hasattr(pycolmap.Reconstruction, "add_image_with_trivial_frame"):
+        raise InputError(
+            f"the COLMAP export needs pycolmap >= 4.0 (installed"
+            f" {pycolmap.__version__}): pip install -U 'pycolmap>=4,<5'"
+        )
+    rec = pycolmap.Reconstruction()
+    root = _image_root(seq)
+    counts: dict[str, int] = {}
+    image_id = 1
+    for cam_index, (calib, stream) in enumerate(
+        zip(seq.cameras, seq.images, strict=True)
+    ):
+        model_name, params = colmap_camera(seq, cam_index)
+        camera = pycolmap.Camera(
+            model=model_name,
+            width=calib.model.width,
+            height=calib.model.height,
+            params=[float(v) for v in params.split(",")],
+            camera_id=cam_index + 1,
+        )
+        rec.add_camera_with_trivial_rig(camera)
+        rows, idx = matched_frames(traj, stream.timestamps)
+        world_from_cam = traj.world_from_body[rows] @ calib.body_from_cam
+        for i, T in zip(idx, world_from_cam, strict=True):
+            cam_from_world = inverse(T)
+            name = Path(stream.paths[i]).resolve().relative_to(root).as_posix()
+            image = pycolmap.Image(
+                name=name, camera_id=cam_index + 1, image_id=image_id
+            )
+            rec.add_image_with_trivial_frame(
+                image, pycolmap.Rigid3d(cam_from_world[:3, :])
+            )
+            image_id += 1
+        counts[calib.name] = len(rows)
+        if len(rows) < len(traj):
+            logger.warning(
+                "%s: %d of %d poses match no image stamp within %g s",
+                calib.name,
+                len(traj) - len(rows),
+                len(traj),
+                MAX_STAMP_DIFF_S,
+            )
+    if image_id == 1:
+        raise InputError(
+            f"{seq.root}: no pose of the run matches an image stamp within"
+            f" {MAX_STAMP_DIFF_S} s: is this the run's sequence?"
+        )
+    num_points = 0
+    if points is not None:
+        for xyz in np.asarray(points, float):
+            rec.add_point3D(xyz, pycolmap.Track())
+        num_points = len(points)
+    return rec, ColmapExport(root, counts, num_points)

@@ -1,0 +1,182 @@
+"""`mobivio export RUN_DIR... OUT --format F` (trajectories, rpg folder, COLMAP model)
+and `mobivio export-noise DEVICE OUT --format F` (IMU noise for other VIOs)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from frontend.errors import InputError
+
+from .common import check_output_dir
+
+TRAJECTORY_FORMATS = ("tum", "euroc", "kitti", "rpg", "colmap")
+NOISE_FORMATS = ("kalibr", "openvins", "vins", "orbslam3", "basalt")
+
+
+def add_export(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export",
+        help="a run's trajectory as TUM/EuRoC/KITTI, an rpg folder, a COLMAP model",
+        description="tum, euroc (CSV with ns stamps, evo's `euroc` reader), kitti"
+        " (3x4 poses + OUT_times.txt): OUT is a file of body poses. rpg: OUT is an"
+        " rpg_trajectory_evaluation result folder (stamped_groundtruth.txt,"
+        " stamped_traj_estimate[i].txt, eval_cfg.yaml); several RUN_DIRs of one"
+        " sequence become trials 0..N-1. colmap: OUT is a COLMAP text model of the"
+        " camera poses (seed for point_triangulator). See docs/exports.md.",
+    )
+    p.add_argument("paths", type=Path, nargs="+", metavar="RUN_DIR... OUT")
+    p.add_argument("--format", required=True, choices=TRAJECTORY_FORMATS)
+    p.add_argument(
+        "--trajectory",
+        default="trajectory.txt",
+        metavar="NAME",
+        help="file of the run folder to export, e.g. keyframes_fixed_lag.txt"
+        " [trajectory.txt]",
+    )
+    p.add_argument(
+        "--sequence",
+        type=Path,
+        help="the run's sequence (rpg ground truth, COLMAP cameras) [from"
+        " metrics.json]",
+    )
+    p.add_argument(
+        "--align",
+        choices=("posyaw", "se3", "sim3", "none"),
+        default="posyaw",
+        help="rpg eval_cfg.yaml align_type [posyaw: 4-DoF, the VIO convention]",
+    )
+    p.add_argument(
+        "--points", action="store_true", help="colmap: add landmarks.ply as points"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    p.set_defaults(func=run_export)
+
+
+def add_export_noise(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export-noise",
+        help="a device file's IMU noise for Kalibr, OpenVINS, VINS-Fusion, ORB-SLAM3,"
+        " Basalt",
+        description="Converts the per-sample sigmas and random walks of a device"
+        " file into each tool's units and discretization (table: docs/exports.md).",
+    )
+    p.add_argument(
+        "device", metavar="DEVICE", help="device file or name in configs/devices"
+    )
+    p.add_argument("out", type=Path, metavar="OUT", help="file to write")
+    p.add_argument("--format", required=True, choices=NOISE_FORMATS)
+    p.add_argument(
+        "--inflate",
+        type=float,
+        default=1.0,
+        metavar="K",
+        help="multiply every sigma (white noise and random walk) by K [1]",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        metavar="HZ",
+        help="the rate the tool will see, if not the device file's (same densities)",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    p.set_defaults(func=run_export_noise)
+
+
+def claim_file(path: Path, overwrite: bool) -> Path:
+    """Refuse to replace a file unless asked, or to write onto a folder."""
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; give the file to write")
+    if path.exists() and not overwrite:
+        raise InputError(f"{path}: already exists; pass --overwrite to replace it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from frontend.datasets.atomic import write_text_atomic
+
+    from .. import exports
+
+    if len(args.paths) < 2:
+        raise InputError("export takes RUN_DIR [RUN_DIR ...] OUT")
+    *run_dirs, out = args.paths
+    if len(run_dirs) > 1 and args.format != "rpg":
+        raise InputError(
+            f"--format {args.format} takes one RUN_DIR; several are trials of"
+            " --format rpg"
+        )
+    runs = [exports.read_run(d, args.trajectory) for d in run_dirs]
+    traj = runs[0].trajectory
+    if args.format in ("rpg", "colmap"):
+        check_output_dir(out, args.overwrite)
+        seq = exports.run_sequence_of(runs[0], args.sequence)
+        if args.format == "rpg":
+            _write_rpg(out, runs, seq, args.align)
+            print(f"wrote {out}: {len(runs)} trial(s), align_type {args.align}")
+        else:
+            info = _write_colmap(out, runs[0], seq, args.points)
+            print(f"wrote {out}: COLMAP model, images {info}")
+        return 0
+    claim_file(out, args.overwrite)
+    if args.format == "tum":
+        from frontend.datasets.tum import format_tum
+
+        write_text_atomic(out, format_tum(traj))
+    elif args.format == "euroc":
+        write_text_atomic(out, exports.euroc_csv(traj))
+    else:
+        times = claim_file(exports.kitti_times_path(out), args.overwrite)
+        write_text_atomic(out, exports.kitti_text(traj))
+        write_text_atomic(times, exports.kitti_times(traj))
+    print(f"wrote {out}: {len(traj)} poses ({args.format})")
+    return 0
+
+
+def _write_rpg(out: Path, runs: list, seq, align: str) -> None:
+    from frontend.datasets.atomic import atomic_dir, write_text_atomic
+
+    from ..exports import rpg_folder
+
+    files = rpg_folder(runs, seq, align).files()
+    with atomic_dir(out) as tmp:
+        for name, text in files.items():
+            write_text_atomic(tmp / name, text)
+
+
+def _write_colmap(out: Path, run, seq, with_points: bool) -> dict[str, int]:
+    import json
+
+    from frontend.datasets.atomic import atomic_dir, write_text_atomic
+
+    from ..colmap_export import build_reconstruction
+    from ..exports import read_landmarks
+
+    points = read_landmarks(run.path) if with_points else None
+    rec, info = build_reconstruction(run.trajectory, seq, points)
+    with atomic_dir(out) as tmp:
+        rec.write_text(str(tmp))
+        meta = {
+            "run": str(run.path.resolve()),
+            "trajectory": run.trajectory_name,
+            "image_path": str(info.image_path),
+            "num_images": info.num_images,
+            "num_points": info.num_points,
+        }
+        write_text_atomic(tmp / "export.json", json.dumps(meta, indent=1))
+    return info.num_images
+
+
+def run_export_noise(args: argparse.Namespace) -> int:
+    from frontend.datasets.atomic import write_text_atomic
+    from frontend.datasets.device import load_device
+    from frontend.imu_noise.export_vio import NoiseFormat, export_noise, with_rate
+
+    from ..resources import device_path
+
+    path = device_path(args.device)
+    noise = with_rate(load_device(path), args.rate)
+    text = export_noise(noise, NoiseFormat(args.format), args.inflate, str(path))
+    write_text_atomic(claim_file(args.out, args.overwrite), text)
+    print(f"wrote {args.out}: {args.format} IMU noise of {noise.name}")
+    return 0

@@ -1,0 +1,162 @@
+"""VIO vs COLMAP on a sequence without ground truth: COLMAP is the reference.
+
+COLMAP's camera trajectory is mapped into the VIO's metric frame by the Sim(3) that
+best aligns it (its scale is arbitrary; the VIO's is metric), so the numbers are the
+*disagreement* of the two in metres, not an error against truth. The recovered scale
+is metres per COLMAP unit. Camera trajectories are compared, as with ground truth, so
+the lever arm never meets COLMAP's scale.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic
+from frontend.datasets.tum import read_tum
+from frontend.types import Sequence
+
+from .evaluation import Alignment, ate, rpe
+
+REFERENCE_NOTE = (
+    "no ground truth: COLMAP's camera trajectory is the reference, mapped into the"
+    " VIO's metric frame by a Sim(3); the numbers are the disagreement of VIO and"
+    " COLMAP in metres, not errors against truth"
+)
+
+
+def compare_to_colmap(
+    run_dir: Path,
+    sfm_dir: Path,
+    seq: Sequence,
+    run_metrics: dict[str, Any],
+    sfm_info: dict[str, Any],
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Numbers and figure arrays of the comparison without ground truth."""
+    from .compare import _cloud_stats, _transform_points, camera_trajectory
+
+    body_from_cam = seq.cameras[sfm_info["camera"]].body_from_cam
+    vio_cam = camera_trajectory(read_tum(run_dir / "trajectory.txt"), body_from_cam)
+    colmap_cam = read_tum(sfm_dir / "camera_trajectory.txt")
+    a = ate(vio_cam, colmap_cam, Alignment.SIM3)
+    colmap_in_vio = a.est_aligned.positions_xyz
+    path = float(np.linalg.norm(np.diff(a.ref.positions_xyz, axis=0), axis=1).sum())
+    numbers: dict[str, Any] = {
+        "sequence": seq.name,
+        "reference": "colmap",
+        "reference_note": REFERENCE_NOTE,
+        "vio_vs_colmap": {
+            "alignment": "sim3 (COLMAP onto VIO)",
+            "ate_rmse_m": a.trans_stats["rmse"],
+            "ate_stats_m": a.trans_stats,
+            "rot_rmse_deg": a.rot_stats["rmse"],
+            "num_poses": a.num_pairs,
+            "colmap_scale_m_per_unit": a.scale,
+            "rpe_1m": rpe(vio_cam, _scaled(colmap_cam, a.scale), 1.0),
+            "path_length_m": path,
+        },
+        "vio": {"run_time_s": run_metrics["timing"]["total_s"]},
+        "colmap": {
+            "registered": sfm_info["num_registered"],
+            "num_images": sfm_info["num_images"],
+            "registered_percent": 100
+            * sfm_info["num_registered"]
+            / max(sfm_info["num_images"], 1),
+            "lost_images": sfm_info["lost_images"],
+            "run_time_s": sfm_info["timings_s"]["total_s"],
+        },
+    }
+    import open3d as o3d
+
+    vio_pts = np.asarray(o3d.io.read_point_cloud(run_dir / "landmarks.ply").points)
+    col_pts = np.asarray(o3d.io.read_point_cloud(sfm_dir / "points.ply").points)
+    col_pts = _transform_points(col_pts, a.aligned_from_est, a.scale)
+    numbers["point_clouds"] = _cloud_stats(vio_pts, col_pts)
+    arrays = {
+        "vio": a.ref.positions_xyz,
+        "colmap": colmap_in_vio,
+        "t": a.timestamps,
+        "disagreement_m": a.errors_m,
+    }
+    return numbers, arrays
+
+
+def _scaled(traj, scale: float):  # Trajectory -> Trajectory
+    from frontend.types import Trajectory
+
+    T = traj.world_from_body.copy()
+    T[:, :3, 3] *= scale
+    return Trajectory(traj.timestamps, T)
+
+
+def report_markdown(n: dict[str, Any]) -> str:
+    v, c = n["vio_vs_colmap"], n["colmap"]
+    rpe_1m = f"{v['rpe_1m']['rmse']:.4f}" if v["rpe_1m"] else "–"
+    lines = [
+        f"# VIO vs COLMAP (no ground truth): {n['sequence']}",
+        "",
+        f"**Reference: COLMAP.** {n['reference_note'][0].upper()}"
+        f"{n['reference_note'][1:]}.",
+        "",
+        "| poses | disagreement RMSE (m) | max (m) | rot. RMSE (deg) | RPE 1 m RMSE (m)"
+        " | COLMAP scale (m/unit) | VIO path (m) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+        f"| {v['num_poses']} | {v['ate_rmse_m']:.4f} | {v['ate_stats_m']['max']:.4f}"
+        f" | {v['rot_rmse_deg']:.3f} | {rpe_1m} | {v['colmap_scale_m_per_unit']:.4f}"
+        f" | {v['path_length_m']:.2f} |",
+        "",
+        f"COLMAP registered {c['registered']}/{c['num_images']} images"
+        f" ({c['registered_percent']:.1f} %). Run time VIO"
+        f" {n['vio']['run_time_s']:.1f} s, COLMAP {c['run_time_s']:.1f} s.",
+        "",
+    ]
+    pc = n["point_clouds"]
+    if "nn_distance_m" in pc:
+        lines += [
+            f"Point clouds in the VIO frame: {pc['num_vio']} VIO landmarks,"
+            f" {pc['num_colmap']} COLMAP points; VIO -> nearest COLMAP point median"
+            f" {pc['nn_distance_m']['median'] * 100:.2f} cm.",
+            "",
+        ]
+    lines += [
+        "![trajectories](figures/trajectories.png)",
+        "",
+        "![disagreement](figures/errors.png)",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_figures(out_dir: Path, arrays: dict[str, Any]) -> None:
+    import matplotlib.pyplot as plt
+
+    from .report import VIO_STYLE, plot_top_and_side
+
+    figs = out_dir / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    plot_top_and_side(
+        figs / "trajectories.png",
+        [
+            ("VIO (camera)", arrays["vio"], VIO_STYLE),
+            ("COLMAP (Sim(3) onto VIO)", arrays["colmap"], {"color": "tab:blue"}),
+        ],
+    )
+    fig, ax = plt.subplots(figsize=(10, 3.5))
+    ax.plot(arrays["t"] - arrays["t"][0], arrays["disagreement_m"] * 100, lw=1)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("VIO - COLMAP camera position (cm)")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(figs / "errors.png", dpi=110)
+    plt.close(fig)
+
+
+def write_comparison(
+    out_dir: Path, numbers: dict[str, Any], arrays: dict[str, Any]
+) -> None:
+    with atomic_dir(out_dir) as tmp:
+        write_figures(tmp, arrays)
+        write_text_atomic(tmp / "comparison.json", json_text(numbers))
+        write_text_atomic(tmp / "report.md", report_markdown(numbers))

@@ -1,0 +1,178 @@
+"""A run folder's trajectory in the formats evaluation tools read: TUM, EuRoC CSV
+(evo), KITTI, and an rpg_trajectory_evaluation result folder with trials.
+
+Poses are those of the run's trajectory file (body = IMU in world), unchanged; the
+COLMAP export (camera poses) is `backend/colmap_export.py`.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from frontend.datasets import load_sequence
+from frontend.datasets.tum import format_tum, read_tum
+from frontend.errors import InputError, MissingInputError
+from frontend.geometry import quat_wxyz_from_matrix
+from frontend.types import Sequence, Trajectory
+
+DEFAULT_TRAJECTORY = "trajectory.txt"
+
+EUROC_HEADER = (
+    "#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],"
+    "q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []"
+)
+
+
+@dataclass(frozen=True)
+class RunFolder:
+    """What the exports need of a run folder."""
+
+    path: Path
+    trajectory: Trajectory  # body in world, from `trajectory_name`
+    trajectory_name: str
+    metrics: dict
+
+    @property
+    def sequence_path(self) -> Path:
+        path = self.metrics.get("sequence_path")
+        if not isinstance(path, str):
+            raise InputError(
+                f"{self.path / 'metrics.json'}: no sequence_path; pass --sequence"
+                " SEQUENCE"
+            )
+        return Path(path)
+
+
+def read_run(run_dir: Path, trajectory_name: str = DEFAULT_TRAJECTORY) -> RunFolder:
+    """A run folder's trajectory and metrics; InputError names what is missing."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise MissingInputError(f"{run_dir}: run folder not found")
+    path = run_dir / trajectory_name
+    if not path.is_file():
+        raise MissingInputError(
+            f"{path}: not found; is {run_dir} a mobivio run folder (mobivio run)?"
+        )
+    traj = read_tum(path)
+    if len(traj) == 0:
+        raise InputError(f"{path}: no poses (the run never tracked)")
+    metrics_path = run_dir / "metrics.json"
+    metrics: dict = {}
+    if metrics_path.is_file():
+        try:
+            metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{metrics_path}: not valid JSON ({exc.msg})") from None
+    return RunFolder(run_dir, traj, trajectory_name, metrics)
+
+
+def run_sequence_of(run: RunFolder, sequence: Path | None = None) -> Sequence:
+    """The sequence a run was made from (its metrics' sequence_path, or `sequence`)."""
+    path = Path(sequence) if sequence is not None else run.sequence_path
+    if not path.exists():
+        raise MissingInputError(
+            f"{path}: the run's sequence is not there any more; pass --sequence"
+            " SEQUENCE"
+        )
+    return load_sequence(path)
+
+
+def read_landmarks(run_dir: Path) -> np.ndarray:
+    """(N, 3) landmarks of a run folder (`landmarks.ply`), world frame; none if
+    absent."""
+    path = Path(run_dir) / "landmarks.ply"
+    if not path.is_file():
+        return np.empty((0, 3))
+    import open3d as o3d
+
+    return np.asarray(o3d.io.read_point_cloud(path).points).reshape(-1, 3)
+
+
+def stamps_ns(timestamps: np.ndarray) -> np.ndarray:
+    """Seconds -> integer nanoseconds (float64 seconds near 1.4e9 resolve ~0.2 us)."""
+    return np.round(np.asarray(timestamps, float) * 1e9).astype(np.int64)
+
+
+def euroc_csv(traj: Trajectory) -> str:
+    """EuRoC pose CSV (`#` header, ns stamps, p, q wxyz), as evo's `euroc` reads."""
+    q = quat_wxyz_from_matrix(traj.world_from_body[:, :3, :3])
+    rows = [
+        f"{ns}," + ",".join(f"{x:.17g}" for x in (*p, *qq))
+        for ns, p, qq in zip(stamps_ns(traj.timestamps), traj.positions, q, strict=True)
+    ]
+    return EUROC_HEADER + "\n" + "\n".join(rows) + "\n"
+
+
+def kitti_text(traj: Trajectory) -> str:
+    """KITTI poses: the top 3x4 of world_from_body per line, row-major, no header."""
+    rows = traj.world_from_body[:, :3, :].reshape(len(traj), 12)
+    return "\n".join(" ".join(f"{x:.17g}" for x in r) for r in rows) + "\n"
+
+
+def kitti_times(traj: Trajectory) -> str:
+    """KITTI's times.txt beside the poses: one time per line, seconds."""
+    return "\n".join(f"{t:.9f}" for t in traj.timestamps) + "\n"
+
+
+def kitti_times_path(poses_path: Path) -> Path:
+    """`poses.txt` -> `poses_times.txt` (evo's test data names them so)."""
+    poses_path = Path(poses_path)
+    return poses_path.with_name(poses_path.stem + "_times.txt")
+
+
+@dataclass(frozen=True)
+class RpgFolder:
+    """An rpg_trajectory_evaluation result folder: ground truth, N trials, config."""
+
+    ground_truth: Trajectory
+    estimates: tuple[Trajectory, ...]
+    align_type: str = "posyaw"
+    align_num_frames: int = -1
+    margin_s: float = 1.0
+
+    def files(self) -> dict[str, str]:
+        """File name -> text. One trial is `stamped_traj_estimate.txt`; N trials are
+        `stamped_traj_estimate0.txt` ... `{N-1}` (rpg's `--mul_trials N`)."""
+        t0 = min(e.timestamps[0] for e in self.estimates) - self.margin_s
+        t1 = max(e.timestamps[-1] for e in self.estimates) + self.margin_s
+        gt = self.ground_truth.between(t0, t1)
+        out = {"stamped_groundtruth.txt": format_tum(gt)}
+        if len(self.estimates) == 1:
+            out["stamped_traj_estimate.txt"] = format_tum(self.estimates[0])
+        else:
+            for i, est in enumerate(self.estimates):
+                out[f"stamped_traj_estimate{i}.txt"] = format_tum(est)
+        out["eval_cfg.yaml"] = (
+            f"align_type: {self.align_type}\n"
+            f"align_num_frames: {self.align_num_frames}\n"
+        )
+        return out
+
+
+def rpg_folder(
+    runs: list[RunFolder], sequence: Sequence, align_type: str = "posyaw"
+) -> RpgFolder:
+    """Trials of one sequence with its ground truth; InputError when the runs come
+    from different sequences or the sequence has no full-pose ground truth."""
+    paths = {r.metrics.get("sequence_path") for r in runs}
+    if len(paths) > 1:
+        raise InputError(
+            "rpg trials must be runs of one sequence; got runs of "
+            + ", ".join(sorted(str(p) for p in paths))
+        )
+    gt = sequence.ground_truth
+    if gt is None:
+        raise InputError(
+            f"{sequence.root}: no ground truth; rpg_trajectory_evaluation needs"
+            " stamped_groundtruth.txt"
+        )
+    if gt.position_only:
+        raise InputError(
+            f"{sequence.root}: the ground truth is positions only (leica0);"
+            " rpg_trajectory_evaluation needs full poses"
+        )
+    return RpgFolder(gt, tuple(r.trajectory for r in runs), align_type)

@@ -1,0 +1,198 @@
+"""A run in the rerun viewer (optional extra `mobivio[view]`): the estimate with the
+ground truth, landmarks, and per frame the body pose, the camera with its image and
+the feature tracks drawn on it, playable on the `time` timeline (seconds from the
+first pose); or saved to an `.rrd` file for sharing (`rerun FILE.rrd` opens it).
+
+The run folder holds no pose covariances, so no uncertainty ellipses are drawn.
+matplotlib PNGs in the run folder stay the default visual output.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from frontend.errors import InputError
+from frontend.types import Sequence, Tracks
+
+from .exports import RunFolder, read_landmarks, run_sequence_of
+
+logger = logging.getLogger(__name__)
+
+INSTALL_HINT = (
+    "the viewer needs rerun-sdk, which is not installed: pip install 'mobivio[view]'"
+    " (or pip install rerun-sdk)"
+)
+TRACK_TAIL_FRAMES = 10
+"""A track is drawn on an image as its last this-many positions."""
+
+
+@dataclass(frozen=True)
+class ViewConfig:
+    image_step: int = 1
+    """Log every n-th frame's image and tracks (the poses are all logged)."""
+    jpeg_quality: int = 80
+    """JPEG quality of the logged images (raw images make large .rrd files)."""
+
+
+def import_rerun() -> Any:
+    """The rerun module, or InputError saying how to install it."""
+    try:
+        import rerun
+    except ImportError:
+        raise InputError(INSTALL_HINT) from None
+    return rerun
+
+
+def _log_static(rr: Any, rec: Any, run: RunFolder, seq: Sequence | None) -> None:
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(
+        "world/estimate",
+        rr.LineStrips3D([run.trajectory.positions], colors=[[220, 40, 40]]),
+        static=True,
+    )
+    points = read_landmarks(run.path)
+    if len(points):
+        rec.log("world/landmarks", rr.Points3D(points, radii=0.01), static=True)
+    gt = None if seq is None else seq.ground_truth
+    if gt is not None:
+        t = run.trajectory.timestamps
+        part = gt.between(t[0] - 0.5, t[-1] + 0.5)
+        rec.log(
+            "world/ground_truth",
+            rr.LineStrips3D([part.positions], colors=[[20, 20, 20]]),
+            static=True,
+        )
+    if seq is not None:
+        for calib in seq.cameras:
+            m = calib.model
+            rec.log(
+                f"world/body/{calib.name}",
+                rr.Transform3D(
+                    translation=calib.body_from_cam[:3, 3],
+                    mat3x3=calib.body_from_cam[:3, :3],
+                ),
+                static=True,
+            )
+            rec.log(
+                f"world/body/{calib.name}/image",
+                rr.Pinhole(
+                    image_from_camera=m.K,
+                    resolution=[m.width, m.height],
+                    camera_xyz=rr.ViewCoordinates.RDF,  # OpenCV camera axes
+                ),
+                static=True,
+            )
+
+
+def _tracks_in_frame(
+    tracks: Tracks, frame: int, camera: int
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Current positions and tails (last TRACK_TAIL_FRAMES frames) of the tracks seen
+    in `frame` by `camera`."""
+    cams = tracks.cameras()
+    here = (tracks.frame_idx == frame) & (cams == camera)
+    ids = tracks.track_id[here]
+    recent = (
+        (tracks.frame_idx <= frame)
+        & (tracks.frame_idx > frame - TRACK_TAIL_FRAMES)
+        & (cams == camera)
+        & np.isin(tracks.track_id, ids)
+    )
+    tails = []
+    for tid in ids:
+        rows = np.flatnonzero(recent & (tracks.track_id == tid))
+        if len(rows) > 1:
+            tails.append(tracks.uv[rows[np.argsort(tracks.frame_idx[rows])]])
+    return tracks.uv[here], tails
+
+
+def _log_frames(
+    rr: Any,
+    rec: Any,
+    run: RunFolder,
+    seq: Sequence | None,
+    tracks: Tracks | None,
+    conf: ViewConfig,
+) -> int:
+    from .colmap_export import matched_frames
+
+    traj = run.trajectory
+    t0 = traj.timestamps[0]
+    for k in range(len(traj)):
+        rec.set_time("time", duration=float(traj.timestamps[k] - t0))
+        T = traj.world_from_body[k]
+        rec.log("world/body", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
+    if seq is None:
+        return 0
+    num_images = 0
+    track_frame = {} if tracks is None else _frame_lookup(tracks)
+    for cam_index, (calib, stream) in enumerate(
+        zip(seq.cameras, seq.images, strict=True)
+    ):
+        rows, idx = matched_frames(traj, stream.timestamps)
+        for n, (row, i) in enumerate(zip(rows, idx, strict=True)):
+            if n % conf.image_step:
+                continue
+            rec.set_time("time", duration=float(traj.timestamps[row] - t0))
+            entity = f"world/body/{calib.name}/image"
+            image = rr.Image(stream.load(i)).compress(jpeg_quality=conf.jpeg_quality)
+            rec.log(entity, image)
+            num_images += 1
+            frame = track_frame.get(round(float(stream.timestamps[i]), 6))
+            if tracks is not None and frame is not None:
+                uv, tails = _tracks_in_frame(tracks, frame, cam_index)
+                rec.log(f"{entity}/tracks", rr.Points2D(uv, radii=2.0))
+                rec.log(f"{entity}/tails", rr.LineStrips2D(tails))
+    return num_images
+
+
+def _frame_lookup(tracks: Tracks) -> dict[float, int]:
+    return {round(float(t), 6): i for i, t in enumerate(tracks.frame_timestamps)}
+
+
+def view_run(
+    run: RunFolder,
+    save_path: Path | None = None,
+    sequence: Path | None = None,
+    conf: ViewConfig | None = None,
+) -> dict[str, int]:
+    """Log a run to rerun: to `save_path` (.rrd) if given, else to a spawned viewer.
+
+    The sequence (for images, cameras and ground truth) is the run's, or
+    `sequence`; a run whose sequence is gone shows its trajectory and landmarks only.
+    """
+    rr = import_rerun()
+    conf = conf or ViewConfig()
+    try:
+        seq = run_sequence_of(run, sequence)
+    except InputError as exc:
+        if sequence is not None:
+            raise
+        logger.warning("%s; showing the trajectory and landmarks only", exc)
+        seq = None
+    tracks_path = run.path / "tracks.npz"
+    tracks = Tracks.load(tracks_path) if tracks_path.is_file() else None
+    rec = rr.RecordingStream("mobivio")
+    tmp = None
+    if save_path is not None:  # written beside, renamed when complete
+        tmp = Path(save_path).with_name(Path(save_path).name + ".tmp.rrd")
+        rec.save(str(tmp))
+    else:
+        rec.spawn()
+    try:
+        _log_static(rr, rec, run, seq)
+        num_images = _log_frames(rr, rec, run, seq, tracks, conf)
+        rec.flush()
+        if save_path is not None and tmp is not None:
+            rec.disconnect()
+            os.replace(tmp, save_path)
+    finally:
+        if tmp is not None and tmp.exists():
+            tmp.unlink()
+    return {"num_poses": len(run.trajectory), "num_images": num_images}

@@ -1,0 +1,273 @@
+"""IMU noise of a device file in the units and discretization each VIO expects.
+
+A device file holds per-sample white-noise sigmas sigma_d at rate f and continuous
+bias random walks sigma_w (unit/s/sqrt(Hz)). The continuous white-noise density is
+sigma_c = sigma_d / sqrt(f) (unit/sqrt(Hz)). What each tool reads (checked in its
+source, see docs/exports.md):
+
+- Kalibr `imu.yaml`, OpenVINS `kalibr_imu_chain.yaml`: sigma_c and sigma_w (OpenVINS
+  discretizes with its own dt).
+- ORB-SLAM3 `IMU.Noise*`/`IMU.*Walk`: sigma_c and sigma_w; it multiplies the noise by
+  sqrt(IMU.Frequency) and divides the walk by it itself (Tracking.cc).
+- Basalt `accel_noise_std`/`*_bias_std`: sigma_c and sigma_w per axis (its
+  `dicrete_time_*_noise_std` multiply by sqrt(imu_update_rate); the bias factor
+  weighs by 1/(std sqrt(dt))).
+- VINS-Fusion `acc_n`/`gyr_n`/`acc_w`/`gyr_w`: discrete values. Its midpoint
+  propagation puts each step's noise in twice with weight dt/2 (variance
+  acc_n^2 dt^2 / 2 per step), so acc_n = sqrt(2) sigma_d keeps its covariance equal
+  to the continuous model's; the walk enters with weight dt (variance acc_w^2 dt^2
+  per step), so acc_w = sigma_w sqrt(f).
+
+Tools with one number per sensor get the RMS over the three axes (as the Kalibr
+export of `imu characterize`); cross-axis correlations are dropped everywhere.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..config import StrEnum
+from ..errors import InputError
+from ..noise import ImuNoiseModel
+
+
+class NoiseFormat(StrEnum):
+    KALIBR = "kalibr"
+    OPENVINS = "openvins"
+    VINS = "vins"
+    ORBSLAM3 = "orbslam3"
+    BASALT = "basalt"
+
+
+DEFAULT_FILE_NAMES = {
+    NoiseFormat.KALIBR: "imu.yaml",
+    NoiseFormat.OPENVINS: "kalibr_imu_chain.yaml",
+    NoiseFormat.VINS: "vins_imu.yaml",
+    NoiseFormat.ORBSLAM3: "orbslam3_imu.yaml",
+    NoiseFormat.BASALT: "basalt_calib.json",
+}
+
+# OpenCV's FileStorage (ORB-SLAM3, VINS-Fusion, OpenVINS) wants this first line
+OPENCV_HEADER = "%YAML:1.0\n"
+
+
+@dataclass(frozen=True)
+class ContinuousNoise:
+    """Per-axis continuous-time values of one device (the common ground)."""
+
+    rate_hz: float
+    accel_density: np.ndarray  # (3,) m/s^2/sqrt(Hz)
+    gyro_density: np.ndarray  # (3,) rad/s/sqrt(Hz)
+    accel_random_walk: np.ndarray  # (3,) m/s^3/sqrt(Hz)
+    gyro_random_walk: np.ndarray  # (3,) rad/s^2/sqrt(Hz)
+
+    def scalar(self, name: str) -> float:
+        """RMS over the axes, for tools that take one number per sensor."""
+        return float(np.sqrt(np.mean(np.square(getattr(self, name)))))
+
+
+def continuous_noise(
+    noise: ImuNoiseModel, inflate: float = 1.0, where: str = "device"
+) -> ContinuousNoise:
+    """Densities from the per-sample covariance diagonal, times `inflate`.
+
+    InputError when a random walk is missing: every tool needs one (a zero would
+    freeze the bias, or divide by zero in Basalt).
+    """
+    if not (np.isfinite(inflate) and inflate > 0):
+        raise InputError(f"--inflate {inflate:g}: must be a number > 0")
+    for sensor, walk, unit in (
+        ("accelerometer", noise.accel_random_walk, "m/s^3/sqrt(Hz)"),
+        ("gyroscope", noise.gyro_random_walk, "rad/s^2/sqrt(Hz)"),
+    ):
+        if np.any(walk <= 0):
+            raise InputError(
+                f"{where}: {sensor}.random_walk is missing or zero; the VIO exports"
+                f" need the bias random walk ({unit}): add it to the device file"
+            )
+    root_f = np.sqrt(noise.rate_hz)
+    return ContinuousNoise(
+        rate_hz=float(noise.rate_hz),
+        accel_density=inflate * np.sqrt(np.diag(noise.A)) / root_f,
+        gyro_density=inflate * np.sqrt(np.diag(noise.Omega)) / root_f,
+        accel_random_walk=inflate * noise.accel_random_walk,
+        gyro_random_walk=inflate * noise.gyro_random_walk,
+    )
+
+
+def _header(noise: ImuNoiseModel, what: str, prefix: str = "# ") -> str:
+    lines = [
+        f"{what} for {noise.name}, written by mobivio export-noise",
+        f"from per-sample sigmas at {noise.rate_hz:g} Hz; see docs/exports.md",
+    ]
+    if noise.gravity_removed:
+        lines.append(
+            "WARNING: the device's accelerometer has gravity removed; these tools"
+            " expect raw specific force"
+        )
+    return "".join(prefix + line + "\n" for line in lines)
+
+
+def kalibr_imu_yaml(c: ContinuousNoise, topic: str = "/imu0") -> dict:
+    """Kalibr `imu.yaml` mapping (continuous-time, RMS over axes)."""
+    return {
+        "accelerometer_noise_density": c.scalar("accel_density"),
+        "accelerometer_random_walk": c.scalar("accel_random_walk"),
+        "gyroscope_noise_density": c.scalar("gyro_density"),
+        "gyroscope_random_walk": c.scalar("gyro_random_walk"),
+        "rostopic": topic,
+        "update_rate": c.rate_hz,
+    }
+
+
+def openvins_imu_chain(c: ContinuousNoise, topic: str = "/imu0") -> dict:
+    """OpenVINS `kalibr_imu_chain.yaml`: Kalibr's chain with identity intrinsics."""
+    eye3 = np.eye(3).tolist()
+    imu0 = {
+        "T_i_b": np.eye(4).tolist(),
+        **kalibr_imu_yaml(c, topic),
+        "time_offset": 0.0,
+        "model": "kalibr",
+        "Tw": eye3,
+        "R_IMUtoGYRO": eye3,
+        "Ta": eye3,
+        "R_IMUtoACC": eye3,
+        "Tg": np.zeros((3, 3)).tolist(),
+    }
+    return {"imu0": imu0}
+
+
+def vins_fusion_keys(c: ContinuousNoise) -> dict[str, tuple[float, str]]:
+    """VINS-Fusion's discrete values and their units (the sqrt(2): module
+    docstring)."""
+    root_f = np.sqrt(c.rate_hz)
+    return {
+        "acc_n": (
+            float(np.sqrt(2.0) * c.scalar("accel_density") * root_f),
+            "m/s^2, sqrt(2) x per-sample sigma (midpoint)",
+        ),
+        "gyr_n": (
+            float(np.sqrt(2.0) * c.scalar("gyro_density") * root_f),
+            "rad/s, sqrt(2) x per-sample sigma (midpoint)",
+        ),
+        "acc_w": (
+            float(c.scalar("accel_random_walk") * root_f),
+            "m/s^3, random walk x sqrt(rate)",
+        ),
+        "gyr_w": (
+            float(c.scalar("gyro_random_walk") * root_f),
+            "rad/s^2, random walk x sqrt(rate)",
+        ),
+    }
+
+
+def orbslam3_keys(c: ContinuousNoise) -> dict[str, tuple[float, str]]:
+    """ORB-SLAM3 settings and their units (continuous; it discretizes with
+    IMU.Frequency)."""
+    return {
+        "IMU.NoiseGyro": (c.scalar("gyro_density"), "rad/s/sqrt(Hz)"),
+        "IMU.NoiseAcc": (c.scalar("accel_density"), "m/s^2/sqrt(Hz)"),
+        "IMU.GyroWalk": (c.scalar("gyro_random_walk"), "rad/s^2/sqrt(Hz)"),
+        "IMU.AccWalk": (c.scalar("accel_random_walk"), "m/s^3/sqrt(Hz)"),
+        "IMU.Frequency": (c.rate_hz, "Hz"),
+    }
+
+
+def basalt_calibration(c: ContinuousNoise) -> dict:
+    """Basalt calibration JSON (IMU part, per axis; cameras left empty to be merged
+    with basalt_calibrate's output)."""
+    return {
+        "value0": {
+            "T_imu_cam": [],
+            "intrinsics": [],
+            "resolution": [],
+            "vignette": [],
+            "calib_accel_bias": [0.0] * 9,
+            "calib_gyro_bias": [0.0] * 12,
+            "imu_update_rate": c.rate_hz,
+            "accel_noise_std": [float(x) for x in c.accel_density],
+            "gyro_noise_std": [float(x) for x in c.gyro_density],
+            "accel_bias_std": [float(x) for x in c.accel_random_walk],
+            "gyro_bias_std": [float(x) for x in c.gyro_random_walk],
+            "cam_time_offset_ns": 0,
+        }
+    }
+
+
+class _OpenCvDumper(yaml.SafeDumper):
+    """YAML that OpenCV's FileStorage parses: no anchors (repeated values are written
+    out) and block sequences indented under their key."""
+
+    def ignore_aliases(self, data: object) -> bool:
+        return True
+
+    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
+        super().increase_indent(flow, False)
+
+
+def _nested_yaml(data: dict) -> str:
+    return yaml.dump(
+        data, Dumper=_OpenCvDumper, sort_keys=False, default_flow_style=None
+    )
+
+
+def _keys_yaml(keys: dict[str, tuple[float, str]]) -> str:
+    width = max(len(k) for k in keys)
+    return "".join(
+        f"{k + ':':{width + 1}} {v:.9g}  # {unit}\n" for k, (v, unit) in keys.items()
+    )
+
+
+def export_noise(
+    noise: ImuNoiseModel,
+    fmt: NoiseFormat,
+    inflate: float = 1.0,
+    where: str = "device",
+) -> str:
+    """The text of one export (a whole file for Kalibr, OpenVINS and Basalt; the
+    keys to paste into the tool's settings for VINS-Fusion and ORB-SLAM3)."""
+    c = continuous_noise(noise, inflate, where)
+    note = f" (inflated x{inflate:g})" if inflate != 1.0 else ""
+    if fmt is NoiseFormat.KALIBR:
+        return _header(noise, "Kalibr imu.yaml" + note) + yaml.safe_dump(
+            kalibr_imu_yaml(c), sort_keys=False
+        )
+    if fmt is NoiseFormat.OPENVINS:
+        return (
+            OPENCV_HEADER
+            + _header(noise, "OpenVINS kalibr_imu_chain.yaml" + note)
+            + _nested_yaml(openvins_imu_chain(c))
+        )
+    if fmt is NoiseFormat.VINS:
+        return (
+            OPENCV_HEADER
+            + _header(noise, "VINS-Fusion IMU keys (discrete, see docs)" + note)
+            + _keys_yaml(vins_fusion_keys(c))
+        )
+    if fmt is NoiseFormat.ORBSLAM3:
+        return (
+            OPENCV_HEADER
+            + _header(noise, "ORB-SLAM3 IMU settings (continuous)" + note)
+            + _keys_yaml(orbslam3_keys(c))
+        )
+    assert fmt is NoiseFormat.BASALT
+    return json.dumps(basalt_calibration(c), indent=4) + "\n"
+
+
+def with_rate(noise: ImuNoiseModel, rate_hz: float | None) -> ImuNoiseModel:
+    """The same sensor at another rate (same densities), or unchanged."""
+    if rate_hz is None:
+        return noise
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise InputError(f"--rate {rate_hz:g}: must be a rate in Hz > 0")
+    return noise.at_rate(rate_hz)
+
+
+def default_output(fmt: NoiseFormat, out_dir: Path) -> Path:
+    """Where an export goes when OUT is a folder."""
+    return Path(out_dir) / DEFAULT_FILE_NAMES[fmt]
