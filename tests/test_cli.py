@@ -17,6 +17,9 @@ from .conftest import run_cli
         ["eval"],
         ["compare"],
         ["experiment"],
+        ["export"],
+        ["export-noise"],
+        ["view"],
     ],
 )
 def test_help(args):

@@ -48,6 +48,11 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--overwrite", action="store_true", help="replace existing run folders"
     )
+    p.add_argument(
+        "--view",
+        action="store_true",
+        help="open each run in the rerun viewer (pip install 'mobivio[view]')",
+    )
     p.set_defaults(func=run_run)
 
 
@@ -57,6 +62,10 @@ def run_run(args: argparse.Namespace) -> int:
 
     from ..stages import pipeline_config, resolve_noise, run_sequence
 
+    if args.view:  # fail before the runs when the extra is missing
+        from ..viewer import import_rerun
+
+        import_rerun()
     conf = pipeline_config(args.config, args.set)
     many = len(args.sequences) > 1
     base = args.out or Path("runs")
@@ -89,4 +98,9 @@ def run_run(args: argparse.Namespace) -> int:
             f"real-time factor {metrics['timing']['real_time_factor']:.2f}, recoveries"
             f" {metrics['num_recoveries']}"
         )
+        if args.view:
+            from ..exports import read_run
+            from ..viewer import view_run
+
+            view_run(read_run(out))
     return 0

@@ -1,0 +1,81 @@
+"""Run and SfM folders written directly from a simulated sequence's ground truth (no
+pipeline run): the exports, the viewer and the comparison only read these files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from backend.evaluation import interpolate
+from backend.run_io import write_ply
+from frontend.datasets import load_sequence
+from frontend.datasets.tum import format_tum
+from frontend.types import Tracks, Trajectory
+
+
+def write_run(
+    seq_dir: Path,
+    out: Path,
+    noise_m: float = 0.002,
+    seed: int = 0,
+    skip_frames: int = 3,
+) -> Trajectory:
+    """trajectory.txt (ground truth at the frames, plus noise), metrics.json,
+    landmarks.ply, tracks.npz; returns the trajectory written."""
+    rng = np.random.default_rng(seed)
+    seq = load_sequence(seq_dir)
+    assert seq.ground_truth is not None
+    frames = seq.images[0].timestamps
+    traj = interpolate(seq.ground_truth, frames[skip_frames:])
+    T = traj.world_from_body.copy()
+    T[:, :3, 3] += rng.normal(0, noise_m, (len(traj), 3))
+    traj = Trajectory(traj.timestamps, T)
+    out.mkdir(parents=True)
+    (out / "trajectory.txt").write_text(format_tum(traj))
+    metrics = {
+        "sequence": seq.name,
+        "sequence_path": str(Path(seq_dir).resolve()),
+        "timing": {"total_s": 1.0},
+    }
+    (out / "metrics.json").write_text(json.dumps(metrics))
+    write_ply(out / "landmarks.ply", rng.uniform(-2, 2, (50, 3)))
+    num_tracks, f = 20, len(frames)
+    frame_idx = np.repeat(np.arange(f), num_tracks)
+    track_id = np.tile(np.arange(num_tracks), f)
+    uv = np.column_stack([20 + 10 * track_id + frame_idx, 30 + 5 * track_id])
+    Tracks(frames.copy(), frame_idx, track_id, uv.astype(float)).save(
+        out / "tracks.npz"
+    )
+    return traj
+
+
+def write_sfm(
+    seq_dir: Path, out: Path, scale: float = 0.5, frame_step: int = 2
+) -> Trajectory:
+    """An SfM folder whose camera trajectory is the true camera trajectory in another
+    frame and scale (COLMAP's arbitrary gauge); returns that trajectory."""
+    seq = load_sequence(seq_dir)
+    assert seq.ground_truth is not None
+    frames = seq.images[0].timestamps[::frame_step]
+    gt = interpolate(seq.ground_truth, frames)
+    world_from_cam = gt.world_from_body @ seq.cameras[0].body_from_cam
+    c, s = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    colmap = world_from_cam.copy()
+    colmap[:, :3, :3] = R @ world_from_cam[:, :3, :3]
+    colmap[:, :3, 3] = scale * world_from_cam[:, :3, 3] @ R.T + [1.0, -2.0, 0.5]
+    traj = Trajectory(gt.timestamps, colmap)
+    out.mkdir(parents=True)
+    (out / "camera_trajectory.txt").write_text(format_tum(traj))
+    write_ply(out / "points.ply", np.random.default_rng(1).uniform(-1, 1, (40, 3)))
+    info = {
+        "camera": 0,
+        "num_images": len(frames),
+        "num_registered": len(frames),
+        "lost_images": [],
+        "timings_s": {"total_s": 2.0},
+    }
+    (out / "sfm.json").write_text(json.dumps(info))
+    return traj

@@ -1,0 +1,89 @@
+"""COLMAP model of the VIO's camera poses, read back with pycolmap; `mobivio compare`
+on a sequence without ground truth (COLMAP as the reference)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from frontend.datasets import load_sequence
+from frontend.geometry import inverse
+
+from .conftest import cli
+from .synthetic_run import write_run, write_sfm
+
+
+@pytest.fixture(scope="module")
+def run_dir(tiny_seq, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("colmap") / "run"
+    write_run(tiny_seq, out)
+    return out
+
+
+def test_colmap_model_reads_back_with_pycolmap(run_dir, tiny_seq, tmp_path):
+    import pycolmap
+
+    out = tmp_path / "model"
+    code, stdout, err = cli(
+        ["export", str(run_dir), str(out), "--format", "colmap", "--points"], tmp_path
+    )
+    assert code == 0, err
+    rec = pycolmap.Reconstruction(str(out))
+    seq = load_sequence(tiny_seq)
+    traj_rows = np.loadtxt(run_dir / "trajectory.txt")
+    assert rec.num_images() == rec.num_reg_images() == len(traj_rows)
+    assert rec.num_points3D() == 50
+    cam = rec.cameras[1]
+    fx, fy, cx, cy = seq.cameras[0].model.intrinsics
+    model = seq.cameras[0].model
+    assert (cam.width, cam.height) == (model.width, model.height)
+    # COLMAP's pixel centres are at +0.5
+    np.testing.assert_allclose(cam.params[:4], [fx, fy, cx + 0.5, cy + 0.5])
+    meta = json.loads((out / "export.json").read_text())
+    root = Path(meta["image_path"])
+    from backend.exports import read_run
+
+    traj = read_run(run_dir).trajectory
+    body_from_cam = seq.cameras[0].body_from_cam
+    stamps = seq.images[0].timestamps
+    for image in rec.images.values():
+        assert (root / image.name).is_file()
+        k = int(np.argmin(np.abs(stamps - float(Path(image.name).stem) * 1e-9)))
+        row = int(np.argmin(np.abs(traj.timestamps - stamps[k])))
+        expected = inverse(traj.world_from_body[row] @ body_from_cam)
+        np.testing.assert_allclose(
+            image.cam_from_world().matrix(), expected[:3], atol=1e-9
+        )
+
+
+def test_compare_without_ground_truth_uses_colmap(run_dir, tiny_seq, tmp_path):
+    seq_dir = tmp_path / "no_gt"
+    shutil.copytree(
+        tiny_seq, seq_dir, ignore=shutil.ignore_patterns("state_groundtruth_estimate0")
+    )
+    assert load_sequence(seq_dir).ground_truth is None
+    sfm_dir = tmp_path / "sfm"
+    write_sfm(tiny_seq, sfm_dir, scale=0.5)
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    metrics = json.loads((run / "metrics.json").read_text())
+    metrics["sequence_path"] = str(seq_dir)
+    (run / "metrics.json").write_text(json.dumps(metrics))
+    report = tmp_path / "report"
+    code, stdout, err = cli(
+        ["compare", str(run), str(sfm_dir), "--out", str(report)], tmp_path
+    )
+    assert code == 0, err
+    assert "COLMAP is the reference" in stdout
+    numbers = json.loads((report / "comparison.json").read_text())
+    assert numbers["reference"] == "colmap"
+    d = numbers["vio_vs_colmap"]
+    assert d["colmap_scale_m_per_unit"] == pytest.approx(2.0, rel=0.01)
+    assert d["ate_rmse_m"] < 0.01  # the run's 2 mm noise, seen against COLMAP
+    text = (report / "report.md").read_text()
+    assert "Reference: COLMAP" in text and "not errors against truth" in text
+    assert (report / "figures" / "trajectories.png").is_file()

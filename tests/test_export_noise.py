@@ -1,0 +1,216 @@
+"""IMU noise exports for other VIOs, checked against each tool's example settings and
+its own discretization.
+
+The example structures below are the tools' EuRoC files (key names and, where the
+file holds EuRoC's datasheet values, those values), cited by repository, path and
+commit; only the facts needed for the check are written here.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from frontend.datasets.device import load_device
+from frontend.errors import InputError
+from frontend.imu_noise.export_vio import (
+    NoiseFormat,
+    continuous_noise,
+    export_noise,
+    vins_fusion_keys,
+)
+
+from .conftest import DEVICES, cli
+
+EUROC = DEVICES / "euroc_adis16448.yaml"  # EuRoC's published Kalibr values
+TABLET = DEVICES / "asus_tf201.yaml"  # per-sample sigmas at 48.53 Hz
+
+# rpng/open_vins config/euroc_mav/kalibr_imu_chain.yaml (commit 1d10d12): imu0 keys
+# and its values, EuRoC's ADIS16448 figures
+OPENVINS_EUROC = {
+    "T_i_b": np.eye(4),
+    "accelerometer_noise_density": 2.0e-3,
+    "accelerometer_random_walk": 3.0e-3,
+    "gyroscope_noise_density": 1.6968e-04,
+    "gyroscope_random_walk": 1.9393e-05,
+    "rostopic": "/imu0",
+    "time_offset": 0.0,
+    "update_rate": 200.0,
+    "model": "kalibr",
+    "Tw": np.eye(3),
+    "R_IMUtoGYRO": np.eye(3),
+    "Ta": np.eye(3),
+    "R_IMUtoACC": np.eye(3),
+    "Tg": np.zeros((3, 3)),
+}
+# UZ-SLAMLab/ORB_SLAM3 Examples/Monocular-Inertial/EuRoC.yaml (commit d6573f1): the
+# IMU keys (NoiseGyro is rounded to 1.7e-4 there; its comment gives 1.6968e-04)
+ORBSLAM3_EUROC = {
+    "IMU.NoiseGyro": 1.6968e-04,
+    "IMU.NoiseAcc": 2.0e-3,
+    "IMU.GyroWalk": 1.9393e-05,
+    "IMU.AccWalk": 3.0e-03,
+    "IMU.Frequency": 200.0,
+}
+# HKUST-Aerial-Robotics/VINS-Fusion config/euroc/euroc_mono_imu_config.yaml (commit
+# 1c29490): the IMU keys (its values are hand-tuned, not the datasheet's)
+VINS_KEYS = ("acc_n", "gyr_n", "acc_w", "gyr_w")
+# VladyslavUsenko/basalt data/euroc_ds_calib.json: value0 keys; the noise fields are
+# 3-vectors in the current basalt-headers serialization (Eigen::Vector3)
+BASALT_KEYS = {
+    "T_imu_cam",
+    "intrinsics",
+    "resolution",
+    "vignette",
+    "calib_accel_bias",
+    "calib_gyro_bias",
+    "imu_update_rate",
+    "accel_noise_std",
+    "gyro_noise_std",
+    "accel_bias_std",
+    "gyro_bias_std",
+    "cam_time_offset_ns",
+}
+# ethz-asl/kalibr wiki (YAML formats, imu.yaml)
+KALIBR_KEYS = {
+    "accelerometer_noise_density",
+    "accelerometer_random_walk",
+    "gyroscope_noise_density",
+    "gyroscope_random_walk",
+    "rostopic",
+    "update_rate",
+}
+
+
+def opencv_read(text: str, tmp_path: Path) -> cv2.FileStorage:
+    """Parse as ORB-SLAM3, VINS-Fusion and OpenVINS do: cv::FileStorage."""
+    path = tmp_path / "settings.yaml"
+    path.write_text(text)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    assert fs.isOpened()
+    return fs
+
+
+def node_value(node: cv2.FileNode):
+    if node.isString():
+        return node.string()
+    if node.isSeq():
+        return np.array(
+            [
+                [node.at(i).at(j).real() for j in range(node.at(i).size())]
+                for i in range(node.size())
+            ]
+        )
+    return node.real()
+
+
+def test_openvins_matches_its_euroc_example(tmp_path):
+    fs = opencv_read(export_noise(load_device(EUROC), NoiseFormat.OPENVINS), tmp_path)
+    imu0 = fs.getNode("imu0")
+    assert set(imu0.keys()) == set(OPENVINS_EUROC)
+    for key, expected in OPENVINS_EUROC.items():
+        got = node_value(imu0.getNode(key))
+        if isinstance(expected, str):
+            assert got == expected, key
+        else:
+            np.testing.assert_allclose(got, expected, rtol=1e-9, err_msg=key)
+
+
+def test_orbslam3_matches_its_euroc_example(tmp_path):
+    fs = opencv_read(export_noise(load_device(EUROC), NoiseFormat.ORBSLAM3), tmp_path)
+    assert list(fs.root().keys()) == list(ORBSLAM3_EUROC)
+    for key, expected in ORBSLAM3_EUROC.items():
+        node = fs.getNode(key)
+        assert node.isReal(), key  # ORB-SLAM3's Settings refuse anything else
+        assert node.real() == pytest.approx(expected, rel=1e-8), key
+
+
+def test_orbslam3_and_basalt_discretize_back_to_the_per_sample_sigmas():
+    """Both multiply the density by sqrt(rate) themselves (ORB-SLAM3 Tracking.cc
+    `Ng*sf`, Basalt `dicrete_time_*_noise_std`): that must give the device's
+    per-sample sigma (RMS over axes for ORB-SLAM3, per axis for Basalt)."""
+    noise = load_device(TABLET)
+    orb = yaml.safe_load(export_noise(noise, NoiseFormat.ORBSLAM3).split("\n", 1)[1])
+    root_f = np.sqrt(orb["IMU.Frequency"])
+    rms = np.sqrt(np.mean(noise.accel_sigma**2))
+    assert orb["IMU.NoiseAcc"] * root_f == pytest.approx(rms, rel=1e-8)
+    assert orb["IMU.AccWalk"] == pytest.approx(1.0e-3)  # continuous, unchanged
+    basalt = json.loads(export_noise(noise, NoiseFormat.BASALT))["value0"]
+    assert set(basalt) == BASALT_KEYS
+    rate = basalt["imu_update_rate"]
+    np.testing.assert_allclose(
+        np.array(basalt["gyro_noise_std"]) * np.sqrt(rate), noise.gyro_sigma, rtol=1e-9
+    )
+    assert all(len(basalt[k]) == 3 for k in BASALT_KEYS if k.endswith("_std"))
+
+
+def test_vins_fusion_keys_reproduce_the_continuous_covariance():
+    """VINS-Fusion's midpoint propagation (integration_base.h: noise blocks V with
+    dt/2 on both samples' noise, dt on the bias walk) over 1 s, with the exported
+    values, must give the continuous model's covariance: velocity sigma_c^2 T, bias
+    sigma_w^2 T."""
+    noise = load_device(TABLET)
+    c = continuous_noise(noise)
+    keys = {k: v for k, (v, _) in vins_fusion_keys(c).items()}
+    dt, steps = 1.0 / noise.rate_hz, int(round(noise.rate_hz))
+    var_v = var_ba = var_theta = 0.0
+    for _ in range(steps):  # at rest, R = I: the noise terms only
+        var_v += 2 * (0.5 * dt) ** 2 * keys["acc_n"] ** 2
+        var_theta += 2 * (0.5 * dt) ** 2 * keys["gyr_n"] ** 2
+        var_ba += dt**2 * keys["acc_w"] ** 2
+    T = steps * dt
+    assert var_v == pytest.approx(c.scalar("accel_density") ** 2 * T, rel=1e-9)
+    assert var_theta == pytest.approx(c.scalar("gyro_density") ** 2 * T, rel=1e-9)
+    assert var_ba == pytest.approx(c.scalar("accel_random_walk") ** 2 * T, rel=1e-9)
+
+
+def test_vins_and_kalibr_structure(tmp_path):
+    noise = load_device(EUROC)
+    fs = opencv_read(export_noise(noise, NoiseFormat.VINS), tmp_path)
+    assert tuple(fs.root().keys()) == VINS_KEYS
+    assert all(fs.getNode(k).isReal() for k in VINS_KEYS)
+    kalibr = yaml.safe_load(export_noise(noise, NoiseFormat.KALIBR))
+    assert set(kalibr) == KALIBR_KEYS
+    assert kalibr["gyroscope_noise_density"] == pytest.approx(1.6968e-4)
+
+
+def test_inflate_scales_every_value():
+    noise = load_device(TABLET)
+    one = json.loads(export_noise(noise, NoiseFormat.BASALT))["value0"]
+    ten = json.loads(export_noise(noise, NoiseFormat.BASALT, inflate=10))["value0"]
+    for key in ("accel_noise_std", "gyro_noise_std", "accel_bias_std"):
+        np.testing.assert_allclose(np.array(ten[key]), 10 * np.array(one[key]))
+
+
+def test_missing_random_walk_is_refused(tmp_path):
+    device = tmp_path / "no_walk.yaml"
+    device.write_text(
+        "rate_hz: 100\naccelerometer: {noise_density: 0.002}\n"
+        "gyroscope: {noise_density: 0.0002, random_walk: 1.0e-5}\n"
+    )
+    with pytest.raises(InputError, match="accelerometer.random_walk"):
+        export_noise(load_device(device), NoiseFormat.KALIBR, where=str(device))
+    code, _, err = cli(
+        ["export-noise", str(device), str(tmp_path / "o.yaml"), "--format", "vins"],
+        tmp_path,
+    )
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and str(device) in err
+    assert "random_walk" in err and "add it" in err
+
+
+def test_cli_writes_and_refuses_to_overwrite(tmp_path):
+    out = tmp_path / "orb.yaml"
+    argv = ["export-noise", "euroc_adis16448", str(out), "--format", "orbslam3"]
+    code, stdout, err = cli(argv, tmp_path)
+    assert code == 0, err
+    assert out.read_text().startswith("%YAML:1.0\n") and "wrote" in stdout
+    code, _, err = cli(argv, tmp_path)
+    assert code == 2 and "--overwrite" in err
+    code, _, err = cli([*argv, "--overwrite", "--inflate", "0"], tmp_path)
+    assert code == 2 and "--inflate" in err
