@@ -60,6 +60,56 @@ def test_colmap_model_reads_back_with_pycolmap(run_dir, tiny_seq, tmp_path):
         )
 
 
+def test_exported_model_seeds_colmap_triangulation(run_dir, tmp_path):
+    """COLMAP's known-poses recipe on the export: features of image_list.txt (ids
+    as in the model), sequential matching, triangulation with the poses fixed. Wrong
+    pose conventions would leave few points and large reprojection errors."""
+    import pycolmap
+
+    out = tmp_path / "model"
+    code, _, err = cli(
+        ["export", str(run_dir), str(out), "--format", "colmap"], tmp_path
+    )
+    assert code == 0, err
+    image_path = json.loads((out / "export.json").read_text())["image_path"]
+    names = (out / "image_list.txt").read_text().split()
+    db = tmp_path / "db.db"
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.sift.max_num_features = 1024
+    extraction.num_threads = 2
+    extraction.use_gpu = False
+    pycolmap.extract_features(
+        db,
+        image_path,
+        image_names=names,
+        camera_mode=pycolmap.CameraMode.PER_FOLDER,
+        extraction_options=extraction,
+        device=pycolmap.Device.cpu,
+    )
+    pairing = pycolmap.SequentialPairingOptions()
+    pairing.overlap = 5
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.use_gpu = False
+    matching.num_threads = 2
+    pycolmap.match_sequential(
+        db,
+        matching_options=matching,
+        pairing_options=pairing,
+        device=pycolmap.Device.cpu,
+    )
+    model = pycolmap.Reconstruction(str(out))
+    (tmp_path / "tri").mkdir()
+    tri = pycolmap.triangulate_points(model, db, image_path, tmp_path / "tri")
+    assert tri.num_points3D() > 200
+    assert tri.compute_mean_reprojection_error() < 1.0  # pixels
+    for image_id, image in model.images.items():  # the poses are kept
+        np.testing.assert_allclose(
+            tri.images[image_id].cam_from_world().matrix(),
+            image.cam_from_world().matrix(),
+            atol=1e-6,
+        )
+
+
 def test_compare_without_ground_truth_uses_colmap(run_dir, tiny_seq, tmp_path):
     seq_dir = tmp_path / "no_gt"
     shutil.copytree(

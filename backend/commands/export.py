@@ -156,6 +156,10 @@ def _write_colmap(out: Path, run, seq, with_points: bool) -> dict[str, int]:
     rec, info = build_reconstruction(run.trajectory, seq, points)
     with atomic_dir(out) as tmp:
         rec.write_text(str(tmp))
+        # COLMAP pairs a model's images with a database's by image_id: extracting
+        # features from this list (in id order) gives the same ids
+        names = [rec.images[i].name for i in sorted(rec.images)]
+        write_text_atomic(tmp / "image_list.txt", "\n".join(names) + "\n")
         meta = {
             "run": str(run.path.resolve()),
             "trajectory": run.trajectory_name,
