@@ -90,26 +90,30 @@ def _log_static(rr: Any, rec: Any, run: RunFolder, seq: Sequence | None) -> None
             )
 
 
-def _tracks_in_frame(
-    tracks: Tracks, frame: int, camera: int
-) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Current positions and tails (last TRACK_TAIL_FRAMES frames) of the tracks seen
-    in `frame` by `camera`."""
-    cams = tracks.cameras()
-    here = (tracks.frame_idx == frame) & (cams == camera)
-    ids = tracks.track_id[here]
-    recent = (
-        (tracks.frame_idx <= frame)
-        & (tracks.frame_idx > frame - TRACK_TAIL_FRAMES)
-        & (cams == camera)
-        & np.isin(tracks.track_id, ids)
-    )
-    tails = []
-    for tid in ids:
-        rows = np.flatnonzero(recent & (tracks.track_id == tid))
-        if len(rows) > 1:
-            tails.append(tracks.uv[rows[np.argsort(tracks.frame_idx[rows])]])
-    return tracks.uv[here], tails
+class _TrackWindow:
+    """Observations near a frame, found by bisection in a frame-sorted table (a
+    scan of the whole table per frame would be quadratic in the run length)."""
+
+    def __init__(self, tracks: Tracks) -> None:
+        self.order = np.argsort(tracks.frame_idx, kind="stable")
+        self.frames = tracks.frame_idx[self.order]
+        self.tracks = tracks
+        self.cams = tracks.cameras()
+
+    def at(self, frame: int, camera: int) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Positions of the tracks `camera` sees in `frame`, and their tails (the
+        last TRACK_TAIL_FRAMES positions)."""
+        lo = np.searchsorted(self.frames, frame - TRACK_TAIL_FRAMES + 1)
+        hi = np.searchsorted(self.frames, frame, side="right")
+        rows = self.order[lo:hi]
+        rows = rows[self.cams[rows] == camera]
+        t = self.tracks
+        here = rows[t.frame_idx[rows] == frame]
+        rows = rows[np.isin(t.track_id[rows], t.track_id[here])]
+        rows = rows[np.lexsort((t.frame_idx[rows], t.track_id[rows]))]
+        starts = np.flatnonzero(np.diff(t.track_id[rows], prepend=-1))
+        tails = [part for part in np.split(t.uv[rows], starts[1:]) if len(part) > 1]
+        return t.uv[here], tails
 
 
 def _log_frames(
@@ -132,6 +136,7 @@ def _log_frames(
         return 0
     num_images = 0
     track_frame = {} if tracks is None else _frame_lookup(tracks)
+    window = None if tracks is None else _TrackWindow(tracks)
     for cam_index, (calib, stream) in enumerate(
         zip(seq.cameras, seq.images, strict=True)
     ):
@@ -145,8 +150,8 @@ def _log_frames(
             rec.log(entity, image)
             num_images += 1
             frame = track_frame.get(round(float(stream.timestamps[i]), 6))
-            if tracks is not None and frame is not None:
-                uv, tails = _tracks_in_frame(tracks, frame, cam_index)
+            if window is not None and frame is not None:
+                uv, tails = window.at(frame, cam_index)
                 rec.log(f"{entity}/tracks", rr.Points2D(uv, radii=2.0))
                 rec.log(f"{entity}/tails", rr.LineStrips2D(tails))
     return num_images

@@ -130,6 +130,16 @@ def test_orbslam3_matches_its_euroc_example(tmp_path):
         assert node.real() == pytest.approx(expected, rel=1e-8), key
 
 
+@pytest.mark.parametrize("fmt", [NoiseFormat.ORBSLAM3, NoiseFormat.VINS])
+@pytest.mark.parametrize("device", sorted(DEVICES.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_value_is_an_opencv_real(fmt, device, tmp_path):
+    """ORB-SLAM3's settings reader takes only nodes that are real (`200` is an int,
+    `5e-05` must stay a float)."""
+    fs = opencv_read(export_noise(load_device(device), fmt), tmp_path)
+    for key in fs.root().keys():
+        assert fs.getNode(key).isReal(), (key, device.name)
+
+
 def test_orbslam3_and_basalt_discretize_back_to_the_per_sample_sigmas():
     """Both multiply the density by sqrt(rate) themselves (ORB-SLAM3 Tracking.cc
     `Ng*sf`, Basalt `dicrete_time_*_noise_std`): that must give the device's

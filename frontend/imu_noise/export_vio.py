@@ -216,10 +216,21 @@ def _nested_yaml(data: dict) -> str:
     )
 
 
+def opencv_real(value: float) -> str:
+    """A float OpenCV's FileStorage reads as real, not int (ORB-SLAM3 refuses an
+    int `IMU.Frequency: 200`): always a decimal point."""
+    text = f"{value:.9g}"
+    if "." in text or "n" in text:  # nan, inf
+        return text
+    mantissa, _, exponent = text.partition("e")
+    return mantissa + ".0" + (f"e{exponent}" if exponent else "")
+
+
 def _keys_yaml(keys: dict[str, tuple[float, str]]) -> str:
     width = max(len(k) for k in keys)
     return "".join(
-        f"{k + ':':{width + 1}} {v:.9g}  # {unit}\n" for k, (v, unit) in keys.items()
+        f"{k + ':':{width + 1}} {opencv_real(v)}  # {unit}\n"
+        for k, (v, unit) in keys.items()
     )
 
 
