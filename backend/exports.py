@@ -25,6 +25,13 @@ EUROC_HEADER = (
     "#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],"
     "q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []"
 )
+# EuRoC's state_groundtruth_estimate0 columns after the pose
+EUROC_STATE_HEADER = (
+    ",v_RS_R_x [m s^-1],v_RS_R_y [m s^-1],v_RS_R_z [m s^-1],"
+    "b_w_RS_S_x [rad s^-1],b_w_RS_S_y [rad s^-1],b_w_RS_S_z [rad s^-1],"
+    "b_a_RS_S_x [m s^-2],b_a_RS_S_y [m s^-2],b_a_RS_S_z [m s^-2]"
+)
+STATES_COLUMNS = 19  # states.csv: t, p, q wxyz, v, bg, ba, segment, td_s
 
 
 @dataclass(frozen=True)
@@ -57,7 +64,7 @@ def read_run(run_dir: Path, trajectory_name: str = DEFAULT_TRAJECTORY) -> RunFol
         raise MissingInputError(
             f"{path}: not found; is {run_dir} a mobivio run folder (mobivio run)?"
         )
-    traj = read_tum(path)
+    traj = read_states(path) if path.suffix == ".csv" else read_tum(path)
     if len(traj) == 0:
         raise InputError(f"{path}: no poses (the run never tracked)")
     metrics_path = run_dir / "metrics.json"
@@ -81,6 +88,18 @@ def run_sequence_of(run: RunFolder, sequence: Path | None = None) -> Sequence:
     return load_sequence(path)
 
 
+def read_states(path: Path) -> Trajectory:
+    """A run's `states.csv` (keyframe poses with velocity and IMU biases)."""
+    from frontend.datasets.csvio import read_numeric_csv, rotations_from_rows
+    from frontend.geometry import make_pose
+
+    t, v = read_numeric_csv(path, STATES_COLUMNS, skip_rows=1)
+    R = rotations_from_rows(path, v[:, 3:7])
+    return Trajectory(
+        t, make_pose(R, v[:, 0:3]), v[:, 7:10].copy(), v[:, 10:13].copy(), v[:, 13:16]
+    )
+
+
 def read_landmarks(run_dir: Path) -> np.ndarray:
     """(N, 3) landmarks of a run folder (`landmarks.ply`), world frame; none if
     absent."""
@@ -98,13 +117,21 @@ def stamps_ns(timestamps: np.ndarray) -> np.ndarray:
 
 
 def euroc_csv(traj: Trajectory) -> str:
-    """EuRoC pose CSV (`#` header, ns stamps, p, q wxyz), as evo's `euroc` reads."""
+    """EuRoC CSV (`#` header, ns stamps, p, q wxyz), as evo's `euroc` reader reads;
+    with velocity and biases (states.csv) the 17 columns of EuRoC's ground truth."""
     q = quat_wxyz_from_matrix(traj.world_from_body[:, :3, :3])
+    cols = [traj.positions, q]
+    header = EUROC_HEADER
+    v, bg, ba = traj.velocity, traj.gyro_bias, traj.accel_bias
+    if v is not None and bg is not None and ba is not None:
+        cols += [v, bg, ba]
+        header += EUROC_STATE_HEADER
+    values = np.hstack(cols)
     rows = [
-        f"{ns}," + ",".join(f"{x:.17g}" for x in (*p, *qq))
-        for ns, p, qq in zip(stamps_ns(traj.timestamps), traj.positions, q, strict=True)
+        f"{ns}," + ",".join(f"{x:.17g}" for x in row)
+        for ns, row in zip(stamps_ns(traj.timestamps), values, strict=True)
     ]
-    return EUROC_HEADER + "\n" + "\n".join(rows) + "\n"
+    return header + "\n" + "\n".join(rows) + "\n"
 
 
 def kitti_text(traj: Trajectory) -> str:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from backend.evaluation import interpolate
-from backend.run_io import write_ply
+from backend.run_io import states_csv, write_ply
 from frontend.datasets import load_sequence
 from frontend.datasets.tum import format_tum
 from frontend.types import Tracks, Trajectory
@@ -34,6 +34,16 @@ def write_run(
     traj = Trajectory(traj.timestamps, T)
     out.mkdir(parents=True)
     (out / "trajectory.txt").write_text(format_tum(traj))
+    keyframes = traj.subset(np.arange(0, len(traj), 3))
+    n = len(keyframes)
+    keyframes = Trajectory(
+        keyframes.timestamps,
+        keyframes.world_from_body,
+        rng.normal(0, 0.3, (n, 3)),
+        rng.normal(0, 0.01, (n, 3)),
+        rng.normal(0, 0.1, (n, 3)),
+    )
+    (out / "states.csv").write_text(states_csv(keyframes, np.zeros(n), np.zeros(n)))
     metrics = {
         "sequence": seq.name,
         "sequence_path": str(Path(seq_dir).resolve()),

@@ -136,7 +136,9 @@ def test_every_value_is_an_opencv_real(fmt, device, tmp_path):
     """ORB-SLAM3's settings reader takes only nodes that are real (`200` is an int,
     `5e-05` must stay a float)."""
     fs = opencv_read(export_noise(load_device(device), fmt), tmp_path)
-    for key in fs.root().keys():
+    names = fs.root().keys()  # a cv2.FileNode, not a dict
+    assert names
+    for key in names:
         assert fs.getNode(key).isReal(), (key, device.name)
 
 

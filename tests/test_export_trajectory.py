@@ -57,6 +57,25 @@ def test_euroc_csv_is_read_by_evo(runs, tmp_path):
     assert rmse < 1e-6
 
 
+def test_states_as_euroc_ground_truth_columns(runs, tmp_path):
+    """states.csv (not readable by evo) -> EuRoC's 17 ground-truth columns: evo reads
+    the poses, mobivio's EuRoC reader the velocity and biases."""
+    from backend.exports import read_states
+    from frontend.datasets.euroc import read_ground_truth
+
+    (run, _), _ = runs
+    out = tmp_path / "states_euroc.csv"
+    argv = [str(run), str(out), "--format", "euroc", "--trajectory", "states.csv"]
+    code, _, err = export(argv, tmp_path)
+    assert code == 0, err
+    states = read_states(run / "states.csv")
+    assert_same_poses(file_interface.read_euroc_csv_trajectory(str(out)), states)
+    back = read_ground_truth(out)
+    np.testing.assert_allclose(back.velocity, states.velocity, atol=1e-12)
+    np.testing.assert_allclose(back.gyro_bias, states.gyro_bias, atol=1e-12)
+    np.testing.assert_allclose(back.accel_bias, states.accel_bias, atol=1e-12)
+
+
 def test_tum_and_kitti_are_read_by_evo(runs, tmp_path):
     (run, _), (traj, _) = runs
     code, _, err = export(
