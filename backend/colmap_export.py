@@ -7,7 +7,11 @@ the sequence: cam_from_world = inverse(world_from_body @ body_from_cam). The mod
 points2D are empty, as COLMAP's "reconstruct sparse model from known poses" recipe
 expects (feature_extractor, matcher, then point_triangulator on this model). Image
 names are relative to the common folder of the cameras' image folders, recorded as
-`image_path` in export.json (pass it to COLMAP's `--image_path`).
+`image_path` in export.json (pass it to COLMAP's `--image_path`). COLMAP pairs a
+model with a database by image and camera id and checks the camera models, and its
+feature extractor numbers new images in no fixed order: so the export also writes
+`database.db` holding the model's rigs, cameras, frames and images (no features),
+which the extractor keeps (`write_database`), and `image_list.txt`.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ class ColmapExport:
     image_path: Path  # root the image names are relative to
     num_images: dict[str, int]  # camera name -> images with a pose
     num_points: int
+    cameras: list[dict[str, str]]  # name, COLMAP model, params; camera-id order
 
 
 def _image_root(seq: Sequence) -> Path:
@@ -80,6 +85,7 @@ def build_reconstruction(
     rec = pycolmap.Reconstruction()
     root = _image_root(seq)
     counts: dict[str, int] = {}
+    cameras = []
     image_id = 1
     for cam_index, (calib, stream) in enumerate(
         zip(seq.cameras, seq.images, strict=True)
@@ -93,6 +99,7 @@ def build_reconstruction(
             camera_id=cam_index + 1,
         )
         rec.add_camera_with_trivial_rig(camera)
+        cameras.append({"name": calib.name, "model": model_name, "params": params})
         rows, idx = matched_frames(traj, stream.timestamps)
         world_from_cam = traj.world_from_body[rows] @ calib.body_from_cam
         for i, T in zip(idx, world_from_cam, strict=True):
@@ -124,4 +131,25 @@ def build_reconstruction(
         for xyz in np.asarray(points, float):
             rec.add_point3D(xyz, pycolmap.Track())
         num_points = len(points)
-    return rec, ColmapExport(root, counts, num_points)
+    return rec, ColmapExport(root, counts, num_points, cameras)
+
+
+def write_database(rec, path: Path) -> None:  # rec: pycolmap.Reconstruction
+    """A COLMAP database holding the model's rigs, cameras, frames and images with
+    their ids (no features): COLMAP's feature extractor keeps an image that is
+    already in the database, with its id and camera, so `point_triangulator` then
+    pairs database and model (it matches them by id)."""
+    import pycolmap
+
+    db = pycolmap.Database.open(path)
+    try:
+        for camera_id in sorted(rec.cameras):
+            db.write_camera(rec.cameras[camera_id], use_camera_id=True)
+        for rig_id in sorted(rec.rigs):
+            db.write_rig(rec.rigs[rig_id], use_rig_id=True)
+        for frame_id in sorted(rec.frames):
+            db.write_frame(rec.frames[frame_id], use_frame_id=True)
+        for image_id in sorted(rec.images):
+            db.write_image(rec.images[image_id], use_image_id=True)
+    finally:
+        db.close()

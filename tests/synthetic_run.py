@@ -21,6 +21,7 @@ def write_run(
     noise_m: float = 0.002,
     seed: int = 0,
     skip_frames: int = 3,
+    frame_step: int = 1,
 ) -> Trajectory:
     """trajectory.txt (ground truth at the frames, plus noise), metrics.json,
     landmarks.ply, tracks.npz; returns the trajectory written."""
@@ -28,7 +29,7 @@ def write_run(
     seq = load_sequence(seq_dir)
     assert seq.ground_truth is not None
     frames = seq.images[0].timestamps
-    traj = interpolate(seq.ground_truth, frames[skip_frames:])
+    traj = interpolate(seq.ground_truth, frames[skip_frames::frame_step])
     T = traj.world_from_body.copy()
     T[:, :3, 3] += rng.normal(0, noise_m, (len(traj), 3))
     traj = Trajectory(traj.timestamps, T)

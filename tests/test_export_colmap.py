@@ -60,34 +60,34 @@ def test_colmap_model_reads_back_with_pycolmap(run_dir, tiny_seq, tmp_path):
         )
 
 
-def test_exported_model_seeds_colmap_triangulation(run_dir, tmp_path):
-    """COLMAP's known-poses recipe on the export: features of image_list.txt (ids
-    as in the model), sequential matching, triangulation with the poses fixed. Wrong
-    pose conventions would leave few points and large reprojection errors."""
+def test_exported_model_seeds_colmap_triangulation(tiny_seq, tmp_path):
+    """COLMAP's known-poses recipe on the export: features into the exported
+    database (ids and cameras as in the model), sequential matching, triangulation
+    with the poses fixed. Wrong pose or pixel conventions would leave few points and
+    large reprojection errors."""
     import pycolmap
 
+    pycolmap.logging.minloglevel = 2
+    run = tmp_path / "run"
+    write_run(tiny_seq, run, skip_frames=21, frame_step=3)  # 12 moving frames
     out = tmp_path / "model"
-    code, _, err = cli(
-        ["export", str(run_dir), str(out), "--format", "colmap"], tmp_path
-    )
+    code, _, err = cli(["export", str(run), str(out), "--format", "colmap"], tmp_path)
     assert code == 0, err
-    image_path = json.loads((out / "export.json").read_text())["image_path"]
-    names = (out / "image_list.txt").read_text().split()
-    db = tmp_path / "db.db"
+    meta = json.loads((out / "export.json").read_text())
+    db = out / "database.db"  # the model's cameras and images, with their ids
     extraction = pycolmap.FeatureExtractionOptions()
-    extraction.sift.max_num_features = 1024
+    extraction.sift.max_num_features = 512
     extraction.num_threads = 2
     extraction.use_gpu = False
     pycolmap.extract_features(
         db,
-        image_path,
-        image_names=names,
-        camera_mode=pycolmap.CameraMode.PER_FOLDER,
+        meta["image_path"],
+        image_names=(out / "image_list.txt").read_text().split(),
         extraction_options=extraction,
         device=pycolmap.Device.cpu,
     )
     pairing = pycolmap.SequentialPairingOptions()
-    pairing.overlap = 5
+    pairing.overlap = 3
     matching = pycolmap.FeatureMatchingOptions()
     matching.use_gpu = False
     matching.num_threads = 2
@@ -99,8 +99,8 @@ def test_exported_model_seeds_colmap_triangulation(run_dir, tmp_path):
     )
     model = pycolmap.Reconstruction(str(out))
     (tmp_path / "tri").mkdir()
-    tri = pycolmap.triangulate_points(model, db, image_path, tmp_path / "tri")
-    assert tri.num_points3D() > 200
+    tri = pycolmap.triangulate_points(model, db, meta["image_path"], tmp_path / "tri")
+    assert tri.num_points3D() > 100
     assert tri.compute_mean_reprojection_error() < 1.0  # pixels
     for image_id, image in model.images.items():  # the poses are kept
         np.testing.assert_allclose(

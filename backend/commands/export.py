@@ -149,21 +149,23 @@ def _write_colmap(out: Path, run, seq, with_points: bool) -> dict[str, int]:
 
     from frontend.datasets.atomic import atomic_dir, write_text_atomic
 
-    from ..colmap_export import build_reconstruction
+    from ..colmap_export import build_reconstruction, write_database
     from ..exports import read_landmarks
 
     points = read_landmarks(run.path) if with_points else None
     rec, info = build_reconstruction(run.trajectory, seq, points)
     with atomic_dir(out) as tmp:
         rec.write_text(str(tmp))
-        # COLMAP pairs a model's images with a database's by image_id: extracting
-        # features from this list (in id order) gives the same ids
+        # point_triangulator pairs database and model by id: a database holding
+        # the model's images and cameras keeps them through feature extraction
+        write_database(rec, tmp / "database.db")
         names = [rec.images[i].name for i in sorted(rec.images)]
         write_text_atomic(tmp / "image_list.txt", "\n".join(names) + "\n")
         meta = {
             "run": str(run.path.resolve()),
             "trajectory": run.trajectory_name,
             "image_path": str(info.image_path),
+            "cameras": info.cameras,
             "num_images": info.num_images,
             "num_points": info.num_points,
         }
