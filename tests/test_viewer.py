@@ -3,6 +3,7 @@ one-line error saying how to install the extra."""
 
 from __future__ import annotations
 
+import subprocess
 import sys
 
 import pytest
@@ -23,6 +24,13 @@ def test_view_saves_an_rrd_with_the_run(tiny_seq, tmp_path):
     )
     assert code == 0, err
     assert out.is_file() and not list(tmp_path.glob("*.tmp.rrd"))
+    verify = subprocess.run(
+        [sys.executable, "-m", "rerun", "rrd", "verify", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert verify.returncode == 0, verify.stderr  # rerun's own check of the file
     store = RrdReader(str(out)).store()
     entities = {chunk.entity_path for chunk in store.stream()}
     for entity in (
