@@ -1,7 +1,8 @@
 """A run in the rerun viewer (optional extra `mobivio[view]`): the estimate with the
-ground truth, landmarks, and per frame the body pose, the camera with its image and
-the feature tracks drawn on it, playable on the `time` timeline (seconds from the
-first pose); or saved to an `.rrd` file for sharing (`rerun FILE.rrd` opens it).
+ground truth (4-DoF aligned into the estimate's frame), landmarks, and per frame the
+body pose, the camera with its image and the feature tracks drawn on it, playable on
+the `time` timeline (seconds from the first pose); or saved to an `.rrd` file for
+sharing (`rerun FILE.rrd` opens it).
 
 The run folder holds no pose covariances, so no uncertainty ellipses are drawn.
 matplotlib PNGs in the run folder stay the default visual output.
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from frontend.errors import InputError
-from frontend.types import Sequence, Tracks
+from frontend.types import Sequence, Tracks, Trajectory
 
 from .exports import RunFolder, read_landmarks, run_sequence_of
 
@@ -49,6 +50,26 @@ def import_rerun() -> Any:
     return rerun
 
 
+def gt_in_estimate_frame(gt: Trajectory, run: RunFolder) -> np.ndarray:
+    """(N, 3) ground-truth positions over the run's span in the estimate's world
+    frame (the VIO's origin and yaw are its own): the 4-DoF (position + yaw)
+    alignment of the estimate onto the ground truth, inverted. Unaligned, with a
+    warning, when the two cannot be associated."""
+    from frontend.geometry import inverse
+
+    from .evaluation import Alignment, ate
+
+    t = run.trajectory.timestamps
+    part = gt.between(t[0] - 0.5, t[-1] + 0.5)
+    try:
+        a = ate(gt, run.trajectory, Alignment.POSYAW, interpolate_reference=True)
+    except InputError as exc:
+        logger.warning("ground truth shown unaligned: %s", exc)
+        return part.positions
+    est_from_gt = inverse(a.aligned_from_est)
+    return part.positions @ est_from_gt[:3, :3].T + est_from_gt[:3, 3]
+
+
 def _log_static(rr: Any, rec: Any, run: RunFolder, seq: Sequence | None) -> None:
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(
@@ -61,11 +82,9 @@ def _log_static(rr: Any, rec: Any, run: RunFolder, seq: Sequence | None) -> None
         rec.log("world/landmarks", rr.Points3D(points, radii=0.01), static=True)
     gt = None if seq is None else seq.ground_truth
     if gt is not None:
-        t = run.trajectory.timestamps
-        part = gt.between(t[0] - 0.5, t[-1] + 0.5)
         rec.log(
             "world/ground_truth",
-            rr.LineStrips3D([part.positions], colors=[[20, 20, 20]]),
+            rr.LineStrips3D([gt_in_estimate_frame(gt, run)], colors=[[20, 20, 20]]),
             static=True,
         )
     if seq is not None:

@@ -57,3 +57,28 @@ def test_without_rerun_one_line_with_the_install_hint(tmp_path, monkeypatch):
         assert code == 2, err
         assert len(err.strip().splitlines()) == 1
         assert "pip install 'mobivio[view]'" in err
+
+
+def test_ground_truth_is_shown_in_the_estimate_frame(tiny_seq):
+    """The VIO's world has its own origin and yaw: the viewer moves the ground truth
+    there (4-DoF), so the two lines overlay."""
+    import numpy as np
+
+    from backend.evaluation import interpolate
+    from backend.exports import RunFolder
+    from backend.viewer import gt_in_estimate_frame
+    from frontend.datasets import load_sequence
+    from frontend.types import Trajectory
+
+    gt = load_sequence(tiny_seq).ground_truth
+    frames = interpolate(gt, gt.timestamps[10:-10:3])
+    c, s = np.cos(1.0), np.sin(1.0)
+    est_from_gt = np.array(
+        [[c, -s, 0, 3.0], [s, c, 0, -1.0], [0, 0, 1, 0.5], [0, 0, 0, 1]]
+    )
+    est = Trajectory(frames.timestamps, est_from_gt @ frames.world_from_body)
+    run = RunFolder(tiny_seq, est, "trajectory.txt", {})
+    shown = gt_in_estimate_frame(gt, run)
+    span = gt.between(est.timestamps[0] - 0.5, est.timestamps[-1] + 0.5)
+    expected = span.positions @ est_from_gt[:3, :3].T + est_from_gt[:3, 3]
+    np.testing.assert_allclose(shown, expected, atol=1e-6)
