@@ -35,7 +35,7 @@ def compare_to_colmap(
     sfm_info: dict[str, Any],
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Numbers and figure arrays of the comparison without ground truth."""
-    from .compare import _cloud_stats, _transform_points, camera_trajectory
+    from .compare import _cloud_stats, _scaled, _transform_points, camera_trajectory
 
     body_from_cam = seq.cameras[sfm_info["camera"]].body_from_cam
     vio_cam = camera_trajectory(read_tum(run_dir / "trajectory.txt"), body_from_cam)
@@ -81,14 +81,6 @@ def compare_to_colmap(
         "disagreement_m": a.errors_m,
     }
     return numbers, arrays
-
-
-def _scaled(traj, scale: float):  # Trajectory -> Trajectory
-    from frontend.types import Trajectory
-
-    T = traj.world_from_body.copy()
-    T[:, :3, 3] *= scale
-    return Trajectory(traj.timestamps, T)
 
 
 def report_markdown(n: dict[str, Any]) -> str:
