@@ -171,6 +171,14 @@ def test_bad_exports_fail_with_one_line(runs, tmp_path):
             "one sequence",
         )
     )
+    broken = tmp_path / "broken_run"
+    broken.mkdir()
+    (broken / "trajectory.txt").write_text("1 2 3\n")
+    cases.append(([str(broken), str(tmp_path / "b.txt"), "--format", "tum"], "line 1"))
+    bad_json = tmp_path / "bad_json_run"
+    shutil.copytree(run0, bad_json)
+    (bad_json / "metrics.json").write_text("{bad")
+    cases.append(([str(bad_json), str(tmp_path / "j"), "--format", "rpg"], "JSON"))
     for argv, message in cases:
         code, _, err = export(argv, tmp_path)
         assert code == 2, (argv, err)
