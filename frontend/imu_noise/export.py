@@ -14,6 +14,7 @@ from ..datasets.atomic import write_text_atomic
 from ..datasets.device import save_device
 from ..datasets.imu_log import ImuLog
 from .characterize import AXES, NoiseCharacterization, white_noise_views
+from .export_vio import continuous_noise, kalibr_imu_yaml
 
 FIGURES = (
     ("bias_blocks.png", "Bias over time (means of consecutive blocks)"),
@@ -25,23 +26,13 @@ FIGURES = (
 
 
 def kalibr_yaml(result: NoiseCharacterization) -> str:
-    """Kalibr `imu.yaml` (scalar values: the RMS over the three axes)."""
+    """Kalibr `imu.yaml` (scalar values: the RMS over the three axes; a random walk
+    the Allan analysis could not bound stays 0)."""
     model = result.noise_model("kalibr")
-
-    def rms(v: np.ndarray) -> float:
-        return float(np.sqrt(np.mean(np.square(v))))
-
-    data = {
-        "accelerometer_noise_density": rms(model.accel_density),
-        "accelerometer_random_walk": rms(model.accel_random_walk),
-        "gyroscope_noise_density": rms(model.gyro_density),
-        "gyroscope_random_walk": rms(model.gyro_random_walk),
-        "rostopic": "/imu0",
-        "update_rate": float(result.rate_hz),
-    }
+    noise = continuous_noise(model, require_walk=False)
     return (
         "# Kalibr IMU noise (RMS over axes), written by mobivio imu characterize\n"
-        + yaml.safe_dump(data)
+        + yaml.safe_dump(kalibr_imu_yaml(noise))
     )
 
 

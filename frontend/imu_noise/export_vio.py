@@ -72,12 +72,16 @@ class ContinuousNoise:
 
 
 def continuous_noise(
-    noise: ImuNoiseModel, inflate: float = 1.0, where: str = "device"
+    noise: ImuNoiseModel,
+    inflate: float = 1.0,
+    where: str = "device",
+    require_walk: bool = True,
 ) -> ContinuousNoise:
-    """Densities from the per-sample covariance diagonal, times `inflate`.
+    """Densities from the per-axis per-sample sigmas, times `inflate` (a full
+    `covariance_per_sample` is not exported: no tool takes one).
 
-    InputError when a random walk is missing: every tool needs one (a zero would
-    freeze the bias, or divide by zero in Basalt).
+    InputError when a random walk is missing (unless not `require_walk`): every tool
+    needs one (a zero would freeze the bias, or divide by zero in Basalt).
     """
     if not (np.isfinite(inflate) and inflate > 0):
         raise InputError(f"--inflate {inflate:g}: must be a number > 0")
@@ -85,7 +89,7 @@ def continuous_noise(
         ("accelerometer", noise.accel_random_walk, "m/s^3/sqrt(Hz)"),
         ("gyroscope", noise.gyro_random_walk, "rad/s^2/sqrt(Hz)"),
     ):
-        if np.any(walk <= 0):
+        if require_walk and np.any(walk <= 0):
             raise InputError(
                 f"{where}: {sensor}.random_walk is missing or zero; the VIO exports"
                 f" need the bias random walk ({unit}): add it to the device file"
@@ -93,8 +97,8 @@ def continuous_noise(
     root_f = np.sqrt(noise.rate_hz)
     return ContinuousNoise(
         rate_hz=float(noise.rate_hz),
-        accel_density=inflate * np.sqrt(np.diag(noise.A)) / root_f,
-        gyro_density=inflate * np.sqrt(np.diag(noise.Omega)) / root_f,
+        accel_density=inflate * noise.accel_sigma / root_f,
+        gyro_density=inflate * noise.gyro_sigma / root_f,
         accel_random_walk=inflate * noise.accel_random_walk,
         gyro_random_walk=inflate * noise.gyro_random_walk,
     )
