@@ -21,7 +21,7 @@ import numpy as np
 from frontend.errors import InputError
 from frontend.types import Sequence, Tracks, Trajectory
 
-from .exports import RunFolder, read_landmarks, run_sequence_of
+from .evaluation.exports import RunFolder, read_landmarks, run_sequence_of
 
 logger = logging.getLogger(__name__)
 
@@ -57,7 +57,7 @@ def gt_in_estimate_frame(gt: Trajectory, run: RunFolder) -> np.ndarray:
     warning, when the two cannot be associated."""
     from frontend.geometry import inverse
 
-    from .evaluation import Alignment, ate
+    from .evaluation.metrics import Alignment, ate
 
     t = run.trajectory.timestamps
     part = gt.between(t[0] - 0.5, t[-1] + 0.5)
@@ -143,7 +143,7 @@ def _log_frames(
     tracks: Tracks | None,
     conf: ViewConfig,
 ) -> int:
-    from .colmap_export import matched_frames
+    from .baselines.colmap_export import matched_frames
 
     traj = run.trajectory
     t0 = traj.timestamps[0]

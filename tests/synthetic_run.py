@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from backend.evaluation import interpolate
-from backend.run_io import states_csv, write_ply
+from backend.evaluation.metrics import interpolate
+from backend.evaluation.run_io import states_csv, write_ply
 from frontend.datasets import load_sequence
 from frontend.datasets.tum import format_tum
 from frontend.types import Tracks, Trajectory

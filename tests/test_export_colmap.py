@@ -45,7 +45,7 @@ def test_colmap_model_reads_back_with_pycolmap(run_dir, tiny_seq, tmp_path):
     np.testing.assert_allclose(cam.params[:4], [fx, fy, cx + 0.5, cy + 0.5])
     meta = json.loads((out / "export.json").read_text())
     root = Path(meta["image_path"])
-    from backend.exports import read_run
+    from backend.evaluation.exports import read_run
 
     traj = read_run(run_dir).trajectory
     body_from_cam = seq.cameras[0].body_from_cam

@@ -60,7 +60,7 @@ def test_euroc_csv_is_read_by_evo(runs, tmp_path):
 def test_states_as_euroc_ground_truth_columns(runs, tmp_path):
     """states.csv (not readable by evo) -> EuRoC's 17 ground-truth columns: evo reads
     the poses, mobivio's EuRoC reader the velocity and biases."""
-    from backend.exports import read_states
+    from backend.evaluation.exports import read_states
     from frontend.datasets.euroc import read_ground_truth
 
     (run, _), _ = runs

@@ -64,8 +64,8 @@ def test_ground_truth_is_shown_in_the_estimate_frame(tiny_seq):
     there (4-DoF), so the two lines overlay."""
     import numpy as np
 
-    from backend.evaluation import interpolate
-    from backend.exports import RunFolder
+    from backend.evaluation.exports import RunFolder
+    from backend.evaluation.metrics import interpolate
     from backend.viewer import gt_in_estimate_frame
     from frontend.datasets import load_sequence
     from frontend.types import Trajectory

@@ -96,7 +96,7 @@ def claim_file(path: Path, overwrite: bool) -> Path:
 def run_export(args: argparse.Namespace) -> int:
     from frontend.datasets.atomic import write_text_atomic
 
-    from .. import exports
+    from ..evaluation import exports
 
     if len(args.paths) < 2:
         raise InputError("export takes RUN_DIR [RUN_DIR ...] OUT")
@@ -136,7 +136,7 @@ def run_export(args: argparse.Namespace) -> int:
 def _write_rpg(out: Path, runs: list, seq, align: str) -> None:
     from frontend.datasets.atomic import atomic_dir, write_text_atomic
 
-    from ..exports import rpg_folder
+    from ..evaluation.exports import rpg_folder
 
     files = rpg_folder(runs, seq, align).files()
     with atomic_dir(out) as tmp:
@@ -149,8 +149,8 @@ def _write_colmap(out: Path, run, seq, with_points: bool) -> dict[str, int]:
 
     from frontend.datasets.atomic import atomic_dir, write_text_atomic
 
-    from ..colmap_export import build_reconstruction, write_database
-    from ..exports import read_landmarks
+    from ..baselines.colmap_export import build_reconstruction, write_database
+    from ..evaluation.exports import read_landmarks
 
     points = read_landmarks(run.path) if with_points else None
     rec, info = build_reconstruction(run.trajectory, seq, points)

@@ -99,7 +99,7 @@ def run_run(args: argparse.Namespace) -> int:
             f" {metrics['num_recoveries']}"
         )
         if args.view:
-            from ..exports import read_run
+            from ..evaluation.exports import read_run
             from ..viewer import view_run
 
             view_run(read_run(out))

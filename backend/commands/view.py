@@ -29,7 +29,7 @@ def add_view(sub: argparse._SubParsersAction) -> None:
 def run_view(args: argparse.Namespace) -> int:
     from frontend.errors import InputError
 
-    from ..exports import read_run
+    from ..evaluation.exports import read_run
     from ..viewer import ViewConfig, import_rerun, view_run
     from .export import claim_file
 

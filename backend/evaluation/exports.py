@@ -2,7 +2,7 @@
 (evo), KITTI, and an rpg_trajectory_evaluation result folder with trials.
 
 Poses are those of the run's trajectory file (body = IMU in world), unchanged; the
-COLMAP export (camera poses) is `backend/colmap_export.py`.
+COLMAP export (camera poses) is `backend/baselines/colmap_export.py`.
 """
 
 from __future__ import annotations

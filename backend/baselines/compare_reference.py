@@ -18,7 +18,7 @@ from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic
 from frontend.datasets.tum import read_tum
 from frontend.types import Sequence
 
-from .evaluation import Alignment, ate, rpe
+from ..evaluation.metrics import Alignment, ate, rpe
 
 REFERENCE_NOTE = (
     "no ground truth: COLMAP's camera trajectory is the reference, mapped into the"
@@ -124,7 +124,7 @@ def report_markdown(n: dict[str, Any]) -> str:
 def write_figures(out_dir: Path, arrays: dict[str, Any]) -> None:
     import matplotlib.pyplot as plt
 
-    from .report import VIO_STYLE, plot_top_and_side
+    from ..evaluation.report import VIO_STYLE, plot_top_and_side
 
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)
