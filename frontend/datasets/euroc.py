@@ -13,7 +13,6 @@ from ..errors import InputError, MissingInputError
 from ..geometry import inverse, make_pose
 from ..noise import ImuNoiseModel
 from ..paths import checked_name
-from ..safe_yaml import parse_yaml
 from ..types import (
     CameraCalibration,
     CameraModel,
@@ -38,7 +37,7 @@ from .euroc_write import (  # noqa: F401  (the writers, re-exported)
     write_imu,
     write_imu_yaml,
 )
-from .kalibr import as_number, noise_from_densities
+from .kalibr import as_number, noise_from_densities, read_kalibr_yaml
 from .registry import register_reader
 
 logger = logging.getLogger(__name__)
@@ -65,18 +64,7 @@ _OpenCvYamlLoader.add_constructor("tag:yaml.org,2002:opencv-matrix", _opencv_mat
 
 def read_sensor_yaml(path: Path) -> dict:
     """Parse a Kalibr/EuRoC `sensor.yaml`, including OpenCV's `%YAML:1.0` header."""
-    if not path.is_file():
-        raise MissingInputError(f"{path}: file not found")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a UTF-8 text file") from None
-    if text.startswith("%YAML:"):  # OpenCV writes a directive PyYAML rejects
-        text = "\n" + text.split("\n", 1)[1] if "\n" in text else ""  # keep lines
-    data = parse_yaml(text, str(path), _OpenCvYamlLoader)
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: expected a mapping of sensor fields")
-    return data
+    return read_kalibr_yaml(path, _OpenCvYamlLoader, "a mapping of sensor fields")
 
 
 def _matrix4(path: Path, value: object) -> np.ndarray:

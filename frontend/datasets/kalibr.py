@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from ..errors import InputError, MissingInputError
 from ..geometry import inverse
@@ -66,8 +67,12 @@ class Camchain:
     topics: tuple[str | None, ...]  # each camera's rostopic, if the file names it
 
 
-def read_kalibr_yaml(path: Path) -> dict:
-    """A Kalibr YAML mapping (an OpenCV `%YAML:1.0` first line is accepted)."""
+def read_kalibr_yaml(
+    path: Path,
+    loader: type[yaml.SafeLoader] = yaml.SafeLoader,
+    what: str = "a mapping (cam0:, cam1:, ... or imu keys)",
+) -> dict:
+    """A Kalibr/EuRoC YAML mapping (an OpenCV `%YAML:1.0` first line is accepted)."""
     path = Path(path)
     if not path.is_file():
         raise MissingInputError(f"{path}: file not found")
@@ -76,10 +81,10 @@ def read_kalibr_yaml(path: Path) -> dict:
     except UnicodeDecodeError:
         raise InputError(f"{path}: not a UTF-8 text file") from None
     if text.startswith("%YAML:"):  # OpenCV's directive, which PyYAML rejects
-        text = "\n" + text.split("\n", 1)[-1]
-    data = parse_yaml(text, str(path))
+        text = "\n" + text.split("\n", 1)[1] if "\n" in text else ""  # keep lines
+    data = parse_yaml(text, str(path), loader)
     if not isinstance(data, dict):
-        raise InputError(f"{path}: expected a mapping (cam0:, cam1:, ... or imu keys)")
+        raise InputError(f"{path}: expected {what}")
     return data
 
 
