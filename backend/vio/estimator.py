@@ -312,11 +312,38 @@ class Estimator:
         self.health = HealthMonitor(self.conf.recovery, init.t, self.lag)
         pending, self.pending = self.pending, []
         self.last_t = None
+        first_out, first_kf = len(self.out_t), len(self.kf_t)
+        smoother = self.smoother
         for frame in pending:
             if self.smoother is None:  # failed again while replaying
                 self._buffer(frame)
             else:
                 self._step(frame)
+        if self.smoother is smoother:
+            self._report_at_ready(first_out, first_kf)
+
+    def _report_at_ready(self, first_out: int, first_kf: int) -> None:
+        """The frames buffered while the start waited are reported as estimated once
+        it is ready (after their replay), not as each was first estimated during
+        the replay: no estimate of them existed before that moment, and at that
+        moment the window holds all of them (the first keyframes of a fresh window
+        rest on the IMU alone until landmarks are placed)."""
+        assert self.smoother is not None
+        last: tuple[float, State] | None = None
+        j = first_kf
+        for i in range(first_out, len(self.out_t)):
+            t = self.out_t[i]
+            if j < len(self.kf_t) and self.kf_t[j] == t:  # a keyframe
+                smoother, k = self.kf_refs[j]
+                state = smoother.state(k)
+                self.kf_states[j] = state
+                last = (t, state)
+                j += 1
+            elif last is not None:  # between keyframes: IMU from the keyframe
+                state = self._predict(last, t)
+            else:
+                continue
+            self.out_states[i] = state
 
     # --- tracking ------------------------------------------------------------------
 
@@ -350,22 +377,21 @@ class Estimator:
             if self.last is None:
                 self.frame_log.append((t, -1, self._status()))
                 return
-            T, v, bias = self.last[1]
-            pim = preintegrate(
-                self.params,
-                self.seq.imu,
-                self.last[0],
-                t,
-                bias,
-                self.conf.smoother.substeps,
-            )
-            nav = pim.predict(gtsam.NavState(to_pose3(T), v), bias)
-            state = (nav.pose().matrix(), nav.velocity(), bias)
+            state = self._predict(self.last, t)
         self.last_t = t
         self.out_t.append(t)
         self.out_states.append(state)
         self.out_segment.append(seg)
         self.frame_log.append((t, seg, TRACKING))
+
+    def _predict(self, last: tuple[float, State], t: float) -> State:
+        """The state at t by IMU prediction from a keyframe's (time, state)."""
+        T, v, bias = last[1]
+        pim = preintegrate(
+            self.params, self.seq.imu, last[0], t, bias, self.conf.smoother.substeps
+        )
+        nav = pim.predict(gtsam.NavState(to_pose3(T), v), bias)
+        return nav.pose().matrix(), nav.velocity(), bias
 
 
 def _is_still(
