@@ -105,11 +105,13 @@ class Landmarks:
 
     # --- geometry ------------------------------------------------------------------
 
+    def cam_from_world(self, T: np.ndarray, cam: int) -> np.ndarray:
+        return np.linalg.inv(T @ self.cams[cam].body_from_cam)
+
     def reprojection_px(
-        self, T: np.ndarray, point: np.ndarray, cam: int, xy: np.ndarray
+        self, cam_from_world: np.ndarray, point: np.ndarray, cam: int, xy: np.ndarray
     ) -> float:
-        """Reprojection error of `point` seen at normalized `xy` from body pose T."""
-        cam_from_world = np.linalg.inv(T @ self.cams[cam].body_from_cam)
+        """Reprojection error of `point` seen at normalized `xy` by a camera."""
         pc = cam_from_world[:3, :3] @ point + cam_from_world[:3, 3]
         if pc[2] <= 1e-3:
             return np.inf
@@ -130,8 +132,8 @@ class Landmarks:
         """Multi-view DLT from buffered keyframe observations and current pose
         estimates (None: too little parallax, or inconsistent with a view)."""
         rows, rays = [], []
-        for k, xy in buffer:
-            cam_from_world = np.linalg.inv(self.pose_of(k) @ self.cams[0].body_from_cam)
+        views = [self.cam_from_world(self.pose_of(k), 0) for k, _ in buffer]
+        for cam_from_world, (_, xy) in zip(views, buffer, strict=True):
             P = cam_from_world[:3, :]
             rows += [xy[0] * P[2] - P[0], xy[1] * P[2] - P[1]]
             rays.append(cam_from_world[:3, :3].T @ np.array([xy[0], xy[1], 1.0]))
@@ -143,14 +145,11 @@ class Landmarks:
         if abs(X_h[3]) < 1e-12:
             return None
         point = X_h[:3] / X_h[3]
-        for k, xy in buffer:  # in front of and consistent with every view
-            T = self.pose_of(k)
-            if (
-                self.reprojection_px(T, point, 0, xy)
-                > self.conf.max_reprojection_error_px
-            ):
+        gate = self.conf.max_reprojection_error_px
+        for cam_from_world, (_, xy) in zip(views, buffer, strict=True):
+            # in front of and consistent with every view
+            if self.reprojection_px(cam_from_world, point, 0, xy) > gate:
                 return None
-            cam_from_world = np.linalg.inv(T @ self.cams[0].body_from_cam)
             depth = (cam_from_world[:3, :3] @ point + cam_from_world[:3, 3])[2]
             if not (self.conf.min_depth_m < depth < self.conf.max_depth_m):
                 return None
@@ -205,18 +204,22 @@ class Landmarks:
         for tid in stale:  # tracks that ended before the window: forget
             del self.mono[tid]
         new_count = 0
-        for tid, xy, xr in zip(obs.ids.tolist(), obs.xy, obs.xy_right, strict=True):
+        views = [self.cam_from_world(T_pred, c) for c in range(len(self.cams))]
+        has_right = np.all(np.isfinite(obs.xy_right), axis=1).tolist()
+        for tid, xy, xr, right in zip(
+            obs.ids.tolist(), obs.xy, obs.xy_right, has_right, strict=True
+        ):
             j = self.active.get(tid)
-            stereo = self.rig is not None and bool(np.all(np.isfinite(xr)))
+            stereo = self.rig is not None and right
             if j is not None:
                 counts.known += 1
-                if self.reprojection_px(T_pred, self.points[j], 0, xy) > gate_px:
+                if self.reprojection_px(views[0], self.points[j], 0, xy) > gate_px:
                     counts.rejected += 1
                     continue
                 self._projection(graph, k, j, 0, xy, counts)
                 if (
                     stereo
-                    and self.reprojection_px(T_pred, self.points[j], 1, xr) < gate_px
+                    and self.reprojection_px(views[1], self.points[j], 1, xr) < gate_px
                 ):
                     self._projection(graph, k, j, 1, xr, counts)
                 stamps[L(j)] = t
