@@ -18,7 +18,8 @@ echo "check_wheel: building the wheel"
   { tail -n 30 "$work/build.log" >&2; exit 1; }
 rm -rf build  # setuptools' in-tree build folder
 wheel=$(ls "$work"/dist/mobivio-*.whl)
-if ! unzip -l "$wheel" | grep -q 'mobivio_configs/sim/tablet.yaml'; then
+listing=$(unzip -l "$wheel")  # not piped into grep -q: its early exit fails pipefail
+if ! grep -q 'mobivio_configs/sim/tablet.yaml' <<<"$listing"; then
   echo "check_wheel: $wheel does not ship the presets (mobivio_configs/)" >&2
   exit 1
 fi
