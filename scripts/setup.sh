@@ -11,7 +11,8 @@ if ! "$PYTHON" -c 'import sys; sys.exit(sys.version_info < (3, 10))' 2>/dev/null
 fi
 
 # open3d needs libusb-1.0 at import time
-if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+libs=$(ldconfig -p 2>/dev/null || true)  # not piped into grep -q (pipefail)
+if ! grep -q 'libusb-1.0.so.0' <<<"$libs"; then
   if [ "$(id -u)" = 0 ]; then
     echo "setup: installing libusb-1.0-0 (needed by open3d)"
     apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 >/dev/null
