@@ -58,7 +58,7 @@ print("keyframes", run.metrics["num_keyframes"])
 @pytest.mark.parametrize("how", ["stdin", "unguarded_script"])
 def test_callable_from_stdin_and_unguarded_script(sim_stereo_seq, tmp_path, how):
     """`python -` and a script without a `__main__` guard both run the parallel
-    frontend. Without the main-module hiding in backend/processes.py, the spawned
+    frontend. Without the main-module hiding in frontend/process.py, the spawned
     frontend re-runs the caller (stdin: no such file; script: recursion) and dies."""
     code = textwrap.dedent(CALL.format(seq=str(sim_stereo_seq), short=SHORT))
     if how == "stdin":

@@ -189,7 +189,7 @@ def _one_math_thread_per_process() -> contextlib.AbstractContextManager[None]:
     """Environment for worker processes: one BLAS/OpenMP thread each (as on Ray), so
     `jobs` runs share the cores without oversubscription and the numbers equal Ray's
     to the last digit (threaded BLAS reorders sums). Values set by the user stay."""
-    from ..processes import patched
+    from frontend.process import patched
 
     unset = {k: "1" for k in _MATH_THREAD_VARS if k not in os.environ}
     return patched(os.environ, unset)

@@ -19,12 +19,11 @@ import numpy as np
 from tqdm import tqdm
 
 from frontend.noise import ImuNoiseModel
-from frontend.process import die_with_parent, put_watched
+from frontend.process import die_with_parent, main_module_hidden, put_watched
 from frontend.tracking.tracker import FrameResult, FrontendStats, run_frontend
 from frontend.types import FrameStatus, Sequence, Trajectory
 
 from ..config import PipelineConfig
-from ..processes import main_module_hidden
 from .estimator import Estimator, Segment
 from .noise_model import preintegration_params
 from .smoother import SmootherMode, SmootherStats, VioSmoother
