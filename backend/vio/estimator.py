@@ -116,6 +116,7 @@ class Estimator:
         self.kf_states: list[State] = []
         self.kf_segment: list[int] = []
         self.kf_refs: list[tuple[VioSmoother, int]] = []  # (smoother, index) per kf
+        self.kf_cov: list[np.ndarray] = []  # (6, 6) per kf, with smoother.covariance
         self.frame_log: list[tuple[float, int, str]] = []  # every frame: t, seg, status
         self.last: tuple[float, State] | None = None  # newest keyframe (time, state)
         self.healthy: State | None = None  # last keyframe state that passed the checks
@@ -327,7 +328,8 @@ class Estimator:
         it is ready (after their replay), not as each was first estimated during
         the replay: no estimate of them existed before that moment, and at that
         moment the window holds all of them (the first keyframes of a fresh window
-        rest on the IMU alone until landmarks are placed)."""
+        rest on the IMU alone until landmarks are placed). Their covariances are
+        read again at that moment, to go with those states."""
         assert self.smoother is not None
         last: tuple[float, State] | None = None
         j = first_kf
@@ -337,6 +339,8 @@ class Estimator:
                 smoother, k = self.kf_refs[j]
                 state = smoother.state(k)
                 self.kf_states[j] = state
+                if self.conf.smoother.covariance:
+                    self.kf_cov[j] = smoother.covariance(k)
                 last = (t, state)
                 j += 1
             elif last is not None:  # between keyframes: IMU from the keyframe
@@ -373,6 +377,8 @@ class Estimator:
             self.kf_states.append(state)
             self.kf_segment.append(seg)
             self.kf_refs.append((self.smoother, k))
+            if self.conf.smoother.covariance:
+                self.kf_cov.append(self.smoother.covariance(k))
         else:  # between keyframes: IMU prediction from the newest keyframe (causal)
             if self.last is None:
                 self.frame_log.append((t, -1, self._status()))

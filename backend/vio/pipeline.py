@@ -55,6 +55,10 @@ class RunResult:
     # (tracking, initializing, reinitializing, no_image, no_imu)
     frame_log: list[tuple[float, int, str]]
     keyframe_td: np.ndarray  # (K,) camera-IMU clock offset used at each keyframe, s
+    # (K, 6, 6) marginal covariance of each keyframe pose of `keyframes` (GTSAM's
+    # Pose3 tangent: rotation rad, position m, body frame; NaN where indeterminate);
+    # None unless smoother.covariance
+    keyframe_covariance: np.ndarray | None = None
 
     @property
     def tracks_file(self) -> Path:
@@ -172,6 +176,7 @@ def _merged_stats(smoothers: list[VioSmoother]) -> SmootherStats:
         out.recoveries.update(st.recoveries)
         out.zupt_keyframes += st.zupt_keyframes
         out.update_ms.extend(st.update_ms)
+        out.covariance_ms.extend(st.covariance_ms)
     return out
 
 
@@ -276,4 +281,5 @@ def run(
         np.asarray(est.kf_segment, dtype=int),
         sorted(est.frame_log),
         np.asarray(est.kf_td),
+        np.array(est.kf_cov) if conf.smoother.covariance else None,
     )

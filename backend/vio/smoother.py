@@ -11,6 +11,7 @@ update the window restarts from the predicted state with the `reset_*` priors.
 from __future__ import annotations
 
 import logging
+import time
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -22,6 +23,7 @@ from frontend.config import StrEnum
 from frontend.types import CameraCalibration, ImuSamples
 
 from . import factors
+from .covariance import pose_covariance
 from .factors import to_pose3
 from .health import KeyframeSignals
 from .imu_links import BiasModel, ImuFactorType, imu_link
@@ -76,6 +78,11 @@ class SmootherConfig:
     two, is this many times wider (their IMU predictions are poor)."""
     also_batch: bool = False
     """Fixed-lag runs also solve the batch problem, for comparison."""
+    covariance: bool = False
+    """Read each keyframe pose's marginal covariance (`keyframe_covariance.csv`, the
+    viewer's ellipsoids; `mobivio run --view` turns it on): the fixed-lag window's
+    marginal, in batch mode too (not the batch solve's). Costs 0.5-0.7x of an iSAM2
+    update per keyframe (`covariance.py`), hence off by default."""
     reset_rotation_sigma_rad: float = 0.01
     """After an indeterminate update the window restarts from the predicted state
     with these priors: rotation, rad..."""
@@ -110,6 +117,7 @@ class SmootherStats:
     recoveries: Counter = field(default_factory=Counter)
     zupt_keyframes: int = 0
     update_ms: list[float] = field(default_factory=list)
+    covariance_ms: list[float] = field(default_factory=list)
 
 
 class VioSmoother:
@@ -131,6 +139,7 @@ class VioSmoother:
         self.stats = SmootherStats()
         self.times: list[float] = []
         self.estimates: dict[int, State] = {}
+        self.covariances: dict[int, np.ndarray] = {}  # last read, see covariance()
         self.landmarks = Landmarks(
             vision, cameras, lambda k: self.estimates[k][0], self.times.__getitem__
         )
@@ -178,8 +187,6 @@ class VioSmoother:
         values: gtsam.Values,
         stamps: dict[int, float],
     ) -> bool:
-        import time
-
         start = time.perf_counter()
         try:
             # gtsam's stub wants Mapping[SupportsInt, ...]: dict keys are invariant
@@ -339,6 +346,19 @@ class VioSmoother:
         self, k: int
     ) -> tuple[np.ndarray, np.ndarray, gtsam.imuBias.ConstantBias]:
         return self.estimates[k]
+
+    def covariance(self, k: int) -> np.ndarray:
+        """(6, 6) marginal covariance of X(k)'s pose now (rotation rad, position m,
+        body frame; NaN if indeterminate); once X(k) has left the window, the last
+        one read (as `state`). Read on demand: it costs an elimination."""
+        values = self.smoother.getLinearizationPoint()
+        if values.exists(X(k)):
+            start = time.perf_counter()
+            self.covariances[k] = pose_covariance(
+                self.smoother.getFactors(), values, X(k)
+            )
+            self.stats.covariance_ms.append(1e3 * (time.perf_counter() - start))
+        return self.covariances.get(k, np.full((6, 6), np.nan))
 
     def batch_solution(
         self,
