@@ -51,7 +51,8 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--view",
         action="store_true",
-        help="open each run in the rerun viewer (pip install 'mobivio[view]')",
+        help="open each run in the rerun viewer (pip install 'mobivio[view]'); turns"
+        " on smoother.covariance for its ellipsoids",
     )
     p.set_defaults(func=run_run)
 
@@ -66,7 +67,9 @@ def run_run(args: argparse.Namespace) -> int:
         from ..viewer import import_rerun
 
         import_rerun()
-    conf = pipeline_config(args.config, args.set)
+    # the viewer draws the keyframe covariances: on over the config, under --set
+    sets = ["smoother.covariance=true", *args.set] if args.view else args.set
+    conf = pipeline_config(args.config, sets)
     many = len(args.sequences) > 1
     base = args.out or Path("runs")
     outs = [base / s.name if many or args.out is None else base for s in args.sequences]

@@ -32,6 +32,8 @@ EUROC_STATE_HEADER = (
     "b_a_RS_S_x [m s^-2],b_a_RS_S_y [m s^-2],b_a_RS_S_z [m s^-2]"
 )
 STATES_COLUMNS = 19  # states.csv: t, p, q wxyz, v, bg, ba, segment, td_s
+COVARIANCE_FILE = "keyframe_covariance.csv"  # written with smoother.covariance
+COVARIANCE_COLUMNS = 14  # t, segment, position (world) and rotation upper triangles
 
 
 @dataclass(frozen=True)
@@ -98,6 +100,22 @@ def read_states(path: Path) -> Trajectory:
     return Trajectory(
         t, make_pose(R, v[:, 0:3]), v[:, 7:10].copy(), v[:, 10:13].copy(), v[:, 13:16]
     )
+
+
+def read_covariance(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """Keyframe times and (N, 3, 3) position covariances in the world frame, m^2,
+    from a run's `keyframe_covariance.csv` (None without one: an older run, or one
+    without `smoother.covariance`)."""
+    from frontend.datasets.csvio import read_numeric_csv
+
+    path = Path(run_dir) / COVARIANCE_FILE
+    if not path.is_file():
+        return None
+    t, v = read_numeric_csv(path, COVARIANCE_COLUMNS, skip_rows=2, allow_nan=True)
+    i, j = np.triu_indices(3)
+    position = np.empty((len(t), 3, 3))
+    position[:, i, j] = position[:, j, i] = v[:, 1:7]
+    return t, position
 
 
 def read_landmarks(run_dir: Path) -> np.ndarray:

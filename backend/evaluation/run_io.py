@@ -18,7 +18,9 @@ from frontend.geometry import quat_wxyz_from_matrix
 from frontend.types import Sequence, Trajectory
 
 from ..config import PipelineConfig
+from ..vio.covariance import world_blocks
 from ..vio.pipeline import RunResult
+from .exports import COVARIANCE_FILE
 from .metrics import Alignment, ate, rpe
 
 RPE_DELTAS_M = (1.0, 2.0, 5.0, 10.0)
@@ -43,6 +45,38 @@ def states_csv(traj: Trajectory, segment: np.ndarray, td_s: np.ndarray) -> str:
         for r, i, td in zip(rows, segment, td_s, strict=True)
     ]
     return header + "\n" + "\n".join(lines) + "\n"
+
+
+def covariance_csv(
+    traj: Trajectory, segment: np.ndarray, covariance: np.ndarray
+) -> str:
+    """Keyframe pose covariances (the rows of states.csv): time, segment, the upper
+    triangle of the position covariance in the world frame (m^2) and of the rotation
+    covariance in the body frame (rad^2, GTSAM's Pose3 tangent); NaN: indeterminate."""
+    position, rotation = world_blocks(traj.world_from_body, covariance)
+    i, j = np.triu_indices(3)
+    rows = np.hstack([position[:, i, j], rotation[:, i, j]])
+    lines = [
+        f"{t:.9f},{int(seg)}," + ",".join(f"{x:.6e}" for x in r)
+        for t, seg, r in zip(traj.timestamps, segment, rows, strict=True)
+    ]
+    header = (
+        "# keyframe pose covariance: position in the world frame (m^2), rotation in"
+        " the body frame (rad^2); nan: indeterminate\n"
+        "t,segment,pxx,pxy,pxz,pyy,pyz,pzz,rxx,rxy,rxz,ryy,ryz,rzz"
+    )
+    return header + "\n" + "\n".join(lines) + "\n"
+
+
+def covariance_metrics(covariance: np.ndarray) -> dict[str, Any]:
+    """The median position sigma over keyframes, sqrt(trace) of the position block
+    (the predicted RMS of the 3-D position error), and the indeterminate count."""
+    sigma = np.sqrt(np.trace(covariance[:, 3:, 3:], axis1=1, axis2=2))
+    finite = sigma[np.isfinite(sigma)]
+    return {
+        "position_sigma_m_p50": float(np.median(finite)) if len(finite) else None,
+        "num_indeterminate": len(sigma) - len(finite),
+    }
 
 
 def frame_status_csv(frame_log: list[tuple[float, int, str]]) -> str:
@@ -137,6 +171,9 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
             "frontend_ms_per_frame": f.ms_per_frame,
         },
     }
+    if result.keyframe_covariance is not None:
+        metrics["pose_covariance"] = covariance_metrics(result.keyframe_covariance)
+        metrics["timing"]["covariance_ms_p50"] = float(np.median(s.covariance_ms))
     gt = seq.ground_truth
     if gt is not None:
         a = ate(gt, result.trajectory, Alignment.SE3, interpolate_reference=True)
@@ -241,6 +278,12 @@ def write_run(
             states_csv(result.keyframes, result.keyframe_segment, result.keyframe_td),
         )
         write_text_atomic(tmp / "frame_status.csv", frame_status_csv(result.frame_log))
+        cov = result.keyframe_covariance
+        if cov is not None:
+            write_text_atomic(
+                tmp / COVARIANCE_FILE,
+                covariance_csv(result.keyframes, result.keyframe_segment, cov),
+            )
         write_ply(tmp / "landmarks.ply", result.landmarks)
         shutil.copyfile(result.tracks_file, tmp / "tracks.npz")
         write_text_atomic(

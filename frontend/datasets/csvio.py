@@ -53,8 +53,10 @@ def read_numeric_csv(
     delimiter: str | None = ",",
     skip_rows: int = 0,
     int_first_column: bool = False,
+    allow_nan: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Read a numeric table, skipping `#` comments and `skip_rows` header lines.
+    """Read a numeric table, skipping `#` comments and `skip_rows` header lines
+    (numpy counts the comments among them); NaN only with `allow_nan`.
 
     Returns:
         The first column (int64 when `int_first_column`, e.g. nanoseconds, which
@@ -89,7 +91,7 @@ def read_numeric_csv(
             f"{path}: line {line} has {values.shape[1]} columns, expected {num_cols}; "
             "check the file format (delimiter, column layout)"
         )
-    if not np.all(np.isfinite(values)):
+    if not np.all(np.isfinite(values) | (allow_nan & np.isnan(values))):
         row = int(np.flatnonzero(~np.isfinite(values).all(axis=1))[0])
         line = line_of_data_row(path, row, skip_rows)
         raise InputError(f"{path}: line {line}: NaN or infinite value; remove that row")
