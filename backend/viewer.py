@@ -2,10 +2,10 @@
 ground truth (4-DoF aligned into the estimate's frame), landmarks, and per frame the
 body pose, the camera with its image and the feature tracks drawn on it, playable on
 the `time` timeline (seconds from the first pose); or saved to an `.rrd` file for
-sharing (`rerun FILE.rrd` opens it).
-
-The run folder holds no pose covariances, so no uncertainty ellipses are drawn.
-matplotlib PNGs in the run folder stay the default visual output.
+sharing (`rerun FILE.rrd` opens it). When the run has `keyframe_covariance.csv`
+(`smoother.covariance`), each keyframe's position covariance is drawn as its
+3-sigma ellipsoid at the keyframe's time. matplotlib PNGs in the run folder stay the
+default visual output.
 """
 
 from __future__ import annotations
@@ -21,7 +21,14 @@ import numpy as np
 from frontend.errors import InputError
 from frontend.types import Sequence, Tracks, Trajectory
 
-from .evaluation.exports import RunFolder, read_landmarks, run_sequence_of
+from .evaluation.exports import (
+    COVARIANCE_FILE,
+    RunFolder,
+    read_covariance,
+    read_landmarks,
+    read_states,
+    run_sequence_of,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -31,6 +38,9 @@ INSTALL_HINT = (
 )
 TRACK_TAIL_FRAMES = 10
 """A track is drawn on an image as its last this-many positions."""
+COVARIANCE_SIGMAS = 3
+"""Position ellipsoids are drawn at this many sigmas (97 % of a 3-D Gaussian)."""
+COVARIANCE_ENTITY = f"world/keyframe_covariance_{COVARIANCE_SIGMAS}sigma"
 
 
 @dataclass(frozen=True)
@@ -107,6 +117,56 @@ def _log_static(rr: Any, rec: Any, run: RunFolder, seq: Sequence | None) -> None
                 ),
                 static=True,
             )
+
+
+def ellipsoids(covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Half sizes (N, 3), m, and orientations quat_xyzw (N, 4) of the
+    COVARIANCE_SIGMAS ellipsoids of (N, 3, 3) position covariances: the axes are the
+    eigenvectors, the half sizes COVARIANCE_SIGMAS * sqrt(eigenvalues)."""
+    from frontend.geometry import quat_wxyz_from_matrix
+
+    eigval, eigvec = np.linalg.eigh(covariance)
+    eigvec[:, :, 2] *= np.sign(np.linalg.det(eigvec))[:, None]  # a rotation
+    half_sizes = COVARIANCE_SIGMAS * np.sqrt(np.clip(eigval, 0.0, None))
+    return half_sizes, quat_wxyz_from_matrix(eigvec)[:, [1, 2, 3, 0]]
+
+
+def _log_covariance(rr: Any, rec: Any, run: RunFolder) -> int:
+    """The keyframes' position ellipsoids, each at its keyframe's time, centred on
+    its state in states.csv (the rows the covariances belong to)."""
+    loaded = read_covariance(run.path)
+    states = run.path / "states.csv"
+    if loaded is None or not states.is_file():
+        logger.info(
+            "%s: no %s, so no covariance ellipsoids (mobivio run --view, or --set"
+            " smoother.covariance=true, writes it)",
+            run.path,
+            COVARIANCE_FILE,
+        )
+        return 0
+    t, covariance = loaded
+    keyframes = read_states(states)
+    if not np.array_equal(np.round(keyframes.timestamps, 6), np.round(t, 6)):
+        logger.warning(
+            "%s: its rows are not those of states.csv; no ellipsoids",
+            run.path / COVARIANCE_FILE,
+        )
+        return 0
+    ok = np.flatnonzero(np.isfinite(covariance).all(axis=(1, 2)))
+    half_sizes, quat_xyzw = ellipsoids(covariance[ok])
+    t0 = run.trajectory.timestamps[0]
+    for i, half, q in zip(ok, half_sizes, quat_xyzw, strict=True):
+        rec.set_time("time", duration=float(t[i] - t0))
+        rec.log(
+            COVARIANCE_ENTITY,
+            rr.Ellipsoids3D(
+                centers=[keyframes.positions[i]],
+                half_sizes=[half],
+                quaternions=[rr.Quaternion(xyzw=q)],
+                colors=[[220, 40, 40, 90]],
+            ),
+        )
+    return len(ok)
 
 
 class _TrackWindow:
@@ -212,6 +272,7 @@ def view_run(
     try:
         _log_static(rr, rec, run, seq)
         num_images = _log_frames(rr, rec, run, seq, tracks, conf)
+        num_ellipsoids = _log_covariance(rr, rec, run)
         rec.flush()
         if save_path is not None and tmp is not None:
             rec.disconnect()
@@ -219,4 +280,8 @@ def view_run(
     finally:
         if tmp is not None and tmp.exists():
             tmp.unlink()
-    return {"num_poses": len(run.trajectory), "num_images": num_images}
+    return {
+        "num_poses": len(run.trajectory),
+        "num_images": num_images,
+        "num_ellipsoids": num_ellipsoids,
+    }

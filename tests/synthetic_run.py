@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from backend.evaluation.metrics import interpolate
-from backend.evaluation.run_io import states_csv, write_ply
+from backend.evaluation.run_io import covariance_csv, states_csv, write_ply
 from frontend.datasets import load_sequence
 from frontend.datasets.tum import format_tum
 from frontend.types import Tracks, Trajectory
@@ -22,9 +22,11 @@ def write_run(
     seed: int = 0,
     skip_frames: int = 3,
     frame_step: int = 1,
+    covariance: bool = True,
 ) -> Trajectory:
-    """trajectory.txt (ground truth at the frames, plus noise), metrics.json,
-    landmarks.ply, tracks.npz; returns the trajectory written."""
+    """trajectory.txt (ground truth at the frames, plus noise), states.csv (every
+    third frame), keyframe_covariance.csv (random, one row NaN: indeterminate),
+    metrics.json, landmarks.ply, tracks.npz; returns the trajectory written."""
     rng = np.random.default_rng(seed)
     seq = load_sequence(seq_dir)
     assert seq.ground_truth is not None
@@ -45,6 +47,13 @@ def write_run(
         rng.normal(0, 0.1, (n, 3)),
     )
     (out / "states.csv").write_text(states_csv(keyframes, np.zeros(n), np.zeros(n)))
+    if covariance:
+        # its own generator: the other files stay as they were
+        A = np.random.default_rng(seed + 1000).normal(0, 0.01, (n, 6, 6))
+        cov = A @ np.swapaxes(A, 1, 2) + 1e-6 * np.eye(6)
+        cov[n // 2] = np.nan
+        text = covariance_csv(keyframes, np.zeros(n), cov)
+        (out / "keyframe_covariance.csv").write_text(text)
     metrics = {
         "sequence": seq.name,
         "sequence_path": str(Path(seq_dir).resolve()),

@@ -6,6 +6,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from .conftest import cli
@@ -23,6 +24,8 @@ def test_view_saves_an_rrd_with_the_run(tiny_seq, tmp_path):
         ["view", str(run), "--save", str(out), "--image-step", "5"], tmp_path
     )
     assert code == 0, err
+    n = len((run / "states.csv").read_text().splitlines()) - 1
+    assert f"{n - 1} covariance ellipsoids" in stdout  # the NaN row is skipped
     assert out.is_file() and not list(tmp_path.glob("*.tmp.rrd"))
     verify = subprocess.run(
         [sys.executable, "-m", "rerun", "rrd", "verify", str(out)],
@@ -41,10 +44,40 @@ def test_view_saves_an_rrd_with_the_run(tiny_seq, tmp_path):
         "/world/body/cam0/image",
         "/world/body/cam0/image/tracks",
         "/world/body/cam0/image/tails",
+        "/world/keyframe_covariance_3sigma",
     ):
         assert entity in entities, (entity, sorted(entities))
     code, _, err = cli(["view", str(run), "--save", str(out)], tmp_path)
     assert code == 2 and "--overwrite" in err
+    # a run folder from before keyframe_covariance.csv still views, without them
+    (run / "keyframe_covariance.csv").unlink()
+    code, stdout, err = cli(
+        ["view", str(run), "--save", str(out), "--overwrite", "--image-step", "30"],
+        tmp_path,
+    )
+    assert code == 0 and "0 covariance ellipsoids" in stdout, err
+    entities = {chunk.entity_path for chunk in RrdReader(str(out)).store().stream()}
+    assert "/world/estimate" in entities
+    assert "/world/keyframe_covariance_3sigma" not in entities
+
+
+def test_ellipsoid_axes_and_sizes_give_back_the_covariance(rng):
+    """3-sigma half sizes along the eigenvectors, as a rotation (det +1) in xyzw:
+    R diag((h / 3)^2) R^T is the covariance again."""
+    from scipy.spatial.transform import Rotation
+
+    from backend.viewer import COVARIANCE_SIGMAS, ellipsoids
+
+    A = rng.normal(size=(20, 3, 3))
+    cov = A @ A.transpose(0, 2, 1) + 0.01 * np.eye(3)
+    half_sizes, quat_xyzw = ellipsoids(cov)
+    R = Rotation.from_quat(quat_xyzw).as_matrix()
+    sigma2 = (half_sizes / COVARIANCE_SIGMAS) ** 2
+    back = R @ (sigma2[:, :, None] * R.transpose(0, 2, 1))
+    np.testing.assert_allclose(back, cov, rtol=1e-9, atol=1e-12)
+    # an axis-aligned one: the half sizes are 3 sigma along the axes
+    half, _ = ellipsoids(np.diag([0.04, 0.01, 0.0009])[None])
+    np.testing.assert_allclose(np.sort(half[0]), [0.09, 0.3, 0.6])
 
 
 def test_without_rerun_one_line_with_the_install_hint(tmp_path, monkeypatch):
@@ -62,8 +95,6 @@ def test_without_rerun_one_line_with_the_install_hint(tmp_path, monkeypatch):
 def test_ground_truth_is_shown_in_the_estimate_frame(tiny_seq):
     """The VIO's world has its own origin and yaw: the viewer moves the ground truth
     there (4-DoF), so the two lines overlay."""
-    import numpy as np
-
     from backend.evaluation.exports import RunFolder
     from backend.evaluation.metrics import interpolate
     from backend.viewer import gt_in_estimate_frame

@@ -45,5 +45,8 @@ def run_view(args: argparse.Namespace) -> int:
         run, args.save, args.sequence, ViewConfig(image_step=args.image_step)
     )
     where = args.save if args.save is not None else "the rerun viewer"
-    print(f"{where}: {info['num_poses']} poses, {info['num_images']} images")
+    print(
+        f"{where}: {info['num_poses']} poses, {info['num_images']} images,"
+        f" {info['num_ellipsoids']} covariance ellipsoids"
+    )
     return 0
