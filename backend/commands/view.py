@@ -11,8 +11,10 @@ def add_view(sub: argparse._SubParsersAction) -> None:
         "view",
         help="a run in the rerun viewer (pip install 'mobivio[view]')",
         description="Trajectory with ground truth, landmarks, camera images with the"
-        " feature tracks, playable over time. Opens the rerun viewer, or with --save"
-        " writes an .rrd file (open it with `rerun FILE.rrd`).",
+        " feature tracks, the keyframes' 3-sigma position ellipsoids (runs made with"
+        " --set smoother.covariance=true or run --view), playable over time. Opens the"
+        " rerun viewer, or with --save writes an .rrd file (open it with"
+        " `rerun FILE.rrd`).",
     )
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     p.add_argument("--save", type=Path, metavar="FILE.rrd", help="write, do not open")
@@ -49,4 +51,9 @@ def run_view(args: argparse.Namespace) -> int:
         f"{where}: {info['num_poses']} poses, {info['num_images']} images,"
         f" {info['num_ellipsoids']} covariance ellipsoids"
     )
+    if not (args.run_dir / "keyframe_covariance.csv").exists():
+        print(
+            "  (no keyframe_covariance.csv: run with --view or"
+            " --set smoother.covariance=true to record the ellipsoids)"
+        )
     return 0
