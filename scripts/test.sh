@@ -8,6 +8,7 @@ echo "test: ruff check, ruff format --check, mypy"
 .venv/bin/ruff check .
 .venv/bin/ruff format --check . >/dev/null
 .venv/bin/mypy
-.venv/bin/python -m pytest "$@"
+# one worker per core; a file's tests stay on one worker (its fixtures are built once)
+.venv/bin/python -m pytest -n auto --dist loadfile "$@"
 echo "test: wheel install outside the source tree"
 bash scripts/check_wheel.sh

@@ -168,7 +168,9 @@ def _ray_run(runs: list[tuple[RunSpec, str, str]], address: str | None, jobs: in
         ) from None
     if not ray.is_initialized():
         ray.init(
-            address=address,
+            # "local": a new instance even when a cluster runs on this machine (its
+            # address only when the user names it)
+            address=address or "local",
             num_cpus=None if address else jobs * max(num_cpus(r[0]) for r in runs),
             include_dashboard=False,
             log_to_driver=False,
