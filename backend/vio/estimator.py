@@ -122,7 +122,7 @@ class Estimator:
         self.healthy: State | None = None  # last keyframe state that passed the checks
         self.last_t: float | None = None  # newest frame fed to the smoother
         self.prev_obs: KeyframeObservations | None = None
-        self.timing = CameraTiming(conf.timing, seq.cameras[0])
+        self.timing = CameraTiming(conf.timing, seq.cameras[0], seq.imu)
         self.kf_td: list[float] = []
         self.use_stereo = (
             len(seq.cameras) > 1
@@ -194,6 +194,8 @@ class Estimator:
         seg.end_t = ours[-1] if ours else seg.start_t
         self.finished.append(self.smoother)
         self.smoother, self.health, self.last, self.prev_obs = None, None, None, None
+        if self.timing.offset is not None:
+            self.timing.offset.reset()
 
     def _init_config(self) -> InitConfig:
         """A re-initialization never insists on rest (init.mode static)."""
@@ -372,7 +374,7 @@ class Estimator:
                 return
             self.healthy = state
             self.last, self.prev_obs = (t, state), obs
-            self.kf_td.append(self.timing.td)
+            self.kf_td.append(self.timing.td)  # the td this keyframe was placed with
             self.kf_t.append(t)
             self.kf_states.append(state)
             self.kf_segment.append(seg)
@@ -389,6 +391,9 @@ class Estimator:
         self.out_states.append(state)
         self.out_segment.append(seg)
         self.frame_log.append((t, seg, TRACKING))
+        if self.timing.offset is not None:
+            points, xy = self.smoother.landmarks.points_of(frame.ids, frame.xy)
+            self.timing.tracked(frame, state[0], points, xy)
 
     def _predict(self, last: tuple[float, State], t: float) -> State:
         """The state at t by IMU prediction from a keyframe's (time, state)."""
