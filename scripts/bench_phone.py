@@ -3,8 +3,10 @@ exposure, late stamps, intrinsics 0.4 % off) for several seeds, run with each
 compensation switched on in turn, to show what each part buys.
 
 Variants: `none` (code defaults), `timing` (the known readout and td given:
-`timing.readout_s`, `timing.td_s`), `photometric` (local z-score tracking images),
-`all` (both). Prints ATE (SE(3), % of path), segments and the start.
+`timing.readout_s`, `timing.td_s`), `td_online` (the readout given, td estimated
+online from a prior of 0), `photometric` (local z-score tracking images), `all`
+(timing and photometric). Prints ATE (SE(3), % of path), segments, the start and
+the final td.
 
     .venv/bin/python scripts/bench_phone.py [--seeds 0 1 2 3 4] [--duration 20]
 """
@@ -25,6 +27,7 @@ VARIANTS = {
     "none": [],
     "photometric": ["frontend.photometric_sigma_px=3"],
     "timing": ["__timing__"],
+    "td_online": ["__readout__", "timing.estimate_td=true"],
     "all": ["frontend.photometric_sigma_px=3", "__timing__"],
 }
 
@@ -64,7 +67,12 @@ def main() -> None:
         for variant in args.variants:
             sets = []
             for item in VARIANTS[variant]:
-                sets += _timing_sets(seq) if item == "__timing__" else [item]
+                if item == "__timing__":
+                    sets += _timing_sets(seq)
+                elif item == "__readout__":
+                    sets += _timing_sets(seq)[:1]
+                else:
+                    sets.append(item)
             out = args.work / f"run_s{seed}_{variant}"
             if not (out / "metrics.json").is_file():
                 cmd = [*cli, "run", str(seq), "--out", str(out), "--overwrite"]
@@ -76,7 +84,8 @@ def main() -> None:
             print(
                 f"{seed:4d} {variant:12} {a['path_length_m']:7.1f}"
                 f" {100 * a['rmse_m']:7.2f} {a['rmse_percent_of_path']:7.3f}"
-                f" {m['num_segments']:3d} {m['init_method']}",
+                f" {m['num_segments']:3d} {m['init_method']}"
+                f" td {1e3 * m['camera_timing']['td_s']:.1f} ms",
                 flush=True,
             )
 
