@@ -259,9 +259,8 @@ class Landmarks:
     ) -> tuple[np.ndarray, np.ndarray]:
         """(world points (M, 3), their xy (M, 2)) of the tracks `ids` (seen at xy)
         that are landmarks of the window."""
-        rows = [
-            (self.active[t], i) for i, t in enumerate(ids.tolist()) if t in self.active
-        ]
+        active = self.active
+        rows = [(active[tid], i) for i, tid in enumerate(ids.tolist()) if tid in active]
         if not rows:
             return np.zeros((0, 3)), np.zeros((0, 2))
         pts = np.array([self.points[j] for j, _ in rows])

@@ -70,7 +70,8 @@ class TimingConfig:
 
 
 class CameraTiming:
-    """Shifts frame times by td (from the config) and corrects rolling shutter."""
+    """Shifts frame times by td (the config's, refined online with estimate_td) and
+    corrects rolling shutter."""
 
     solve_every = 5  # frames between td searches
 
@@ -98,6 +99,8 @@ class CameraTiming:
         (smoothed at keyframes, IMU-predicted between) and its observations of the
         window's landmarks: refine td for the frames to come."""
         td_used = self.td_of.pop(frame.index, None)
+        for index in [i for i in self.td_of if i < frame.index]:
+            del self.td_of[index]  # frames that never reached tracking
         if self.offset is None or td_used is None:
             return
         self.offset.add(frame.timestamp - td_used, T, points, xy)
@@ -158,8 +161,7 @@ class TimeOffsetEstimator:
         self.track = _gyro_track(imu.timestamps, imu.gyro)
         self.t_cam: list[float] = []
         self.R_wb: list[np.ndarray] = []  # vision-only world_from_body rotations
-        self.estimate: float | None = None
-        self.sigma: float | None = None
+        self.sigma: float | None = None  # of the last solve, s
 
     def reset(self) -> None:
         """A new segment: rotations of the old one are not compared across it."""
@@ -169,8 +171,9 @@ class TimeOffsetEstimator:
     def add(
         self, t_cam: float, T: np.ndarray, points: np.ndarray, xy: np.ndarray
     ) -> None:
-        """A keyframe stamped t_cam (camera clock) with smoothed body pose T and its
-        observations of known landmarks (world points, normalized cam0 xy)."""
+        """A frame stamped t_cam (camera clock), its estimated body pose T (the PnP
+        start) and its observations of the window's landmarks (world points,
+        normalized cam0 xy)."""
         R = self._pnp_rotation(T, points, xy)
         if R is None:
             return
@@ -207,8 +210,8 @@ class TimeOffsetEstimator:
         return R_cw.T @ self.R_bc.T  # world_from_body
 
     def solve(self, prior: float) -> float | None:
-        """The td that best aligns the vision rotations with the gyro (None: too
-        few keyframes or too little excitation)."""
+        """The td that best aligns the vision rotations with the gyro, s (None: too
+        few frames or too little excitation); its standard deviation in `sigma`."""
         n = len(self.t_cam)
         if n < self.min_pairs + 1:
             return None
@@ -242,7 +245,7 @@ class TimeOffsetEstimator:
         # cost ~ a (td - td*)^2 + minimum; residual variance per component
         dof = max(3 * len(first) - 4, 1)
         s2 = max(c - b * b / (4 * a), 1e-18) / dof
-        self.estimate, self.sigma = td, float(np.sqrt(s2 / a))
+        self.sigma = float(np.sqrt(s2 / a))
         return td
 
 
