@@ -174,9 +174,9 @@ def _analytic_rotations(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def test_time_offset_from_gyro_and_vision_rotations():
     """The td estimator recovers a 15 ms offset from exact vision rotations and a
-    48.53 Hz gyro (analytic reference: the offset the camera times were made with);
-    with the gyro held constant over each sample (the first version) it was ~10 ms
-    off, so a half-sample bias fails this."""
+    48.53 Hz gyro to microseconds (analytic reference: the offset the camera times
+    were made with); with the gyro held constant over each sample (the first
+    version) it was ~10 ms off, so a half-sample bias fails this."""
     from backend.vio.timing import TimeOffsetEstimator, TimingConfig
     from frontend.types import ImuSamples
 
@@ -190,7 +190,7 @@ def test_time_offset_from_gyro_and_vision_rotations():
     est.t_cam, est.R_wb = list(t_cam), list(R_true)
     td = est.solve(prior=0.0)
     assert td is not None and est.sigma is not None
-    assert abs(td - td_true) < 5e-4, td
+    assert abs(td - td_true) < 5e-6, td  # measured 1.2e-6 s
     # noisy vision rotations (3 mrad, as measured for PnP on a mono window): the
     # stated sigma covers the error
     rng = np.random.default_rng(0)
@@ -200,5 +200,6 @@ def test_time_offset_from_gyro_and_vision_rotations():
     est.R_wb = list(R_true @ noise)
     td = est.solve(prior=0.0)
     assert td is not None and est.sigma is not None
-    assert abs(td - td_true) < 3 * est.sigma + 5e-4, (td, est.sigma)
-    assert est.sigma < 0.004, est.sigma
+    # measured: error 0.09 ms, sigma 0.56 ms (seeds 0-4: errors 0.05-0.7 ms)
+    assert abs(td - td_true) < 3 * est.sigma, (td, est.sigma)
+    assert est.sigma < 0.0017, est.sigma
