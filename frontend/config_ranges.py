@@ -59,6 +59,7 @@ RANGES: dict[str, Range] = {
     "SmootherConfig.substeps": between(1, 100),
     "SmootherConfig.relinearize_threshold": nonneg(),
     "SmootherConfig.extra_iterations": between(0, 100),
+    "SmootherConfig.relinearize_skip": COUNT,
     "SmootherConfig.max_imu_gap_s": pos(3600),
     "SmootherConfig.gap_variance_factor": Range(1.0, 1e6),
     "SmootherConfig.reset_rotation_sigma_rad": pos(10),
@@ -95,6 +96,7 @@ RANGES: dict[str, Range] = {
     "VisionConfig.min_parallax_deg": ANGLE,
     "VisionConfig.min_mono_observations": between(2, 10_000),
     "VisionConfig.max_new_landmarks": between(0, 1_000_000),
+    "VisionConfig.stereo_min_keyframes": between(1, 2),
     "ZuptConfig.max_flow_px": nonneg(),
     "ZuptConfig.max_gyro_std": nonneg(),
     "ZuptConfig.sigma_velocity": pos(),
@@ -130,6 +132,7 @@ RANGES: dict[str, Range] = {
     "SfmConfig.seed": SEED,
     # frontend
     "FrontendConfig.refine_window_px": WINDOW_PX,
+    "FrontendConfig.refine_every": between(0, 1_000_000),
     "FrontendConfig.photometric_sigma_px": nonneg(1000),
     "FrontendConfig.max_anchor_disagreement_px": pos(),
     "FrontendConfig.keyframe_threshold_px": nonneg(),

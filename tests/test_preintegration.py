@@ -2,7 +2,7 @@ import gtsam
 import numpy as np
 
 from backend.vio.noise_model import NoiseConfig, preintegration_params
-from backend.vio.preintegration import preintegrate
+from backend.vio.preintegration import integrate, preintegrate
 from frontend.geometry import log_so3
 from frontend.noise import ImuNoiseModel
 from frontend.sim import SimulatorConfig, simulate
@@ -135,3 +135,30 @@ def test_noise_model_consistency_on_real_data():
     assert 1.0 < mean_nees(rotors, 1.0) < 12.0
     assert mean_nees(datasheet, 1.0) > 12.0
     assert mean_nees(rotors, 0.1) > 11.0
+
+
+def test_extending_a_preintegration_across_frames_equals_one_pass():
+    """The estimator extends a keyframe's preintegration frame by frame. That adds a
+    knot at each frame time on the same interpolated signal: on a constant twist
+    (GTSAM's scenario as the truth) it is as close to the truth as one pass, and the
+    two differ by far less than their first-order error."""
+    scenario, imu = scenario_samples(48.53, 2.0)
+    params = preintegration_params(NoiseConfig(), NOISE)
+    zero = gtsam.imuBias.ConstantBias()
+    frames = [0.2, 0.2333, 0.2667, 0.3, 0.3333, 0.5, 0.9]
+    pim = preintegrate(params, imu, frames[0], frames[1], zero, 4)
+    for t0, t1 in zip(frames[1:-1], frames[2:], strict=True):
+        integrate(pim, imu, t0, t1, 4)
+    assert abs(pim.deltaTij() - (frames[-1] - frames[0])) < 1e-12
+    start, truth = scenario.navState(frames[0]), scenario.navState(frames[-1])
+    extended = pim.predict(start, zero)
+    one_pass = preintegrate(params, imu, frames[0], frames[-1], zero, 4)
+    dp_one, _ = pose_error(one_pass.predict(start, zero), truth)
+    dp_ext, dr_ext = pose_error(extended, truth)
+    dp, dr = pose_error(extended, one_pass.predict(start, zero))
+    # measured: 1.78 mm (one pass) and 1.63 mm (extended) from the truth, 0.15 mm apart
+    assert dp_ext <= dp_one + 1e-9 and dp_one < 5e-3 and dr_ext < 1e-9
+    assert dp < 0.25 * dp_one and dr < 1e-12
+    # the prediction that stopped at the previous frame is 0.4 s short: it fails this
+    short = preintegrate(params, imu, frames[0], frames[-2], zero, 4)
+    assert pose_error(short.predict(start, zero), truth)[0] > 0.1

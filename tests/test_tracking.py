@@ -181,3 +181,41 @@ def test_detection_tolerates_points_outside_the_image(rng):
     existing = np.array([[-0.4, 10.0], [319.6, 239.9], [100.0, -0.2]])
     new = detect(DetectorConfig(max_features=50), image, existing, 20)
     assert 0 < len(new) <= 20
+
+
+def _keyframe_rows(tracks: Tracks) -> Tracks:
+    rows = tracks.keyframe[tracks.frame_idx]
+    return Tracks(
+        tracks.frame_timestamps,
+        tracks.frame_idx[rows],
+        tracks.track_id[rows],
+        tracks.uv[rows],
+        tracks.cameras()[rows],
+        tracks.xy[rows],
+        tracks.keyframe,
+        tracks.frame_status,
+    )
+
+
+def test_refinement_at_keyframes_only_keeps_keyframes_on_the_true_motion(
+    sim_stereo_seq, frontend_run
+):
+    """`refine_every=0` refines at keyframes only (all the smoother sees): there the
+    tracks stay as close to the truth as with refinement at every frame, and closer
+    than with no refinement at all."""
+    from frontend.sim.oracle import SimulationOracle, track_accuracy
+
+    seq, every, _ = frontend_run
+    oracle = SimulationOracle(sim_stereo_seq)
+    runs = {
+        "every": every,
+        "keyframes": run_frontend(FrontendConfig(refine_every=0), seq)[0],
+        "never": run_frontend(FrontendConfig(use_anchor_refinement=False), seq)[0],
+    }
+    acc = {k: track_accuracy(oracle, _keyframe_rows(v)) for k, v in runs.items()}
+    # measured median (p99) at keyframes: every frame 0.081 (1.22) px, keyframes
+    # only 0.081 (1.23) px, never 0.34 (2.14) px
+    assert acc["keyframes"].median_error_px < 0.25
+    assert acc["keyframes"].p99_error_px < 3.7
+    assert acc["keyframes"].median_error_px < 1.5 * acc["every"].median_error_px
+    assert acc["never"].median_error_px > 0.2  # this test can see refinement missing

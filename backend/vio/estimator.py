@@ -42,7 +42,7 @@ from .initialization import (
     initialize,
 )
 from .observations import KeyframeObservations
-from .preintegration import largest_gap_s, preintegrate
+from .preintegration import integrate, largest_gap_s, preintegrate
 from .smoother import State, VioSmoother
 from .timing import CameraTiming
 
@@ -119,6 +119,16 @@ class Estimator:
         self.kf_cov: list[np.ndarray] = []  # (6, 6) per kf, with smoother.covariance
         self.frame_log: list[tuple[float, int, str]] = []  # every frame: t, seg, status
         self.last: tuple[float, State] | None = None  # newest keyframe (time, state)
+        # the running prediction from a keyframe: (its (time, state), end time, pim)
+        self._prediction: (
+            tuple[
+                tuple[float, State],
+                float,
+                gtsam.PreintegratedCombinedMeasurements
+                | gtsam.PreintegratedImuMeasurements,
+            ]
+            | None
+        ) = None
         self.healthy: State | None = None  # last keyframe state that passed the checks
         self.last_t: float | None = None  # newest frame fed to the smoother
         self.prev_obs: KeyframeObservations | None = None
@@ -396,11 +406,21 @@ class Estimator:
             self.timing.tracked(frame, state[0], points, xy)
 
     def _predict(self, last: tuple[float, State], t: float) -> State:
-        """The state at t by IMU prediction from a keyframe's (time, state)."""
+        """The state at t by IMU prediction from a keyframe's (time, state).
+
+        Frames come in time order: the preintegration from the keyframe to the
+        previous frame is extended to t rather than redone (it only adds a knot at
+        each frame time on the same interpolated signal)."""
         T, v, bias = last[1]
-        pim = preintegrate(
-            self.params, self.seq.imu, last[0], t, bias, self.conf.smoother.substeps
-        )
+        pred = self._prediction
+        if pred is not None and pred[0] is last and pred[1] <= t:
+            pim = pred[2]
+            integrate(pim, self.seq.imu, pred[1], t, self.conf.smoother.substeps)
+        else:
+            pim = preintegrate(
+                self.params, self.seq.imu, last[0], t, bias, self.conf.smoother.substeps
+            )
+        self._prediction = (last, t, pim)
         nav = pim.predict(gtsam.NavState(to_pose3(T), v), bias)
         return nav.pose().matrix(), nav.velocity(), bias
 

@@ -1,7 +1,8 @@
 """The landmarks of one smoother window: creation, gating and projection factors.
 
-A track becomes a landmark L(j) when it can be placed: at once from a stereo pair
-(triangulated in cam0, depth-bounded), or, in mono, from a multi-view DLT over the
+A track becomes a landmark L(j) when it can be placed: from a stereo pair
+(triangulated in cam0, depth-bounded) once a second keyframe sees it (a single
+keyframe's pair constrains no pose), or, in mono, from a multi-view DLT over the
 keyframes that saw it once it has `min_mono_observations` of them with enough
 parallax (checked in front of and consistent with every view). A landmark gets a weak
 prior (iSAM2 needs it determinate) and one projection factor per observation; a new
@@ -51,9 +52,17 @@ class VisionConfig:
     """Keyframes a mono track needs before it becomes a landmark."""
     use_stereo: bool = True
     """Use cam1 observations (triangulation and factors) when present."""
-    max_new_landmarks: int = 1000
+    stereo_min_keyframes: int = 2
+    """A stereo track becomes a landmark at its second keyframe (1: at its first).
+    One keyframe's stereo pair says nothing about the pose (the rig is rigid) but
+    costs the smoother a landmark; on fast hand-held motion most tracks end before
+    the next keyframe. The point is triangulated from the first pair at that
+    keyframe's current estimate and gated in the new view."""
+    max_new_landmarks: int = 60
     """At most this many landmarks are created per keyframe, mono or stereo (bounds
-    the update cost)."""
+    the update cost: on fast hand-held motion, where tracks live a few frames, 1000
+    made the smoother 1.8x slower for 4 % less ATE; on slower motion fewer are new
+    anyway; docs/results.md, issue #17)."""
 
 
 @dataclass
@@ -94,6 +103,8 @@ class Landmarks:
         self.active: dict[int, int] = {}  # track id -> landmark index, in the window
         self.points: dict[int, np.ndarray] = {}  # landmark index -> latest estimate
         self.mono: dict[int, list[tuple[int, np.ndarray]]] = {}  # track -> (kf, xy)
+        # track -> its first stereo keyframe (kf, xy, xy_right), not yet a landmark
+        self.stereo_first: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
         self.next_index = 0
         self.num_created = 0
         self.num_factors = 0
@@ -102,6 +113,7 @@ class Landmarks:
         """Forget the window's landmarks (the smoother restarted); points stay."""
         self.active.clear()
         self.mono.clear()
+        self.stereo_first.clear()
 
     # --- geometry ------------------------------------------------------------------
 
@@ -182,6 +194,40 @@ class Landmarks:
         self.num_created += 1
         return j
 
+    def _create_from_pair(
+        self,
+        k: int,
+        first: tuple[int, np.ndarray, np.ndarray],
+        xy: np.ndarray,
+        xy_right: np.ndarray | None,
+        views: list[np.ndarray],
+        gate_px: float,
+        graph: gtsam.NonlinearFactorGraph,
+        values: gtsam.Values,
+        counts: VisionCounts,
+    ) -> int | None:
+        """The landmark of a track first seen in stereo at keyframe `first[0]` and now
+        at k (None: bad depth, or the new view disagrees). The new view is the first
+        look at an existing point: it counts as a known observation."""
+        kk, xy0, xr0 = first
+        point = self.stereo_point(self.pose_of(kk), xy0, xr0)
+        if point is None:
+            return None
+        counts.known += 1
+        if self.reprojection_px(views[0], point, 0, xy) > gate_px:
+            counts.rejected += 1
+            return None
+        j = self._create(graph, values, point)
+        self._projection(graph, kk, j, 0, xy0, counts)
+        self._projection(graph, kk, j, 1, xr0, counts)
+        self._projection(graph, k, j, 0, xy, counts)
+        if (
+            xy_right is not None
+            and self.reprojection_px(views[1], point, 1, xy_right) < gate_px
+        ):
+            self._projection(graph, k, j, 1, xy_right, counts)
+        return j
+
     def observe(
         self,
         k: int,
@@ -203,6 +249,11 @@ class Landmarks:
         ]
         for tid in stale:  # tracks that ended before the window: forget
             del self.mono[tid]
+        for tid in [
+            tid for tid, f in self.stereo_first.items() if self.time_of(f[0]) < oldest_t
+        ]:
+            del self.stereo_first[tid]
+        delayed = self.rig is not None and self.conf.stereo_min_keyframes > 1
         new_count = 0
         views = [self.cam_from_world(T_pred, c) for c in range(len(self.cams))]
         has_right = np.all(np.isfinite(obs.xy_right), axis=1).tolist()
@@ -225,6 +276,26 @@ class Landmarks:
                 stamps[L(j)] = t
                 continue
             if new_count >= self.conf.max_new_landmarks:
+                continue
+            first = self.stereo_first.pop(tid, None) if delayed else None
+            if first is not None:
+                j = self._create_from_pair(
+                    k,
+                    first,
+                    xy,
+                    xr if stereo else None,
+                    views,
+                    gate_px,
+                    graph,
+                    values,
+                    counts,
+                )
+                if j is not None:
+                    new_count += 1
+                    self.active[tid], stamps[L(j)] = j, t
+                    continue
+            if stereo and delayed:
+                self.stereo_first[tid] = (k, xy, xr)  # (again) the first pair
                 continue
             if stereo:
                 new_count += 1

@@ -46,22 +46,31 @@ def preintegrate(
         else gtsam.PreintegratedImuMeasurements
     )
     pim = kind(params, bias)
-    knots, gyro, accel = interval_samples(imu, t0, t1)
-    for k in range(len(knots) - 1):
-        dt = knots[k + 1] - knots[k]
-        if dt <= 0:
-            continue
-        if substeps <= 1:  # zero-order hold of the sample at the start of the step
-            pim.integrateMeasurement(accel[k], gyro[k], dt)
-            continue
-        for s in range(substeps):
-            w = (s + 0.5) / substeps
-            pim.integrateMeasurement(
-                (1 - w) * accel[k] + w * accel[k + 1],
-                (1 - w) * gyro[k] + w * gyro[k + 1],
-                dt / substeps,
-            )
+    integrate(pim, imu, t0, t1, substeps)
     return pim
+
+
+def integrate(
+    pim: gtsam.PreintegratedCombinedMeasurements | gtsam.PreintegratedImuMeasurements,
+    imu: ImuSamples,
+    t0: float,
+    t1: float,
+    substeps: int = 1,
+) -> None:
+    """Add the measurements over [t0, t1] to `pim` (extends a preintegration that
+    ends at t0, e.g. a prediction from a keyframe to the next frame)."""
+    knots, gyro, accel = interval_samples(imu, t0, t1)
+    dt = np.diff(knots)
+    step = dt > 0
+    if substeps <= 1:  # zero-order hold of the sample at the start of the step
+        accs, gyros, dts = accel[:-1][step], gyro[:-1][step], dt[step]
+    else:  # the linearly interpolated signal at each substep's midpoint
+        w = ((np.arange(substeps) + 0.5) / substeps)[None, :, None]
+        accs = ((1 - w) * accel[:-1, None] + w * accel[1:, None])[step].reshape(-1, 3)
+        gyros = ((1 - w) * gyro[:-1, None] + w * gyro[1:, None])[step].reshape(-1, 3)
+        dts = np.repeat(dt[step] / substeps, substeps)
+    for a, g, d in zip(accs, gyros, dts.tolist(), strict=True):
+        pim.integrateMeasurement(a, g, d)
 
 
 def largest_gap_s(imu: ImuSamples, t0: float, t1: float) -> float:

@@ -65,8 +65,11 @@ class SmootherConfig:
     """Integration steps per IMU sample interval (first-order error at low rates)."""
     relinearize_threshold: float = 0.05
     """iSAM2 relinearization threshold."""
-    extra_iterations: int = 1
-    """Additional iSAM2 updates per keyframe."""
+    relinearize_skip: int = 1
+    """iSAM2 checks for relinearization every this many updates."""
+    extra_iterations: int = 0
+    """Additional iSAM2 updates per keyframe (1 cost a second update for the same
+    ATE on the bench sequences, docs/results.md)."""
     max_imu_gap_s: float = 0.25
     """Longest IMU gap bridged (by interpolation, with `gap_variance_factor`); a
     longer one ends the segment and the run re-initializes after it, seconds."""
@@ -163,7 +166,7 @@ class VioSmoother:
     def _new_smoother(self) -> None:
         p = gtsam.ISAM2Params()
         p.setRelinearizeThreshold(self.conf.relinearize_threshold)
-        p.relinearizeSkip = 1
+        p.relinearizeSkip = self.conf.relinearize_skip
         self.smoother = gtsam.IncrementalFixedLagSmoother(self.lag_s, p)
 
     def _priors(

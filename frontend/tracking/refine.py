@@ -144,10 +144,6 @@ def refine(
     if n == 0:
         return out, ok, residual
     focal = float(model.K[0, 0])
-    xy_anchor, xy_now = (
-        undistort_points(model, uv_anchor),
-        undistort_points(model, uv_now),
-    )
     affines = np.empty((n, 2, 2))
     groups, inverse, counts = np.unique(
         anchors, return_inverse=True, return_counts=True
@@ -161,8 +157,10 @@ def refine(
         ~(counts > 10) if USE_NEIGHBOURS else np.ones(len(groups), bool)
     ):
         sel = inverse == g  # small groups: the local affine of a fitted homography
+        xy_anchor = undistort_points(model, uv_anchor[sel])
+        xy_now = undistort_points(model, uv_now[sel])
         affines[sel] = local_affines(
-            model, uv_anchor[sel], _homography(xy_anchor[sel], xy_now[sel], focal)
+            model, uv_anchor[sel], _homography(xy_anchor, xy_now, focal)
         )
     window = min(window_px, PATCH_PX - 10)
     criteria = (

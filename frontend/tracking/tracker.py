@@ -47,6 +47,14 @@ class FrontendConfig:
     """Predict feature positions from the gyro rotation between frames."""
     use_anchor_refinement: bool = True
     """Re-track each feature from its anchor image to stop frame-to-frame drift."""
+    refine_every: int = 1
+    """Run the anchor refinement every this many frames, and at every keyframe
+    whatever the count (0: at keyframes only). Frame-to-frame drift between
+    refinements is small and only keyframes reach the smoother."""
+    backward_check: bool = True
+    """Track each point back to the previous frame and drop it unless it returns
+    within `klt.max_fb_error_px` (the anchor refinement is a second, independent
+    check: it drops tracks that disagree with their birth patch)."""
     refine_window_px: int = 11
     """KLT window of the anchor refinement, pixels (small: keeps off occlusion
     edges)."""
@@ -166,6 +174,7 @@ class _Frontend:
         self.kf: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, ids, xy)
         self.kfs: list[tuple[float, np.ndarray, np.ndarray]] = []  # recent keyframes
         self.next_id = 0
+        self.since_refined = 0  # tracked frames since the last anchor refinement
         self.ess: Counter[str] = Counter()
         self.dropped: Counter[str] = Counter()
         self.timing: dict[str, float] = defaultdict(float)
@@ -209,26 +218,41 @@ class _Frontend:
         keyframe."""
         self._t = time.perf_counter()
         live = self.live
+        refined = False
         if self.prev is not None and len(live):
-            live = self._track(i, t, image)
+            every = self.conf.refine_every
+            refined = self.conf.use_anchor_refinement and (
+                every > 0 and self.since_refined + 1 >= every
+            )
+            live = self._track(i, t, image, refined)
+            self.since_refined = 0 if refined else self.since_refined + 1
         d = self.conf.detector
         if len(live) < d.replenish_ratio * d.max_features:
             live = self._replenish(i, image, live)
             self.tick("detect")
         keyframe = self._keyframe(t, live)
+        if keyframe and self.conf.use_anchor_refinement and not refined:
+            old = np.flatnonzero(live.anchor != i)  # born now: on their anchor
+            kept, moved = self._refine(image, live.keep(old))
+            uv, xy = live.uv.copy(), live.xy.copy()
+            uv[old[kept]], xy[old[kept]] = moved.uv, moved.xy
+            keep = np.ones(len(live), bool)
+            keep[old[~kept]] = False
+            live = live.with_positions(uv, xy).keep(keep)
+            self.since_refined = 0
+            self.tick("anchor")
         if keyframe:
             live = self._check_against_keyframes(t, live)
             self.kf = (t, live.ids.copy(), live.xy.copy())
             self.kfs = (self.kfs + [self.kf])[-self.conf.num_check_keyframes :]
         self.images[i] = image
-        self.images = {
-            k: v for k, v in self.images.items() if k in set(live.anchor.tolist()) | {i}
-        }
+        anchors = set(live.anchor.tolist()) | {i}
+        self.images = {k: v for k, v in self.images.items() if k in anchors}
         self.live, self.prev = live, (i, t)
         self.tick("keyframe")
         return live, keyframe
 
-    def _track(self, i: int, t: float, image: np.ndarray) -> _Live:
+    def _track(self, i: int, t: float, image: np.ndarray, refine: bool) -> _Live:
         live, (j, t_prev) = self.live, self.prev  # type: ignore[misc]
         R = self.gyro_rotation(t_prev, t)
         guess = None
@@ -237,17 +261,25 @@ class _Frontend:
             guess = live.uv.copy()
             front = rays[:, 2] > 0.1
             guess[front] = project(self.model, rays[front])
-        uv, ok = track(self.conf.klt, self.images[j], image, live.uv, guess, self.size)
+        uv, ok = track(
+            self.conf.klt,
+            self.images[j],
+            image,
+            live.uv,
+            guess,
+            self.size,
+            check_backward=self.conf.backward_check,
+        )
         self.dropped["klt"] += int((~ok).sum())
         self.tick("klt")
-        if self.conf.use_anchor_refinement:
-            uv, refined_ok = self._refine(image, live, uv, ok)
-            self.dropped["anchor"] += int((ok & ~refined_ok).sum())
-            ok = refined_ok
+        xy_prev = live.xy[ok]
+        live = live.keep(ok).with_positions(uv[ok], live.xy[ok])
+        if refine:
+            kept, live = self._refine(image, live)
+            xy_prev = xy_prev[kept]
             self.tick("anchor")
-        live = live.keep(ok)
-        xy_prev = live.xy
-        live = live.with_positions(uv[ok], undistort_points(self.model, uv[ok]))
+        else:
+            live = live.with_positions(live.uv, undistort_points(self.model, live.uv))
         res = reject_outliers(
             self.conf.outliers, xy_prev, live.xy, self.focal, None if R is None else R.T
         )
@@ -256,23 +288,22 @@ class _Frontend:
         self.tick("outliers")
         return live.keep(res.inliers)
 
-    def _refine(self, image: np.ndarray, live: _Live, uv: np.ndarray, ok: np.ndarray):
+    def _refine(self, image: np.ndarray, live: _Live) -> tuple[np.ndarray, _Live]:
         """Align each track's warped birth patch with the current image (see
-        refine.py)."""
-        out, good = uv.copy(), ok.copy()
-        sel = np.flatnonzero(ok)
+        refine.py); returns which tracks were kept and the kept tracks at their
+        refined positions."""
         ref, ref_ok, _ = refine(
             self.conf.klt,
             self.model,
             self.images,
             image,
-            live.anchor[sel],
-            live.anchor_uv[sel],
-            uv[sel],
+            live.anchor,
+            live.anchor_uv,
+            live.uv,
             self.conf.refine_window_px,
         )
         close = (
-            np.linalg.norm(ref - uv[sel], axis=1) < self.conf.max_anchor_disagreement_px
+            np.linalg.norm(ref - live.uv, axis=1) < self.conf.max_anchor_disagreement_px
         )
         w, h = self.size
         inside = (
@@ -281,9 +312,12 @@ class _Frontend:
             & (ref[:, 1] >= 0)
             & (ref[:, 1] <= h - 1)
         )
-        good[sel] = ref_ok & close & inside
-        out[sel] = ref
-        return out, good
+        good = ref_ok & close & inside
+        self.dropped["anchor"] += int((~good).sum())
+        kept = live.keep(good)
+        return good, kept.with_positions(
+            ref[good], undistort_points(self.model, ref[good])
+        )
 
     def _replenish(self, i: int, image: np.ndarray, live: _Live) -> _Live:
         d = self.conf.detector

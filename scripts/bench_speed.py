@@ -1,0 +1,100 @@
+"""End-to-end speed and accuracy of `mobivio run` per configuration (issue #17).
+
+Runs each sequence with each variant (a name and `--set` overrides), in a fresh
+process tree, one run at a time, and prints one Markdown row per run: real-time
+factor, frontend ms per frame (in its own process, beside the smoother), the
+smoother's keyframe update p50/p95, ATE (cm and % of path), track length, and the
+machine's state: the 1-minute load average before the run and a CPU reference (a
+10^6-step Python loop, ms; compare it across tables before comparing speeds).
+
+    .venv/bin/python scripts/bench_speed.py SEQ [SEQ ...] \\
+        [--variant base] [--variant fast:smoother.extra_iterations=0] \\
+        [--repeat 3] [--work out/bench_speed]
+
+A variant is `name` (the defaults) or `name:key=value,key=value`. With --repeat the
+variants are interleaved (the machine's drift hits all alike) and each row shows
+the median run (by real-time factor) with the spread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def cpu_reference_ms() -> float:
+    """Milliseconds for a 10^6-step Python loop (best of 3): the machine's speed."""
+    best = float("inf")
+    for _ in range(3):
+        start = time.perf_counter()
+        s = 0
+        for i in range(1_000_000):
+            s += i
+        best = min(best, time.perf_counter() - start)
+    return 1e3 * best
+
+
+def parse_variant(text: str) -> tuple[str, list[str]]:
+    name, _, sets = text.partition(":")
+    return name, [s for s in sets.split(",") if s]
+
+
+def run_once(seq: Path, out: Path, sets: list[str]) -> dict:
+    cmd = [sys.executable, "-m", "backend.cli", "run", str(seq), "--out", str(out)]
+    cmd += ["--overwrite"]
+    for s in sets:
+        cmd += ["--set", s]
+    done = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    if done.returncode != 0:
+        tail = done.stderr.decode(errors="replace").strip().splitlines()[-1:]
+        raise SystemExit(f"run failed ({done.returncode}): {' '.join(cmd)}: {tail}")
+    return json.loads((out / "metrics.json").read_text())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("sequences", type=Path, nargs="+")
+    parser.add_argument("--variant", action="append", default=[])
+    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--work", type=Path, default=Path("out/bench_speed"))
+    args = parser.parse_args()
+    variants = [parse_variant(v) for v in (args.variant or ["default"])]
+    print(
+        "| sequence | variant | RTF | frontend ms/frame | update p50 / p95 ms |"
+        " ATE cm | % path | keyframes | load 1 min | CPU ref ms |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for seq in args.sequences:
+        runs: dict[str, list[tuple[dict, float, float]]] = {n: [] for n, _ in variants}
+        for r in range(args.repeat):  # variants interleaved: drift hits all alike
+            for name, sets in variants:
+                load, ref = os.getloadavg()[0], cpu_reference_ms()
+                out = args.work / f"{seq.name}_{name}_{r}"
+                runs[name].append((run_once(seq, out, sets), load, ref))
+        for name, _ in variants:
+            done = sorted(runs[name], key=lambda x: x[0]["timing"]["real_time_factor"])
+            m, load, _ = done[len(done) // 2]
+            t, a = m["timing"], m["ate"]
+            rtf = [x[0]["timing"]["real_time_factor"] for x in done]
+            spread = f" ({min(rtf):.2f}-{max(rtf):.2f})" if len(done) > 1 else ""
+            print(
+                f"| {seq.name} | {name} | {t['real_time_factor']:.2f}{spread} |"
+                f" {t['frontend_ms_per_frame']:.1f} |"
+                f" {t['update_ms_p50']:.0f} / {t['update_ms_p95']:.0f} |"
+                f" {100 * a['rmse_m']:.2f} | {a['rmse_percent_of_path']:.3f} |"
+                f" {m['num_keyframes']} | {load:.2f} |"
+                f" {statistics.median(x[2] for x in done):.0f} |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()

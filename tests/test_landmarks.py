@@ -1,0 +1,83 @@
+"""Landmark creation in a stereo window: a track becomes a landmark at its second
+keyframe, placed from its first stereo pair, and the new view is gated."""
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import L
+
+from backend.vio.landmarks import Landmarks, VisionConfig
+from backend.vio.observations import KeyframeObservations
+from frontend.types import CameraCalibration, CameraModel
+
+
+def _rig() -> tuple[CameraCalibration, CameraCalibration]:
+    model = CameraModel(640, 480, np.array([[400.0, 0, 320], [0, 400, 240], [0, 0, 1]]))
+    right = np.eye(4)
+    right[0, 3] = 0.11  # 11 cm baseline along cam x
+    return (
+        CameraCalibration("cam0", model, np.eye(4), 20.0),
+        CameraCalibration("cam1", model, right, 20.0),
+    )
+
+
+def _seen(cams, T: np.ndarray, points: np.ndarray) -> KeyframeObservations:
+    """Exact normalized observations of world points from body pose T."""
+    xy = []
+    for cam in cams:
+        cam_from_world = np.linalg.inv(T @ cam.body_from_cam)
+        pc = points @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
+        xy.append(pc[:, :2] / pc[:, 2:])
+    return KeyframeObservations(np.arange(len(points)), xy[0], xy[1])
+
+
+def _window(conf: VisionConfig, poses: list[np.ndarray]) -> Landmarks:
+    cams = _rig()
+    return Landmarks(conf, cams, poses.__getitem__, lambda k: 0.1 * k)
+
+
+def test_stereo_landmark_waits_for_its_second_keyframe(rng):
+    cams = _rig()
+    points = rng.uniform([-1, -1, 3], [1, 1, 6], (20, 3))
+    T0, T1 = np.eye(4), np.eye(4)
+    T1[:3, 3] = [0.05, 0.0, 0.02]
+    poses = [T0, T1]
+    marks = _window(VisionConfig(), poses)
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    counts = marks.observe(
+        0, 0.0, T0, _seen(cams, T0, points), -1, 5.0, graph, values, {}
+    )
+    # one keyframe's pair constrains no pose: nothing enters the graph yet
+    assert counts.factors == 0 and graph.size() == 0 and values.size() == 0
+    counts = marks.observe(
+        1, 0.1, T1, _seen(cams, T1, points), -1, 5.0, graph, values, {}
+    )
+    assert len(marks.active) == 20 and counts.known == 20 and counts.rejected == 0
+    assert counts.factors == 4 * 20  # both views of both keyframes
+    for tid, j in marks.active.items():
+        np.testing.assert_allclose(values.atPoint3(L(j)), points[tid], atol=1e-9)
+    # the old behaviour, for contrast: landmarks at once, two factors each
+    now = _window(VisionConfig(stereo_min_keyframes=1), poses)
+    g = gtsam.NonlinearFactorGraph()
+    c = now.observe(0, 0.0, T0, _seen(cams, T0, points), -1, 5.0, g, gtsam.Values(), {})
+    assert c.factors == 2 * 20 and len(now.active) == 20
+
+
+def test_second_view_that_disagrees_is_gated_and_starts_again(rng):
+    cams = _rig()
+    points = rng.uniform([-1, -1, 3], [1, 1, 6], (20, 3))
+    T0, T1 = np.eye(4), np.eye(4)
+    T1[:3, 3] = [0.05, 0.0, 0.02]
+    marks = _window(VisionConfig(), [T0, T1, T1])
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    marks.observe(0, 0.0, T0, _seen(cams, T0, points), -1, 5.0, graph, values, {})
+    wrong = T1.copy()
+    wrong[:3, 3] += [0.3, 0, 0]  # a prediction 30 cm off: ~25-40 px at 3-6 m
+    counts = marks.observe(
+        1, 0.1, wrong, _seen(cams, T1, points), -1, 5.0, graph, values, {}
+    )
+    assert counts.known == 20 and counts.rejected == 20 and counts.factors == 0
+    assert not marks.active and len(marks.stereo_first) == 20  # the new pair is first
+    counts = marks.observe(
+        2, 0.2, T1, _seen(cams, T1, points), -1, 5.0, graph, values, {}
+    )
+    assert len(marks.active) == 20 and counts.rejected == 0
