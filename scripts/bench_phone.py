@@ -2,11 +2,13 @@
 exposure, late stamps, intrinsics 0.4 % off) for several seeds, run with each
 compensation switched on in turn, to show what each part buys.
 
-Variants: `none` (code defaults), `timing` (the known readout and td given:
-`timing.readout_s`, `timing.td_s`), `td_online` (the readout given, td estimated
-online from a prior of 0), `photometric` (local z-score tracking images), `all`
-(timing and photometric). Prints ATE (SE(3), % of path), segments, the start and
-the final td.
+Variants (each states every switch, so the table does not change with the code's
+defaults): `off` (td 0 and not estimated, no readout, raw tracking images), `td`
+(td estimated online from a prior of 0), `td_readout` (and the readout the simulator
+used, as a calibration would give it), `known` (the readout and td given, not
+estimated), `all` (`td_readout` plus local z-score tracking images). Prints ATE
+(SE(3), % of path), segments, the start, the final td and the largest td error from
+5 s on.
 
     .venv/bin/python scripts/bench_phone.py [--seeds 0 1 2 3 4] [--duration 20]
 """
@@ -19,17 +21,31 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from frontend.datasets import is_sequence
 
+RAW = ["frontend.photometric_sigma_px=0"]
 VARIANTS = {
-    "none": [],
-    "photometric": ["frontend.photometric_sigma_px=3"],
-    "timing": ["__timing__"],
-    "td_online": ["__readout__", "timing.estimate_td=true"],
-    "all": ["frontend.photometric_sigma_px=3", "__timing__"],
+    "off": ["timing.estimate_td=false", *RAW],
+    "td": ["timing.estimate_td=true", *RAW],
+    "td_readout": ["__readout__", "timing.estimate_td=true", *RAW],
+    "known": ["__timing__", "timing.estimate_td=false", *RAW],
+    "all": [
+        "__readout__",
+        "timing.estimate_td=true",
+        "frontend.photometric_sigma_px=3",
+    ],
 }
+
+
+def _td_error_after(run: Path, truth: float, after_s: float) -> float:
+    """Largest |td - truth| over the keyframes from after_s on, ms."""
+    rows = np.loadtxt(run / "states.csv", delimiter=",", skiprows=1, ndmin=2)
+    t, td = rows[:, 0], rows[:, -1]
+    late = td[t - t[0] >= after_s]
+    return float(1e3 * np.abs(late - truth).max()) if len(late) else float("nan")
 
 
 def _timing_sets(seq: Path) -> list[str]:
@@ -43,6 +59,11 @@ def _timing_sets(seq: Path) -> list[str]:
     ]
 
 
+def _truth_td(seq: Path) -> float:
+    sim = yaml.safe_load((seq / "simulation.yaml").read_text())
+    return float(sim["camera"]["effects"]["td_s"])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -54,7 +75,8 @@ def main() -> None:
     args = parser.parse_args()
     cli = [sys.executable, "-m", "backend.cli"]
     print(
-        f"{'seed':>4} {'variant':12} {'path m':>7} {'ATE cm':>7} {'% path':>7} seg init"
+        f"{'seed':>4} {'variant':12} {'path m':>7} {'ATE cm':>7} {'% path':>7} seg"
+        " init td(end) |td err| from 5 s"
     )
     for seed in args.seeds:
         seq = args.work / f"phone_s{seed}"
@@ -81,11 +103,13 @@ def main() -> None:
                 subprocess.run(cmd, check=True, capture_output=True)
             m = json.loads((out / "metrics.json").read_text())
             a = m["ate"]
+            truth = _truth_td(seq)
+            late = _td_error_after(out, truth, 5.0)
             print(
                 f"{seed:4d} {variant:12} {a['path_length_m']:7.1f}"
                 f" {100 * a['rmse_m']:7.2f} {a['rmse_percent_of_path']:7.3f}"
                 f" {m['num_segments']:3d} {m['init_method']}"
-                f" td {1e3 * m['camera_timing']['td_s']:.1f} ms",
+                f" {1e3 * m['camera_timing']['td_s']:6.1f} ms {late:5.1f} ms",
                 flush=True,
             )
 

@@ -111,8 +111,8 @@ def test_rolling_shutter_and_clock_offset_compensated(tmp_path):
     """A mono tablet sequence with a 30 ms rolling-shutter readout and image stamps
     15 ms late (td = -0.015 s): with the readout and td given (timing.*) the ATE is
     well under half of the uncompensated one (measured separately on 8 s: readout
-    alone 1.04 -> 0.26 cm, td alone 3.05 -> 0.24 cm); td estimated online moves
-    towards the truth."""
+    alone 1.04 -> 0.26 cm, td alone 3.05 -> 0.24 cm); td estimated online as a
+    smoother state from a prior of 0 reaches the truth and buys the same."""
     from backend.config import load_pipeline_config
     from backend.evaluation.metrics import ate
     from backend.vio.pipeline import run
@@ -140,66 +140,13 @@ def test_rolling_shutter_and_clock_offset_compensated(tmp_path):
         errors[name] = a.trans_stats["rmse"]
     assert errors["compensated"] < 0.4 * errors["raw"], errors
     assert errors["compensated"] < 0.01, errors
-    # td estimated online from a prior of 0: measured -0.004 s after these 6 s (it
-    # starts once the mono window has landmarks, ~3.6 s); it must move towards
-    # -0.015 and not past it
+    # td estimated from a prior of 0 (td 0 would leave the raw error): measured
+    # -14.9 ms at the end, ATE 0.32 cm (known td 0.31 cm, td 0: 1.19 cm)
     res = run(
         load_pipeline_config([], ["timing.readout_s=0.03", "timing.estimate_td=true"]),
         seq,
         noise,
     )
-    assert -0.02 < res.keyframe_td[-1] < -0.002, res.keyframe_td[-1]
-
-
-def _analytic_rotations(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(rotations (N, 3, 3), body rates (N, 3)) of a hand-held-like rotation
-    history, integrated at 2 kHz from an analytic body rate."""
-    from scipy.spatial.transform import Rotation
-
-    def rate(s):
-        return np.stack(
-            [0.8 * np.sin(3.1 * s), 0.6 * np.cos(2.3 * s + 1), 0.5 * np.sin(4.7 * s)],
-            axis=-1,
-        )
-
-    fine = np.arange(t[0] - 1.0, t[-1] + 1.0, 5e-4)
-    steps = Rotation.from_rotvec(rate(fine[:-1] + 2.5e-4) * 5e-4)
-    R = [Rotation.identity()]
-    for step in steps:
-        R.append(R[-1] * step)
-    R_fine = Rotation.concatenate(R)
-    idx = np.round((t - fine[0]) / 5e-4).astype(int)
-    return R_fine[idx].as_matrix(), rate(t)
-
-
-def test_time_offset_from_gyro_and_vision_rotations():
-    """The td estimator recovers a 15 ms offset from exact vision rotations and a
-    48.53 Hz gyro to microseconds (analytic reference: the offset the camera times
-    were made with); with the gyro held constant over each sample (the first
-    version) it was ~10 ms off, so a half-sample bias fails this."""
-    from backend.vio.timing import TimeOffsetEstimator, TimingConfig
-    from frontend.types import ImuSamples
-
-    td_true = -0.015
-    t_imu = np.arange(0.0, 6.0, 1 / 48.53)
-    _, w = _analytic_rotations(t_imu)
-    imu = ImuSamples(t_imu, w, np.tile([0.0, 0.0, 9.81], (len(t_imu), 1)))
-    est = TimeOffsetEstimator(TimingConfig(estimate_td=True), imu, np.eye(4))
-    t_cam = np.arange(1.0, 5.0, 1 / 30)
-    R_true, _ = _analytic_rotations(t_cam + td_true)  # the image shows t_cam + td
-    est.t_cam, est.R_wb = list(t_cam), list(R_true)
-    td = est.solve(prior=0.0)
-    assert td is not None and est.sigma is not None
-    assert abs(td - td_true) < 5e-6, td  # measured 1.2e-6 s
-    # noisy vision rotations (3 mrad, as measured for PnP on a mono window): the
-    # stated sigma covers the error
-    rng = np.random.default_rng(0)
-    from scipy.spatial.transform import Rotation
-
-    noise = Rotation.from_rotvec(rng.normal(0, 3e-3, (len(t_cam), 3))).as_matrix()
-    est.R_wb = list(R_true @ noise)
-    td = est.solve(prior=0.0)
-    assert td is not None and est.sigma is not None
-    # measured: error 0.09 ms, sigma 0.56 ms (seeds 0-4: errors 0.05-0.7 ms)
-    assert abs(td - td_true) < 3 * est.sigma, (td, est.sigma)
-    assert est.sigma < 0.0017, est.sigma
+    a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
+    assert abs(res.keyframe_td[-1] + 0.015) < 0.001, res.keyframe_td[-1]
+    assert a.trans_stats["rmse"] < 0.4 * errors["raw"], (a.trans_stats, errors)

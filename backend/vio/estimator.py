@@ -132,7 +132,7 @@ class Estimator:
         self.healthy: State | None = None  # last keyframe state that passed the checks
         self.last_t: float | None = None  # newest frame fed to the smoother
         self.prev_obs: KeyframeObservations | None = None
-        self.timing = CameraTiming(conf.timing, seq.cameras[0], seq.imu)
+        self.timing = CameraTiming(conf.timing, seq.cameras[0])
         self.kf_td: list[float] = []
         self.use_stereo = (
             len(seq.cameras) > 1
@@ -204,8 +204,6 @@ class Estimator:
         seg.end_t = ours[-1] if ours else seg.start_t
         self.finished.append(self.smoother)
         self.smoother, self.health, self.last, self.prev_obs = None, None, None, None
-        if self.timing.offset is not None:
-            self.timing.offset.reset()
 
     def _init_config(self) -> InitConfig:
         """A re-initialization never insists on rest (init.mode static)."""
@@ -321,6 +319,9 @@ class Estimator:
             self.seq.imu,
             self.seq.cameras,
             init,
+            (self.timing.td, self.conf.timing.td_sigma_s)
+            if self.conf.timing.estimate_td
+            else None,
         )
         self.health = HealthMonitor(self.conf.recovery, init.t, self.lag)
         pending, self.pending = self.pending, []
@@ -373,7 +374,8 @@ class Estimator:
                 and self.last is not None
                 and _is_still(self.conf, self.seq, self.prev_obs, obs, self.last[0], t)
             )
-            k = self.smoother.add_keyframe(t, obs, still)
+            td_placed = self.timing.placed_with(frame)
+            k = self.smoother.add_keyframe(t, obs, still, td_placed)
             state = self.smoother.state(k)
             assert self.smoother.signals is not None
             reason = self.health.check(self.smoother.signals)
@@ -384,7 +386,9 @@ class Estimator:
                 return
             self.healthy = state
             self.last, self.prev_obs = (t, state), obs
-            self.kf_td.append(self.timing.td)  # the td this keyframe was placed with
+            if self.conf.timing.estimate_td:
+                self.timing.follow(self.smoother.td)
+            self.kf_td.append(self.timing.td)  # the estimate at this keyframe
             self.kf_t.append(t)
             self.kf_states.append(state)
             self.kf_segment.append(seg)
@@ -401,9 +405,6 @@ class Estimator:
         self.out_states.append(state)
         self.out_segment.append(seg)
         self.frame_log.append((t, seg, TRACKING))
-        if self.timing.offset is not None:
-            points, xy = self.smoother.landmarks.points_of(frame.ids, frame.xy)
-            self.timing.tracked(frame, state[0], points, xy)
 
     def _predict(self, last: tuple[float, State], t: float) -> State:
         """The state at t by IMU prediction from a keyframe's (time, state).

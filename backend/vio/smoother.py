@@ -17,12 +17,12 @@ from dataclasses import dataclass, field
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, V, X
+from gtsam.symbol_shorthand import B, C, V, X
 
 from frontend.config import StrEnum
 from frontend.types import CameraCalibration, ImuSamples
 
-from . import factors
+from . import factors, time_offset
 from .covariance import pose_covariance
 from .factors import to_pose3
 from .health import KeyframeSignals
@@ -86,6 +86,10 @@ class SmootherConfig:
     viewer's ellipsoids; `mobivio run --view` turns it on): the fixed-lag window's
     marginal, in batch mode too (not the batch solve's). Costs 0.5-0.7x of an iSAM2
     update per keyframe (`covariance.py`), hence off by default."""
+    time_shift_sigma: float = 1e-4
+    """With td as a state: sigma of the factor that ties a keyframe's image-time
+    pose to its IMU-time pose (rad, m; `time_offset.py`): a near-hard constraint,
+    its model error is of third order in the offset."""
     reset_rotation_sigma_rad: float = 0.01
     """After an indeterminate update the window restarts from the predicted state
     with these priors: rotation, rad..."""
@@ -136,15 +140,26 @@ class VioSmoother:
         imu: ImuSamples,
         cameras: tuple[CameraCalibration, ...],
         init: InitialState,
+        td_prior: tuple[float, float] | None = None,
     ):
+        """td_prior: (td, sigma) in seconds makes the clock offset a state
+        (`time_offset.py`); None keeps the frames where they were placed."""
         self.conf, self.zupt, self.lag_s = conf, zupt, lag_s
+        self.td_prior = td_prior
+        self.td = td_prior[0] if td_prior is not None else 0.0  # latest estimate, s
+        self.td_placed: dict[int, float] = {}  # keyframe -> td it was placed with
+        self.cam_poses: dict[int, np.ndarray] = {}  # keyframe -> C(k) estimate
         self.params, self.imu = params, imu
         self.stats = SmootherStats()
         self.times: list[float] = []
         self.estimates: dict[int, State] = {}
         self.covariances: dict[int, np.ndarray] = {}  # last read, see covariance()
         self.landmarks = Landmarks(
-            vision, cameras, lambda k: self.estimates[k][0], self.times.__getitem__
+            vision,
+            cameras,
+            self._camera_pose,
+            self.times.__getitem__,
+            X if td_prior is None else C,
         )
         self.link = imu_link(
             conf.bias_model, conf.imu_factor, params, conf.bias_segment_s or lag_s
@@ -162,6 +177,49 @@ class VioSmoother:
         self._new_smoother()
 
     # --- window management ---------------------------------------------------------
+
+    def _camera_pose(self, k: int) -> np.ndarray:
+        """Keyframe k's body pose at its images' time (C(k); X(k) without td)."""
+        pose = self.cam_poses.get(k)
+        return self.estimates[k][0] if pose is None else pose
+
+    def _time_shift(
+        self,
+        k: int,
+        t: float,
+        T: np.ndarray,
+        v: np.ndarray,
+        bias: gtsam.imuBias.ConstantBias,
+        td_placed: float,
+        graph: gtsam.NonlinearFactorGraph,
+        values: gtsam.Values,
+        stamps: dict[int, float],
+    ) -> None:
+        """C(k) and its factor to X(k), V(k) and td (`time_offset.py`)."""
+        motion = time_offset.body_motion(
+            self.imu, t, bias, T, np.asarray(self.params.n_gravity)
+        )
+        self.td_placed[k] = td_placed
+        pose = time_offset.shifted_pose(T, v, motion, self.td - td_placed)
+        self.cam_poses[k] = pose
+        values.insert(C(k), to_pose3(pose))
+        graph.add(
+            time_offset.time_shift_factor(
+                k, motion, td_placed, self.conf.time_shift_sigma
+            )
+        )
+        stamps[C(k)] = t
+        stamps[time_offset.TD_KEY] = t  # shared by the window: never marginalized
+
+    def _add_td(
+        self,
+        graph: gtsam.NonlinearFactorGraph,
+        values: gtsam.Values,
+        td: float,
+        sigma: float,
+    ) -> None:
+        graph.add(time_offset.td_prior(td, sigma))
+        values.insert(time_offset.TD_KEY, time_offset.td_value(td))
 
     def _new_smoother(self) -> None:
         p = gtsam.ISAM2Params()
@@ -236,7 +294,11 @@ class VioSmoother:
         vals.insert(V(k), v)
         vals.insert(B(k), bias)
         self.link.start(k)
-        self.smoother.update(g, vals, {X(k): t, V(k): t, B(k): t})
+        stamps = {X(k): t, V(k): t, B(k): t}
+        if self.td_prior is not None:  # td restarts from its estimate
+            self._add_td(g, vals, self.td, self.td_prior[1])
+            self._time_shift(k, t, T, v, bias, self.td_placed[k], g, vals, stamps)
+        self.smoother.update(g, vals, stamps)
         if self.keep_full:  # the batch problem restarts here too
             self.full_graph.push_back(g)
             self.full_values.insert(vals)
@@ -245,9 +307,13 @@ class VioSmoother:
     # --- public --------------------------------------------------------------------
 
     def add_keyframe(
-        self, t: float, obs: KeyframeObservations, still: bool = False
+        self,
+        t: float,
+        obs: KeyframeObservations,
+        still: bool = False,
+        td_placed: float = 0.0,
     ) -> int:
-        """Add keyframe at time t; returns its index."""
+        """Add keyframe at time t (its stamp + td_placed); returns its index."""
         k = len(self.times)
         self.times.append(t)
         self._reset = False
@@ -273,6 +339,8 @@ class VioSmoother:
             self.link.start(0)
             values.insert(B(0), bias)
             stamps[B(0)] = t
+            if self.td_prior is not None:
+                self._add_td(graph, values, *self.td_prior)
         else:
             T_prev, v_prev, bias = self.estimates[k - 1]
             t_prev = self.times[k - 1]
@@ -307,6 +375,10 @@ class VioSmoother:
         values.insert(V(k), v_pred)
         stamps.update({X(k): t, V(k): t})
         self.estimates[k] = (T_pred, v_pred, bias)  # provisional, for triangulation
+        if self.td_prior is not None:
+            self._time_shift(
+                k, t, T_pred, v_pred, bias, td_placed, graph, values, stamps
+            )
         oldest_t = t - 0.8 * self.lag_s  # keyframes older may leave the window now
         counts = self.landmarks.observe(
             k, t, T_pred, obs, oldest_t, self._gate_px, graph, values, stamps
@@ -342,7 +414,11 @@ class VioSmoother:
                 est.atVector(V(kk)),
                 est.atConstantBias(B(self.link.bias_of[kk])),
             )
+            if self.td_prior is not None:
+                self.cam_poses[kk] = est.atPose3(C(kk)).matrix()
             kk -= 1
+        if self.td_prior is not None:
+            self.td = time_offset.td_of(est)
         self.landmarks.refresh(est)
 
     def state(
@@ -374,6 +450,10 @@ class VioSmoother:
             c, i = chr(sym.chr()), sym.index()
             if c == "x" and i in self.estimates:
                 initial.insert(key, to_pose3(self.estimates[i][0]))
+            elif c == "c" and i in self.cam_poses:
+                initial.insert(key, to_pose3(self.cam_poses[i]))
+            elif c == "d":
+                initial.insert(key, time_offset.td_value(self.td))
             elif c == "v" and i in self.estimates:
                 initial.insert(key, self.estimates[i][1])
             elif c == "b" and i in self.estimates:
@@ -384,7 +464,7 @@ class VioSmoother:
                 initial.insert(
                     key,
                     self.full_values.atPose3(key)
-                    if c == "x"
+                    if c in "xc"
                     else self.full_values.atVector(key)
                     if c == "v"
                     else self.full_values.atConstantBias(key)
@@ -405,4 +485,6 @@ class VioSmoother:
                     result.atConstantBias(B(self.link.bias_of[k])),
                 )
         self.landmarks.take_batch(result)
+        if self.td_prior is not None:
+            self.td = time_offset.td_of(result)
         return out
