@@ -132,8 +132,11 @@ def test_rolling_shutter_and_clock_offset_compensated(tmp_path):
     noise = load_device(out / "device.yaml")
     errors = {}
     for name, sets in (
-        ("raw", []),
-        ("compensated", ["timing.readout_s=0.03", "timing.td_s=-0.015"]),
+        ("raw", ["timing.estimate_td=off"]),
+        (
+            "compensated",
+            ["timing.readout_s=0.03", "timing.td_s=-0.015", "timing.estimate_td=off"],
+        ),
     ):
         res = run(load_pipeline_config([], sets), seq, noise)
         a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)

@@ -1,22 +1,25 @@
 """td as a smoother state (`backend/vio/time_offset.py`): the pose shift over the
-offset against an analytic motion, the factor's Jacobians against numerical
-differentiation, and td recovered by a small graph."""
+offset against an analytic motion, the wrapped IMU factors' Jacobians against
+numerical differentiation, and td recovered by a small graph."""
 
 from __future__ import annotations
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import C, V, X
+from gtsam.symbol_shorthand import B, V, X
 
+from backend.vio.preintegration import preintegrate
 from backend.vio.time_offset import (
     TD_KEY,
     BodyMotion,
+    Placement,
     body_motion,
+    imu_state,
+    offset_imu_factor,
     shifted_pose,
     td_of,
     td_prior,
     td_value,
-    time_shift_factor,
 )
 from frontend.types import ImuSamples
 
@@ -67,60 +70,127 @@ def test_shifted_pose_is_the_body_pose_at_the_shifted_time():
     assert np.abs(gtsam.Pose3.Logmap(truth.between(gtsam.Pose3(T)))).max() > 0.02
 
 
-def test_time_shift_jacobians_match_numerical_differentiation():
+def _params() -> gtsam.PreintegrationCombinedParams:
+    p = gtsam.PreintegrationCombinedParams.MakeSharedU(9.81)
+    p.setAccelerometerCovariance(np.eye(3) * 1e-4)
+    p.setGyroscopeCovariance(np.eye(3) * 1e-6)
+    p.setIntegrationCovariance(np.eye(3) * 1e-10)
+    p.setBiasAccCovariance(np.eye(3) * 1e-6)
+    p.setBiasOmegaCovariance(np.eye(3) * 1e-8)
+    return p
+
+
+def _bias_keys(inner) -> list[int]:
+    return [k for k in inner.keys() if chr(gtsam.Symbol(k).chr()) == "b"]  # noqa: SIM118
+
+
+def test_offset_imu_factor_jacobians_match_numerical_differentiation():
+    """Both IMU factor types, wrapped, against central differences of their own
+    error (GTSAM's factors inside, so this checks the chain rule of the shift)."""
     rng = np.random.default_rng(0)
-    motion = BodyMotion(
-        rng.normal(size=3), 5 * rng.normal(size=3), 3 * rng.normal(size=3)
-    )
-    f = time_shift_factor(3, motion, 0.004, 1.0)
-    values = gtsam.Values()
-    pose = gtsam.Pose3.Expmap(rng.normal(size=6))
-    values.insert(X(3), pose)
-    values.insert(V(3), rng.normal(size=3))
-    values.insert(TD_KEY, np.array([-11.0]))  # ms
-    values.insert(C(3), pose * gtsam.Pose3.Expmap(0.05 * rng.normal(size=6)))
-    A, _ = f.linearize(values).jacobian()
-    keys = [(C(3), 6), (X(3), 6), (V(3), 3), (TD_KEY, 1)]
-    e0 = f.unwhitenedError(values)
-    columns = []
-    for key, dim in keys:
-        for d in range(dim):
-            step = gtsam.VectorValues()
-            for other, size in keys:
-                z = np.zeros(size)
-                if other == key:
-                    z[d] = 1e-6
-                step.insert(other, z)
-            columns.append((f.unwhitenedError(values.retract(step)) - e0) / 1e-6)
-    numerical = np.array(columns).T
-    assert np.abs(numerical).max() > 0.5  # not all zero
-    np.testing.assert_allclose(A, numerical, atol=1e-5)  # measured 4.5e-9
+    sc = _scenario()
+    imu = _imu(sc, np.arange(0.0, 2.0, 0.002))
+    bias = gtsam.imuBias.ConstantBias()
+    pim_c = preintegrate(_params(), imu, 0.5, 0.8, bias, combined=True)
+    pim_i = preintegrate(_params(), imu, 0.5, 0.8, bias, combined=False)
+    for inner in (
+        gtsam.CombinedImuFactor(X(2), V(2), X(3), V(3), B(2), B(3), pim_c),
+        gtsam.ImuFactor(X(2), V(2), X(3), V(3), B(2), pim_i),
+    ):
+        placements = {
+            k: Placement(
+                0.003 * k,
+                BodyMotion(
+                    rng.normal(size=3), 5 * rng.normal(size=3), 3 * rng.normal(size=3)
+                ),
+            )
+            for k in (2, 3)
+        }
+        f = offset_imu_factor(inner, placements)
+        values = gtsam.Values()
+        for k in (2, 3):
+            values.insert(X(k), gtsam.Pose3.Expmap(0.3 * rng.normal(size=6)))
+            values.insert(V(k), rng.normal(size=3))
+        for key in _bias_keys(inner):
+            values.insert(
+                key,
+                gtsam.imuBias.ConstantBias(
+                    0.1 * rng.normal(size=3), 0.01 * rng.normal(size=3)
+                ),
+            )
+        values.insert(TD_KEY, np.array([-11.0]))  # ms
+        A, _ = f.linearize(values).jacobian()
+        dims = {"x": 6, "v": 3, "b": 6, "d": 1}
+        keys = [(key, dims[chr(gtsam.Symbol(key).chr())]) for key in f.keys()]  # noqa: SIM118
+        e0 = f.unwhitenedError(values)
+        columns = []
+        for key, dim in keys:
+            for d in range(dim):
+                step = gtsam.VectorValues()
+                for other, size in keys:
+                    z = np.zeros(size)
+                    if other == key:
+                        z[d] = 1e-6
+                    step.insert(other, z)
+                columns.append((f.unwhitenedError(values.retract(step)) - e0) / 1e-6)
+        numerical = np.array(columns).T
+        scale = np.abs(numerical).max()
+        assert scale > 1.0  # not all zero
+        # measured 1e-8 of the largest entry (the differences' own error)
+        assert np.abs(A - numerical).max() < 1e-6 * scale
 
 
 def test_td_recovered_from_vision_poses_and_the_imu():
-    """Five keyframes placed with td = 0 whose vision poses (tight priors on C(k),
-    as a well-observed window gives) are the true poses 15 ms later: the graph
-    recovers td = +15 ms within 5 us (measured 1 us) from a 20 ms prior on 0."""
+    """Six keyframes placed with td = 0 and joined by exact IMU factors over the
+    placement times, whose vision poses (priors on X(k), 1 mrad / 1 mm, as a
+    well-observed window gives) are the true poses 15 ms later: the graph recovers
+    td = +15 ms within 0.1 ms (measured 0.04) from a 20 ms prior on 0 (the poses
+    15 ms apart differ by up to 36 mm or mrad), and the states at the placement
+    times."""
     sc = _scenario()
-    imu = _imu(sc, np.arange(0.0, 3.0, 1 / 48.53))
+    imu = _imu(sc, np.arange(0.0, 3.0, 0.001))
+    params = _params()
+    bias = gtsam.imuBias.ConstantBias()
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
     graph.add(td_prior(0.0, 0.02))
     values.insert(TD_KEY, td_value(0.0))
-    bias = gtsam.imuBias.ConstantBias()
-    for k, t in enumerate([0.5, 0.9, 1.3, 1.7, 2.1]):
-        T = sc.pose(t).matrix()
-        v = sc.velocity_n(t)
-        motion = body_motion(imu, t, bias, T, GRAVITY)
-        graph.add(time_shift_factor(k, motion, 0.0, 1e-4))
-        for key, value, prior in (
-            (X(k), sc.pose(t), gtsam.PriorFactorPose3),
-            (C(k), sc.pose(t + 0.015), gtsam.PriorFactorPose3),
-        ):
-            graph.add(prior(key, value, gtsam.noiseModel.Isotropic.Sigma(6, 1e-3)))
-            values.insert(key, sc.pose(t))
-        graph.add(
-            gtsam.PriorFactorVector(V(k), v, gtsam.noiseModel.Isotropic.Sigma(3, 0.01))
+    graph.add(
+        gtsam.PriorFactorConstantBias(
+            B(0), bias, gtsam.noiseModel.Isotropic.Sigma(6, 1e-3)
         )
-        values.insert(V(k), v)
+    )
+    values.insert(B(0), bias)
+    times = [0.5, 0.8, 1.1, 1.4, 1.7, 2.0]
+    placements = {}
+    for k, t in enumerate(times):
+        T = sc.pose(t).matrix()
+        placements[k] = Placement(0.0, body_motion(imu, t, bias, T, GRAVITY))
+        image_pose = sc.pose(t + 0.015)
+        graph.add(
+            gtsam.PriorFactorPose3(
+                X(k),
+                image_pose,
+                gtsam.noiseModel.Diagonal.Sigmas([1e-3] * 3 + [1e-3] * 3),
+            )
+        )
+        values.insert(X(k), sc.pose(t))
+        values.insert(V(k), sc.velocity_n(t))
+        if k:
+            values.insert(B(k), bias)
+            pim = preintegrate(params, imu, times[k - 1], t, bias, combined=True)
+            inner = gtsam.CombinedImuFactor(
+                X(k - 1), V(k - 1), X(k), V(k), B(k - 1), B(k), pim
+            )
+            graph.add(offset_imu_factor(inner, placements))
     result = gtsam.LevenbergMarquardtOptimizer(graph, values).optimize()
-    assert abs(td_of(result) - 0.015) < 5e-6, td_of(result)
+    assert abs(td_of(result) - 0.015) < 1e-4, td_of(result)
+    # the states at the placement times are the true ones there
+    for k, t in enumerate(times):
+        T, _ = imu_state(
+            result.atPose3(X(k)).matrix(),
+            result.atVector(V(k)),
+            placements[k],
+            td_of(result),
+        )
+        err = gtsam.Pose3.Logmap(sc.pose(t).between(gtsam.Pose3(T)))
+        assert np.abs(err).max() < 5e-4, (k, err)  # measured 1.7e-4

@@ -132,7 +132,7 @@ class Estimator:
         self.healthy: State | None = None  # last keyframe state that passed the checks
         self.last_t: float | None = None  # newest frame fed to the smoother
         self.prev_obs: KeyframeObservations | None = None
-        self.timing = CameraTiming(conf.timing, seq.cameras[0])
+        self.timing = CameraTiming(conf.timing, seq.cameras[0], len(seq.cameras))
         self.kf_td: list[float] = []
         self.use_stereo = (
             len(seq.cameras) > 1
@@ -320,7 +320,7 @@ class Estimator:
             self.seq.cameras,
             init,
             (self.timing.td, self.conf.timing.td_sigma_s)
-            if self.conf.timing.estimate_td
+            if self.timing.estimate
             else None,
         )
         self.health = HealthMonitor(self.conf.recovery, init.t, self.lag)
@@ -386,7 +386,7 @@ class Estimator:
                 return
             self.healthy = state
             self.last, self.prev_obs = (t, state), obs
-            if self.conf.timing.estimate_td:
+            if self.timing.estimate:
                 self.timing.follow(self.smoother.td)
             self.kf_td.append(self.timing.td)  # the estimate at this keyframe
             self.kf_t.append(t)

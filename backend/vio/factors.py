@@ -107,12 +107,11 @@ def projection_factor(
     noise: gtsam.noiseModel.Base,
     K: gtsam.Cal3_S2,
     body_from_cam: gtsam.Pose3,
-    pose=X,
 ) -> gtsam.GenericProjectionFactorCal3_S2:
     """Undistorted pixel of landmark j seen from keyframe i's camera at
-    body_from_cam; the body pose is pose(i) (X(i), or C(i) when td is a state)."""
+    body_from_cam."""
     return gtsam.GenericProjectionFactorCal3_S2(
-        pixel, noise, pose(i), L(j), K, body_from_cam
+        pixel, noise, X(i), L(j), K, body_from_cam
     )
 
 

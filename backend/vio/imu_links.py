@@ -10,6 +10,7 @@ which preintegration the link consumes (`preintegration.preintegrate(combined=)`
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 
 import gtsam
 import numpy as np
@@ -38,6 +39,9 @@ class ImuLink(ABC):
     def __init__(self, random_walk: np.ndarray):
         self.random_walk = random_walk  # (6,) accel then gyro, per sqrt(s)
         self.bias_of: dict[int, int] = {}  # keyframe -> index of its bias key
+        # applied to each IMU factor of keyframes (i, j), e.g. for td as a state
+        self.wrap: Callable[[gtsam.NonlinearFactor, int, int], gtsam.NonlinearFactor]
+        self.wrap = lambda factor, i, j: factor
 
     def start(self, k: int) -> None:
         """Keyframe k opens a window (its bias key B(k) gets a prior elsewhere)."""
@@ -71,7 +75,7 @@ class CombinedRandomWalk(ImuLink):
 
     def link(self, k, t, t_of_key, pim, bias, graph, values, stamps) -> None:
         self._new_key(k, t, bias, values, stamps)
-        graph.add(factors.combined_imu_factor(k - 1, k, pim))
+        graph.add(self.wrap(factors.combined_imu_factor(k - 1, k, pim), k - 1, k))
 
 
 class RandomWalkBetween(ImuLink):
@@ -81,7 +85,7 @@ class RandomWalkBetween(ImuLink):
     def link(self, k, t, t_of_key, pim, bias, graph, values, stamps) -> None:
         prev = self.bias_of[k - 1]
         self._new_key(k, t, bias, values, stamps)
-        graph.add(factors.imu_factor(k - 1, k, prev, pim))
+        graph.add(self.wrap(factors.imu_factor(k - 1, k, prev, pim), k - 1, k))
         span = t - t_of_key
         graph.add(factors.bias_between(prev, k, self.random_walk * np.sqrt(span)))
 
@@ -99,7 +103,7 @@ class ConstantPerSegment(RandomWalkBetween):
         if t - t_of_key < self.segment_s:  # same segment: share B(prev)
             self.bias_of[k] = prev
             stamps[B(prev)] = t  # still in use: not marginalized yet
-            graph.add(factors.imu_factor(k - 1, k, prev, pim))
+            graph.add(self.wrap(factors.imu_factor(k - 1, k, prev, pim), k - 1, k))
             return
         super().link(k, t, t_of_key, pim, bias, graph, values, stamps)
 

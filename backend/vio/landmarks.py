@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import L, X
+from gtsam.symbol_shorthand import L
 
 from frontend.tracking.stereo import StereoRig, triangulate
 from frontend.types import CameraCalibration
@@ -87,10 +87,8 @@ class Landmarks:
         cameras: tuple[CameraCalibration, ...],
         pose_of: Callable[[int], np.ndarray],
         time_of: Callable[[int], float],
-        pose_key: Callable[[int], int] = X,
     ):
         self.conf, self.cams = conf, cameras
-        self.pose_key = pose_key  # the key vision factors act on
         self.pose_of, self.time_of = pose_of, time_of
         self.K = [factors.calibration(c) for c in cameras]
         self.body_from_cam = [to_pose3(c.body_from_cam) for c in cameras]
@@ -182,7 +180,6 @@ class Landmarks:
                 self.noise,
                 self.K[cam],
                 self.body_from_cam[cam],
-                self.pose_key,
             )
         )
         self.num_factors += 1

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, C, V, X
+from gtsam.symbol_shorthand import B, V, X
 
 from frontend.config import StrEnum
 from frontend.types import CameraCalibration, ImuSamples
@@ -86,10 +86,6 @@ class SmootherConfig:
     viewer's ellipsoids; `mobivio run --view` turns it on): the fixed-lag window's
     marginal, in batch mode too (not the batch solve's). Costs 0.5-0.7x of an iSAM2
     update per keyframe (`covariance.py`), hence off by default."""
-    time_shift_sigma: float = 1e-4
-    """With td as a state: sigma of the factor that ties a keyframe's image-time
-    pose to its IMU-time pose (rad, m; `time_offset.py`): a near-hard constraint,
-    its model error is of third order in the offset."""
     reset_rotation_sigma_rad: float = 0.01
     """After an indeterminate update the window restarts from the predicted state
     with these priors: rotation, rad..."""
@@ -147,23 +143,24 @@ class VioSmoother:
         self.conf, self.zupt, self.lag_s = conf, zupt, lag_s
         self.td_prior = td_prior
         self.td = td_prior[0] if td_prior is not None else 0.0  # latest estimate, s
-        self.td_placed: dict[int, float] = {}  # keyframe -> td it was placed with
-        self.cam_poses: dict[int, np.ndarray] = {}  # keyframe -> C(k) estimate
+        self.placements: dict[int, time_offset.Placement] = {}
+        # keyframe -> (pose, velocity) at its images' time, what X(k), V(k) hold
+        self.image_states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.params, self.imu = params, imu
         self.stats = SmootherStats()
         self.times: list[float] = []
         self.estimates: dict[int, State] = {}
         self.covariances: dict[int, np.ndarray] = {}  # last read, see covariance()
         self.landmarks = Landmarks(
-            vision,
-            cameras,
-            self._camera_pose,
-            self.times.__getitem__,
-            X if td_prior is None else C,
+            vision, cameras, self._camera_pose, self.times.__getitem__
         )
         self.link = imu_link(
             conf.bias_model, conf.imu_factor, params, conf.bias_segment_s or lag_s
         )
+        if td_prior is not None:
+            self.link.wrap = lambda factor, i, j: time_offset.offset_imu_factor(
+                factor, {i: self.placements[i], j: self.placements[j]}
+            )
         self.full_graph = gtsam.NonlinearFactorGraph()
         self.full_values = gtsam.Values()
         self.keep_full = conf.mode is SmootherMode.BATCH or conf.also_batch
@@ -179,11 +176,11 @@ class VioSmoother:
     # --- window management ---------------------------------------------------------
 
     def _camera_pose(self, k: int) -> np.ndarray:
-        """Keyframe k's body pose at its images' time (C(k); X(k) without td)."""
-        pose = self.cam_poses.get(k)
-        return self.estimates[k][0] if pose is None else pose
+        """Keyframe k's body pose at its images' time (what X(k) holds)."""
+        state = self.image_states.get(k)
+        return self.estimates[k][0] if state is None else state[0]
 
-    def _time_shift(
+    def _place(
         self,
         k: int,
         t: float,
@@ -191,35 +188,27 @@ class VioSmoother:
         v: np.ndarray,
         bias: gtsam.imuBias.ConstantBias,
         td_placed: float,
-        graph: gtsam.NonlinearFactorGraph,
-        values: gtsam.Values,
-        stamps: dict[int, float],
-    ) -> None:
-        """C(k) and its factor to X(k), V(k) and td (`time_offset.py`)."""
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """With td a state: keyframe k's placement, and its state at the images'
+        time from (T, v) at the placement time t."""
+        if self.td_prior is None:
+            return T, v
         motion = time_offset.body_motion(
             self.imu, t, bias, T, np.asarray(self.params.n_gravity)
         )
-        self.td_placed[k] = td_placed
-        pose = time_offset.shifted_pose(T, v, motion, self.td - td_placed)
-        self.cam_poses[k] = pose
-        values.insert(C(k), to_pose3(pose))
-        graph.add(
-            time_offset.time_shift_factor(
-                k, motion, td_placed, self.conf.time_shift_sigma
-            )
-        )
-        stamps[C(k)] = t
-        stamps[time_offset.TD_KEY] = t  # shared by the window: never marginalized
+        self.placements[k] = time_offset.Placement(td_placed, motion)
+        T_img, v_img = time_offset.image_state(T, v, self.placements[k], self.td)
+        self.image_states[k] = (T_img, v_img)
+        return T_img, v_img
 
     def _add_td(
-        self,
-        graph: gtsam.NonlinearFactorGraph,
-        values: gtsam.Values,
-        td: float,
-        sigma: float,
+        self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps, t
     ) -> None:
-        graph.add(time_offset.td_prior(td, sigma))
-        values.insert(time_offset.TD_KEY, time_offset.td_value(td))
+        """td's value and prior (the latest estimate after a restart)."""
+        assert self.td_prior is not None
+        graph.add(time_offset.td_prior(self.td, self.td_prior[1]))
+        values.insert(time_offset.TD_KEY, time_offset.td_value(self.td))
+        stamps[time_offset.TD_KEY] = t
 
     def _new_smoother(self) -> None:
         p = gtsam.ISAM2Params()
@@ -295,9 +284,8 @@ class VioSmoother:
         vals.insert(B(k), bias)
         self.link.start(k)
         stamps = {X(k): t, V(k): t, B(k): t}
-        if self.td_prior is not None:  # td restarts from its estimate
-            self._add_td(g, vals, self.td, self.td_prior[1])
-            self._time_shift(k, t, T, v, bias, self.td_placed[k], g, vals, stamps)
+        if self.td_prior is not None:
+            self._add_td(g, vals, stamps, t)
         self.smoother.update(g, vals, stamps)
         if self.keep_full:  # the batch problem restarts here too
             self.full_graph.push_back(g)
@@ -339,8 +327,9 @@ class VioSmoother:
             self.link.start(0)
             values.insert(B(0), bias)
             stamps[B(0)] = t
+            self._place(0, t, T_pred, v_pred, bias, td_placed)
             if self.td_prior is not None:
-                self._add_td(graph, values, *self.td_prior)
+                self._add_td(graph, values, stamps, t)
         else:
             T_prev, v_prev, bias = self.estimates[k - 1]
             t_prev = self.times[k - 1]
@@ -365,23 +354,24 @@ class VioSmoother:
             )
             nav = pim.predict(gtsam.NavState(to_pose3(T_prev), v_prev), bias)
             T_pred, v_pred = nav.pose().matrix(), nav.velocity()
+            T_img, v_img = self._place(k, t, T_pred, v_pred, bias, td_placed)
             t_of_key = self.times[self.link.bias_of[k - 1]]
             self.link.link(k, t, t_of_key, pim, bias, graph, values, stamps)
             if still and self.zupt.enabled:
                 for f in factors.zero_motion(k - 1, k, self.zupt.sigma_velocity, 1e-3):
                     graph.add(f)
                 self.stats.zupt_keyframes += 1
-        values.insert(X(k), to_pose3(T_pred))
-        values.insert(V(k), v_pred)
+        if k == 0:
+            T_img, v_img = T_pred, v_pred
+        values.insert(X(k), to_pose3(T_img))
+        values.insert(V(k), v_img)
         stamps.update({X(k): t, V(k): t})
-        self.estimates[k] = (T_pred, v_pred, bias)  # provisional, for triangulation
         if self.td_prior is not None:
-            self._time_shift(
-                k, t, T_pred, v_pred, bias, td_placed, graph, values, stamps
-            )
+            stamps[time_offset.TD_KEY] = t  # shared by the window: never marginalized
+        self.estimates[k] = (T_pred, v_pred, bias)  # provisional, for triangulation
         oldest_t = t - 0.8 * self.lag_s  # keyframes older may leave the window now
         counts = self.landmarks.observe(
-            k, t, T_pred, obs, oldest_t, self._gate_px, graph, values, stamps
+            k, t, T_img, obs, oldest_t, self._gate_px, graph, values, stamps
         )
         self.stats.num_vision_factors += counts.factors
         self.stats.num_landmarks = self.landmarks.num_created
@@ -407,19 +397,22 @@ class VioSmoother:
         est = self.smoother.calculateEstimate()
         # states still in the window get their smoothed values; a marginalized state
         # keeps the last one it had (the fixed-lag smoother's output for that time)
-        kk = k
-        while kk >= 0 and est.exists(X(kk)):
-            self.estimates[kk] = (
-                est.atPose3(X(kk)).matrix(),
-                est.atVector(V(kk)),
-                est.atConstantBias(B(self.link.bias_of[kk])),
-            )
-            if self.td_prior is not None:
-                self.cam_poses[kk] = est.atPose3(C(kk)).matrix()
-            kk -= 1
         if self.td_prior is not None:
             self.td = time_offset.td_of(est)
+        kk = k
+        while kk >= 0 and est.exists(X(kk)):
+            self.estimates[kk] = self._state_of(est, kk)
+            kk -= 1
         self.landmarks.refresh(est)
+
+    def _state_of(self, est: gtsam.Values, k: int) -> State:
+        """Keyframe k's state at its placement time from a solution (with td a
+        state, X(k), V(k) are at the images' time: `time_offset.imu_state`)."""
+        T, v = est.atPose3(X(k)).matrix(), est.atVector(V(k))
+        if self.td_prior is not None:
+            self.image_states[k] = (T, v)
+            T, v = time_offset.imu_state(T, v, self.placements[k], self.td)
+        return T, v, est.atConstantBias(B(self.link.bias_of[k]))
 
     def state(
         self, k: int
@@ -449,13 +442,13 @@ class VioSmoother:
             sym = gtsam.Symbol(key)
             c, i = chr(sym.chr()), sym.index()
             if c == "x" and i in self.estimates:
-                initial.insert(key, to_pose3(self.estimates[i][0]))
-            elif c == "c" and i in self.cam_poses:
-                initial.insert(key, to_pose3(self.cam_poses[i]))
-            elif c == "d":
-                initial.insert(key, time_offset.td_value(self.td))
+                initial.insert(key, to_pose3(self._camera_pose(i)))
+            elif c == "v" and i in self.image_states:
+                initial.insert(key, self.image_states[i][1])
             elif c == "v" and i in self.estimates:
                 initial.insert(key, self.estimates[i][1])
+            elif c == "d":
+                initial.insert(key, time_offset.td_value(self.td))
             elif c == "b" and i in self.estimates:
                 initial.insert(key, self.estimates[i][2])
             elif c == "l" and i in self.landmarks.points:
@@ -464,7 +457,7 @@ class VioSmoother:
                 initial.insert(
                     key,
                     self.full_values.atPose3(key)
-                    if c in "xc"
+                    if c == "x"
                     else self.full_values.atVector(key)
                     if c == "v"
                     else self.full_values.atConstantBias(key)
@@ -476,15 +469,11 @@ class VioSmoother:
         result = gtsam.LevenbergMarquardtOptimizer(
             self.full_graph, initial, params
         ).optimize()
+        if self.td_prior is not None:
+            self.td = time_offset.td_of(result)
         out = {}
         for k in range(len(self.times)):
             if result.exists(X(k)):
-                out[k] = (
-                    result.atPose3(X(k)).matrix(),
-                    result.atVector(V(k)),
-                    result.atConstantBias(B(self.link.bias_of[k])),
-                )
+                out[k] = self._state_of(result, k)
         self.landmarks.take_batch(result)
-        if self.td_prior is not None:
-            self.td = time_offset.td_of(result)
         return out

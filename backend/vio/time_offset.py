@@ -1,31 +1,33 @@
 """The camera-IMU clock offset td as a state of the smoother (`timing.estimate_td`).
 
 A keyframe stamped t_cam is placed at t_p = t_cam + td_p in the IMU clock, td_p the
-estimate when it arrived; its IMU state X(k), V(k) lives at t_p. Its images were
-taken at t_cam + td, td the true offset, so its vision factors act on a second pose
-C(k), the body at t_p + delta with delta = td - td_p. One factor per keyframe ties
-the two through the body's motion over delta, from the IMU at t_p:
+estimate when it arrived, and its IMU factors are preintegrated from and to the
+placement times. Its images were taken at t_cam + td, td the true offset, and its
+states X(k), V(k) are the body's at that time: the vision factors act on them
+unchanged. Each IMU factor is evaluated at its keyframes' states moved back to the
+placement times, by the body's motion over d = td_p - td from the IMU at t_p
+(`offset_imu_factor`):
 
-    C(k) = X(k) * S(delta),  S = (Exp(phi), u),
-    phi = w delta + a_w delta^2 / 2        (gyro rate w and its rate of change a_w,
-                                            body frame, bias removed)
-    u   = R^T v delta + a_b delta^2 / 2    (v the velocity state, a_b = accel - bias
-                                            + R^T g: body-frame acceleration)
+    X_p = X(k) * S(d),  S = (Exp(phi), u),    V_p = V(k) + R a_b d
+    phi = w d + a_w d^2 / 2     (gyro rate w and its rate of change a_w, body
+                                 frame, bias removed)
+    u   = R^T v d + a_b d^2 / 2 (v the velocity, a_b = accel - bias + R^T g: the
+                                 body-frame acceleration)
 
 and td is one variable D(0) (milliseconds, so that iSAM2's relinearization threshold
-means 0.05 ms) that every keyframe of the window shares, with a prior from the
-config or the calibration (Kalibr's `timeshift_cam_imu`). This is the pose-shift
-form of the feature-velocity model of VINS-Mono (Qin & Shen, "Online temporal
-calibration for monocular visual-inertial systems", 2018): instead of moving each
-observation by its image velocity times td, the camera pose is moved by the body's
-velocity times td, which costs one factor per keyframe instead of one per
-observation. td is seen wherever the body moves: the vision poses then differ from
-the IMU poses by ~ (w, v) x delta.
+means 0.05 ms) shared by the window, with a prior from the config or the
+calibration (Kalibr's `timeshift_cam_imu`). This is the feature-velocity model of
+VINS-Mono (Qin & Shen, "Online temporal calibration for monocular visual-inertial
+systems", 2018) moved from the observations to the states: each observation moved
+by its image velocity times td becomes the state moved by the body's motion times
+td, one factor per keyframe interval instead of one per observation, and td costs
+the window one dimension. td is seen wherever the body moves: the vision poses then
+differ from the IMU's by ~ (w, v) x (td - td_p). Outputs are the states at the
+placement times (`imu_state`), so each stays at its frame's time.
 
-Approximations: second order in delta (the third-order rotation term, ~ jerk x
-delta^3 / 6, is below 1e-5 rad at 20 ms); a_b's gravity term is taken at the
-predicted rotation and the Jacobians drop the second-order terms (the residual is
-exact to second order, so the solution does not depend on them).
+Approximations: second order in d (the third-order rotation term, ~ jerk x d^3 / 6,
+is below 1e-5 rad at 20 ms); a_b's gravity term is taken at the rotation of the
+keyframe's prediction, and the rates at the bias of its creation.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import C, D, V, X
+from gtsam.symbol_shorthand import D, V, X
 
 from frontend.types import ImuSamples
 
@@ -96,47 +98,105 @@ def _skew(w: np.ndarray) -> np.ndarray:
     return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
 
 
-def time_shift_factor(
-    k: int, motion: BodyMotion, td_placed_s: float, sigma: float
+@dataclass(frozen=True)
+class Placement:
+    """Where a keyframe's IMU factors take its state: the td it was placed with and
+    the body's motion there."""
+
+    td_s: float
+    motion: BodyMotion
+
+
+def imu_state(
+    world_from_body: np.ndarray, v: np.ndarray, placement: Placement, td_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The state at the placement time from the state at the images' time (td)."""
+    d = placement.td_s - td_s
+    T = shifted_pose(world_from_body, v, placement.motion, d)
+    return T, v + world_from_body[:3, :3] @ placement.motion.accel * d
+
+
+def image_state(
+    world_from_body: np.ndarray, v: np.ndarray, placement: Placement, td_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of `imu_state` (to first order in the velocity: a guess)."""
+    d = td_s - placement.td_s
+    T = shifted_pose(world_from_body, v, placement.motion, d)
+    return T, v + world_from_body[:3, :3] @ placement.motion.accel * d
+
+
+_DIMS = {"x": 6, "v": 3, "b": 6}
+
+
+def offset_imu_factor(
+    inner: gtsam.NonlinearFactor, placements: dict[int, Placement]
 ) -> gtsam.CustomFactor:
-    """C(k) = X(k) S(td - td_placed), with V(k) and td = D(0); residual
-    Log(S^-1 X^-1 C) (rotation rad, translation m), isotropic sigma."""
-    placed_ms = td_placed_s / MS
+    """The IMU factor `inner` (on X(i), V(i), X(j), V(j) and bias keys, its states
+    at the placement times) on the states at the images' times and td = D(0): the
+    module docstring. Its error is inner's whitened error (unit noise here)."""
+    keys = list(inner.keys())
+    symbols = [gtsam.Symbol(key) for key in keys]
+    chars = [chr(s.chr()) for s in symbols]
+    offsets = np.cumsum([0] + [_DIMS[c] for c in chars])
+    rows = int(inner.dim())
+    where = {
+        (c, s.index()): n for n, (c, s) in enumerate(zip(chars, symbols, strict=True))
+    }
 
     def error(this, values: gtsam.Values, H) -> np.ndarray:
-        Cp = values.atPose3(C(k))
-        Xp = values.atPose3(X(k))
-        v = values.atVector(V(k))
         td_ms = values.atVector(TD_KEY)[0]
-        delta = (td_ms - placed_ms) * MS
-        R = Xp.rotation().matrix()
-        phi, u = shift(motion, R, v, delta)
-        Rphi = gtsam.Rot3.Expmap(phi)
-        S = gtsam.Pose3(Rphi, u)
-        Dp = Xp.between(Cp)
-        A = S.between(Dp)
-        e = gtsam.Pose3.Logmap(A)
+        moved = gtsam.Values()
+        ends = {}  # keyframe -> (R, v, d, phi, Rphi, S)
+        for sym, c, key in zip(symbols, chars, keys, strict=True):
+            if c == "b":
+                moved.insert(key, values.atConstantBias(key))
+                continue
+            k = sym.index()
+            if k not in ends:
+                X_k = values.atPose3(X(k))
+                v = values.atVector(V(k))
+                place = placements[k]
+                d = place.td_s - td_ms * MS
+                R = X_k.rotation().matrix()
+                phi, u = shift(place.motion, R, v, d)
+                Rphi = gtsam.Rot3.Expmap(phi)
+                S = gtsam.Pose3(Rphi, u)
+                ends[k] = (X_k, R, v, d, phi, Rphi, S)
+            X_k, R, v, d, phi, Rphi, S = ends[k]
+            if c == "x":
+                moved.insert(key, X_k * S)
+            else:
+                moved.insert(key, v + R @ placements[k].motion.accel * d)
+        A, b = inner.linearize(moved).jacobian()
         if H is not None:
-            Jinv = gtsam.Pose3.LogmapDerivative(A)
-            # A's right perturbation from S's: -Ad(A^-1); S's from (phi, u)
-            M = np.zeros((6, 6))
-            M[:3, :3] = gtsam.Rot3.ExpmapDerivative(phi)
-            M[3:, 3:] = Rphi.matrix().T
-            Hq = -Jinv @ A.inverse().AdjointMap() @ M  # d e / d (phi, u)
-            Hx = -Jinv @ Dp.inverse().AdjointMap()
-            Hx[:, :3] += Hq[:, 3:] @ _skew(R.T @ v * delta)  # u through R^T
-            dphi = motion.omega + motion.omega_rate * delta
-            du = R.T @ v + motion.accel * delta
-            H[0] = Jinv
-            H[1] = Hx
-            H[2] = Hq[:, 3:] @ R.T * delta
-            H[3] = (Hq @ np.concatenate([dphi, du]) * MS).reshape(6, 1)
-        return e
+            blocks = [A[:, offsets[n] : offsets[n + 1]] for n in range(len(keys))]
+            out = list(blocks)
+            H_td = np.zeros((rows, 1))
+            for k, (_, R, v, d, phi, Rphi, S) in ends.items():
+                motion = placements[k].motion
+                nx, nv = where[("x", k)], where[("v", k)]
+                A_P, A_v = blocks[nx], blocks[nv]
+                M = np.zeros((6, 6))
+                M[:3, :3] = gtsam.Rot3.ExpmapDerivative(phi)
+                M[3:, 3:] = Rphi.matrix().T
+                AM = A_P @ M
+                H_x = A_P @ S.inverse().AdjointMap()
+                H_x[:, :3] += AM[:, 3:] @ _skew(R.T @ v * d)  # u through R^T
+                H_x[:, :3] -= A_v @ R @ _skew(motion.accel) * d  # R a_b d
+                out[nx] = H_x
+                out[nv] = A_v + AM[:, 3:] @ R.T * d
+                # d(d)/d(td) = -MS
+                dq = np.concatenate(
+                    [motion.omega + motion.omega_rate * d, R.T @ v + motion.accel * d]
+                )
+                H_td -= (AM @ dq + A_v @ (R @ motion.accel))[:, None] * MS
+            for n, block in enumerate(out):
+                H[n] = block
+            H[len(keys)] = H_td
+        return -b
 
     return gtsam.CustomFactor(
-        gtsam.noiseModel.Isotropic.Sigma(6, sigma),
-        [C(k), X(k), V(k), TD_KEY],
-        error,
+        gtsam.noiseModel.Unit.Create(rows), [*keys, TD_KEY], error
     )
 
 

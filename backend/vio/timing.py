@@ -28,8 +28,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from frontend.config import StrEnum
 from frontend.tracking.tracker import FrameResult
 from frontend.types import CameraCalibration
+
+
+class TdEstimation(StrEnum):
+    AUTO = "auto"
+    ON = "on"
+    OFF = "off"
+
+    @classmethod
+    def _missing_(cls, value: object) -> TdEstimation | None:
+        if value is True:  # YAML's true / false
+            return cls.ON
+        if value is False:
+            return cls.OFF
+        return None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -40,9 +55,12 @@ class TimingConfig:
     readout_s: float = 0.0
     """Rolling-shutter readout time of cam0, first row to last, seconds (0: global
     shutter)."""
-    estimate_td: bool = False
-    """Estimate td online as a state of the smoother (`time_offset.py`), from the
-    prior td_s."""
+    estimate_td: TdEstimation = TdEstimation.AUTO
+    """Estimate td online as a state of the smoother (`time_offset.py`) from the
+    prior td_s: on, off, or auto: on with one camera (phones and tablets, whose
+    cameras and IMUs do not share a clock), off with a stereo rig (hardware
+    synchronized, as EuRoC's; it costs the smoother 10-50 % there, docs/results.md).
+    true / false mean on / off."""
     td_sigma_s: float = 0.02
     """Standard deviation of the td prior, s."""
     td_max_offset_s: float = 0.1
@@ -53,8 +71,11 @@ class CameraTiming:
     """Shifts frame times by td (the config's, or the smoother's estimate with
     estimate_td) and corrects rolling shutter."""
 
-    def __init__(self, conf: TimingConfig, cam: CameraCalibration):
+    def __init__(self, conf: TimingConfig, cam: CameraCalibration, num_cameras: int):
         self.conf, self.cam = conf, cam
+        self.estimate = conf.estimate_td is TdEstimation.ON or (
+            conf.estimate_td is TdEstimation.AUTO and num_cameras == 1
+        )
         self.td = conf.td_s
         self.prev: tuple[float, np.ndarray, np.ndarray] | None = None
         self.velocity: dict[int, np.ndarray] = {}
@@ -62,7 +83,7 @@ class CameraTiming:
 
     @property
     def active(self) -> bool:
-        return self.conf.readout_s > 0 or self.td != 0 or self.conf.estimate_td
+        return self.conf.readout_s > 0 or self.td != 0 or self.estimate
 
     def follow(self, td: float) -> None:
         """The smoother's estimate, for the frames to come."""
@@ -79,7 +100,7 @@ class CameraTiming:
     def apply(self, frame: FrameResult) -> FrameResult:
         """The frame at IMU time t + td, its observations rolling-shutter corrected."""
         t = frame.timestamp
-        if self.conf.estimate_td:
+        if self.estimate:
             self.placed[frame.index] = self.td
         vel = np.zeros_like(frame.xy)
         if self.prev is not None and len(frame.ids):
