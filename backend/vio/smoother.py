@@ -286,7 +286,7 @@ class VioSmoother:
         stamps = {X(k): t, V(k): t, B(k): t}
         if self.td_prior is not None:
             self._add_td(g, vals, stamps, t)
-        self.smoother.update(g, vals, stamps)
+        self.smoother.update(g, vals, stamps)  # type: ignore[arg-type]
         if self.keep_full:  # the batch problem restarts here too
             self.full_graph.push_back(g)
             self.full_values.insert(vals)
