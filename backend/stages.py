@@ -66,16 +66,25 @@ def resolve_noise(conf: PipelineConfig, seq: Sequence) -> ImuNoiseModel:
 def resolve_timing(conf: PipelineConfig, seq: Sequence) -> PipelineConfig:
     """The camera-IMU offset prior: `timing.td_s` when set (non-zero), else the one
     the sequence states (Kalibr's `timeshift_cam_imu`, same sign: t_imu = t_cam +
-    td). The run's saved config holds the value used."""
+    td); the rolling-shutter readout: `timing.readout_s` when set (0: global
+    shutter), else the sequence's `rolling_shutter_readout_s`. The run's saved
+    config holds the values used."""
     import dataclasses
 
-    if seq.td_s is None or conf.timing.td_s != 0.0 or seq.td_s == 0.0:
-        return conf
-    logger.info(
-        "%s: camera-IMU offset td = %.6f s (from the sequence)", seq.root, seq.td_s
-    )
-    timing = dataclasses.replace(conf.timing, td_s=seq.td_s)
-    return dataclasses.replace(conf, timing=timing)
+    timing = conf.timing
+    if seq.td_s and timing.td_s == 0.0:
+        logger.info(
+            "%s: camera-IMU offset td = %.6f s (from the sequence)", seq.root, seq.td_s
+        )
+        timing = dataclasses.replace(timing, td_s=seq.td_s)
+    if seq.readout_s and timing.readout_s is None:
+        logger.info(
+            "%s: rolling-shutter readout %.4f s (from the sequence)",
+            seq.root,
+            seq.readout_s,
+        )
+        timing = dataclasses.replace(timing, readout_s=seq.readout_s)
+    return conf if timing is conf.timing else dataclasses.replace(conf, timing=timing)
 
 
 # --- simulate -> sequence folder -----------------------------------------------------

@@ -305,6 +305,10 @@ class Sequence:
     td_s: float | None = None
     """Camera-IMU clock offset the source states, t_imu = t_cam + td (Kalibr's
     `timeshift_cam_imu` of cam0), seconds; None when it states none."""
+    readout_s: float | None = None
+    """Rolling-shutter readout time of cam0 the source states (first row to last,
+    seconds; `rolling_shutter_readout_s` in its sensor.yaml); None when it states
+    none."""
 
     def __post_init__(self) -> None:
         if len(self.cameras) != len(self.images):

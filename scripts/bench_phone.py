@@ -2,11 +2,13 @@
 exposure, late stamps, intrinsics 0.4 % off) for several seeds, run with each
 compensation switched on in turn, to show what each part buys.
 
-Variants (each states every switch, so the table does not change with the code's
-defaults): `off` (td 0 and not estimated, no readout, raw tracking images), `td`
-(td estimated online from a prior of 0), `td_readout` (and the readout the simulator
-used, as a calibration would give it), `known` (the readout and td given, not
-estimated), `all` (`td_readout` plus local z-score tracking images). Prints ATE
+Variants: `default` (no settings: the code's defaults with what the sequence
+states, e.g. its rolling-shutter readout), and the others stating every switch, so
+they do not change with the defaults: `off` (td 0 and not estimated, global-shutter
+model, raw tracking images), `td` (td estimated online from a prior of 0), `td_readout`
+(and the readout the simulator used, as the sequence's calibration states it),
+`known` (the readout and the true td given, not estimated), `all` (`td_readout` plus
+local z-score tracking images). Prints ATE
 (SE(3), % of path), segments, the start, the final td and the largest td error from
 5 s on.
 
@@ -28,13 +30,14 @@ from frontend.datasets import is_sequence
 
 RAW = ["frontend.photometric_sigma_px=0"]
 VARIANTS = {
-    "off": ["timing.estimate_td=false", *RAW],
-    "td": ["timing.estimate_td=true", *RAW],
-    "td_readout": ["__readout__", "timing.estimate_td=true", *RAW],
-    "known": ["__timing__", "timing.estimate_td=false", *RAW],
+    "default": [],
+    "off": ["timing.estimate_td=off", "timing.readout_s=0", *RAW],
+    "td": ["timing.estimate_td=on", "timing.readout_s=0", *RAW],
+    "td_readout": ["__readout__", "timing.estimate_td=on", *RAW],
+    "known": ["__timing__", "timing.estimate_td=off", *RAW],
     "all": [
         "__readout__",
-        "timing.estimate_td=true",
+        "timing.estimate_td=on",
         "frontend.photometric_sigma_px=3",
     ],
 }

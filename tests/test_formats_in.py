@@ -229,6 +229,32 @@ def test_sequence_td_becomes_the_timing_prior(tiny_seq):
     assert resolve_timing(conf, seq).timing.td_s == 0.003
 
 
+def test_sensor_yaml_readout_becomes_the_timing_readout(tiny_seq, tmp_path):
+    """cam0's `rolling_shutter_readout_s` (written by the simulator for a rolling
+    shutter) sets `timing.readout_s` unless the config sets one (0 included); a
+    value that is not a readout time is refused naming the file."""
+    import shutil
+
+    from backend.stages import pipeline_config, resolve_timing
+    from frontend.errors import InputError
+
+    seq_dir = tmp_path / "seq"
+    shutil.copytree(tiny_seq, seq_dir)
+    sensor = seq_dir / "mav0" / "cam0" / "sensor.yaml"
+    text = sensor.read_text()
+    sensor.write_text(text + "rolling_shutter_readout_s: 0.025\n")
+    seq = load_sequence(seq_dir)
+    assert seq.readout_s == 0.025
+    assert resolve_timing(pipeline_config(), seq).timing.readout_s == 0.025
+    conf = pipeline_config(overrides=["timing.readout_s=0.03"])
+    assert resolve_timing(conf, seq).timing.readout_s == 0.03
+    conf = pipeline_config(overrides=["timing.readout_s=0"])  # global shutter
+    assert resolve_timing(conf, seq).timing.readout_s == 0.0
+    sensor.write_text(text + "rolling_shutter_readout_s: 25\n")  # ms, not s
+    with pytest.raises(InputError, match="sensor.yaml: rolling_shutter_readout_s"):
+        load_sequence(seq_dir)
+
+
 # TUM-VI's dso/camchain.yaml as its 512_16 sequences ship it (resolution as is)
 TUMVI_CAMCHAIN = """cam0:
   T_cam_imu:

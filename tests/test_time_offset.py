@@ -10,13 +10,14 @@ from gtsam.symbol_shorthand import B, V, X
 
 from backend.vio.preintegration import preintegrate
 from backend.vio.time_offset import (
-    TD_KEY,
     BodyMotion,
     Placement,
     body_motion,
     imu_state,
     offset_imu_factor,
     shifted_pose,
+    td_between,
+    td_key,
     td_of,
     td_prior,
     td_value,
@@ -118,11 +119,12 @@ def test_offset_imu_factor_jacobians_match_numerical_differentiation():
                     0.1 * rng.normal(size=3), 0.01 * rng.normal(size=3)
                 ),
             )
-        values.insert(TD_KEY, np.array([-11.0]))  # ms
+        values.insert(td_key(2), np.array([-11.0]))  # ms
+        values.insert(td_key(3), np.array([-9.0]))
         A, _ = f.linearize(values).jacobian()
         dims = {"x": 6, "v": 3, "b": 6, "d": 1}
         keys = [(key, dims[chr(gtsam.Symbol(key).chr())]) for key in f.keys()]  # noqa: SIM118
-        e0 = f.unwhitenedError(values)
+        e0 = f.whitenedError(values)  # linearize whitens too
         columns = []
         for key, dim in keys:
             for d in range(dim):
@@ -132,7 +134,7 @@ def test_offset_imu_factor_jacobians_match_numerical_differentiation():
                     if other == key:
                         z[d] = 1e-6
                     step.insert(other, z)
-                columns.append((f.unwhitenedError(values.retract(step)) - e0) / 1e-6)
+                columns.append((f.whitenedError(values.retract(step)) - e0) / 1e-6)
         numerical = np.array(columns).T
         scale = np.abs(numerical).max()
         assert scale > 1.0  # not all zero
@@ -152,8 +154,7 @@ def test_td_recovered_from_vision_poses_and_the_imu():
     params = _params()
     bias = gtsam.imuBias.ConstantBias()
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    graph.add(td_prior(0.0, 0.02))
-    values.insert(TD_KEY, td_value(0.0))
+    graph.add(td_prior(0, 0.0, 0.02))
     graph.add(
         gtsam.PriorFactorConstantBias(
             B(0), bias, gtsam.noiseModel.Isotropic.Sigma(6, 1e-3)
@@ -175,7 +176,9 @@ def test_td_recovered_from_vision_poses_and_the_imu():
         )
         values.insert(X(k), sc.pose(t))
         values.insert(V(k), sc.velocity_n(t))
+        values.insert(td_key(k), td_value(0.0))
         if k:
+            graph.add(td_between(k - 1, k, 1e-5))
             values.insert(B(k), bias)
             pim = preintegrate(params, imu, times[k - 1], t, bias, combined=True)
             inner = gtsam.CombinedImuFactor(
@@ -183,14 +186,15 @@ def test_td_recovered_from_vision_poses_and_the_imu():
             )
             graph.add(offset_imu_factor(inner, placements))
     result = gtsam.LevenbergMarquardtOptimizer(graph, values).optimize()
-    assert abs(td_of(result) - 0.015) < 1e-4, td_of(result)
+    tds = [td_of(result, k) for k in range(len(times))]
+    assert np.abs(np.array(tds) - 0.015).max() < 1e-4, tds
     # the states at the placement times are the true ones there
     for k, t in enumerate(times):
         T, _ = imu_state(
             result.atPose3(X(k)).matrix(),
             result.atVector(V(k)),
             placements[k],
-            td_of(result),
+            tds[k],
         )
         err = gtsam.Pose3.Logmap(sc.pose(t).between(gtsam.Pose3(T)))
         assert np.abs(err).max() < 5e-4, (k, err)  # measured 1.7e-4

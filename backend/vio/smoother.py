@@ -86,6 +86,9 @@ class SmootherConfig:
     viewer's ellipsoids; `mobivio run --view` turns it on): the fixed-lag window's
     marginal, in batch mode too (not the batch solve's). Costs 0.5-0.7x of an iSAM2
     update per keyframe (`covariance.py`), hence off by default."""
+    td_random_walk_s: float = 5e-5
+    """With td a state (`timing.estimate_td`): its random walk between keyframes,
+    s per sqrt(s) (a clock that drifts by less than ~0.1 ms per second)."""
     reset_rotation_sigma_rad: float = 0.01
     """After an indeterminate update the window restarts from the predicted state
     with these priors: rotation, rad..."""
@@ -143,6 +146,7 @@ class VioSmoother:
         self.conf, self.zupt, self.lag_s = conf, zupt, lag_s
         self.td_prior = td_prior
         self.td = td_prior[0] if td_prior is not None else 0.0  # latest estimate, s
+        self.tds: dict[int, float] = {}  # keyframe -> its td estimate, s
         self.placements: dict[int, time_offset.Placement] = {}
         # keyframe -> (pose, velocity) at its images' time, what X(k), V(k) hold
         self.image_states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -202,13 +206,25 @@ class VioSmoother:
         return T_img, v_img
 
     def _add_td(
-        self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps, t
+        self,
+        k: int,
+        t: float,
+        graph: gtsam.NonlinearFactorGraph,
+        values: gtsam.Values,
+        stamps: dict[int, float],
+        prior: bool,
     ) -> None:
-        """td's value and prior (the latest estimate after a restart)."""
+        """Keyframe k's td state at the latest estimate: with its prior (a window's
+        first keyframe), else the random walk from k - 1."""
         assert self.td_prior is not None
-        graph.add(time_offset.td_prior(self.td, self.td_prior[1]))
-        values.insert(time_offset.TD_KEY, time_offset.td_value(self.td))
-        stamps[time_offset.TD_KEY] = t
+        if prior:
+            graph.add(time_offset.td_prior(k, self.td, self.td_prior[1]))
+        else:
+            sigma = self.conf.td_random_walk_s * np.sqrt(t - self.times[k - 1])
+            graph.add(time_offset.td_between(k - 1, k, sigma))
+        values.insert(time_offset.td_key(k), time_offset.td_value(self.td))
+        stamps[time_offset.td_key(k)] = t
+        self.tds[k] = self.td
 
     def _new_smoother(self) -> None:
         p = gtsam.ISAM2Params()
@@ -285,7 +301,7 @@ class VioSmoother:
         self.link.start(k)
         stamps = {X(k): t, V(k): t, B(k): t}
         if self.td_prior is not None:
-            self._add_td(g, vals, stamps, t)
+            self._add_td(k, t, g, vals, stamps, prior=True)
         self.smoother.update(g, vals, stamps)  # type: ignore[arg-type]
         if self.keep_full:  # the batch problem restarts here too
             self.full_graph.push_back(g)
@@ -328,8 +344,6 @@ class VioSmoother:
             values.insert(B(0), bias)
             stamps[B(0)] = t
             self._place(0, t, T_pred, v_pred, bias, td_placed)
-            if self.td_prior is not None:
-                self._add_td(graph, values, stamps, t)
         else:
             T_prev, v_prev, bias = self.estimates[k - 1]
             t_prev = self.times[k - 1]
@@ -367,7 +381,7 @@ class VioSmoother:
         values.insert(V(k), v_img)
         stamps.update({X(k): t, V(k): t})
         if self.td_prior is not None:
-            stamps[time_offset.TD_KEY] = t  # shared by the window: never marginalized
+            self._add_td(k, t, graph, values, stamps, prior=k == 0)
         self.estimates[k] = (T_pred, v_pred, bias)  # provisional, for triangulation
         oldest_t = t - 0.8 * self.lag_s  # keyframes older may leave the window now
         counts = self.landmarks.observe(
@@ -398,7 +412,7 @@ class VioSmoother:
         # states still in the window get their smoothed values; a marginalized state
         # keeps the last one it had (the fixed-lag smoother's output for that time)
         if self.td_prior is not None:
-            self.td = time_offset.td_of(est)
+            self.td = time_offset.td_of(est, k)
         kk = k
         while kk >= 0 and est.exists(X(kk)):
             self.estimates[kk] = self._state_of(est, kk)
@@ -411,7 +425,8 @@ class VioSmoother:
         T, v = est.atPose3(X(k)).matrix(), est.atVector(V(k))
         if self.td_prior is not None:
             self.image_states[k] = (T, v)
-            T, v = time_offset.imu_state(T, v, self.placements[k], self.td)
+            self.tds[k] = time_offset.td_of(est, k)
+            T, v = time_offset.imu_state(T, v, self.placements[k], self.tds[k])
         return T, v, est.atConstantBias(B(self.link.bias_of[k]))
 
     def state(
@@ -447,8 +462,8 @@ class VioSmoother:
                 initial.insert(key, self.image_states[i][1])
             elif c == "v" and i in self.estimates:
                 initial.insert(key, self.estimates[i][1])
-            elif c == "d":
-                initial.insert(key, time_offset.td_value(self.td))
+            elif c == "d" and i in self.tds:
+                initial.insert(key, time_offset.td_value(self.tds[i]))
             elif c == "b" and i in self.estimates:
                 initial.insert(key, self.estimates[i][2])
             elif c == "l" and i in self.landmarks.points:
@@ -462,6 +477,8 @@ class VioSmoother:
                     if c == "v"
                     else self.full_values.atConstantBias(key)
                     if c == "b"
+                    else self.full_values.atVector(key)
+                    if c == "d"
                     else self.full_values.atPoint3(key),
                 )
         params = gtsam.LevenbergMarquardtParams()
@@ -469,8 +486,6 @@ class VioSmoother:
         result = gtsam.LevenbergMarquardtOptimizer(
             self.full_graph, initial, params
         ).optimize()
-        if self.td_prior is not None:
-            self.td = time_offset.td_of(result)
         out = {}
         for k in range(len(self.times)):
             if result.exists(X(k)):

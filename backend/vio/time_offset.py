@@ -14,16 +14,20 @@ placement times, by the body's motion over d = td_p - td from the IMU at t_p
     u   = R^T v d + a_b d^2 / 2 (v the velocity, a_b = accel - bias + R^T g: the
                                  body-frame acceleration)
 
-and td is one variable D(0) (milliseconds, so that iSAM2's relinearization threshold
-means 0.05 ms) shared by the window, with a prior from the config or the
-calibration (Kalibr's `timeshift_cam_imu`). This is the feature-velocity model of
-VINS-Mono (Qin & Shen, "Online temporal calibration for monocular visual-inertial
-systems", 2018) moved from the observations to the states: each observation moved
-by its image velocity times td becomes the state moved by the body's motion times
-td, one factor per keyframe interval instead of one per observation, and td costs
-the window one dimension. td is seen wherever the body moves: the vision poses then
-differ from the IMU's by ~ (w, v) x (td - td_p). Outputs are the states at the
-placement times (`imu_state`), so each stays at its frame's time.
+and td is a state D(k) of each keyframe (milliseconds, so that iSAM2's
+relinearization threshold means 0.05 ms), a slow random walk from keyframe to
+keyframe (`td_between`: it allows a drifting clock) from a prior given by the config
+or the calibration (Kalibr's `timeshift_cam_imu`). One shared variable was tried
+first: it joins every keyframe of the window and cost the smoother 10-60 % more
+time per update; a chain like the bias's costs one dimension per keyframe.
+
+This is the feature-velocity model of VINS-Mono (Qin & Shen, "Online temporal
+calibration for monocular visual-inertial systems", 2018) moved from the
+observations to the states: each observation moved by its image velocity times td
+becomes the state moved by the body's motion times td, one factor per keyframe
+interval instead of one per observation. td is seen wherever the body moves: the
+vision poses then differ from the IMU's by ~ (w, v) x (td - td_p). Outputs are the
+states at the placement times (`imu_state`), so each stays at its frame's time.
 
 Approximations: second order in d (the third-order rotation term, ~ jerk x d^3 / 6,
 is below 1e-5 rad at 20 ms); a_b's gravity term is taken at the rotation of the
@@ -40,8 +44,8 @@ from gtsam.symbol_shorthand import D, V, X
 
 from frontend.types import ImuSamples
 
-TD_KEY = D(0)
-MS = 1e-3  # D(0) is in milliseconds
+td_key = D
+MS = 1e-3  # D(k) are in milliseconds
 
 
 @dataclass(frozen=True)
@@ -125,38 +129,43 @@ def image_state(
     return T, v + world_from_body[:3, :3] @ placement.motion.accel * d
 
 
-_DIMS = {"x": 6, "v": 3, "b": 6}
+_DIMS = {"x": 6, "v": 3, "b": 6}  # tangent dimensions by key letter
 
 
 def offset_imu_factor(
-    inner: gtsam.NonlinearFactor, placements: dict[int, Placement]
+    factor: gtsam.NonlinearFactor, placements: dict[int, Placement]
 ) -> gtsam.CustomFactor:
-    """The IMU factor `inner` (on X(i), V(i), X(j), V(j) and bias keys, its states
-    at the placement times) on the states at the images' times and td = D(0): the
-    module docstring. Its error is inner's whitened error (unit noise here)."""
+    """The IMU factor (a CombinedImuFactor or ImuFactor on X(i), V(i), X(j), V(j)
+    and bias keys, its states at the placement times) on the states at the images'
+    times and their td keys D(i), D(j): the module docstring. Same error and noise
+    model as the factor's."""
+    inner: gtsam.CombinedImuFactor | gtsam.ImuFactor = factor  # type: ignore[assignment]
     keys = list(inner.keys())
     symbols = [gtsam.Symbol(key) for key in keys]
     chars = [chr(s.chr()) for s in symbols]
-    offsets = np.cumsum([0] + [_DIMS[c] for c in chars])
+    ends_of = sorted(
+        {s.index() for s, c in zip(symbols, chars, strict=True) if c == "x"}
+    )
     rows = int(inner.dim())
     where = {
         (c, s.index()): n for n, (c, s) in enumerate(zip(chars, symbols, strict=True))
     }
+    # evaluateError fills these in place (the factor's own Jacobians)
+    blocks = [np.zeros((rows, _DIMS[c]), order="F") for c in chars]
 
     def error(this, values: gtsam.Values, H) -> np.ndarray:
-        td_ms = values.atVector(TD_KEY)[0]
-        moved = gtsam.Values()
         ends = {}  # keyframe -> (R, v, d, phi, Rphi, S)
+        args: list = []
         for sym, c, key in zip(symbols, chars, keys, strict=True):
             if c == "b":
-                moved.insert(key, values.atConstantBias(key))
+                args.append(values.atConstantBias(key))
                 continue
             k = sym.index()
             if k not in ends:
                 X_k = values.atPose3(X(k))
                 v = values.atVector(V(k))
                 place = placements[k]
-                d = place.td_s - td_ms * MS
+                d = place.td_s - values.atVector(td_key(k))[0] * MS
                 R = X_k.rotation().matrix()
                 phi, u = shift(place.motion, R, v, d)
                 Rphi = gtsam.Rot3.Expmap(phi)
@@ -164,45 +173,58 @@ def offset_imu_factor(
                 ends[k] = (X_k, R, v, d, phi, Rphi, S)
             X_k, R, v, d, phi, Rphi, S = ends[k]
             if c == "x":
-                moved.insert(key, X_k * S)
+                args.append(X_k * S)
             else:
-                moved.insert(key, v + R @ placements[k].motion.accel * d)
-        A, b = inner.linearize(moved).jacobian()
-        if H is not None:
-            blocks = [A[:, offsets[n] : offsets[n + 1]] for n in range(len(keys))]
-            out = list(blocks)
-            H_td = np.zeros((rows, 1))
-            for k, (_, R, v, d, phi, Rphi, S) in ends.items():
-                motion = placements[k].motion
-                nx, nv = where[("x", k)], where[("v", k)]
-                A_P, A_v = blocks[nx], blocks[nv]
-                M = np.zeros((6, 6))
-                M[:3, :3] = gtsam.Rot3.ExpmapDerivative(phi)
-                M[3:, 3:] = Rphi.matrix().T
-                AM = A_P @ M
-                H_x = A_P @ S.inverse().AdjointMap()
-                H_x[:, :3] += AM[:, 3:] @ _skew(R.T @ v * d)  # u through R^T
-                H_x[:, :3] -= A_v @ R @ _skew(motion.accel) * d  # R a_b d
-                out[nx] = H_x
-                out[nv] = A_v + AM[:, 3:] @ R.T * d
-                # d(d)/d(td) = -MS
-                dq = np.concatenate(
-                    [motion.omega + motion.omega_rate * d, R.T @ v + motion.accel * d]
-                )
-                H_td -= (AM @ dq + A_v @ (R @ motion.accel))[:, None] * MS
-            for n, block in enumerate(out):
-                H[n] = block
-            H[len(keys)] = H_td
-        return -b
+                args.append(v + R @ placements[k].motion.accel * d)
+        if H is None:
+            return inner.evaluateError(*args)
+        e = inner.evaluateError(*args, *blocks)
+        out = [b.copy() for b in blocks]
+        H_td = {}
+        for k, (_, R, v, d, phi, Rphi, S) in ends.items():
+            motion = placements[k].motion
+            nx, nv = where[("x", k)], where[("v", k)]
+            A_P, A_v = blocks[nx], blocks[nv]
+            M = np.zeros((6, 6))
+            M[:3, :3] = gtsam.Rot3.ExpmapDerivative(phi)
+            M[3:, 3:] = Rphi.matrix().T
+            AM = A_P @ M
+            H_x = A_P @ S.inverse().AdjointMap()
+            H_x[:, :3] += AM[:, 3:] @ _skew(R.T @ v * d)  # u through R^T
+            H_x[:, :3] -= A_v @ R @ _skew(motion.accel) * d  # R a_b d
+            out[nx] = H_x
+            out[nv] = A_v + AM[:, 3:] @ R.T * d
+            # d(d)/d(td) = -MS
+            dq = np.concatenate(
+                [motion.omega + motion.omega_rate * d, R.T @ v + motion.accel * d]
+            )
+            H_td[k] = -(AM @ dq + A_v @ (R @ motion.accel))[:, None] * MS
+        for n, block in enumerate(out):
+            H[n] = block
+        for n, k in enumerate(ends_of):
+            H[len(keys) + n] = H_td[k]
+        return e
 
     return gtsam.CustomFactor(
-        gtsam.noiseModel.Unit.Create(rows), [*keys, TD_KEY], error
+        inner.noiseModel(), [*keys, *(td_key(k) for k in ends_of)], error
     )
 
 
-def td_prior(td_s: float, sigma_s: float) -> gtsam.PriorFactorVector:
+def td_prior(k: int, td_s: float, sigma_s: float) -> gtsam.PriorFactorVector:
     return gtsam.PriorFactorVector(
-        TD_KEY, np.array([td_s / MS]), gtsam.noiseModel.Isotropic.Sigma(1, sigma_s / MS)
+        td_key(k),
+        np.array([td_s / MS]),
+        gtsam.noiseModel.Isotropic.Sigma(1, sigma_s / MS),
+    )
+
+
+def td_between(i: int, j: int, sigma_s: float) -> gtsam.BetweenFactorVector:
+    """td's random walk from keyframe i to j (sigma over the interval, s)."""
+    return gtsam.BetweenFactorVector(
+        td_key(i),
+        td_key(j),
+        np.zeros(1),
+        gtsam.noiseModel.Isotropic.Sigma(1, sigma_s / MS),
     )
 
 
@@ -210,6 +232,6 @@ def td_value(td_s: float) -> np.ndarray:
     return np.array([td_s / MS])
 
 
-def td_of(values: gtsam.Values) -> float:
-    """td in seconds from a solution."""
-    return float(values.atVector(TD_KEY)[0]) * MS
+def td_of(values: gtsam.Values, k: int) -> float:
+    """Keyframe k's td in seconds from a solution."""
+    return float(values.atVector(td_key(k))[0]) * MS

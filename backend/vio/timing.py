@@ -52,9 +52,9 @@ class TimingConfig:
     td_s: float = 0.0
     """Prior camera-IMU clock offset, t_imu = t_cam + td (Kalibr's
     `timeshift_cam_imu`), seconds."""
-    readout_s: float = 0.0
+    readout_s: float | None = None
     """Rolling-shutter readout time of cam0, first row to last, seconds (0: global
-    shutter)."""
+    shutter; None: the sequence's `rolling_shutter_readout_s`, else 0)."""
     estimate_td: TdEstimation = TdEstimation.AUTO
     """Estimate td online as a state of the smoother (`time_offset.py`) from the
     prior td_s: on, off, or auto: on with one camera (phones and tablets, whose
@@ -73,6 +73,7 @@ class CameraTiming:
 
     def __init__(self, conf: TimingConfig, cam: CameraCalibration, num_cameras: int):
         self.conf, self.cam = conf, cam
+        self.readout = conf.readout_s or 0.0
         self.estimate = conf.estimate_td is TdEstimation.ON or (
             conf.estimate_td is TdEstimation.AUTO and num_cameras == 1
         )
@@ -83,7 +84,7 @@ class CameraTiming:
 
     @property
     def active(self) -> bool:
-        return self.conf.readout_s > 0 or self.td != 0 or self.estimate
+        return self.readout > 0 or self.td != 0 or self.estimate
 
     def follow(self, td: float) -> None:
         """The smoother's estimate, for the frames to come."""
@@ -111,10 +112,10 @@ class CameraTiming:
         self.prev = (t, frame.ids, frame.xy)
         self.velocity = dict(zip(frame.ids.tolist(), vel, strict=True))
         xy = frame.xy
-        if self.conf.readout_s > 0 and len(xy):
+        if self.readout > 0 and len(xy):
             K = self.cam.model.K
             row = xy[:, 1] * K[1, 1] + K[1, 2]
-            dt = self.conf.readout_s * (row / self.cam.model.height - 0.5)
+            dt = self.readout * (row / self.cam.model.height - 0.5)
             xy = xy - vel * dt[:, None]
         return FrameResult(
             frame.index,

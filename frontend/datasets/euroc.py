@@ -312,24 +312,36 @@ def load_sequence(root: Path) -> Sequence:
     cam_dirs = sorted(p for p in mav0.glob("cam[0-9]") if p.is_dir())
     images = tuple(read_image_stream(d) for d in cam_dirs)
     seq_root = root if mav0 != root else root.parent
-    cameras, td_s = _cameras(seq_root, cam_dirs, images)
+    cameras, td_s, readout_s = _cameras(seq_root, cam_dirs, images)
     ground_truth = read_ground_truth_of(root)
     name = root.name if root.name != "mav0" else root.parent.name
     noise = read_imu_noise(seq_root)
     return check_sequence(
-        Sequence(name, root, imu, cameras, images, ground_truth, noise, td_s=td_s)
+        Sequence(
+            name,
+            root,
+            imu,
+            cameras,
+            images,
+            ground_truth,
+            noise,
+            td_s=td_s,
+            readout_s=readout_s,
+        )
     )
 
 
 def _cameras(
     seq_root: Path, cam_dirs: list[Path], images: tuple[ImageStream, ...]
-) -> tuple[tuple[CameraCalibration, ...], float | None]:
+) -> tuple[tuple[CameraCalibration, ...], float | None, float | None]:
     """Each camera's `sensor.yaml`; TUM-VI ships none: its `dso/camchain.yaml`.
-    Also cam0's `timeshift_cam_imu` (t_imu = t_cam + td), if stated."""
+    Also cam0's `timeshift_cam_imu` (t_imu = t_cam + td) and
+    `rolling_shutter_readout_s`, if stated."""
     if cam_dirs and not (cam_dirs[0] / "sensor.yaml").is_file():
         if tumvi.has_dso_calibration(seq_root):
             rates = [_rate_hz(s.timestamps) for s in images]
-            return tumvi.dso_cameras(seq_root, [d.name for d in cam_dirs], rates)
+            cams, td = tumvi.dso_cameras(seq_root, [d.name for d in cam_dirs], rates)
+            return cams, td, None
         raise MissingInputError(
             f"{cam_dirs[0] / 'sensor.yaml'}: file not found (and no TUM-VI"
             f" {seq_root / tumvi.CAMCHAIN}); add the calibration, or import the"
@@ -338,10 +350,11 @@ def _cameras(
     cameras = tuple(
         read_camera_calibration(d / "sensor.yaml", d.name) for d in cam_dirs
     )
-    td_s = None
+    td_s = readout_s = None
     if cam_dirs:
         path = cam_dirs[0] / "sensor.yaml"
-        shift = read_sensor_yaml(path).get("timeshift_cam_imu")
+        sensor = read_sensor_yaml(path)
+        shift = sensor.get("timeshift_cam_imu")
         if shift is not None:
             value = as_number(shift)
             if value is None or not abs(value) < 1.0:
@@ -350,7 +363,16 @@ def _cameras(
                     f" below 1, got {shift!r}"
                 )
             td_s = value
-    return cameras, td_s
+        readout = sensor.get("rolling_shutter_readout_s")
+        if readout is not None:
+            value = as_number(readout)
+            if value is None or not 0.0 <= value < 1.0:
+                raise InputError(
+                    f"{path}: rolling_shutter_readout_s must be the readout time"
+                    f" in seconds (0 to 1, first row to last), got {readout!r}"
+                )
+            readout_s = value
+    return cameras, td_s, readout_s
 
 
 def _rate_hz(t: np.ndarray) -> float:

@@ -65,10 +65,14 @@ def _yaml_list(values: np.ndarray) -> str:
 
 
 def write_camera_yaml(
-    path: Path, cam: CameraCalibration, td_s: float | None = None
+    path: Path,
+    cam: CameraCalibration,
+    td_s: float | None = None,
+    readout_s: float | None = None,
 ) -> None:
     """Write `camN/sensor.yaml` in the EuRoC/Kalibr layout (with the OpenCV header);
-    `td_s` (t_imu = t_cam + td) is kept as Kalibr's `timeshift_cam_imu`."""
+    `td_s` (t_imu = t_cam + td) is kept as Kalibr's `timeshift_cam_imu`, a rolling
+    shutter's readout time as `rolling_shutter_readout_s`."""
     m = cam.model
     text = (
         "%YAML:1.0\n"
@@ -85,6 +89,8 @@ def write_camera_yaml(
     )
     if td_s is not None:
         text += f"timeshift_cam_imu: {td_s:.17g}  # s, t_imu = t_cam + td\n"
+    if readout_s:
+        text += f"rolling_shutter_readout_s: {readout_s:.17g}  # first row to last\n"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text, encoding="utf-8")
 

@@ -358,8 +358,12 @@ def write_sequence(
                 "accelerometer_random_walk": rms(model.accel_random_walk),
             },
         )
+        readout = conf.camera.effects.readout_s  # a phone states it (Android's
+        # SENSOR_ROLLING_SHUTTER_SKEW); the clock offset it does not know
         for cam in sim.written_cameras:  # what a user would have: perturbed
-            euroc.write_camera_yaml(asl / cam.name / "sensor.yaml", cam)
+            euroc.write_camera_yaml(
+                asl / cam.name / "sensor.yaml", cam, readout_s=readout or None
+            )
         if conf.camera.effects.auto_exposure.enabled:
             rows = [
                 f"{ns},{g:.6f},{o:.4f}"
