@@ -163,6 +163,8 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
         **segment_metrics(result),
         "camera_timing": {
             "td_s": float(result.keyframe_td[-1]) if len(result.keyframe_td) else 0.0,
+            "td_estimated": result.td_estimated,
+            "readout_s": result.readout_s,
         },
         "timing": {
             **result.timings_s,

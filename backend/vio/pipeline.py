@@ -54,11 +54,13 @@ class RunResult:
     # every frame the frontend delivered: time, segment (-1: none) and status
     # (tracking, initializing, reinitializing, no_image, no_imu)
     frame_log: list[tuple[float, int, str]]
-    keyframe_td: np.ndarray  # (K,) camera-IMU clock offset used at each keyframe, s
+    keyframe_td: np.ndarray  # (K,) camera-IMU clock offset at each keyframe, s
     # (K, 6, 6) marginal covariance of each keyframe pose of `keyframes` (GTSAM's
     # Pose3 tangent: rotation rad, position m, body frame; NaN where indeterminate);
     # None unless smoother.covariance
     keyframe_covariance: np.ndarray | None = None
+    td_estimated: bool = False  # keyframe_td is the smoother's estimate
+    readout_s: float = 0.0  # the rolling-shutter readout the run corrected for
 
     @property
     def tracks_file(self) -> Path:
@@ -282,4 +284,6 @@ def run(
         sorted(est.frame_log),
         np.asarray(est.kf_td),
         np.array(est.kf_cov) if conf.smoother.covariance else None,
+        est.timing.estimate,
+        est.timing.readout,
     )

@@ -90,7 +90,7 @@ def write_camera_yaml(
     if td_s is not None:
         text += f"timeshift_cam_imu: {td_s:.17g}  # s, t_imu = t_cam + td\n"
     if readout_s:
-        text += f"rolling_shutter_readout_s: {readout_s:.17g}  # first row to last\n"
+        text += f"rolling_shutter_readout_s: {readout_s:.9g}  # first row to last\n"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text, encoding="utf-8")
 
