@@ -144,12 +144,12 @@ def test_rolling_shutter_and_clock_offset_compensated(tmp_path):
     assert errors["compensated"] < 0.4 * errors["raw"], errors
     assert errors["compensated"] < 0.01, errors
     # td estimated from a prior of 0 (td 0 would leave the raw error): measured
-    # -14.9 ms at the end, ATE 0.32 cm (known td 0.31 cm, td 0: 1.19 cm)
+    # -14.93 ms at the end, ATE 0.29 cm (known td 0.31 cm, td 0: 1.19 cm)
     res = run(
         load_pipeline_config([], ["timing.readout_s=0.03", "timing.estimate_td=true"]),
         seq,
         noise,
     )
     a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
-    assert abs(res.keyframe_td[-1] + 0.015) < 0.001, res.keyframe_td[-1]
+    assert abs(res.keyframe_td[-1] + 0.015) < 3e-4, res.keyframe_td[-1]
     assert a.trans_stats["rmse"] < 0.4 * errors["raw"], (a.trans_stats, errors)

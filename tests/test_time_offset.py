@@ -138,8 +138,9 @@ def test_offset_imu_factor_jacobians_match_numerical_differentiation():
         numerical = np.array(columns).T
         scale = np.abs(numerical).max()
         assert scale > 1.0  # not all zero
-        # measured 1e-8 of the largest entry (the differences' own error)
-        assert np.abs(A - numerical).max() < 1e-6 * scale
+        # measured 9e-9 (combined) and 9.6e-8 (imu) of the largest entry: the
+        # forward differences' own error; a wrong block is off by O(1)
+        assert np.abs(A - numerical).max() < 3e-7 * scale
 
 
 def test_td_recovered_from_vision_poses_and_the_imu():

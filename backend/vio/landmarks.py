@@ -325,18 +325,6 @@ class Landmarks:
             del self.mono[tid]
         return counts
 
-    def points_of(
-        self, ids: np.ndarray, xy: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(world points (M, 3), their xy (M, 2)) of the tracks `ids` (seen at xy)
-        that are landmarks of the window."""
-        active = self.active
-        rows = [(active[tid], i) for i, tid in enumerate(ids.tolist()) if tid in active]
-        if not rows:
-            return np.zeros((0, 3)), np.zeros((0, 2))
-        pts = np.array([self.points[j] for j, _ in rows])
-        return pts, xy[[i for _, i in rows]]
-
     def refresh(self, est: gtsam.Values) -> None:
         """Take the smoother's estimates; forget landmarks it marginalized."""
         for tid, j in list(self.active.items()):

@@ -343,7 +343,7 @@ class VioSmoother:
             self.link.start(0)
             values.insert(B(0), bias)
             stamps[B(0)] = t
-            self._place(0, t, T_pred, v_pred, bias, td_placed)
+            T_img, v_img = self._place(0, t, T_pred, v_pred, bias, td_placed)
         else:
             T_prev, v_prev, bias = self.estimates[k - 1]
             t_prev = self.times[k - 1]
@@ -375,8 +375,6 @@ class VioSmoother:
                 for f in factors.zero_motion(k - 1, k, self.zupt.sigma_velocity, 1e-3):
                     graph.add(f)
                 self.stats.zupt_keyframes += 1
-        if k == 0:
-            T_img, v_img = T_pred, v_pred
         values.insert(X(k), to_pose3(T_img))
         values.insert(V(k), v_img)
         stamps.update({X(k): t, V(k): t})

@@ -111,22 +111,26 @@ class Placement:
     motion: BodyMotion
 
 
+def shifted_state(
+    world_from_body: np.ndarray, v: np.ndarray, motion: BodyMotion, delta: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The body's (pose, velocity m/s) delta seconds after (world_from_body, v)."""
+    R = world_from_body[:3, :3]
+    return shifted_pose(world_from_body, v, motion, delta), v + R @ motion.accel * delta
+
+
 def imu_state(
     world_from_body: np.ndarray, v: np.ndarray, placement: Placement, td_s: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The state at the placement time from the state at the images' time (td)."""
-    d = placement.td_s - td_s
-    T = shifted_pose(world_from_body, v, placement.motion, d)
-    return T, v + world_from_body[:3, :3] @ placement.motion.accel * d
+    return shifted_state(world_from_body, v, placement.motion, placement.td_s - td_s)
 
 
 def image_state(
     world_from_body: np.ndarray, v: np.ndarray, placement: Placement, td_s: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The inverse of `imu_state` (to first order in the velocity: a guess)."""
-    d = td_s - placement.td_s
-    T = shifted_pose(world_from_body, v, placement.motion, d)
-    return T, v + world_from_body[:3, :3] @ placement.motion.accel * d
+    return shifted_state(world_from_body, v, placement.motion, td_s - placement.td_s)
 
 
 _DIMS = {"x": 6, "v": 3, "b": 6}  # tangent dimensions by key letter
