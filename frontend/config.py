@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import re
 import types
 import typing
 from pathlib import Path
@@ -23,6 +24,14 @@ class StrEnum(str, enum.Enum):
 
     def __str__(self) -> str:
         return str(self.value)
+
+
+_EXPONENT_FLOAT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
+def _yaml11_float(text: str) -> float | str:
+    """`1e-5` as a float: YAML 1.1 (PyYAML) wants a dot in it (`1.0e-5`)."""
+    return float(text) if _EXPONENT_FLOAT.fullmatch(text.strip()) else text
 
 
 def _convert(tp: Any, value: Any, where: str) -> Any:
@@ -53,6 +62,8 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
         (item,) = typing.get_args(tp)[:1] or (Any,)
         return tuple(_convert(item, v, f"{where}[{i}]") for i, v in enumerate(value))
     if tp is float:
+        if isinstance(value, str):
+            value = _yaml11_float(value)  # PyYAML reads 1e-5 (no dot) as a string
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InputError(f"{where}: expected a number, got {value!r}")
         try:

@@ -75,3 +75,16 @@ def test_out_of_range_refused(data, match):
 def test_in_range_accepted():
     conf = from_dict(PipelineConfig, {"smoother": {"lag_s": 2}, "start_s": 0})
     assert conf.smoother.lag_s == 2.0
+
+
+def test_exponent_without_a_dot_is_a_number():
+    """PyYAML (YAML 1.1) reads `5e-5` as a string; a float field takes it as the
+    number, from a file or from --set, and a word still gets the one-line error."""
+    from backend.config import load_pipeline_config
+
+    conf = load_pipeline_config(overrides=["smoother.td_random_walk_s=5e-5"])
+    assert conf.smoother.td_random_walk_s == 5e-5
+    conf = from_dict(PipelineConfig, {"smoother": {"lag_s": "3E0"}})
+    assert conf.smoother.lag_s == 3.0
+    with pytest.raises(InputError, match="lag_s: expected a number, got 'fast'"):
+        from_dict(PipelineConfig, {"smoother": {"lag_s": "fast"}})

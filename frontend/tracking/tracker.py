@@ -1,7 +1,8 @@
 """The visual frontend: images -> feature tracks (mono or stereo), with statistics.
 
-Per frame: KLT from the previous frame (initialized by the gyro rotation), then a
-refinement against each track's anchor image (its last keyframe, or the frame it was
+Per frame: the image mapped to the stream's reference exposure (a gain and offset
+fitted to the tracks, `exposure.py`), KLT from the previous frame (initialized by the
+gyro rotation), then a refinement against each track's anchor image (the frame it was
 born in) that stops frame-to-frame drift, a forward-backward check, an essential
 matrix test (USAC, gyro-checked), replenishment on a grid, stereo matching.
 """
@@ -24,6 +25,7 @@ from ..camera import project, undistort_points
 from ..errors import InputError
 from ..types import CameraCalibration, FrameStatus, Sequence, Tracks
 from .detect import DetectorConfig, detect
+from .exposure import ExposureConfig, ExposureTracker, blurred_levels, sample
 from .gyro import body_rotation, camera_rotation
 from .keyframes import KeyframeConfig, is_keyframe, rotation_compensated_parallax
 from .klt import KltConfig, track
@@ -43,6 +45,9 @@ class FrontendConfig:
     outliers: OutlierConfig = field(default_factory=OutlierConfig)
     stereo: StereoConfig = field(default_factory=StereoConfig)
     keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
+    exposure: ExposureConfig = field(default_factory=ExposureConfig)
+    """Exposure compensation (`tracking/exposure.py`): images mapped to one
+    reference exposure before tracking, from a gain and offset fitted to the tracks."""
     use_imu_prediction: bool = True
     """Predict feature positions from the gyro rotation between frames."""
     use_anchor_refinement: bool = True
@@ -74,8 +79,9 @@ class FrontendConfig:
     """Left and right images further apart in time than this are not paired, seconds."""
     photometric_sigma_px: float = 0.0
     """Track on locally standardized images (`tracking/photometric.py`): invariant
-    to the gain and offset changes of auto exposure. Gaussian neighbourhood sigma,
-    pixels (0 = off: raw images)."""
+    to gain and offset changes that vary across the image too (the exposure
+    compensation handles one gain and offset per image), at a cost in accuracy on
+    steady exposure. Gaussian neighbourhood sigma, pixels (0 = off)."""
     stereo_clahe_clip_limit: float = 0.0
     """Contrast-limited histogram equalization of both images for stereo matching only
     (0 = off, then the right image's gain and offset are matched to the left's). CLAHE
@@ -111,6 +117,8 @@ class FrontendStats:
     mean_track_length: float = 0.0
     essential: dict[str, int] = field(default_factory=dict)
     dropped: dict[str, int] = field(default_factory=dict)  # tracks lost, by reason
+    exposure_changes: int = 0  # frames whose exposure compensation was refitted
+    exposure_gain_range: tuple[float, float] = (1.0, 1.0)  # over the frames, min/max
     timing_ms: dict[str, float] = field(
         default_factory=dict
     )  # mean per processed frame
@@ -135,11 +143,12 @@ class _Live:
     ids: np.ndarray  # (N,) int64
     anchor: np.ndarray  # (N,) int64 frame index of each track's anchor image
     anchor_uv: np.ndarray  # (N, 2) position in the anchor image
+    level: np.ndarray  # (N,) blurred intensity at birth, reference exposure
 
     @classmethod
     def empty(cls) -> _Live:
-        e2 = np.empty((0, 2))
-        return cls(e2, e2, np.empty(0, np.int64), np.empty(0, np.int64), e2)
+        e1, e2 = np.empty(0), np.empty((0, 2))
+        return cls(e2, e2, np.empty(0, np.int64), np.empty(0, np.int64), e2, e1)
 
     def keep(self, mask: np.ndarray) -> _Live:
         return _Live(
@@ -148,10 +157,11 @@ class _Live:
             self.ids[mask],
             self.anchor[mask],
             self.anchor_uv[mask],
+            self.level[mask],
         )
 
     def with_positions(self, uv: np.ndarray, xy: np.ndarray) -> _Live:
-        return _Live(uv, xy, self.ids, self.anchor, self.anchor_uv)
+        return _Live(uv, xy, self.ids, self.anchor, self.anchor_uv, self.level)
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -175,6 +185,7 @@ class _Frontend:
         self.kfs: list[tuple[float, np.ndarray, np.ndarray]] = []  # recent keyframes
         self.next_id = 0
         self.since_refined = 0  # tracked frames since the last anchor refinement
+        self.exposure = ExposureTracker(conf.exposure)
         self.ess: Counter[str] = Counter()
         self.dropped: Counter[str] = Counter()
         self.timing: dict[str, float] = defaultdict(float)
@@ -213,22 +224,24 @@ class _Frontend:
             body_rotation(self.seq.imu, t0, t1), self.cal.body_from_cam
         )
 
-    def step(self, i: int, t: float, image: np.ndarray) -> tuple[_Live, bool]:
-        """Process one good frame; returns the live tracks and whether it is a
-        keyframe."""
+    def step(self, i: int, t: float, raw: np.ndarray) -> tuple[_Live, bool, np.ndarray]:
+        """Process one good frame; returns the live tracks, whether it is a keyframe
+        and the image tracked (at the reference exposure)."""
         self._t = time.perf_counter()
         live = self.live
+        levels = blurred_levels(raw) if self.conf.exposure.enabled else None
+        image = self.exposure.exposure.stabilize(raw)
         refined = False
         if self.prev is not None and len(live):
             every = self.conf.refine_every
             refined = self.conf.use_anchor_refinement and (
                 every > 0 and self.since_refined + 1 >= every
             )
-            live = self._track(i, t, image, refined)
+            live, image = self._track(i, t, raw, levels, refined)
             self.since_refined = 0 if refined else self.since_refined + 1
         d = self.conf.detector
         if len(live) < d.replenish_ratio * d.max_features:
-            live = self._replenish(i, image, live)
+            live = self._replenish(i, image, live, levels)
             self.tick("detect")
         keyframe = self._keyframe(t, live)
         if keyframe and self.conf.use_anchor_refinement and not refined:
@@ -250,9 +263,35 @@ class _Frontend:
         self.images = {k: v for k, v in self.images.items() if k in anchors}
         self.live, self.prev = live, (i, t)
         self.tick("keyframe")
-        return live, keyframe
+        return live, keyframe, image
 
-    def _track(self, i: int, t: float, image: np.ndarray, refine: bool) -> _Live:
+    def _expose(
+        self,
+        raw: np.ndarray,
+        levels: np.ndarray | None,
+        live: _Live,
+        uv: np.ndarray,
+        predicted: bool,
+    ) -> np.ndarray:
+        """The raw image at the reference exposure, refitted from the tracks at `uv`
+        (`predicted`: the gyro's guesses, used for this frame's KLT only)."""
+        exposure = self.exposure.exposure
+        if levels is not None:
+            if predicted:
+                exposure = self.exposure.predict(levels, live.level, uv)
+            elif self.exposure.update(levels, live.level, uv):
+                exposure = self.exposure.exposure
+            self.tick("exposure")
+        return exposure.stabilize(raw)
+
+    def _track(
+        self,
+        i: int,
+        t: float,
+        raw: np.ndarray,
+        levels: np.ndarray | None,
+        refine: bool,
+    ) -> tuple[_Live, np.ndarray]:
         live, (j, t_prev) = self.live, self.prev  # type: ignore[misc]
         R = self.gyro_rotation(t_prev, t)
         guess = None
@@ -261,6 +300,12 @@ class _Frontend:
             guess = live.uv.copy()
             front = rays[:, 2] > 0.1
             guess[front] = project(self.model, rays[front])
+        self.tick("klt")
+        # the exposure first from where the gyro puts the tracks (a sudden step must
+        # not break KLT), then again from where KLT found them
+        image = self._expose(
+            raw, levels, live, live.uv if guess is None else guess, predicted=True
+        )
         uv, ok = track(
             self.conf.klt,
             self.images[j],
@@ -274,6 +319,7 @@ class _Frontend:
         self.tick("klt")
         xy_prev = live.xy[ok]
         live = live.keep(ok).with_positions(uv[ok], live.xy[ok])
+        image = self._expose(raw, levels, live, live.uv, predicted=False)
         if refine:
             kept, live = self._refine(image, live)
             xy_prev = xy_prev[kept]
@@ -286,7 +332,7 @@ class _Frontend:
         self.ess[res.status] += 1
         self.dropped["essential"] += int((~res.inliers).sum())
         self.tick("outliers")
-        return live.keep(res.inliers)
+        return live.keep(res.inliers), image
 
     def _refine(self, image: np.ndarray, live: _Live) -> tuple[np.ndarray, _Live]:
         """Align each track's warped birth patch with the current image (see
@@ -319,19 +365,27 @@ class _Frontend:
             ref[good], undistort_points(self.model, ref[good])
         )
 
-    def _replenish(self, i: int, image: np.ndarray, live: _Live) -> _Live:
+    def _replenish(
+        self, i: int, image: np.ndarray, live: _Live, levels: np.ndarray | None
+    ) -> _Live:
         d = self.conf.detector
         new = detect(d, image, live.uv, d.max_features - len(live))
         if not len(new):
             return live
         ids = np.arange(self.next_id, self.next_id + len(new))
         self.next_id += len(new)
+        level = (
+            np.zeros(len(new))
+            if levels is None
+            else self.exposure.exposure.to_reference(sample(levels, new))
+        )
         return _Live(
             np.vstack([live.uv, new]),
             np.vstack([live.xy, undistort_points(self.model, new)]),
             np.concatenate([live.ids, ids]),
             np.concatenate([live.anchor, np.full(len(new), i)]),
             np.vstack([live.anchor_uv, new]),
+            np.concatenate([live.level, level]),
         )
 
     def _check_against_keyframes(self, t: float, live: _Live) -> _Live:
@@ -447,7 +501,7 @@ def run_frontend(
         assert image is not None
         if conf.photometric_sigma_px > 0:
             image = normalize(image, conf.photometric_sigma_px)
-        live, keyframe[i] = fe.step(i, t, image)
+        live, keyframe[i], image = fe.step(i, t, image)
         xy_right = np.full((len(live), 2), np.nan)
         table.add(i, 0, live.ids, live.uv, live.xy)
         if (
@@ -514,6 +568,8 @@ def _fill_stats(
     stats.mean_track_length = float(np.mean(lengths)) if len(lengths) else 0.0
     stats.essential = dict(fe.ess)
     stats.dropped = dict(fe.dropped)
+    stats.exposure_changes = fe.exposure.fits
+    stats.exposure_gain_range = fe.exposure.gain_range
     n = max(int(ok.sum()), 1)
     stats.timing_ms = {k: 1e3 * v / n for k, v in fe.timing.items()}
     stats.ms_per_frame = 1e3 * wall_s / max(stats.num_frames, 1)
