@@ -28,7 +28,7 @@ import yaml
 
 from frontend.datasets import is_sequence
 
-RAW = ["frontend.photometric_sigma_px=0"]
+RAW = ["frontend.photometric_sigma_px=0", "frontend.exposure.enabled=false"]
 VARIANTS = {
     "default": [],
     "off": ["timing.estimate_td=off", "timing.readout_s=0", *RAW],

@@ -132,7 +132,7 @@ class Estimator:
         self.healthy: State | None = None  # last keyframe state that passed the checks
         self.last_t: float | None = None  # newest frame fed to the smoother
         self.prev_obs: KeyframeObservations | None = None
-        self.timing = CameraTiming(conf.timing, seq.cameras[0], len(seq.cameras))
+        self.timing = CameraTiming(conf.timing, seq.cameras[0])
         self.kf_td: list[float] = []
         self.use_stereo = (
             len(seq.cameras) > 1

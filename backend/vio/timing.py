@@ -34,14 +34,13 @@ from frontend.types import CameraCalibration
 
 
 class TdEstimation(StrEnum):
-    AUTO = "auto"
     ON = "on"
     OFF = "off"
 
     @classmethod
     def _missing_(cls, value: object) -> TdEstimation | None:
-        if value is True:  # YAML's true / false
-            return cls.ON
+        if value is True or value == "auto":  # YAML's true / false; auto: the old
+            return cls.ON  # default (on with one camera), now on with any rig
         if value is False:
             return cls.OFF
         return None
@@ -55,12 +54,12 @@ class TimingConfig:
     readout_s: float | None = None
     """Rolling-shutter readout time of cam0, first row to last, seconds (0: global
     shutter; None: the sequence's `rolling_shutter_readout_s`, else 0)."""
-    estimate_td: TdEstimation = TdEstimation.AUTO
+    estimate_td: TdEstimation = TdEstimation.ON
     """Estimate td online as a state of the smoother (`time_offset.py`) from the
-    prior td_s: on, off, or auto: on with one camera (phones and tablets, whose
-    cameras and IMUs do not share a clock), off with a stereo rig (hardware
-    synchronized, as EuRoC's; it costs the smoother 10-50 % there, docs/results.md).
-    true / false mean on / off."""
+    prior td_s: on or off (true / false). On by default with any rig, as OpenVINS
+    does on EuRoC: phones and tablets do not share a clock between camera and IMU,
+    and a stereo rig's stamps can be late too; on a hardware-synchronized rig it
+    stays near 0 and costs the smoother 10-50 % per update (docs/results.md)."""
     td_sigma_s: float = 0.02
     """Standard deviation of the td prior, s."""
     td_max_offset_s: float = 0.1
@@ -71,12 +70,10 @@ class CameraTiming:
     """Shifts frame times by td (the config's, or the smoother's estimate with
     estimate_td) and corrects rolling shutter."""
 
-    def __init__(self, conf: TimingConfig, cam: CameraCalibration, num_cameras: int):
+    def __init__(self, conf: TimingConfig, cam: CameraCalibration):
         self.conf, self.cam = conf, cam
         self.readout = conf.readout_s or 0.0
-        self.estimate = conf.estimate_td is TdEstimation.ON or (
-            conf.estimate_td is TdEstimation.AUTO and num_cameras == 1
-        )
+        self.estimate = conf.estimate_td is TdEstimation.ON
         self.td = conf.td_s
         self.prev: tuple[float, np.ndarray, np.ndarray] | None = None
         self.velocity: dict[int, np.ndarray] = {}
