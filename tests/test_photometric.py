@@ -12,6 +12,7 @@ from frontend.datasets import load_sequence
 from frontend.tracking.exposure import (
     Exposure,
     ExposureConfig,
+    ExposureTracker,
     blurred_levels,
     fit,
     sample,
@@ -110,3 +111,29 @@ def test_constant_exposure_tracks_bit_for_bit_as_raw():
     assert stats.exposure_changes == 0
     np.testing.assert_array_equal(a.track_id, b.track_id)
     np.testing.assert_array_equal(a.uv, b.uv)
+
+
+def test_exposure_changes_once_confirmed(rng):
+    """A 3-grey-level change on one frame alone (a noisy fit) leaves the held
+    exposure; the same change on two frames in a row replaces it; a step beyond
+    `step_grey` replaces it at once."""
+    tracker = ExposureTracker(ExposureConfig())
+    n = 60
+    ref = rng.uniform(30, 220, n)
+    cells = np.column_stack([np.arange(n) % 10, np.arange(n) // 10])
+    uv = 8.0 * cells  # eighth-size pixel centres: sample() reads them exactly
+
+    def frame(values: np.ndarray) -> bool:
+        levels = np.zeros((8, 12), np.float32)
+        levels[cells[:, 1], cells[:, 0]] = values
+        return tracker.update(levels, ref, uv)
+
+    assert not frame(ref + 3.0)
+    assert not frame(ref)
+    assert tracker.exposure == Exposure()
+    assert not frame(ref + 3.0)
+    assert frame(ref + 3.0)
+    assert abs(tracker.exposure.gain - 1.0) < 1e-3
+    assert abs(tracker.exposure.offset - 3.0) < 0.1
+    assert frame(0.6 * ref + 20.0)
+    assert abs(tracker.exposure.gain - 0.6) < 1e-3

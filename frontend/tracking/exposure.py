@@ -13,13 +13,13 @@ and the current image's blurred intensity at the track's position is g times it 
 o. Against birth patches rather than the previous frame, the estimate does not drift
 from frame to frame. The exposure held is refitted at the tracked positions after KLT
 and only replaced when the new one changes the image by more than `min_change_grey`
-somewhere in its intensity range, so on a camera without auto exposure the stream is
-the raw images, bit for bit (measured on the simulator's tablet: the fit moves the
-image by 0.6 grey levels median, 1.9 at most). A sudden step (a light switched) would
-break KLT before that refit, so a first fit at the gyro-predicted positions is used
-for the frame's KLT when it moves the image by more than `step_grey`: it is too
-noisy to keep (misplaced samples dilute the gain: 11 grey levels of scatter per
-track, against 2.7 at the tracked positions).
+somewhere in its intensity range on two frames in a row (or by more than `step_grey`
+on one), so on a camera without auto exposure the stream is the raw images, bit for
+bit (on the simulator with constant exposure the fit moves the image by 0.5 grey
+levels median; single frames reach 4.7 on TUM-VI room2's fast motion). A sudden step
+(a light switched) would break KLT before that refit, so a first fit at the
+gyro-predicted positions is used for the frame's KLT when it moves the image by more
+than `step_grey`: it is too noisy to keep (misplaced samples dilute the gain).
 
 This is DSO's and Basalt's affine brightness model with one (g, o) per image, fitted
 from sparse tracks (Engel et al., "Direct Sparse Odometry", 2018, section 2.1).
@@ -43,8 +43,9 @@ class ExposureConfig:
     """Replace the held exposure when the new one moves some intensity of the image's
     range by more than this, grey levels (below it KLT does not notice)."""
     step_grey: float = 10.0
-    """Before KLT, use the fit at the gyro-predicted positions when it moves some
-    intensity by more than this, grey levels (a sudden step)."""
+    """A sudden step, grey levels: before KLT, the fit at the gyro-predicted
+    positions is used when it moves some intensity by more than this, and after KLT
+    a fit moving it by more than this is kept at once."""
 
 
 @dataclass(frozen=True)
@@ -124,14 +125,16 @@ class ExposureTracker:
         self.conf = conf
         self.exposure = Exposure()
         self.fits = 0  # frames whose held exposure was replaced
+        self.pending = False  # the last frame's fit moved the image
         self.gain_range = (1.0, 1.0)
 
     def _refit(
-        self, levels: np.ndarray, reference: np.ndarray, uv: np.ndarray, grey: float
-    ) -> Exposure | None:
+        self, levels: np.ndarray, reference: np.ndarray, uv: np.ndarray
+    ) -> tuple[Exposure, float] | None:
         """The exposure fitted to tracks' birth levels `reference` (N,) at their
-        positions `uv` (N, 2) in an image whose blurred levels are `levels`, or None
-        when it moves no intensity of the tracks' range by more than `grey`."""
+        positions `uv` (N, 2) in an image whose blurred levels are `levels`, and by
+        how much it moves the held one's image (the largest change over the tracks'
+        5-95 % range of intensities, grey levels)."""
         if not self.conf.enabled or len(uv) < self.conf.min_points:
             return None
         new = fit(reference, sample(levels, uv), self.exposure)
@@ -145,22 +148,33 @@ class ExposureTracker:
         moved = max(
             abs((new.gain - old.gain) * x + (new.offset - old.offset)) for x in (lo, hi)
         )
-        return new if moved > grey else None
+        return new, float(moved)
 
     def predict(
         self, levels: np.ndarray, reference: np.ndarray, uv: np.ndarray
     ) -> Exposure:
         """The exposure to track this frame with, from predicted positions: the held
         one unless the fit there shows a step."""
-        new = self._refit(levels, reference, uv, self.conf.step_grey)
-        return self.exposure if new is None else new
+        got = self._refit(levels, reference, uv)
+        if got is None or got[1] <= self.conf.step_grey:
+            return self.exposure
+        return got[0]
 
     def update(self, levels: np.ndarray, reference: np.ndarray, uv: np.ndarray) -> bool:
         """Refit from the tracked positions; returns whether the held exposure
-        changed."""
-        new = self._refit(levels, reference, uv, self.conf.min_change_grey)
-        if new is None:
+        changed: when the fit moves the image by more than `step_grey`, or by more
+        than `min_change_grey` on two frames in a row (one frame's fit alone can be
+        off by that much on fast motion: up to 4.7 grey levels on a steady camera,
+        measured on TUM-VI room2's motion; a smooth swing shows on every frame)."""
+        got = self._refit(levels, reference, uv)
+        moved = 0.0 if got is None else got[1]
+        confirmed = moved > self.conf.step_grey or (
+            moved > self.conf.min_change_grey and self.pending
+        )
+        self.pending = moved > self.conf.min_change_grey and not confirmed
+        if got is None or not confirmed:
             return False
+        new = got[0]
         self.exposure = new
         self.fits += 1
         lo, hi = self.gain_range
