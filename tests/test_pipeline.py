@@ -188,6 +188,10 @@ def test_run_cli_writes_run_folder(sim_stereo_seq, tmp_path):
     assert metrics["ate"]["rmse_m"] <= posyaw + 1e-12 < 3 * metrics["ate"]["rmse_m"]
     traj = read_tum(out / "trajectory.txt")
     assert len(traj) == metrics["num_frames"]
+    # the camera line states what the run estimated (td on a stereo rig too)
+    cam = metrics["camera_timing"]
+    assert cam["td_estimated"] and cam["exposure_changes"] == 0
+    assert "- Camera: td " in (out / "report.md").read_text()
     bad = run_cli(
         "run",
         str(sim_stereo_seq),

@@ -18,6 +18,23 @@ from ..vio.pipeline import RunResult  # noqa: E402
 from .metrics import Alignment, ate  # noqa: E402
 
 
+def _camera_line(cam: dict) -> str:
+    """What the run did about the camera: clock offset, rolling shutter, exposure."""
+    td = f"{1e3 * cam['td_s']:.1f} ms" + (
+        " (estimated)" if cam.get("td_estimated") else " (fixed)"
+    )
+    readout = cam.get("readout_s") or 0.0
+    shutter = f"rolling, {1e3 * readout:.1f} ms readout" if readout else "global"
+    changes = cam.get("exposure_changes", 0)
+    lo, hi = cam.get("exposure_gain_range", (1.0, 1.0))
+    exposure = (
+        f"compensated on {changes} frames (gain {lo:.2f}-{hi:.2f} of the first)"
+        if changes
+        else "steady"
+    )
+    return f"- Camera: td {td}; shutter {shutter}; exposure {exposure}"
+
+
 def plot_top_and_side(
     path: Path, series: list[tuple[str, np.ndarray, dict[str, Any]]]
 ) -> None:
@@ -186,6 +203,7 @@ def write_report(
         " dropped frames:"
         f" {metrics['dropped_frames'] or 'none'}; zero-velocity keyframes:"
         f" {metrics['zupt_keyframes']}",
+        _camera_line(metrics["camera_timing"]),
         "",
     ]
     lines += _segment_lines(metrics)
