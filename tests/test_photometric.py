@@ -91,8 +91,9 @@ def test_exposure_fit_recovers_the_applied_step(rng):
     ref, now = sample(blurred_levels(img), uv), sample(blurred_levels(bright), uv)
     bad = rng.choice(len(uv), len(uv) // 10, replace=False)
     now[bad] = rng.uniform(0, 255, len(bad))
-    got = fit(ref, now, Exposure())
-    assert got is not None
+    result = fit(ref, now, Exposure())
+    assert result is not None
+    got = result.exposure
     x = np.array([80.0, 220.0])  # the corners' levels, 5-95 %
     assert np.abs(got.gain * x + got.offset - (0.7 * x + 25)).max() < 0.4
     ok = (ref > 8) & (ref < 240) & (now > 8) & (now < 240)
@@ -113,10 +114,10 @@ def test_constant_exposure_tracks_bit_for_bit_as_raw():
     np.testing.assert_array_equal(a.uv, b.uv)
 
 
-def test_exposure_changes_once_confirmed(rng):
-    """A 3-grey-level change on one frame alone (a noisy fit) leaves the held
-    exposure; the same change on two frames in a row replaces it; a step beyond
-    `step_grey` replaces it at once."""
+def test_exposure_changes_only_when_significant(rng):
+    """A 3-grey-level change fitted from consistent tracks replaces the held
+    exposure; the same mean change from tracks scattered by 15 grey levels (a fit
+    from misplaced samples) does not; a step replaces it."""
     tracker = ExposureTracker(ExposureConfig())
     n = 60
     ref = rng.uniform(30, 220, n)
@@ -128,12 +129,10 @@ def test_exposure_changes_once_confirmed(rng):
         levels[cells[:, 1], cells[:, 0]] = values
         return tracker.update(levels, ref, uv)
 
-    assert not frame(ref + 3.0)
-    assert not frame(ref)
+    assert not frame(ref + 3.0 + rng.normal(0, 15, n))
     assert tracker.exposure == Exposure()
-    assert not frame(ref + 3.0)
-    assert frame(ref + 3.0)
-    assert abs(tracker.exposure.gain - 1.0) < 1e-3
-    assert abs(tracker.exposure.offset - 3.0) < 0.1
+    assert frame(ref + 3.0 + rng.normal(0, 0.3, n))
+    assert abs(tracker.exposure.gain - 1.0) < 2e-3
+    assert abs(tracker.exposure.offset - 3.0) < 0.3
     assert frame(0.6 * ref + 20.0)
     assert abs(tracker.exposure.gain - 0.6) < 1e-3

@@ -13,13 +13,15 @@ and the current image's blurred intensity at the track's position is g times it 
 o. Against birth patches rather than the previous frame, the estimate does not drift
 from frame to frame. The exposure held is refitted at the tracked positions after KLT
 and only replaced when the new one changes the image by more than `min_change_grey`
-somewhere in its intensity range on two frames in a row (or by more than `step_grey`
-on one), so on a camera without auto exposure the stream is the raw images, bit for
-bit (on the simulator with constant exposure the fit moves the image by 0.5 grey
-levels median; single frames reach 4.7 on TUM-VI room2's fast motion). A sudden step
-(a light switched) would break KLT before that refit, so a first fit at the
-gyro-predicted positions is used for the frame's KLT when it moves the image by more
-than `step_grey`: it is too noisy to keep (misplaced samples dilute the gain).
+somewhere in its intensity range, and by more than `min_significance` standard
+deviations of the fit, so on a camera without auto exposure the stream is the raw
+images, bit for bit (on the simulator with constant exposure the fit moves the image
+by 0.5 grey levels median, at most 1.7 over three sequences). A sudden step (a light
+switched) would break KLT before that refit, so a first fit at the gyro-predicted
+positions is used for the frame's KLT when it moves the image by more than
+`step_grey`: it is too noisy to keep (misplaced samples dilute the gain; on TUM-VI
+room2's fast motion it moves a steady image by up to 13 grey levels, at 2.4 standard
+deviations at most, hence the significance test).
 
 This is DSO's and Basalt's affine brightness model with one (g, o) per image, fitted
 from sparse tracks (Engel et al., "Direct Sparse Odometry", 2018, section 2.1).
@@ -42,10 +44,12 @@ class ExposureConfig:
     min_change_grey: float = 2.0
     """Replace the held exposure when the new one moves some intensity of the image's
     range by more than this, grey levels (below it KLT does not notice)."""
+    min_significance: float = 4.0
+    """... and by more than this many standard deviations of the fit (a fit from
+    misplaced or few tracks is too uncertain to act on)."""
     step_grey: float = 10.0
-    """A sudden step, grey levels: before KLT, the fit at the gyro-predicted
-    positions is used when it moves some intensity by more than this, and after KLT
-    a fit moving it by more than this is kept at once."""
+    """Before KLT, use the fit at the gyro-predicted positions when it moves some
+    intensity by more than this, grey levels (a sudden step)."""
 
 
 @dataclass(frozen=True)
@@ -89,11 +93,21 @@ def sample(levels: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return out.ravel().astype(np.float64)
 
 
-def fit(
-    reference: np.ndarray, observed: np.ndarray, prior: Exposure
-) -> Exposure | None:
+@dataclass(frozen=True)
+class Fit:
+    exposure: Exposure
+    covariance: np.ndarray  # (2, 2) of (gain, offset)
+
+    def std_at(self, level: float) -> float:
+        """Standard deviation of the fitted intensity at `level`, grey levels."""
+        x = np.array([level, 1.0])
+        return float(np.sqrt(max(x @ self.covariance @ x, 0.0)))
+
+
+def fit(reference: np.ndarray, observed: np.ndarray, prior: Exposure) -> Fit | None:
     """Robust fit of observed = gain * reference + offset (Cauchy reweighting on the
-    residuals' MAD), with a weak pull towards `prior` for narrow intensity ranges."""
+    residuals' MAD), with a weak pull towards `prior` for narrow intensity ranges,
+    and its covariance (the robust scale squared over the weighted information)."""
     ok = (reference > 8) & (reference < 240) & (observed > 8) & (observed < 240)
     p, q = reference[ok], observed[ok]
     if len(p) < 3:
@@ -115,7 +129,8 @@ def fit(
         w = 1.0 / (1.0 + (r / (2.0 * scale)) ** 2)
     if not (0.05 < g < 20.0):
         return None
-    return Exposure(float(g), float(o))
+    cov = scale**2 / det * np.array([[a11, -sp], [-sp, a00]])
+    return Fit(Exposure(float(g), float(o)), cov)
 
 
 class ExposureTracker:
@@ -125,56 +140,45 @@ class ExposureTracker:
         self.conf = conf
         self.exposure = Exposure()
         self.fits = 0  # frames whose held exposure was replaced
-        self.pending = False  # the last frame's fit moved the image
         self.gain_range = (1.0, 1.0)
 
     def _refit(
-        self, levels: np.ndarray, reference: np.ndarray, uv: np.ndarray
-    ) -> tuple[Exposure, float] | None:
+        self, levels: np.ndarray, reference: np.ndarray, uv: np.ndarray, grey: float
+    ) -> Exposure | None:
         """The exposure fitted to tracks' birth levels `reference` (N,) at their
-        positions `uv` (N, 2) in an image whose blurred levels are `levels`, and by
-        how much it moves the held one's image (the largest change over the tracks'
-        5-95 % range of intensities, grey levels)."""
+        positions `uv` (N, 2) in an image whose blurred levels are `levels`, or None
+        unless it moves the held one's image by more than `grey` grey levels and
+        `min_significance` standard deviations at the tracks' 5 or 95 % intensity."""
         if not self.conf.enabled or len(uv) < self.conf.min_points:
             return None
-        new = fit(reference, sample(levels, uv), self.exposure)
-        if new is None:
+        got = fit(reference, sample(levels, uv), self.exposure)
+        if got is None:
             return None
         n = len(reference)
         lo, hi = np.partition(reference, [n // 20, n - 1 - n // 20])[
             [n // 20, n - 1 - n // 20]
         ]
-        old = self.exposure
-        moved = max(
-            abs((new.gain - old.gain) * x + (new.offset - old.offset)) for x in (lo, hi)
-        )
-        return new, float(moved)
+        new, old = got.exposure, self.exposure
+        for x in (lo, hi):
+            moved = abs((new.gain - old.gain) * x + (new.offset - old.offset))
+            if moved > grey and moved > self.conf.min_significance * got.std_at(x):
+                return new
+        return None
 
     def predict(
         self, levels: np.ndarray, reference: np.ndarray, uv: np.ndarray
     ) -> Exposure:
         """The exposure to track this frame with, from predicted positions: the held
         one unless the fit there shows a step."""
-        got = self._refit(levels, reference, uv)
-        if got is None or got[1] <= self.conf.step_grey:
-            return self.exposure
-        return got[0]
+        new = self._refit(levels, reference, uv, self.conf.step_grey)
+        return self.exposure if new is None else new
 
     def update(self, levels: np.ndarray, reference: np.ndarray, uv: np.ndarray) -> bool:
         """Refit from the tracked positions; returns whether the held exposure
-        changed: when the fit moves the image by more than `step_grey`, or by more
-        than `min_change_grey` on two frames in a row (one frame's fit alone can be
-        off by that much on fast motion: up to 4.7 grey levels on a steady camera,
-        measured on TUM-VI room2's motion; a smooth swing shows on every frame)."""
-        got = self._refit(levels, reference, uv)
-        moved = 0.0 if got is None else got[1]
-        confirmed = moved > self.conf.step_grey or (
-            moved > self.conf.min_change_grey and self.pending
-        )
-        self.pending = moved > self.conf.min_change_grey and not confirmed
-        if got is None or not confirmed:
+        changed."""
+        new = self._refit(levels, reference, uv, self.conf.min_change_grey)
+        if new is None:
             return False
-        new = got[0]
         self.exposure = new
         self.fits += 1
         lo, hi = self.gain_range
