@@ -142,6 +142,7 @@ RANGES: dict[str, Range] = {
     "FrontendConfig.stereo_clahe_clip_limit": nonneg(1e3),
     "ExposureConfig.min_points": between(3, 100_000),
     "ExposureConfig.min_change_grey": nonneg(255),
+    "ExposureConfig.min_significance": nonneg(1000),
     "ExposureConfig.step_grey": nonneg(255),
     "DetectorConfig.max_features": between(1, 100_000),
     "DetectorConfig.replenish_ratio": UNIT,
