@@ -5,10 +5,11 @@ compensation switched on in turn, to show what each part buys.
 Variants: `default` (no settings: the code's defaults with what the sequence
 states, e.g. its rolling-shutter readout), and the others stating every switch, so
 they do not change with the defaults: `off` (td 0 and not estimated, global-shutter
-model, raw tracking images), `td` (td estimated online from a prior of 0), `td_readout`
-(and the readout the simulator used, as the sequence's calibration states it),
-`known` (the readout and the true td given, not estimated), `all` (`td_readout` plus
-local z-score tracking images). Prints ATE
+model, raw tracking images: no exposure compensation), `td` (td estimated online from
+a prior of 0), `td_readout` (and the readout the simulator used, as the sequence's
+calibration states it), `known` (the readout and the true td given, not estimated),
+`all` (`td_readout` plus local z-score tracking images). Only `default` compensates
+auto exposure (`frontend.exposure`). Prints ATE
 (SE(3), % of path), segments, the start, the final td and the largest td error from
 5 s on.
 
