@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_speed import parse_variant  # scripts/ is on the path when run as a script
 
 from backend.evaluation.metrics import ate
 from backend.stages import pipeline_config, resolve_noise, resolve_timing
@@ -104,10 +105,7 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=Path("out/bench_backend"))
     parser.add_argument("--profile", action="store_true", help="cProfile each replay")
     args = parser.parse_args()
-    variants = []
-    for text in args.variant or ["default"]:
-        name, _, sets = text.partition(":")
-        variants.append((name, [s for s in sets.split(",") if s]))
+    variants = [parse_variant(v) for v in (args.variant or ["default"])]
     print(
         "| sequence | variant | backend s | RTF (backend) | ms/keyframe |"
         " update p50 / p95 ms | keyframes | segments | ATE cm | frontend ms/frame |"

@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from bench_speed import parse_variant  # scripts/ is on the path when run as a script
 
 from backend.stages import pipeline_config
 from frontend.datasets import is_sequence, load_sequence
@@ -65,10 +66,7 @@ def main() -> None:
     parser.add_argument("--variant", action="append", default=[])
     parser.add_argument("--ate", action="store_true", help="also run the full VIO")
     args = parser.parse_args()
-    variants = []
-    for text in args.variant or ["default"]:
-        name, _, sets = text.partition(":")
-        variants.append((name, [s for s in sets.split(",") if s]))
+    variants = [parse_variant(v) for v in (args.variant or ["default"])]
     ae = [
         "camera.effects.auto_exposure.enabled=true",
         f"camera.effects.auto_exposure.gain_amplitude={args.amplitude}",

@@ -139,7 +139,7 @@ class ExposureTracker:
     def __init__(self, conf: ExposureConfig):
         self.conf = conf
         self.exposure = Exposure()
-        self.fits = 0  # frames whose held exposure was replaced
+        self.changes = 0  # frames whose held exposure was replaced
         self.gain_range = (1.0, 1.0)
 
     def _refit(
@@ -180,7 +180,7 @@ class ExposureTracker:
         if new is None:
             return False
         self.exposure = new
-        self.fits += 1
+        self.changes += 1
         lo, hi = self.gain_range
         self.gain_range = (min(lo, new.gain), max(hi, new.gain))
         return True

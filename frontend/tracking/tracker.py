@@ -25,7 +25,13 @@ from ..camera import project, undistort_points
 from ..errors import InputError
 from ..types import CameraCalibration, FrameStatus, Sequence, Tracks
 from .detect import DetectorConfig, detect
-from .exposure import ExposureConfig, ExposureTracker, blurred_levels, sample
+from .exposure import (
+    Exposure,
+    ExposureConfig,
+    ExposureTracker,
+    blurred_levels,
+    sample,
+)
 from .gyro import body_rotation, camera_rotation
 from .keyframes import KeyframeConfig, is_keyframe, rotation_compensated_parallax
 from .klt import KltConfig, track
@@ -143,7 +149,9 @@ class _Live:
     ids: np.ndarray  # (N,) int64
     anchor: np.ndarray  # (N,) int64 frame index of each track's anchor image
     anchor_uv: np.ndarray  # (N, 2) position in the anchor image
-    level: np.ndarray  # (N,) blurred intensity at birth, reference exposure
+    level: (
+        np.ndarray
+    )  # (N,) blurred intensity at birth, grey levels, reference exposure
 
     @classmethod
     def empty(cls) -> _Live:
@@ -230,7 +238,6 @@ class _Frontend:
         self._t = time.perf_counter()
         live = self.live
         levels = blurred_levels(raw) if self.conf.exposure.enabled else None
-        image = self.exposure.exposure.stabilize(raw)
         refined = False
         if self.prev is not None and len(live):
             every = self.conf.refine_every
@@ -239,6 +246,8 @@ class _Frontend:
             )
             live, image = self._track(i, t, raw, levels, refined)
             self.since_refined = 0 if refined else self.since_refined + 1
+        else:
+            image = self.exposure.exposure.stabilize(raw)
         d = self.conf.detector
         if len(live) < d.replenish_ratio * d.max_features:
             live = self._replenish(i, image, live, levels)
@@ -265,24 +274,20 @@ class _Frontend:
         self.tick("keyframe")
         return live, keyframe, image
 
-    def _expose(
-        self,
-        raw: np.ndarray,
-        levels: np.ndarray | None,
-        live: _Live,
-        uv: np.ndarray,
-        predicted: bool,
-    ) -> np.ndarray:
-        """The raw image at the reference exposure, refitted from the tracks at `uv`
+    def _exposure(
+        self, levels: np.ndarray | None, live: _Live, uv: np.ndarray, predicted: bool
+    ) -> Exposure:
+        """The exposure to map this frame with, refitted from the tracks at `uv`
         (`predicted`: the gyro's guesses, used for this frame's KLT only)."""
-        exposure = self.exposure.exposure
-        if levels is not None:
-            if predicted:
-                exposure = self.exposure.predict(levels, live.level, uv)
-            elif self.exposure.update(levels, live.level, uv):
-                exposure = self.exposure.exposure
-            self.tick("exposure")
-        return exposure.stabilize(raw)
+        if levels is None:
+            return self.exposure.exposure
+        if predicted:
+            exposure = self.exposure.predict(levels, live.level, uv)
+        else:
+            self.exposure.update(levels, live.level, uv)
+            exposure = self.exposure.exposure
+        self.tick("exposure")
+        return exposure
 
     def _track(
         self,
@@ -303,9 +308,10 @@ class _Frontend:
         self.tick("klt")
         # the exposure first from where the gyro puts the tracks (a sudden step must
         # not break KLT), then again from where KLT found them
-        image = self._expose(
-            raw, levels, live, live.uv if guess is None else guess, predicted=True
+        used = self._exposure(
+            levels, live, live.uv if guess is None else guess, predicted=True
         )
+        image = used.stabilize(raw)
         uv, ok = track(
             self.conf.klt,
             self.images[j],
@@ -319,7 +325,9 @@ class _Frontend:
         self.tick("klt")
         xy_prev = live.xy[ok]
         live = live.keep(ok).with_positions(uv[ok], live.xy[ok])
-        image = self._expose(raw, levels, live, live.uv, predicted=False)
+        held = self._exposure(levels, live, live.uv, predicted=False)
+        if held != used:
+            image = held.stabilize(raw)
         if refine:
             kept, live = self._refine(image, live)
             xy_prev = xy_prev[kept]
@@ -568,7 +576,7 @@ def _fill_stats(
     stats.mean_track_length = float(np.mean(lengths)) if len(lengths) else 0.0
     stats.essential = dict(fe.ess)
     stats.dropped = dict(fe.dropped)
-    stats.exposure_changes = fe.exposure.fits
+    stats.exposure_changes = fe.exposure.changes
     stats.exposure_gain_range = fe.exposure.gain_range
     n = max(int(ok.sum()), 1)
     stats.timing_ms = {k: 1e3 * v / n for k, v in fe.timing.items()}
