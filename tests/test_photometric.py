@@ -132,7 +132,7 @@ def test_exposure_changes_only_when_significant(rng):
     assert not frame(ref + 3.0 + rng.normal(0, 15, n))
     assert tracker.exposure == Exposure()
     assert frame(ref + 3.0 + rng.normal(0, 0.3, n))
-    assert abs(tracker.exposure.gain - 1.0) < 2e-3
-    assert abs(tracker.exposure.offset - 3.0) < 0.3
+    assert abs(tracker.exposure.gain - 1.0) < 1e-3  # measured 3e-4
+    assert abs(tracker.exposure.offset - 3.0) < 0.07  # measured 0.02
     assert frame(0.6 * ref + 20.0)
-    assert abs(tracker.exposure.gain - 0.6) < 1e-3
+    assert abs(tracker.exposure.gain - 0.6) < 1e-3  # measured 4e-4
