@@ -14,6 +14,7 @@ from frontend.tracking.detect import DetectorConfig
 from frontend.tracking.stereo import StereoConfig
 from frontend.tracking.tracker import FrontendConfig
 
+from .vio.calibration import CalibrationConfig
 from .vio.health import RecoveryConfig
 from .vio.initialization import InitConfig
 from .vio.landmarks import VisionConfig
@@ -43,6 +44,8 @@ class PipelineConfig:
     zupt: ZuptConfig = field(default_factory=ZuptConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     timing: TimingConfig = field(default_factory=TimingConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    """Online refinement of cam0's calibration (off by default)."""
     start_s: float = 0.0
     """Skip this many seconds from the first image (e.g. to start while moving)."""
     max_duration_s: float | None = None

@@ -9,9 +9,11 @@ model, raw tracking images: no exposure compensation), `td` (td estimated online
 a prior of 0), `td_readout` (and the readout the simulator used, as the sequence's
 calibration states it), `known` (the readout and the true td given, not estimated),
 `all` (`td_readout` plus local z-score tracking images). Only `default` compensates
-auto exposure (`frontend.exposure`). Prints ATE
+auto exposure (`frontend.exposure`). `refine_ext` and `refine_all` are the defaults
+with cam0's written calibration refined online (`calibration.refine`: extrinsics,
+or extrinsics and intrinsics). Prints ATE
 (SE(3), % of path), segments, the start, the final td and the largest td error from
-5 s on.
+5 s on, and the error of the extrinsic rotation the run ended with (degrees).
 
     .venv/bin/python scripts/bench_phone.py [--seeds 0 1 2 3 4] [--duration 20]
 """
@@ -27,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from frontend.datasets import is_sequence
+from frontend.datasets import is_sequence, load_sequence
 
 RAW = ["frontend.photometric_sigma_px=0", "frontend.exposure.enabled=false"]
 VARIANTS = {
@@ -41,6 +43,8 @@ VARIANTS = {
         "timing.estimate_td=on",
         "frontend.photometric_sigma_px=3",
     ],
+    "refine_ext": ["calibration.refine=extrinsics"],
+    "refine_all": ["calibration.refine=all"],
 }
 
 
@@ -63,6 +67,20 @@ def _timing_sets(seq: Path) -> list[str]:
     ]
 
 
+def _extrinsic_error_deg(seq: Path, metrics: dict) -> float:
+    """Angle between the true body_from_cam0 rotation (what the simulator rendered
+    with) and the run's: the refined one, else the written one."""
+    sim = yaml.safe_load((seq / "simulation.yaml").read_text())
+    truth = np.asarray(sim["camera"]["body_from_cam"], float).reshape(4, 4)[:3, :3]
+    calib = metrics.get("calibration")
+    if calib:
+        used = np.asarray(calib["body_from_cam0"])[:3, :3]
+    else:
+        used = load_sequence(seq).cameras[0].body_from_cam[:3, :3]
+    cos = (np.trace(truth.T @ used) - 1) / 2
+    return float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+
+
 def _truth_td(seq: Path) -> float:
     sim = yaml.safe_load((seq / "simulation.yaml").read_text())
     return float(sim["camera"]["effects"]["td_s"])
@@ -80,7 +98,7 @@ def main() -> None:
     cli = [sys.executable, "-m", "backend.cli"]
     print(
         f"{'seed':>4} {'variant':12} {'path m':>7} {'ATE cm':>7} {'% path':>7} seg"
-        " init td(end) |td err| from 5 s"
+        " init td(end) |td err| from 5 s, extrinsic rotation error"
     )
     for seed in args.seeds:
         seq = args.work / f"phone_s{seed}"
@@ -113,7 +131,8 @@ def main() -> None:
                 f"{seed:4d} {variant:12} {a['path_length_m']:7.1f}"
                 f" {100 * a['rmse_m']:7.2f} {a['rmse_percent_of_path']:7.3f}"
                 f" {m['num_segments']:3d} {m['init_method']}"
-                f" {1e3 * m['camera_timing']['td_s']:6.1f} ms {late:5.1f} ms",
+                f" {1e3 * m['camera_timing']['td_s']:6.1f} ms {late:5.2f} ms"
+                f" {_extrinsic_error_deg(seq, m):5.2f} deg",
                 flush=True,
             )
 

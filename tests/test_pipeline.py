@@ -192,6 +192,9 @@ def test_run_cli_writes_run_folder(sim_stereo_seq, tmp_path):
     cam = metrics["camera_timing"]
     assert cam["td_estimated"] and cam["exposure_changes"] == 0
     assert "- Camera: td " in (out / "report.md").read_text()
+    # calibration refinement is off by default, and the report says so
+    assert metrics["calibration"] is None
+    assert "- Calibration: as written" in (out / "report.md").read_text()
     bad = run_cli(
         "run",
         str(sim_stereo_seq),

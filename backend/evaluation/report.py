@@ -35,6 +35,38 @@ def _camera_line(cam: dict) -> str:
     return f"- Camera: td {td}; shutter {shutter}; exposure {exposure}"
 
 
+def _calibration_line(calib: dict | None) -> str:
+    """What the run did about the written calibration (`calibration.refine`)."""
+    if not calib:
+        return "- Calibration: as written"
+
+    def seen(key: str) -> str:
+        if key not in calib:
+            return ""
+        return " observed" if calib[key] else " not observed (the prior set it)"
+
+    parts = [f"rotation moved {calib['rotation_change_deg']:.2f} deg"]
+    if "rotation_sigma_deg" in calib:
+        parts[-1] += f" (sigma {max(calib['rotation_sigma_deg']):.2f} deg,"
+        parts[-1] += seen("rotation_observed") + ")"
+    move = 1e3 * float(np.linalg.norm(calib["translation_change_m"]))
+    parts.append(f"translation moved {move:.1f} mm")
+    if "translation_sigma_m" in calib:
+        parts[-1] += f" (sigma {1e3 * max(calib['translation_sigma_m']):.1f} mm,"
+        parts[-1] += seen("translation_observed") + ")"
+    if "intrinsics" in calib:
+        fx, fy, cx, cy = calib["intrinsics"]
+        parts.append(f"intrinsics {fx:.1f} {fy:.1f} {cx:.1f} {cy:.1f}")
+        if "intrinsics_sigma" in calib:
+            s = calib["intrinsics_sigma"]
+            parts[-1] += (
+                f" (sigma focal {max(s[:2]):.1f} px,{seen('focal_observed')};"
+                f" principal point {max(s[2:]):.1f} px,"
+                f"{seen('principal_point_observed')})"
+            )
+    return f"- Calibration: refined online ({calib['refine']}): " + "; ".join(parts)
+
+
 def plot_top_and_side(
     path: Path, series: list[tuple[str, np.ndarray, dict[str, Any]]]
 ) -> None:
@@ -204,6 +236,7 @@ def write_report(
         f" {metrics['dropped_frames'] or 'none'}; zero-velocity keyframes:"
         f" {metrics['zupt_keyframes']}",
         _camera_line(metrics["camera_timing"]),
+        _calibration_line(metrics.get("calibration")),
         "",
     ]
     lines += _segment_lines(metrics)

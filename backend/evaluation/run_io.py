@@ -168,6 +168,7 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
             "exposure_changes": f.exposure_changes,
             "exposure_gain_range": list(f.exposure_gain_range),
         },
+        "calibration": result.calibration,
         "timing": {
             **result.timings_s,
             "update_ms_p50": float(np.percentile(upd, 50)),

@@ -222,6 +222,7 @@ METRIC_KEYS: dict[str, set[str] | None] = {
     "segments": None,
     "ate_segments": None,
     "camera_timing": None,
+    "calibration": None,
     "timing": None,
     "ate": {
         "alignment",

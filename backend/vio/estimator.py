@@ -322,7 +322,10 @@ class Estimator:
             (self.timing.td, self.conf.timing.td_sigma_s)
             if self.timing.estimate
             else None,
+            self.conf.calibration,
         )
+        if self.finished:  # a new segment starts from the refined calibration
+            self.smoother.carry_calibration(self.finished[-1])
         self.health = HealthMonitor(self.conf.recovery, init.t, self.lag)
         pending, self.pending = self.pending, []
         self.last_t = None

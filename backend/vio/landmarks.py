@@ -25,6 +25,7 @@ from frontend.tracking.stereo import StereoRig, triangulate
 from frontend.types import CameraCalibration
 
 from . import factors
+from .calibration import Refinement
 from .factors import RobustLoss, to_pose3
 from .observations import KeyframeObservations
 
@@ -87,8 +88,15 @@ class Landmarks:
         cameras: tuple[CameraCalibration, ...],
         pose_of: Callable[[int], np.ndarray],
         time_of: Callable[[int], float],
+        refinement: Refinement | None = None,
     ):
+        """refinement: cam0's calibration is refined online (`calibration.py`):
+        its factors act on the camera poses C(k) instead of X(k)."""
         self.conf, self.cams = conf, cameras
+        self.refinement = refinement
+        # the body_from_cam used for gating and triangulation (the refined one when
+        # refining)
+        self.body_from_cam_np = [np.asarray(c.body_from_cam, float) for c in cameras]
         self.pose_of, self.time_of = pose_of, time_of
         self.K = [factors.calibration(c) for c in cameras]
         self.body_from_cam = [to_pose3(c.body_from_cam) for c in cameras]
@@ -118,7 +126,7 @@ class Landmarks:
     # --- geometry ------------------------------------------------------------------
 
     def cam_from_world(self, T: np.ndarray, cam: int) -> np.ndarray:
-        return np.linalg.inv(T @ self.cams[cam].body_from_cam)
+        return np.linalg.inv(T @ self.body_from_cam_np[cam])
 
     def reprojection_px(
         self, cam_from_world: np.ndarray, point: np.ndarray, cam: int, xy: np.ndarray
@@ -137,7 +145,7 @@ class Landmarks:
         p = triangulate(self.rig, xy[None], xy_right[None])[0]
         if not (self.conf.min_depth_m < p[2] < self.conf.max_depth_m):
             return None
-        world_from_cam = T @ self.cams[0].body_from_cam
+        world_from_cam = T @ self.body_from_cam_np[0]
         return world_from_cam[:3, :3] @ p + world_from_cam[:3, 3]
 
     def mono_point(self, buffer: list[tuple[int, np.ndarray]]) -> np.ndarray | None:
@@ -172,16 +180,15 @@ class Landmarks:
     def _projection(
         self, graph, k: int, j: int, cam: int, xy: np.ndarray, counts: VisionCounts
     ) -> None:
-        graph.add(
-            factors.projection_factor(
-                k,
-                j,
-                factors.to_pixels(self.cams[cam], xy),
-                self.noise,
-                self.K[cam],
-                self.body_from_cam[cam],
+        pixel = factors.to_pixels(self.cams[cam], xy)
+        if self.refinement is not None:
+            graph.add(self.refinement.projection(k, j, cam, pixel, self.noise))
+        else:
+            graph.add(
+                factors.projection_factor(
+                    k, j, pixel, self.noise, self.K[cam], self.body_from_cam[cam]
+                )
             )
-        )
         self.num_factors += 1
         counts.factors += 1
 
@@ -327,6 +334,9 @@ class Landmarks:
 
     def refresh(self, est: gtsam.Values) -> None:
         """Take the smoother's estimates; forget landmarks it marginalized."""
+        if self.refinement is not None:
+            self.refinement.read(est)
+            self.body_from_cam_np = self.refinement.body_from_cams()
         for tid, j in list(self.active.items()):
             if est.exists(L(j)):
                 self.points[j] = est.atPoint3(L(j))

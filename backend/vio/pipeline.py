@@ -61,6 +61,9 @@ class RunResult:
     keyframe_covariance: np.ndarray | None = None
     td_estimated: bool = False  # keyframe_td is the smoother's estimate
     readout_s: float = 0.0  # the rolling-shutter readout the run corrected for
+    # the refined calibration of the last segment (`Refinement.summary`); None: as
+    # written
+    calibration: dict | None = None
 
     @property
     def tracks_file(self) -> Path:
@@ -286,4 +289,5 @@ def run(
         np.array(est.kf_cov) if conf.smoother.covariance else None,
         est.timing.estimate,
         est.timing.readout,
+        smoothers[-1].calibration_summary(),
     )

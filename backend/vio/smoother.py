@@ -23,6 +23,7 @@ from frontend.config import StrEnum
 from frontend.types import CameraCalibration, ImuSamples
 
 from . import factors, time_offset
+from .calibration import CalibrationConfig, CalibrationRefinement, Refinement
 from .covariance import pose_covariance
 from .factors import to_pose3
 from .health import KeyframeSignals
@@ -140,9 +141,12 @@ class VioSmoother:
         cameras: tuple[CameraCalibration, ...],
         init: InitialState,
         td_prior: tuple[float, float] | None = None,
+        calibration: CalibrationConfig | None = None,
     ):
         """td_prior: (td, sigma) in seconds makes the clock offset a state
-        (`time_offset.py`); None keeps the frames where they were placed."""
+        (`time_offset.py`); None keeps the frames where they were placed.
+        calibration: its `refine` makes cam0's calibration a state
+        (`calibration.py`)."""
         self.conf, self.zupt, self.lag_s = conf, zupt, lag_s
         self.td_prior = td_prior
         self.td = td_prior[0] if td_prior is not None else 0.0  # latest estimate, s
@@ -155,8 +159,18 @@ class VioSmoother:
         self.times: list[float] = []
         self.estimates: dict[int, State] = {}
         self.covariances: dict[int, np.ndarray] = {}  # last read, see covariance()
+        self.refinement = (
+            Refinement(calibration, cameras)
+            if calibration is not None
+            and calibration.refine is not CalibrationRefinement.OFF
+            else None
+        )
         self.landmarks = Landmarks(
-            vision, cameras, self._camera_pose, self.times.__getitem__
+            vision,
+            cameras,
+            self._camera_pose,
+            self.times.__getitem__,
+            self.refinement,
         )
         self.link = imu_link(
             conf.bias_model, conf.imu_factor, params, conf.bias_segment_s or lag_s
@@ -302,6 +316,9 @@ class VioSmoother:
         stamps = {X(k): t, V(k): t, B(k): t}
         if self.td_prior is not None:
             self._add_td(k, t, g, vals, stamps, prior=True)
+        if self.refinement is not None:
+            self.refinement.start(g, vals, stamps, t)
+            self.refinement.keyframe(k, X(k), T, g, vals, stamps, t)
         self.smoother.update(g, vals, stamps)  # type: ignore[arg-type]
         if self.keep_full:  # the batch problem restarts here too
             self.full_graph.push_back(g)
@@ -378,6 +395,10 @@ class VioSmoother:
         values.insert(X(k), to_pose3(T_img))
         values.insert(V(k), v_img)
         stamps.update({X(k): t, V(k): t})
+        if self.refinement is not None:
+            if k == 0:
+                self.refinement.start(graph, values, stamps, t)
+            self.refinement.keyframe(k, X(k), T_img, graph, values, stamps, t)
         if self.td_prior is not None:
             self._add_td(k, t, graph, values, stamps, prior=k == 0)
         self.estimates[k] = (T_pred, v_pred, bias)  # provisional, for triangulation
@@ -466,6 +487,10 @@ class VioSmoother:
                 initial.insert(key, self.estimates[i][2])
             elif c == "l" and i in self.landmarks.points:
                 initial.insert(key, self.landmarks.points[i])
+            elif c in "ce":  # calibration.py's camera poses and extrinsics
+                initial.insert(key, self.full_values.atPose3(key))
+            elif c == "k":
+                initial.insert(key, self.full_values.atCal3_S2(key))
             else:
                 initial.insert(
                     key,
@@ -489,4 +514,25 @@ class VioSmoother:
             if result.exists(X(k)):
                 out[k] = self._state_of(result, k)
         self.landmarks.take_batch(result)
+        if self.refinement is not None:
+            self.refinement.read(result)
         return out
+
+    def carry_calibration(self, previous: VioSmoother) -> None:
+        """Start the calibration variables at another smoother's estimates (the
+        priors stay at the written values)."""
+        if self.refinement is not None and previous.refinement is not None:
+            self.refinement.E = previous.refinement.E
+            self.refinement.K = previous.refinement.K
+            self.landmarks.body_from_cam_np = self.refinement.body_from_cams()
+
+    def calibration_summary(self) -> dict | None:
+        """The refined calibration, its posterior sigmas in the final window and
+        whether the data saw each part (None: not refined)."""
+        if self.refinement is None:
+            return None
+        if not self.refinement.marginals:
+            self.refinement.read_marginals(
+                self.smoother.getFactors(), self.smoother.getLinearizationPoint()
+            )
+        return self.refinement.summary()
