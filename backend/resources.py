@@ -24,7 +24,7 @@ def _configs_dir() -> Path:
 
 
 CONFIGS_DIR = _configs_dir()
-"""The shipped presets: devices/, sim/, experiments/."""
+"""The shipped presets: devices/, sim/, experiments/, pipeline/."""
 
 
 def _named(kind: str, name_or_path: str) -> Path:
@@ -43,7 +43,8 @@ def _named(kind: str, name_or_path: str) -> Path:
 
 
 def presets(kind: str) -> list[str]:
-    """Names of the shipped presets of one kind (`devices`, `sim`, `experiments`)."""
+    """Names of the shipped presets of one kind (`devices`, `sim`, `experiments`,
+    `pipeline`)."""
     return sorted(p.stem for p in (CONFIGS_DIR / kind).glob("*.yaml"))
 
 
@@ -60,6 +61,11 @@ def sim_preset_path(name_or_path: str) -> Path:
 def experiment_path(name_or_path: str) -> Path:
     """`window_length` -> configs/experiments/window_length.yaml."""
     return _named("experiments", name_or_path)
+
+
+def pipeline_path(name_or_path: str) -> Path:
+    """`phone` -> configs/pipeline/phone.yaml; a path is returned as is."""
+    return _named("pipeline", name_or_path)
 
 
 def sim_presets() -> list[str]:

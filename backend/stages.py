@@ -27,7 +27,7 @@ from frontend.noise import ImuNoiseModel
 from frontend.types import Sequence, Trajectory
 
 from .config import PipelineConfig
-from .resources import device_path, sim_preset_path
+from .resources import device_path, pipeline_path, sim_preset_path
 
 logger = logging.getLogger(__name__)
 
@@ -160,7 +160,10 @@ class Run:
 
 
 def pipeline_config(config: ConfigSource = None, overrides: Seq[str] = ()):
-    """Defaults <- `config` (object or YAML) <- overrides, as `mobivio run` does."""
+    """Defaults <- `config` (object, YAML file or a shipped name such as `phone`)
+    <- overrides, as `mobivio run` does."""
+    if isinstance(config, (str, Path)):
+        config = pipeline_path(str(config))
     return layered(
         PipelineConfig, config_layers(config), overrides, where="pipeline config"
     )

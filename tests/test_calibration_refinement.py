@@ -18,6 +18,7 @@ from backend.vio.calibration import (
     Refinement,
     rig_error,
 )
+from frontend.datasets.euroc import read_camera_calibration, read_sensor_yaml
 from frontend.types import CameraCalibration, CameraModel
 
 from .conftest import run_cli
@@ -174,3 +175,10 @@ def test_run_refines_and_reports_the_calibration(sim_stereo_seq, tmp_path):
     assert metrics["ate"]["rmse_percent_of_path"] < 0.9  # measured 0.21
     report = (out / "report.md").read_text()
     assert "- Calibration: refined online (all): rotation moved" in report
+    # the refined calibration, as a sensor.yaml the next run can read
+    refined = read_camera_calibration(out / "cam0_refined.yaml", "cam0")
+    assert np.allclose(refined.body_from_cam, calib["body_from_cam0"], atol=1e-9)
+    K = refined.model.K
+    assert np.allclose([K[0, 0], K[1, 1], K[0, 2], K[1, 2]], calib["intrinsics"])
+    td = read_sensor_yaml(out / "cam0_refined.yaml")["timeshift_cam_imu"]
+    assert td == metrics["camera_timing"]["td_s"]

@@ -31,7 +31,8 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--config",
         type=Path,
-        help="pipeline YAML applied over the defaults (PipelineConfig)",
+        help="pipeline YAML applied over the defaults (PipelineConfig), or a shipped"
+        " one by name: phone (refines a phone's calibration online)",
     )
     p.add_argument(
         "--set",

@@ -13,9 +13,10 @@ import numpy as np
 
 from frontend.config import dump_yaml
 from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic
+from frontend.datasets.euroc_write import write_camera_yaml
 from frontend.datasets.tum import format_tum
 from frontend.geometry import quat_wxyz_from_matrix
-from frontend.types import Sequence, Trajectory
+from frontend.types import CameraCalibration, Sequence, Trajectory
 
 from ..config import PipelineConfig
 from ..vio.covariance import world_blocks
@@ -260,6 +261,23 @@ def _ate_summary(gt: Trajectory, traj: Trajectory) -> dict[str, float]:
     }
 
 
+REFINED_CAMERA_FILE = "cam0_refined.yaml"
+"""With `calibration.refine`: cam0's refined calibration and the final td, as a
+EuRoC/Kalibr sensor.yaml (distortion as written), for the next run."""
+
+
+def refined_camera(cam: CameraCalibration, calib: dict[str, Any]) -> CameraCalibration:
+    """cam with the refined extrinsics (and pinhole intrinsics, if refined)."""
+    model = cam.model
+    if "intrinsics" in calib:
+        fx, fy, cx, cy = calib["intrinsics"]
+        K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+        model = dataclasses.replace(model, K=K)
+    return dataclasses.replace(
+        cam, model=model, body_from_cam=np.asarray(calib["body_from_cam0"], float)
+    )
+
+
 def write_run(
     out_dir: Path,
     conf: PipelineConfig,
@@ -288,6 +306,13 @@ def write_run(
             write_text_atomic(
                 tmp / COVARIANCE_FILE,
                 covariance_csv(result.keyframes, result.keyframe_segment, cov),
+            )
+        if result.calibration is not None:
+            write_camera_yaml(
+                tmp / REFINED_CAMERA_FILE,
+                refined_camera(seq.cameras[0], result.calibration),
+                td_s=metrics["camera_timing"]["td_s"],
+                readout_s=result.readout_s,
             )
         write_ply(tmp / "landmarks.ply", result.landmarks)
         shutil.copyfile(result.tracks_file, tmp / "tracks.npz")
