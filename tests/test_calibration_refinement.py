@@ -182,3 +182,13 @@ def test_run_refines_and_reports_the_calibration(sim_stereo_seq, tmp_path):
     assert np.allclose([K[0, 0], K[1, 1], K[0, 2], K[1, 2]], calib["intrinsics"])
     td = read_sensor_yaml(out / "cam0_refined.yaml")["timeshift_cam_imu"]
     assert td == metrics["camera_timing"]["td_s"]
+
+
+def test_phone_preset_turns_the_refinement_on():
+    """`--config phone` names the shipped pipeline preset; the defaults leave the
+    calibration as written."""
+    from backend.stages import pipeline_config
+
+    assert pipeline_config().calibration.refine is CalibrationRefinement.OFF
+    conf = pipeline_config("phone")
+    assert conf.calibration.refine is CalibrationRefinement.ALL

@@ -55,6 +55,14 @@ class CalibrationRefinement(StrEnum):
     EXTRINSICS = "extrinsics"
     ALL = "all"
 
+    @classmethod
+    def _missing_(cls, value: object) -> CalibrationRefinement | None:
+        if value is True:  # YAML's true / false
+            return cls.ALL
+        if value is False:
+            return cls.OFF
+        return None
+
 
 @dataclass(frozen=True, kw_only=True)
 class CalibrationConfig:
