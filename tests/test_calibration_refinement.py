@@ -18,6 +18,7 @@ from backend.vio.calibration import (
     Refinement,
     rig_error,
 )
+from frontend.datasets import load_sequence
 from frontend.datasets.euroc import read_camera_calibration, read_sensor_yaml
 from frontend.types import CameraCalibration, CameraModel
 
@@ -182,6 +183,15 @@ def test_run_refines_and_reports_the_calibration(sim_stereo_seq, tmp_path):
     assert np.allclose([K[0, 0], K[1, 1], K[0, 2], K[1, 2]], calib["intrinsics"])
     td = read_sensor_yaml(out / "cam0_refined.yaml")["timeshift_cam_imu"]
     assert td == metrics["camera_timing"]["td_s"]
+    # cam1 moved with cam0: the rig's relative pose is the written one
+    cam1 = read_camera_calibration(out / "cam1_refined.yaml", "cam1")
+    seq = load_sequence(sim_stereo_seq)
+    rel_written = (
+        np.linalg.inv(seq.cameras[0].body_from_cam) @ seq.cameras[1].body_from_cam
+    )
+    rel_refined = np.linalg.inv(refined.body_from_cam) @ cam1.body_from_cam
+    assert np.allclose(rel_refined, rel_written, atol=1e-9)
+    assert np.allclose(cam1.model.K, seq.cameras[1].model.K)
 
 
 def test_phone_preset_turns_the_refinement_on():

@@ -261,20 +261,20 @@ def _ate_summary(gt: Trajectory, traj: Trajectory) -> dict[str, float]:
     }
 
 
-REFINED_CAMERA_FILE = "cam0_refined.yaml"
-"""With `calibration.refine`: cam0's refined calibration and the final td, as a
-EuRoC/Kalibr sensor.yaml (distortion as written), for the next run."""
-
-
-def refined_camera(cam: CameraCalibration, calib: dict[str, Any]) -> CameraCalibration:
-    """cam with the refined extrinsics (and pinhole intrinsics, if refined)."""
+def refined_camera(
+    cam: CameraCalibration, calib: dict[str, Any], n: int
+) -> CameraCalibration:
+    """Camera n with the refined extrinsics (and cam0 with its pinhole intrinsics,
+    if refined): `camN_refined.yaml` in the run folder is its EuRoC/Kalibr
+    sensor.yaml with the final td (distortion as written), for the next run. cam1
+    of a stereo rig moves with cam0 (its relative pose and intrinsics as written)."""
     model = cam.model
-    if "intrinsics" in calib:
+    if "intrinsics" in calib and n == 0:
         fx, fy, cx, cy = calib["intrinsics"]
         K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
         model = dataclasses.replace(model, K=K)
     return dataclasses.replace(
-        cam, model=model, body_from_cam=np.asarray(calib["body_from_cam0"], float)
+        cam, model=model, body_from_cam=np.asarray(calib["body_from_cams"][n], float)
     )
 
 
@@ -308,12 +308,13 @@ def write_run(
                 covariance_csv(result.keyframes, result.keyframe_segment, cov),
             )
         if result.calibration is not None:
-            write_camera_yaml(
-                tmp / REFINED_CAMERA_FILE,
-                refined_camera(seq.cameras[0], result.calibration),
-                td_s=metrics["camera_timing"]["td_s"],
-                readout_s=result.readout_s,
-            )
+            for n, cam in enumerate(seq.cameras[:2]):
+                write_camera_yaml(
+                    tmp / f"{cam.name}_refined.yaml",
+                    refined_camera(cam, result.calibration, n),
+                    td_s=metrics["camera_timing"]["td_s"],
+                    readout_s=result.readout_s if n == 0 else None,
+                )
         write_ply(tmp / "landmarks.ply", result.landmarks)
         shutil.copyfile(result.tracks_file, tmp / "tracks.npz")
         write_text_atomic(

@@ -137,6 +137,8 @@ class Refinement:
             else None
         )
         self.K1 = _pinhole(cameras[1]) if len(cameras) > 1 else None
+        # cameras past cam1 have no factors here; they keep their written extrinsics
+        self.others = [np.asarray(c.body_from_cam, float) for c in cameras[2:]]
         self.marginals: dict[int, np.ndarray] = {}
 
     def prior_sigmas(self) -> tuple[np.ndarray, np.ndarray]:
@@ -233,12 +235,14 @@ class Refinement:
         out = [self.E.matrix()]
         if self.cam0_from_cam1 is not None:
             out.append((self.E * self.cam0_from_cam1).matrix())
-        return out
+        return out + self.others
 
     def read_marginals(
         self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values
     ) -> None:
-        """Posterior covariances of E (and K) in the window (once, at the end)."""
+        """Posterior covariances of E (and K) at the end (once): the window's
+        factors with what the smoother folded in from every keyframe it
+        marginalized since the segment (or its last restart) began."""
         keys = [EXTRINSICS] + ([INTRINSICS] if self.intrinsics else [])
         for key in keys:
             if values.exists(key):
@@ -251,6 +255,8 @@ class Refinement:
         out: dict = {
             "refine": str(self.conf.refine),
             "body_from_cam0": self.E.matrix().tolist(),
+            # cam1 moves with cam0 (the rig's relative calibration is kept)
+            "body_from_cams": [T.tolist() for T in self.body_from_cams()],
             "rotation_change_deg": float(np.degrees(np.linalg.norm(change[:3]))),
             "translation_change_m": (
                 self.E.translation() - self.written_E.translation()

@@ -238,6 +238,12 @@ def run(
         )
     frontend_s = fstats.ms_per_frame * fstats.num_frames / 1e3
     backend_start = time.perf_counter()
+    # the fixed-lag calibration, unless the batch solution is the product
+    calibration = (
+        None
+        if conf.smoother.mode is SmootherMode.BATCH
+        else smoothers[-1].calibration_summary()
+    )
     batch = None
     if conf.smoother.mode is SmootherMode.BATCH or conf.smoother.also_batch:
         batch_t, batch_states, batch_segment = [], [], []
@@ -289,5 +295,5 @@ def run(
         np.array(est.kf_cov) if conf.smoother.covariance else None,
         est.timing.estimate,
         est.timing.readout,
-        smoothers[-1].calibration_summary(),
+        calibration if calibration is not None else smoothers[-1].calibration_summary(),
     )

@@ -23,7 +23,12 @@ from frontend.config import StrEnum
 from frontend.types import CameraCalibration, ImuSamples
 
 from . import factors, time_offset
-from .calibration import CalibrationConfig, CalibrationRefinement, Refinement
+from .calibration import (
+    EXTRINSICS,
+    CalibrationConfig,
+    CalibrationRefinement,
+    Refinement,
+)
 from .covariance import pose_covariance
 from .factors import to_pose3
 from .health import KeyframeSignals
@@ -317,12 +322,20 @@ class VioSmoother:
         if self.td_prior is not None:
             self._add_td(k, t, g, vals, stamps, prior=True)
         if self.refinement is not None:
-            self.refinement.start(g, vals, stamps, t)
             self.refinement.keyframe(k, X(k), T, g, vals, stamps, t)
-        self.smoother.update(g, vals, stamps)  # type: ignore[arg-type]
+        g_all, vals_all = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        g_all.push_back(g)
+        vals_all.insert(vals)
+        if self.refinement is not None:  # the calibration's priors again (iSAM2 only:
+            # the batch problem has them, and E, K, from its first keyframe)
+            self.refinement.start(g_all, vals_all, stamps, t)
+        self.smoother.update(g_all, vals_all, stamps)  # type: ignore[arg-type]
         if self.keep_full:  # the batch problem restarts here too
-            self.full_graph.push_back(g)
-            self.full_values.insert(vals)
+            first = self.refinement is not None and not self.full_values.exists(
+                EXTRINSICS
+            )  # keyframe 0's update failed: the calibration starts here
+            self.full_graph.push_back(g_all if first else g)
+            self.full_values.insert(vals_all if first else vals)
         self.estimates[k] = (T, v, bias)
 
     # --- public --------------------------------------------------------------------
@@ -487,10 +500,13 @@ class VioSmoother:
                 initial.insert(key, self.estimates[i][2])
             elif c == "l" and i in self.landmarks.points:
                 initial.insert(key, self.landmarks.points[i])
-            elif c in "ce":  # calibration.py's camera poses and extrinsics
-                initial.insert(key, self.full_values.atPose3(key))
-            elif c == "k":
-                initial.insert(key, self.full_values.atCal3_S2(key))
+            elif c == "c" and self.refinement is not None and i in self.estimates:
+                # calibration.py's camera poses, at the latest refined extrinsics
+                initial.insert(key, to_pose3(self._camera_pose(i)) * self.refinement.E)
+            elif c == "e" and self.refinement is not None:
+                initial.insert(key, self.refinement.E)
+            elif c == "k" and self.refinement is not None:
+                initial.insert(key, self.refinement.K)
             else:
                 initial.insert(
                     key,

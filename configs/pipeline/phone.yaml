@@ -7,6 +7,7 @@
 # (20 s, 5 seeds) it took the ATE from 0.79-1.48 cm to 0.52-0.80 cm and td to
 # within 0.28-0.70 ms of the truth from 5 s on (docs/results.md, "Phone-grade
 # cameras"). Do not use it with a good calibration: there it costs accuracy
-# (stereo euroc20_s1 0.22 -> 0.57 cm) and 15-45 % more smoother time.
+# (stereo euroc20_s1 0.22 -> 0.57 cm) and 15-45 % more smoother time (2x on
+# that stereo sequence).
 calibration:
   refine: all
