@@ -8,7 +8,11 @@ import pytest
 from frontend.datasets import load_sequence
 from frontend.sim.scene import make_texture
 from frontend.tracking.klt import KltConfig, track
-from frontend.tracking.refine import local_affines, neighbour_affines
+from frontend.tracking.refine import (
+    _small_group_affines,
+    local_affines,
+    neighbour_affines,
+)
 from frontend.tracking.stereo import StereoRig
 from frontend.tracking.tracker import FrontendConfig, run_frontend
 from frontend.types import CameraModel, FrameStatus, Tracks
@@ -36,6 +40,34 @@ def test_neighbour_affines_recover_a_known_affine(rng):
     dst = src @ A.T + [5, -3]
     est = neighbour_affines(src, dst)
     np.testing.assert_allclose(est, np.broadcast_to(A, est.shape), atol=1e-6)
+
+
+def test_small_anchor_groups_get_their_own_homographys_affine(rng):
+    """Points of several anchor groups, each moved by its own affine (a homography
+    findHomography recovers exactly), undistorted and projected in one batch: each
+    point gets its group's linear part (analytic), a group of fewer than 8 points
+    the identity (too few for a homography)."""
+    model = CameraModel.from_intrinsics(640, 480, [500, 500, 319.5, 239.5])
+    motions = [
+        np.array([[1.03, 0.06], [-0.05, 0.98]]),
+        np.array([[0.97, -0.1], [0.12, 1.01]]),
+        np.array([[1.0, 0.0], [0.0, 1.0]]),
+    ]
+    group = np.repeat([0, 1, 2, 3], [9, 10, 9, 5])
+    uv = rng.uniform([40, 40], [600, 440], (len(group), 2))
+    moved = uv.copy()
+    for g, A in enumerate(motions):
+        sel = group == g
+        moved[sel] = (uv[sel] - [320, 240]) @ A.T + [320 + 4 * g, 240 - 3 * g]
+    moved[group == 3] += [2.0, 1.0]
+    est = _small_group_affines(model, uv, moved, group, 500.0)
+    for g, A in enumerate(motions):
+        np.testing.assert_allclose(
+            est[group == g], np.broadcast_to(A, (sum(group == g), 2, 2)), atol=1e-6
+        )
+    np.testing.assert_allclose(
+        est[group == 3], np.broadcast_to(np.eye(2), (5, 2, 2)), atol=1e-9
+    )
 
 
 def test_local_affine_of_identity_homography_is_identity():

@@ -48,6 +48,36 @@ def local_affines(
     return np.stack([(du - base) / STEP_PX, (dv - base) / STEP_PX], axis=2)
 
 
+def _small_group_affines(
+    model: CameraModel,
+    uv_anchor: np.ndarray,
+    uv_now: np.ndarray,
+    group: np.ndarray,
+    focal: float,
+) -> np.ndarray:
+    """`local_affines` of each group's homography for points (N, 2) of several
+    anchor groups at once: one undistortion and one projection for all of them
+    (both are per point, so the result is that of a call per group)."""
+    n = len(uv_anchor)
+    xy = undistort_points(model, np.concatenate([uv_anchor, uv_now]))
+    xy_anchor, xy_now = xy[:n], xy[n:]
+    probes = np.concatenate(
+        [uv_anchor, uv_anchor + [STEP_PX, 0], uv_anchor + [0, STEP_PX]]
+    )
+    xy_probes = undistort_points(model, probes).reshape(3, n, 2)
+    mapped = np.empty((3, n, 3))
+    for g in np.unique(group):
+        sel = group == g
+        H = _homography(xy_anchor[sel], xy_now[sel], focal)
+        m = int(sel.sum())
+        rays = np.hstack([xy_probes[:, sel].reshape(3 * m, 2), np.ones((3 * m, 1))])
+        mapped[:, sel] = (rays @ H.T).reshape(3, m, 3)
+    flat = mapped.reshape(3 * n, 3)
+    uv = project(model, flat / flat[:, 2:])
+    base, du, dv = uv[:n], uv[n : 2 * n], uv[2 * n :]
+    return np.stack([(du - base) / STEP_PX, (dv - base) / STEP_PX], axis=2)
+
+
 def neighbour_affines(
     uv_anchor: np.ndarray,
     uv_now: np.ndarray,
@@ -71,17 +101,28 @@ def neighbour_affines(
         uv_anchor[nb] - uv_anchor[:, None]
     )  # (N, K+1, 2), first row is the point itself
     dst = uv_now[nb] - uv_now[:, None]
+    sx, sy = src[..., 0], src[..., 1]  # (N, K+1) each
+    dx, dy = dst[..., 0], dst[..., 1]
     w = np.ones(src.shape[:2])
-    for _ in range(
-        2
-    ):  # weighted least squares dst = src @ A^T, then Cauchy reweighting
-        sw = src * w[..., None]
-        AtA = np.einsum("nki,nkj->nij", sw, src) + 1e-6 * np.eye(2)
-        Atb = np.einsum("nki,nkj->nij", sw, dst)
-        At = np.linalg.solve(AtA, Atb)  # (N, 2, 2) = A^T
-        resid = np.linalg.norm(np.einsum("nki,nij->nkj", src, At) - dst, axis=2)
-        w = 1.0 / (1.0 + (resid / 0.5) ** 2)
-    return np.swapaxes(At, 1, 2)
+    for _ in range(2):  # weighted least squares dst = A src, then Cauchy reweighting
+        # the 2x2 normal equations per point, written out (einsum and a batched
+        # solve cost 4x more at these sizes)
+        wx, wy = w * sx, w * sy
+        a = (wx * sx).sum(1) + 1e-6
+        b = (wx * sy).sum(1)
+        c = (wy * sy).sum(1) + 1e-6
+        bx, by = (wx * dx).sum(1), (wy * dx).sum(1)  # first row of A
+        cx, cy = (wx * dy).sum(1), (wy * dy).sum(1)  # second row
+        det = a * c - b * b
+        A = np.empty((n, 2, 2))
+        A[:, 0, 0] = (c * bx - b * by) / det
+        A[:, 0, 1] = (a * by - b * bx) / det
+        A[:, 1, 0] = (c * cx - b * cy) / det
+        A[:, 1, 1] = (a * cy - b * cx) / det
+        ex = A[:, None, 0, 0] * sx + A[:, None, 0, 1] * sy - dx
+        ey = A[:, None, 1, 0] * sx + A[:, None, 1, 1] * sy - dy
+        w = 1.0 / (1.0 + (np.hypot(ex, ey) / 0.5) ** 2)
+    return A
 
 
 def _mosaic(
@@ -153,14 +194,10 @@ def refine(
         affines[big] = neighbour_affines(
             uv_anchor[big], uv_now[big], groups=inverse[big]
         )
-    for g in np.flatnonzero(
-        ~(counts > 10) if USE_NEIGHBOURS else np.ones(len(groups), bool)
-    ):
-        sel = inverse == g  # small groups: the local affine of a fitted homography
-        xy_anchor = undistort_points(model, uv_anchor[sel])
-        xy_now = undistort_points(model, uv_now[sel])
-        affines[sel] = local_affines(
-            model, uv_anchor[sel], _homography(xy_anchor, xy_now, focal)
+    small = np.flatnonzero(~big if USE_NEIGHBOURS else np.ones(n, bool))
+    if len(small):  # small groups: the local affine of a fitted homography
+        affines[small] = _small_group_affines(
+            model, uv_anchor[small], uv_now[small], inverse[small], focal
         )
     window = min(window_px, PATCH_PX - 10)
     criteria = (
