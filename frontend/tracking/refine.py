@@ -145,17 +145,24 @@ def _mosaic(
     # patch-local dest = (half, half) + A (src - uv0): the anchor patch as seen now
     offsets = half - np.einsum("nij,nj->ni", affines, uv_anchor)
     Ms = np.concatenate([affines, offsets[:, :, None]], axis=2)
-    for i in range(len(anchors)):
-        r, c = rows[i], cols_[i]
-        mosaic[r * PATCH_PX : (r + 1) * PATCH_PX, c * PATCH_PX : (c + 1) * PATCH_PX] = (
-            cv2.warpAffine(
-                images[int(anchors[i])],
-                Ms[i],
-                (PATCH_PX, PATCH_PX),
-                flags=cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_REPLICATE,
-            )
+    # each patch warped in place into a whole number of mosaic rows of cells, then
+    # laid out in one copy
+    n_rows = -(-len(anchors) // cols)
+    cells = np.zeros((n_rows * cols, PATCH_PX, PATCH_PX), np.uint8)
+    size = (PATCH_PX, PATCH_PX)
+    for i, (a, M) in enumerate(zip(anchors.tolist(), Ms, strict=True)):
+        cv2.warpAffine(
+            images[a],
+            M,
+            size,
+            dst=cells[i],
+            flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
         )
+    block = cells.reshape(n_rows, cols, PATCH_PX, PATCH_PX).transpose(0, 2, 1, 3)
+    mosaic[: n_rows * PATCH_PX, : cols * PATCH_PX] = block.reshape(
+        n_rows * PATCH_PX, cols * PATCH_PX
+    )
     return mosaic, centres
 
 
