@@ -15,10 +15,14 @@ def body_rotation(
     t1]."""
     if t1 <= t0 or len(imu) < 2:
         return np.eye(3)
-    t = imu.timestamps
-    inner = t[(t > t0) & (t < t1)]
-    knots = np.concatenate([[t0], inner, [t1]])
-    w = np.column_stack([np.interp(knots, t, imu.gyro[:, i]) for i in range(3)])
+    t = imu.timestamps  # sorted: the samples strictly inside (t0, t1) by bisection,
+    # and the interpolation on the samples around them (cost independent of length)
+    i0 = int(np.searchsorted(t, t0, side="right"))
+    i1 = int(np.searchsorted(t, t1, side="left"))
+    knots = np.concatenate([[t0], t[i0:i1], [t1]])
+    lo, hi = max(i0 - 1, 0), min(i1 + 1, len(t))
+    ts, gyro = t[lo:hi], imu.gyro[lo:hi]
+    w = np.column_stack([np.interp(knots, ts, gyro[:, i]) for i in range(3)])
     if gyro_bias is not None:
         w = w - gyro_bias
     steps = exp_so3(
