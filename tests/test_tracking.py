@@ -70,6 +70,25 @@ def test_small_anchor_groups_get_their_own_homographys_affine(rng):
     )
 
 
+def test_gyro_rotation_over_any_interval_of_a_constant_rate():
+    """A constant body rate (200 Hz samples over 10 s): the rotation between any
+    two times, also between samples, before the first and across the whole record,
+    is Rodrigues' exp(w (t1 - t0)) (analytic) within 1e-12; an empty interval the
+    identity."""
+    from scipy.spatial.transform import Rotation
+
+    from frontend.tracking.gyro import body_rotation
+    from frontend.types import ImuSamples
+
+    w = np.array([0.4, -1.1, 0.7])
+    t = np.arange(0.0, 10.0, 0.005)
+    imu = ImuSamples(t, np.tile(w, (len(t), 1)), np.zeros((len(t), 3)))
+    for t0, t1 in [(1.0012, 1.0317), (0.0, 9.995), (3.0, 3.2), (-0.1, 0.013)]:
+        expected = Rotation.from_rotvec(w * (t1 - t0)).as_matrix()
+        np.testing.assert_allclose(body_rotation(imu, t0, t1), expected, atol=1e-12)
+    np.testing.assert_array_equal(body_rotation(imu, 2.0, 2.0), np.eye(3))
+
+
 def test_local_affine_of_identity_homography_is_identity():
     model = CameraModel.from_intrinsics(
         752, 480, [458, 457, 367, 248], "radial-tangential", [-0.28, 0.07, 2e-4, 2e-5]
