@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 
 from frontend.datasets import is_sequence, load_sequence
+from frontend.geometry import log_so3
 
 RAW = ["frontend.photometric_sigma_px=0", "frontend.exposure.enabled=false"]
 VARIANTS = {
@@ -77,8 +78,7 @@ def _extrinsic_error_deg(seq: Path, metrics: dict) -> float:
         used = np.asarray(calib["body_from_cam0"])[:3, :3]
     else:
         used = load_sequence(seq).cameras[0].body_from_cam[:3, :3]
-    cos = (np.trace(truth.T @ used) - 1) / 2
-    return float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    return float(np.degrees(np.linalg.norm(log_so3(truth.T @ used))))
 
 
 def _truth_td(seq: Path) -> float:

@@ -43,6 +43,7 @@ from frontend.config import StrEnum
 from frontend.types import CameraCalibration
 
 from .covariance import pose_covariance
+from .factors import calibration
 
 camera_key = C
 EXTRINSICS = E(0)
@@ -115,11 +116,6 @@ def rig_factor(k: int, x_key: int) -> gtsam.CustomFactor:
     )
 
 
-def _pinhole(cam: CameraCalibration) -> gtsam.Cal3_S2:
-    K_ = cam.model.K
-    return gtsam.Cal3_S2(K_[0, 0], K_[1, 1], 0.0, K_[0, 2], K_[1, 2])
-
-
 class Refinement:
     """The calibration variables of one smoother, their priors and factors."""
 
@@ -127,7 +123,7 @@ class Refinement:
         self.conf = conf
         self.intrinsics = conf.refine is CalibrationRefinement.ALL
         self.written_E = gtsam.Pose3(np.asarray(cameras[0].body_from_cam, float))
-        self.written_K = _pinhole(cameras[0])
+        self.written_K = calibration(cameras[0])
         self.E, self.K = self.written_E, self.written_K  # latest estimates
         self.cam0_from_cam1 = (
             gtsam.Pose3(
@@ -136,7 +132,7 @@ class Refinement:
             if len(cameras) > 1
             else None
         )
-        self.K1 = _pinhole(cameras[1]) if len(cameras) > 1 else None
+        self.K1 = calibration(cameras[1]) if len(cameras) > 1 else None
         # cameras past cam1 have no factors here; they keep their written extrinsics
         self.others = [np.asarray(c.body_from_cam, float) for c in cameras[2:]]
         self.marginals: dict[int, np.ndarray] = {}

@@ -94,9 +94,11 @@ class Landmarks:
         its factors act on the camera poses C(k) instead of X(k)."""
         self.conf, self.cams = conf, cameras
         self.refinement = refinement
-        # the body_from_cam used for gating and triangulation (the refined one when
-        # refining)
-        self.body_from_cam_np = [np.asarray(c.body_from_cam, float) for c in cameras]
+        # (4, 4) body_from_cam of each camera for gating and triangulation: the
+        # written one, or the latest refined one (the smoother sets it)
+        self.body_from_cam_matrix = [
+            np.asarray(c.body_from_cam, float) for c in cameras
+        ]
         self.pose_of, self.time_of = pose_of, time_of
         self.K = [factors.calibration(c) for c in cameras]
         self.body_from_cam = [to_pose3(c.body_from_cam) for c in cameras]
@@ -126,7 +128,7 @@ class Landmarks:
     # --- geometry ------------------------------------------------------------------
 
     def cam_from_world(self, T: np.ndarray, cam: int) -> np.ndarray:
-        return np.linalg.inv(T @ self.body_from_cam_np[cam])
+        return np.linalg.inv(T @ self.body_from_cam_matrix[cam])
 
     def reprojection_px(
         self, cam_from_world: np.ndarray, point: np.ndarray, cam: int, xy: np.ndarray
@@ -145,7 +147,7 @@ class Landmarks:
         p = triangulate(self.rig, xy[None], xy_right[None])[0]
         if not (self.conf.min_depth_m < p[2] < self.conf.max_depth_m):
             return None
-        world_from_cam = T @ self.body_from_cam_np[0]
+        world_from_cam = T @ self.body_from_cam_matrix[0]
         return world_from_cam[:3, :3] @ p + world_from_cam[:3, 3]
 
     def mono_point(self, buffer: list[tuple[int, np.ndarray]]) -> np.ndarray | None:
@@ -334,9 +336,6 @@ class Landmarks:
 
     def refresh(self, est: gtsam.Values) -> None:
         """Take the smoother's estimates; forget landmarks it marginalized."""
-        if self.refinement is not None:
-            self.refinement.read(est)
-            self.body_from_cam_np = self.refinement.body_from_cams()
         for tid, j in list(self.active.items()):
             if est.exists(L(j)):
                 self.points[j] = est.atPoint3(L(j))

@@ -449,6 +449,9 @@ class VioSmoother:
         while kk >= 0 and est.exists(X(kk)):
             self.estimates[kk] = self._state_of(est, kk)
             kk -= 1
+        if self.refinement is not None:
+            self.refinement.read(est)
+            self.landmarks.body_from_cam_matrix = self.refinement.body_from_cams()
         self.landmarks.refresh(est)
 
     def _state_of(self, est: gtsam.Values, k: int) -> State:
@@ -540,7 +543,7 @@ class VioSmoother:
         if self.refinement is not None and previous.refinement is not None:
             self.refinement.E = previous.refinement.E
             self.refinement.K = previous.refinement.K
-            self.landmarks.body_from_cam_np = self.refinement.body_from_cams()
+            self.landmarks.body_from_cam_matrix = self.refinement.body_from_cams()
 
     def calibration_summary(self) -> dict | None:
         """The refined calibration, its posterior sigmas in the final window and

@@ -33,16 +33,33 @@ def _homography(
 
 
 def local_affines(
-    model: CameraModel, uv_anchor: np.ndarray, H: np.ndarray
+    model: CameraModel,
+    uv_anchor: np.ndarray,
+    H: np.ndarray | dict[int, np.ndarray],
+    group: np.ndarray | None = None,
 ) -> np.ndarray:
     """(N, 2, 2) Jacobians of anchor pixel -> current pixel through undistort, H,
-    distort."""
+    distort. H is one (3, 3) homography, or with `group` (N,) one per group
+    ({group: (3, 3)}); the undistortion and projection run once for all points
+    (both are per point)."""
     n = len(uv_anchor)
     probes = np.concatenate(
         [uv_anchor, uv_anchor + [STEP_PX, 0], uv_anchor + [0, STEP_PX]]
     )
     xy = undistort_points(model, probes)
-    mapped = np.hstack([xy, np.ones((3 * n, 1))]) @ H.T
+    if group is None:
+        assert isinstance(H, np.ndarray)
+        mapped = np.hstack([xy, np.ones((3 * n, 1))]) @ H.T
+    else:
+        assert isinstance(H, dict)
+        per_probe = xy.reshape(3, n, 2)
+        by_group = np.empty((3, n, 3))
+        for g, H_g in H.items():
+            sel = group == g
+            m = int(sel.sum())
+            rays = np.hstack([per_probe[:, sel].reshape(3 * m, 2), np.ones((3 * m, 1))])
+            by_group[:, sel] = (rays @ H_g.T).reshape(3, m, 3)
+        mapped = by_group.reshape(3 * n, 3)
     uv = project(model, mapped / mapped[:, 2:])
     base, du, dv = uv[:n], uv[n : 2 * n], uv[2 * n :]
     return np.stack([(du - base) / STEP_PX, (dv - base) / STEP_PX], axis=2)
@@ -55,27 +72,16 @@ def _small_group_affines(
     group: np.ndarray,
     focal: float,
 ) -> np.ndarray:
-    """`local_affines` of each group's homography for points (N, 2) of several
-    anchor groups at once: one undistortion and one projection for all of them
-    (both are per point, so the result is that of a call per group)."""
+    """`local_affines` of each anchor group's fitted homography, for points (N, 2)
+    of several small groups at once."""
     n = len(uv_anchor)
     xy = undistort_points(model, np.concatenate([uv_anchor, uv_now]))
     xy_anchor, xy_now = xy[:n], xy[n:]
-    probes = np.concatenate(
-        [uv_anchor, uv_anchor + [STEP_PX, 0], uv_anchor + [0, STEP_PX]]
-    )
-    xy_probes = undistort_points(model, probes).reshape(3, n, 2)
-    mapped = np.empty((3, n, 3))
-    for g in np.unique(group):
-        sel = group == g
-        H = _homography(xy_anchor[sel], xy_now[sel], focal)
-        m = int(sel.sum())
-        rays = np.hstack([xy_probes[:, sel].reshape(3 * m, 2), np.ones((3 * m, 1))])
-        mapped[:, sel] = (rays @ H.T).reshape(3, m, 3)
-    flat = mapped.reshape(3 * n, 3)
-    uv = project(model, flat / flat[:, 2:])
-    base, du, dv = uv[:n], uv[n : 2 * n], uv[2 * n :]
-    return np.stack([(du - base) / STEP_PX, (dv - base) / STEP_PX], axis=2)
+    H = {
+        int(g): _homography(xy_anchor[group == g], xy_now[group == g], focal)
+        for g in np.unique(group)
+    }
+    return local_affines(model, uv_anchor, H, group)
 
 
 def neighbour_affines(
