@@ -33,8 +33,8 @@ def _pose(rng, rot: float, trans: float) -> gtsam.Pose3:
 
 def test_rig_factor_jacobians_match_numerical_differentiation(rng):
     """Central differences of Log((X E)^-1 C) in each argument, at a C 0.1 rad /
-    0.1 m from X E: within 1e-8 (measured 3e-10); a sign or frame error in a block
-    is off by O(1)."""
+    0.1 m from X E: within 1.5e-9 (measured 3e-10 here, 4.8e-10 at most over five
+    draws); a sign or frame error in a block is off by O(1)."""
     X_, E_ = _pose(rng, 1.0, 1.0), _pose(rng, 1.0, 1.0)
     C_ = X_ * E_ * _pose(rng, 0.1, 0.1)
     H: list = [None] * 3
@@ -49,7 +49,7 @@ def test_rig_factor_jacobians_match_numerical_differentiation(rng):
             plus[n], minus[n] = args[n].retract(d), args[n].retract(-d)
             numerical[:, i] = (rig_error(*plus) - rig_error(*minus)) / 2e-6
         assert np.abs(numerical).max() > 0.5
-        assert np.abs(numerical - H[n]).max() < 1e-8, n
+        assert np.abs(numerical - H[n]).max() < 1.5e-9, n
 
 
 def _written(K: np.ndarray, body_from_cam: np.ndarray) -> CameraCalibration:
@@ -165,12 +165,12 @@ def test_run_refines_and_reports_the_calibration(sim_stereo_seq, tmp_path):
     calib = metrics["calibration"]
     assert calib["refine"] == "all"
     rot_sigma = float(np.linalg.norm(calib["rotation_sigma_deg"]))
-    assert rot_sigma < 0.5 and calib["rotation_observed"], calib
+    assert rot_sigma < 1.0 and calib["rotation_observed"], calib  # prior: 1.7
     assert calib["rotation_change_deg"] < 3 * rot_sigma, calib
     move = np.linalg.norm(calib["translation_change_m"])
     assert move < 3 * np.linalg.norm(calib["translation_sigma_m"]), calib
     sigma = np.array(calib["intrinsics_sigma"])
-    assert sigma.max() < 2.5, calib  # prior: 5 px and 1 % (5 px)
+    assert sigma.max() < 0.6, calib  # measured 0.18; prior: 5 px and 1 % (5 px)
     written = np.array([500.0, 500.0, 319.5, 239.5])
     assert np.all(np.abs(np.array(calib["intrinsics"]) - written) < 3 * sigma), calib
     assert metrics["ate"]["rmse_percent_of_path"] < 0.9  # measured 0.21

@@ -45,7 +45,8 @@ def test_neighbour_affines_recover_a_known_affine(rng):
 def test_small_anchor_groups_get_their_own_homographys_affine(rng):
     """Points of several anchor groups, each moved by its own affine (a homography
     findHomography recovers exactly), undistorted and projected in one batch: each
-    point gets its group's linear part (analytic), a group of fewer than 8 points
+    point gets its group's linear part (analytic; within 4e-7, measured 1.2e-7:
+    findHomography's own fit), a group of fewer than 8 points
     the identity (too few for a homography)."""
     model = CameraModel.from_intrinsics(640, 480, [500, 500, 319.5, 239.5])
     motions = [
@@ -63,18 +64,18 @@ def test_small_anchor_groups_get_their_own_homographys_affine(rng):
     est = _small_group_affines(model, uv, moved, group, 500.0)
     for g, A in enumerate(motions):
         np.testing.assert_allclose(
-            est[group == g], np.broadcast_to(A, (sum(group == g), 2, 2)), atol=1e-6
+            est[group == g], np.broadcast_to(A, (sum(group == g), 2, 2)), atol=4e-7
         )
     np.testing.assert_allclose(
-        est[group == 3], np.broadcast_to(np.eye(2), (5, 2, 2)), atol=1e-9
+        est[group == 3], np.broadcast_to(np.eye(2), (5, 2, 2)), atol=5e-14
     )
 
 
 def test_gyro_rotation_over_any_interval_of_a_constant_rate():
     """A constant body rate (200 Hz samples over 10 s): the rotation between any
     two times, also between samples, before the first and across the whole record,
-    is Rodrigues' exp(w (t1 - t0)) (analytic) within 1e-12; an empty interval the
-    identity."""
+    is Rodrigues' exp(w (t1 - t0)) (analytic) within 1e-13 (measured 2.8e-14); an
+    empty interval the identity."""
     from scipy.spatial.transform import Rotation
 
     from frontend.tracking.gyro import body_rotation
@@ -85,7 +86,7 @@ def test_gyro_rotation_over_any_interval_of_a_constant_rate():
     imu = ImuSamples(t, np.tile(w, (len(t), 1)), np.zeros((len(t), 3)))
     for t0, t1 in [(1.0012, 1.0317), (0.0, 9.995), (3.0, 3.2), (-0.1, 0.013)]:
         expected = Rotation.from_rotvec(w * (t1 - t0)).as_matrix()
-        np.testing.assert_allclose(body_rotation(imu, t0, t1), expected, atol=1e-12)
+        np.testing.assert_allclose(body_rotation(imu, t0, t1), expected, atol=1e-13)
     np.testing.assert_array_equal(body_rotation(imu, 2.0, 2.0), np.eye(3))
 
 
