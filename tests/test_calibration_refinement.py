@@ -202,3 +202,52 @@ def test_phone_preset_turns_the_refinement_on():
     assert pipeline_config().calibration.refine is CalibrationRefinement.OFF
     conf = pipeline_config("phone")
     assert conf.calibration.refine is CalibrationRefinement.ALL
+
+
+def test_new_segment_starts_from_the_last_healthy_calibration(
+    sim_stereo_seq, monkeypatch
+):
+    """A health failure ends a refining segment: the next segment starts its
+    calibration at the estimate of the last keyframe that passed the checks, not at
+    what the failing keyframe's update made of it (which differs)."""
+    from backend.config import load_pipeline_config
+    from backend.vio import estimator as est_mod
+    from backend.vio.pipeline import run
+    from backend.vio.smoother import VioSmoother
+    from frontend.datasets.device import load_device
+
+    calls = {"n": 0}
+    real_check = est_mod.HealthMonitor.check
+
+    def check(self, signals):
+        calls["n"] += 1
+        return "injected" if calls["n"] == 4 else real_check(self, signals)
+
+    snapshots: list = []
+    real_estimate = VioSmoother.calibration_estimate
+
+    def estimate(self):
+        out = real_estimate(self)
+        snapshots.append((self, out[0].matrix().copy()))
+        return out
+
+    carried: list = []
+    real_carry = VioSmoother.carry_calibration
+
+    def carry(self, E, K):
+        carried.append(E.matrix().copy())
+        real_carry(self, E, K)
+
+    monkeypatch.setattr(est_mod.HealthMonitor, "check", check)
+    monkeypatch.setattr(VioSmoother, "calibration_estimate", estimate)
+    monkeypatch.setattr(VioSmoother, "carry_calibration", carry)
+    seq = load_sequence(sim_stereo_seq)
+    conf = load_pipeline_config([], ["calibration.refine=extrinsics"])
+    res = run(conf, seq, load_device(sim_stereo_seq / "device.yaml"))
+    assert len(res.segments) >= 2 and res.segments[0].end_reason == "injected"
+    failed_smoother, last_healthy = snapshots[2]  # the third check passed
+    assert carried and np.array_equal(carried[0], last_healthy)
+    # the failing keyframe moved the estimate on (so the test can tell them apart)
+    assert failed_smoother.refinement is not None
+    final = failed_smoother.refinement.E.matrix()
+    assert not np.array_equal(final, last_healthy)

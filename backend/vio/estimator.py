@@ -130,6 +130,8 @@ class Estimator:
             | None
         ) = None
         self.healthy: State | None = None  # last keyframe state that passed the checks
+        # the refined calibration at that keyframe (None: not refined)
+        self.healthy_calibration: tuple[gtsam.Pose3, gtsam.Cal3_S2] | None = None
         self.last_t: float | None = None  # newest frame fed to the smoother
         self.prev_obs: KeyframeObservations | None = None
         self.timing = CameraTiming(conf.timing, seq.cameras[0])
@@ -324,8 +326,10 @@ class Estimator:
             else None,
             self.conf.calibration,
         )
-        if self.finished:  # a new segment starts from the refined calibration
-            self.smoother.carry_calibration(self.finished[-1])
+        if self.finished and self.healthy_calibration is not None:
+            # a new segment starts from the calibration of the last healthy
+            # keyframe, not from what a failing window did to it
+            self.smoother.carry_calibration(*self.healthy_calibration)
         self.health = HealthMonitor(self.conf.recovery, init.t, self.lag)
         pending, self.pending = self.pending, []
         self.last_t = None
@@ -388,6 +392,7 @@ class Estimator:
                 self._buffer(frame)
                 return
             self.healthy = state
+            self.healthy_calibration = self.smoother.calibration_estimate()
             self.last, self.prev_obs = (t, state), obs
             if self.timing.estimate:
                 self.timing.follow(self.smoother.td)

@@ -537,12 +537,18 @@ class VioSmoother:
             self.refinement.read(result)
         return out
 
-    def carry_calibration(self, previous: VioSmoother) -> None:
-        """Start the calibration variables at another smoother's estimates (the
-        priors stay at the written values)."""
-        if self.refinement is not None and previous.refinement is not None:
-            self.refinement.E = previous.refinement.E
-            self.refinement.K = previous.refinement.K
+    def calibration_estimate(self) -> tuple[gtsam.Pose3, gtsam.Cal3_S2] | None:
+        """cam0's body_from_cam and pinhole as last estimated (the pinhole as
+        written unless it is refined); None when nothing is refined."""
+        if self.refinement is None:
+            return None
+        return self.refinement.E, self.refinement.K
+
+    def carry_calibration(self, E: gtsam.Pose3, K: gtsam.Cal3_S2) -> None:
+        """Start the calibration variables at earlier estimates (the priors stay
+        at the written values)."""
+        if self.refinement is not None:
+            self.refinement.E, self.refinement.K = E, K
             self.landmarks.body_from_cam_matrix = self.refinement.body_from_cams()
 
     def calibration_summary(self) -> dict | None:
