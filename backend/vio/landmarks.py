@@ -116,6 +116,7 @@ class Landmarks:
         # track -> its first stereo keyframe (kf, xy, xy_right), not yet a landmark
         self.stereo_first: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
         self.next_index = 0
+        self._views: dict[int, np.ndarray] = {}  # keyframe -> cam0_from_world
         self.num_created = 0
         self.num_factors = 0
 
@@ -129,6 +130,14 @@ class Landmarks:
 
     def cam_from_world(self, T: np.ndarray, cam: int) -> np.ndarray:
         return np.linalg.inv(T @ self.body_from_cam_matrix[cam])
+
+    def _view(self, k: int) -> np.ndarray:
+        """cam0_from_world of keyframe k, computed once per `observe` (the poses
+        do not change during it)."""
+        view = self._views.get(k)
+        if view is None:
+            view = self._views[k] = self.cam_from_world(self.pose_of(k), 0)
+        return view
 
     def reprojection_px(
         self, cam_from_world: np.ndarray, point: np.ndarray, cam: int, xy: np.ndarray
@@ -154,7 +163,7 @@ class Landmarks:
         """Multi-view DLT from buffered keyframe observations and current pose
         estimates (None: too little parallax, or inconsistent with a view)."""
         rows, rays = [], []
-        views = [self.cam_from_world(self.pose_of(k), 0) for k, _ in buffer]
+        views = [self._view(k) for k, _ in buffer]
         for cam_from_world, (_, xy) in zip(views, buffer, strict=True):
             P = cam_from_world[:3, :]
             rows += [xy[0] * P[2] - P[0], xy[1] * P[2] - P[1]]
@@ -253,6 +262,7 @@ class Landmarks:
         landmarks that pass the gate, new landmarks where they can be placed.
         Keyframes before `oldest_t` may leave the window with this update."""
         counts = VisionCounts()
+        self._views = {}
         stale = [
             tid for tid, b in self.mono.items() if self.time_of(b[-1][0]) < oldest_t
         ]
