@@ -1,6 +1,7 @@
 """Phone-camera benchmark (issue #14): the `phone` preset (rolling shutter, blur, auto
 exposure, late stamps, intrinsics 0.4 % off) for several seeds, run with each
-compensation switched on in turn, to show what each part buys.
+compensation switched on in turn, to show what each part buys. `--preset
+phone_uncalibrated` adds the extrinsics' error.
 
 Variants: `default` (no settings: the code's defaults with what the sequence
 states, e.g. its rolling-shutter readout), and the others stating every switch, so
@@ -16,6 +17,7 @@ or extrinsics and intrinsics). Prints ATE
 5 s on, and the error of the extrinsic rotation the run ended with (degrees).
 
     .venv/bin/python scripts/bench_phone.py [--seeds 0 1 2 3 4] [--duration 20]
+        [--preset phone] [--variants default off ...]
 """
 
 from __future__ import annotations
@@ -94,6 +96,7 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--work", type=Path, default=Path("out/bench_phone"))
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS))
+    parser.add_argument("--preset", default="phone", help="simulator preset")
     args = parser.parse_args()
     cli = [sys.executable, "-m", "backend.cli"]
     print(
@@ -101,11 +104,12 @@ def main() -> None:
         " init td(end) |td err| from 5 s, extrinsic rotation error"
     )
     for seed in args.seeds:
-        seq = args.work / f"phone_s{seed}"
+        seq = args.work / f"{args.preset}_s{seed}"
         if not is_sequence(seq):
             subprocess.run(
-                [*cli, "simulate", str(seq), "--preset", "phone", "--seed", str(seed),
-                 "--set", f"duration_s={args.duration}", "--overwrite"],
+                [*cli, "simulate", str(seq), "--preset", args.preset,
+                 "--seed", str(seed), "--set", f"duration_s={args.duration}",
+                 "--overwrite"],
                 check=True, capture_output=True,
             )  # fmt: skip
         for variant in args.variants:
@@ -117,7 +121,7 @@ def main() -> None:
                     sets += _timing_sets(seq)[:1]
                 else:
                     sets.append(item)
-            out = args.work / f"run_s{seed}_{variant}"
+            out = args.work / f"run_{args.preset}_s{seed}_{variant}"
             if not (out / "metrics.json").is_file():
                 cmd = [*cli, "run", str(seq), "--out", str(out), "--overwrite"]
                 for item in sets:

@@ -1,8 +1,9 @@
 # A phone as it comes: hand-held, the tablet IMU (48.53 Hz, Table 1 noise), mono
 # 30 Hz with a rolling shutter (25 ms readout), 8 ms exposure (motion blur), auto
 # exposure, image stamps 15 ms late (td = -0.015 s, Kalibr's sign: t_imu = t_cam +
-# td) and a written calibration 0.4 % off in its intrinsics. simulation.yaml keeps
-# the true values; mav0/cam0/photometric.csv the gain and offset of every frame.
+# td) and a written calibration 0.4 % off in its intrinsics (the extrinsics as
+# rendered; `phone_uncalibrated` has them off too). simulation.yaml keeps the true
+# values; mav0/cam0/photometric.csv the gain and offset of every frame.
 duration_s: 20.0
 imu:
   device: asus_tf201
@@ -17,5 +18,3 @@ camera:
     auto_exposure:
       enabled: true
     intrinsics_error: 0.004
-    extrinsics_rotation_error_deg: 0.2
-    extrinsics_translation_error_m: 0.002
