@@ -1,5 +1,6 @@
 import logging
 import shutil
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -32,6 +33,66 @@ def test_klt_recovers_known_shift(rng):
     new, ok = track(KltConfig(), image, moved, pts)
     assert ok.mean() > 0.95
     np.testing.assert_allclose(np.median(new[ok] - pts[ok], axis=0), shift, atol=0.05)
+
+
+def test_klt_follows_a_fast_roll_from_the_gyro_homography(rng):
+    """A 10 deg turn about the optical axis plus a (3.3, -2.7) px shift the gyro
+    does not know, rendered with cubic interpolation: from the previous image warped
+    by the rotation's homography (bilinear) KLT finds the true positions within
+    0.05 px median (measured 0.014-0.016 over five textures, p90 0.027-0.032);
+    translational KLT from the same gyro guess is 0.88-0.99 px off."""
+    tex = np.clip(make_texture(480, 640, rng), 0, 255).astype(np.uint8)
+    centre = (319.5, 239.5)
+    A = cv2.getRotationMatrix2D(centre, 10.0, 1.0)
+    moved = A.copy()
+    moved[:, 2] += (3.3, -2.7)
+    image1 = cv2.warpAffine(
+        tex, moved, (640, 480), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT
+    )
+    p0 = cv2.goodFeaturesToTrack(tex, 200, 0.01, 10).reshape(-1, 2).astype(float)
+    p0 = p0[(np.abs(p0 - centre) < (220, 150)).all(axis=1)]
+    truth = p0 @ moved[:, :2].T + moved[:, 2]
+    guess = p0 @ A[:, :2].T + A[:, 2]  # the gyro's prediction: rotation only
+    H = np.vstack([A, [0.0, 0.0, 1.0]])
+    uv, ok = track(KltConfig(), tex, image1, p0, guess, (640, 480), prewarp=H)
+    err = np.linalg.norm(uv - truth, axis=1)
+    assert ok.mean() > 0.97 and len(p0) > 50
+    assert np.median(err[ok]) < 0.05 and np.percentile(err[ok], 90) < 0.1
+    uv, ok = track(KltConfig(), tex, image1, p0, guess, (640, 480))
+    assert np.median(np.linalg.norm(uv - truth, axis=1)[ok]) > 0.3
+
+
+def test_prewarp_only_from_the_roll_threshold():
+    """The tracker asks for the pre-warp only when the gyro turns the camera about
+    its optical axis by `klt.prewarp_min_deg` or more, and the homography it fits
+    maps each track to its gyro-predicted position (a pinhole: within 5e-5 px)."""
+    from types import SimpleNamespace
+
+    from frontend.geometry import exp_so3
+    from frontend.tracking.tracker import _Frontend
+
+    K = np.array([[450.0, 0, 320], [0, 450.0, 240], [0, 0, 1]])
+    uv = np.random.default_rng(1).uniform((0, 0), (640, 480), (40, 2))
+    fe = SimpleNamespace(conf=FrontendConfig())
+
+    def predicted(R):
+        rays = np.hstack([uv, np.ones((len(uv), 1))]) @ np.linalg.inv(K).T @ R
+        px = rays @ K.T
+        return px[:, :2] / px[:, 2:]
+
+    for deg, expect in ((1.9, False), (2.1, True), (-5.0, True)):
+        R = exp_so3(np.radians([0.5, -0.3, deg]))
+        guess = predicted(R)
+        H = _Frontend._prewarp(fe, R, uv, guess)  # type: ignore[arg-type]
+        assert (H is not None) == expect, deg
+        if H is not None:
+            mapped = cv2.perspectiveTransform(uv.reshape(-1, 1, 2), H).reshape(-1, 2)
+            assert np.abs(mapped - guess).max() < 5e-5  # measured 1.3e-5 px
+    off = SimpleNamespace(
+        conf=replace(FrontendConfig(), klt=KltConfig(prewarp_min_deg=0))
+    )
+    R = exp_so3(np.radians([0.0, 0.0, 10.0]))
+    assert _Frontend._prewarp(off, R, uv, predicted(R)) is None  # type: ignore[arg-type]
 
 
 def test_neighbour_affines_recover_a_known_affine(rng):

@@ -1,6 +1,10 @@
 """Pyramidal Lucas-Kanade with a forward-backward check.
 
 OpenCV's Python bindings (5.x) take no prebuilt pyramids, so each call builds them.
+Under fast rotation about the optical axis the caller can pass the homography the
+gyro predicts: the previous image is warped by it first, so that KLT's square
+windows meet the patches as the new image shows them (a 21 px window rotated by 10
+deg moves its corners by 2.5 px; translational KLT cannot follow that).
 """
 
 from __future__ import annotations
@@ -23,6 +27,11 @@ class KltConfig:
     """Convergence threshold, pixels."""
     max_fb_error_px: float = 0.5
     """Forward-backward round-trip error above which a track is dropped, pixels."""
+    prewarp_min_deg: float = 2.0
+    """From this rotation about the optical axis between two frames (the gyro's),
+    the previous image is warped by the rotation's homography before KLT, degrees
+    (0: never). The presets' hand-held tablet motion stays below 1.5 deg per frame
+    (30 Hz); TUM-VI room2's reaches 10."""
 
 
 def track(
@@ -33,12 +42,22 @@ def track(
     guess: np.ndarray | None = None,
     image_size: tuple[int, int] | None = None,
     check_backward: bool = True,
+    prewarp: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Track (N, 2) points from image0 to image1; returns (positions (N, 2), ok (N,)
-    bool)."""
+    bool). `prewarp` (3, 3): a homography from image0's pixels to image1's; image0
+    is warped by it and the points tracked from their warped positions (the
+    forward-backward check then runs in the warped image)."""
     if len(points) == 0:
         return np.empty((0, 2)), np.zeros(0, bool)
     p0 = points.astype(np.float32).reshape(-1, 1, 2)
+    if prewarp is not None:
+        h, w = image1.shape[:2]
+        image0 = cv2.warpPerspective(
+            image0, prewarp, (w, h), flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )  # fmt: skip
+        p0 = cv2.perspectiveTransform(p0, prewarp.astype(np.float64)).astype(np.float32)
     criteria = (
         cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS,
         conf.max_iterations,

@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from ..camera import project, undistort_points
 from ..errors import InputError
+from ..geometry import log_so3
 from ..types import CameraCalibration, FrameStatus, Sequence, Tracks
 from .detect import DetectorConfig, detect
 from .exposure import (
@@ -124,6 +125,7 @@ class FrontendStats:
     essential: dict[str, int] = field(default_factory=dict)
     dropped: dict[str, int] = field(default_factory=dict)  # tracks lost, by reason
     exposure_changes: int = 0  # frames whose exposure compensation was refitted
+    prewarped_frames: int = 0  # frames tracked from a gyro-warped previous image
     exposure_gain_range: tuple[float, float] = (1.0, 1.0)  # over the frames, min/max
     timing_ms: dict[str, float] = field(
         default_factory=dict
@@ -196,6 +198,7 @@ class _Frontend:
         self.exposure = ExposureTracker(conf.exposure)
         self.ess: Counter[str] = Counter()
         self.dropped: Counter[str] = Counter()
+        self.prewarped = 0  # frames tracked from a gyro-warped previous image
         self.timing: dict[str, float] = defaultdict(float)
         self._t = 0.0
 
@@ -305,6 +308,7 @@ class _Frontend:
             guess = live.uv.copy()
             front = rays[:, 2] > 0.1
             guess[front] = project(self.model, rays[front])
+        prewarp = self._prewarp(R, live.uv, guess)
         self.tick("klt")
         # the exposure first from where the gyro puts the tracks (a sudden step must
         # not break KLT), then again from where KLT found them
@@ -320,7 +324,9 @@ class _Frontend:
             guess,
             self.size,
             check_backward=self.conf.backward_check,
+            prewarp=prewarp,
         )
+        self.prewarped += prewarp is not None
         self.dropped["klt"] += int((~ok).sum())
         self.tick("klt")
         xy_prev = live.xy[ok]
@@ -341,6 +347,21 @@ class _Frontend:
         self.dropped["essential"] += int((~res.inliers).sum())
         self.tick("outliers")
         return live.keep(res.inliers), image
+
+    def _prewarp(
+        self, R: np.ndarray | None, uv: np.ndarray, guess: np.ndarray | None
+    ) -> np.ndarray | None:
+        """The homography taking the previous image to this one under the gyro's
+        rotation, when that turns about the optical axis by at least
+        `klt.prewarp_min_deg` (else None): fitted by least squares to the tracks'
+        predicted moves, so that it follows the lens distortion too."""
+        limit = self.conf.klt.prewarp_min_deg
+        if R is None or guess is None or limit <= 0 or len(uv) < 8:
+            return None
+        if abs(np.degrees(log_so3(R)[2])) < limit:
+            return None
+        H, _ = cv2.findHomography(uv.astype(np.float64), guess.astype(np.float64), 0)
+        return H
 
     def _refine(self, image: np.ndarray, live: _Live) -> tuple[np.ndarray, _Live]:
         """Align each track's warped birth patch with the current image (see
@@ -577,6 +598,7 @@ def _fill_stats(
     stats.essential = dict(fe.ess)
     stats.dropped = dict(fe.dropped)
     stats.exposure_changes = fe.exposure.changes
+    stats.prewarped_frames = fe.prewarped
     stats.exposure_gain_range = fe.exposure.gain_range
     n = max(int(ok.sum()), 1)
     stats.timing_ms = {k: 1e3 * v / n for k, v in fe.timing.items()}
