@@ -30,8 +30,8 @@ class KltConfig:
     prewarp_min_deg: float = 2.0
     """From this rotation about the optical axis between two frames (the gyro's),
     the previous image is warped by the rotation's homography before KLT, degrees
-    (0: never). The presets' hand-held tablet motion stays below 1.5 deg per frame
-    (30 Hz); TUM-VI room2's reaches 10."""
+    (0: never). The presets' motion stays below 1.5 deg per frame; TUM-VI room2's
+    hand-held motion at 20 Hz exceeds 2 deg on 59 % of the frames (up to 7)."""
 
 
 def track(
