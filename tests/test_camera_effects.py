@@ -153,3 +153,41 @@ def test_rolling_shutter_and_clock_offset_compensated(tmp_path):
     a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
     assert abs(res.keyframe_td[-1] + 0.015) < 3e-4, res.keyframe_td[-1]
     assert a.trans_stats["rmse"] < 0.4 * errors["raw"], (a.trans_stats, errors)
+
+
+def _sim_preset(name: str):
+    from backend.resources import sim_preset_path
+    from frontend.config import layered
+    from frontend.sim import SimulatorConfig
+
+    return layered(SimulatorConfig, [sim_preset_path(name)], [], {"trajectory_path"})
+
+
+def test_phone_preset_is_the_issues_and_uncalibrated_adds_the_extrinsics():
+    """`phone` as issue #14 specifies it: tablet IMU, mono 30 Hz, 20-30 ms readout,
+    td 10-20 ms late, 5-10 ms exposure, auto exposure, intrinsics 0.3-0.5 % off, and
+    the extrinsics as rendered; `phone_uncalibrated` is the same but for a written
+    extrinsic error (the same seed then renders the same images)."""
+    import dataclasses
+
+    from backend.resources import device_path
+    from frontend.datasets.device import load_device
+
+    phone = _sim_preset("phone")
+    e = phone.camera.effects
+    assert load_device(device_path(phone.imu.device)).rate_hz == 48.53
+    assert phone.camera.rate_hz == 30.0 and not phone.camera.stereo
+    assert 0.020 <= e.readout_s <= 0.030 and 0.005 <= e.exposure_s <= 0.010
+    assert -0.020 <= e.td_s <= -0.010 and e.auto_exposure.enabled
+    assert 0.003 <= e.intrinsics_error <= 0.005
+    assert e.extrinsics_rotation_error_deg == 0 == e.extrinsics_translation_error_m
+    unc = _sim_preset("phone_uncalibrated")
+    u = unc.camera.effects
+    assert u.extrinsics_rotation_error_deg > 0 and u.extrinsics_translation_error_m > 0
+    same = dataclasses.replace(
+        u, extrinsics_rotation_error_deg=0.0, extrinsics_translation_error_m=0.0
+    )
+    assert (
+        dataclasses.replace(unc, camera=dataclasses.replace(unc.camera, effects=same))
+        == phone
+    )
