@@ -8,6 +8,7 @@ reserves 2 CPUs (smoother + frontend process), so two runs at once cannot share 
 
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -55,7 +56,12 @@ def _node_args(temp_dir: str) -> list[str]:
 
 
 @pytest.fixture
-def two_node_cluster(tmp_path):
+def two_node_cluster(tmp_path, monkeypatch):
+    # Ray >= 2.61 refuses a multi-node cluster without token authentication; the
+    # nodes and the driver (subprocesses: they inherit the environment) share one
+    # token. Older Rays ignore these variables.
+    monkeypatch.setenv("RAY_AUTH_MODE", "token")
+    monkeypatch.setenv("RAY_AUTH_TOKEN", secrets.token_hex(32))
     port = _free_port()
     procs, temp_dirs = [], []
     try:
