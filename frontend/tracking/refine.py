@@ -35,31 +35,26 @@ def _homography(
 def local_affines(
     model: CameraModel,
     uv_anchor: np.ndarray,
-    H: np.ndarray | dict[int, np.ndarray],
+    H: np.ndarray,
     group: np.ndarray | None = None,
 ) -> np.ndarray:
     """(N, 2, 2) Jacobians of anchor pixel -> current pixel through undistort, H,
-    distort. H is one (3, 3) homography, or with `group` (N,) one per group
-    ({group: (3, 3)}); the undistortion and projection run once for all points
-    (both are per point)."""
+    distort. H is one (3, 3) homography, or (G, 3, 3) with `group` (N,) the index
+    of each point's; the undistortion and projection run once for all points."""
     n = len(uv_anchor)
+    if group is None:
+        H, group = H[None], np.zeros(n, np.intp)
     probes = np.concatenate(
         [uv_anchor, uv_anchor + [STEP_PX, 0], uv_anchor + [0, STEP_PX]]
     )
-    xy = undistort_points(model, probes)
-    if group is None:
-        assert isinstance(H, np.ndarray)
-        mapped = np.hstack([xy, np.ones((3 * n, 1))]) @ H.T
-    else:
-        assert isinstance(H, dict)
-        per_probe = xy.reshape(3, n, 2)
-        by_group = np.empty((3, n, 3))
-        for g, H_g in H.items():
-            sel = group == g
-            m = int(sel.sum())
-            rays = np.hstack([per_probe[:, sel].reshape(3 * m, 2), np.ones((3 * m, 1))])
-            by_group[:, sel] = (rays @ H_g.T).reshape(3, m, 3)
-        mapped = by_group.reshape(3 * n, 3)
+    xy = undistort_points(model, probes).reshape(3, n, 2)  # (probe, point, 2)
+    by_group = np.empty((3, n, 3))
+    for g, H_g in enumerate(H):
+        sel = group == g
+        m = int(sel.sum())
+        rays = np.hstack([xy[:, sel].reshape(3 * m, 2), np.ones((3 * m, 1))])
+        by_group[:, sel] = (rays @ H_g.T).reshape(3, m, 3)
+    mapped = by_group.reshape(3 * n, 3)
     uv = project(model, mapped / mapped[:, 2:])
     base, du, dv = uv[:n], uv[n : 2 * n], uv[2 * n :]
     return np.stack([(du - base) / STEP_PX, (dv - base) / STEP_PX], axis=2)
@@ -77,11 +72,12 @@ def _small_group_affines(
     n = len(uv_anchor)
     xy = undistort_points(model, np.concatenate([uv_anchor, uv_now]))
     xy_anchor, xy_now = xy[:n], xy[n:]
-    H = {
-        int(g): _homography(xy_anchor[group == g], xy_now[group == g], focal)
-        for g in np.unique(group)
-    }
-    return local_affines(model, uv_anchor, H, group)
+    ids, index = np.unique(group, return_inverse=True)
+    H = np.stack(
+        [_homography(xy_anchor[index == g], xy_now[index == g], focal)
+         for g in range(len(ids))]
+    )  # fmt: skip
+    return local_affines(model, uv_anchor, H, index)
 
 
 def neighbour_affines(
