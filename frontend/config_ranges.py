@@ -161,6 +161,7 @@ RANGES: dict[str, Range] = {
     "KltConfig.max_iterations": between(1, 1000),
     "KltConfig.epsilon": pos(),
     "KltConfig.max_fb_error_px": pos(),
+    "KltConfig.backward_levels": between(0, 8),
     "KltConfig.prewarp_min_deg": ANGLE,
     "OutlierConfig.threshold_px": pos(),
     "OutlierConfig.confidence": Range(0.0, 0.999999, True),

@@ -35,6 +35,46 @@ def test_klt_recovers_known_shift(rng):
     np.testing.assert_allclose(np.median(new[ok] - pts[ok], axis=0), shift, atol=0.05)
 
 
+@pytest.mark.parametrize("seed", [0, 3])
+def test_backward_check_without_pyramid_drops_occluded_tracks(seed):
+    """A third of the features' patches are replaced in the second image (an
+    occluder): the forward-backward check at the backward pass's default 0 levels
+    keeps as few wrong tracks as at 3 levels (measured 6 and 5-7 of ~150 points over
+    five textures), where no check keeps 66-85; tracks far from any occluder stay
+    (measured 98-100 %)."""
+    rng = np.random.default_rng(seed)
+    image = np.clip(make_texture(480, 640, rng), 0, 255).astype(np.uint8)
+    other = np.clip(make_texture(480, 640, rng), 0, 255).astype(np.uint8)
+    shift = np.array([3.3, -1.7])
+    M = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
+    moved = cv2.warpAffine(image, M, (640, 480), flags=cv2.INTER_CUBIC)
+    pts = cv2.goodFeaturesToTrack(image, 200, 0.01, 10).reshape(-1, 2).astype(float)
+    pts = pts[(np.abs(pts - (320, 240)) < (280, 200)).all(axis=1)]
+    bad = np.zeros(len(pts), bool)
+    bad[::3] = True
+    for x, y in (pts[bad] + shift).round().astype(int):
+        moved[y - 12 : y + 13, x - 12 : x + 13] = other[
+            y - 12 : y + 13, x - 12 : x + 13
+        ]
+    near = np.linalg.norm(pts[:, None] - pts[bad][None], axis=2)
+    near[bad] = np.inf
+    clear = ~bad & (near.min(axis=1) > 30)
+
+    def wrong_and_clear_kept(**kw) -> tuple[int, float]:
+        uv, ok = track(KltConfig(**kw), image, moved, pts, image_size=(640, 480))
+        right = np.linalg.norm(uv - pts - shift, axis=1) < 0.5
+        return int((ok & ~right).sum()), float(ok[clear].mean())
+
+    assert KltConfig().backward_levels == 0 and bad.sum() > 40 and clear.sum() > 30
+    wrong, kept = wrong_and_clear_kept()
+    assert wrong <= 20 and kept >= 0.95
+    wrong3, _ = wrong_and_clear_kept(backward_levels=3)
+    assert wrong <= wrong3 + 5
+    uv, ok = track(KltConfig(), image, moved, pts, image_size=(640, 480),
+                   check_backward=False)  # fmt: skip
+    assert (ok & (np.linalg.norm(uv - pts - shift, axis=1) >= 0.5)).sum() > 40
+
+
 def test_klt_follows_a_fast_roll_from_the_gyro_homography(rng):
     """A 10 deg turn about the optical axis plus a (3.3, -2.7) px shift the gyro
     does not know, rendered with cubic interpolation: from the previous image warped

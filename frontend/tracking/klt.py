@@ -27,6 +27,12 @@ class KltConfig:
     """Convergence threshold, pixels."""
     max_fb_error_px: float = 0.5
     """Forward-backward round-trip error above which a track is dropped, pixels."""
+    backward_levels: int = 0
+    """Pyramid levels above the full image for the backward pass. It starts where
+    the track began: after a right forward track it is already at the answer and
+    needs no pyramid (0 costs a third of 3 levels and changed 5 of 5400 decisions
+    on EuRoC-preset frames; the tracked positions are the forward pass's either
+    way)."""
     prewarp_min_deg: float = 2.0
     """From this rotation about the optical axis between two frames (the gyro's),
     the previous image is warped by the rotation's homography before KLT, degrees
@@ -88,7 +94,7 @@ def track(
             p1,
             back,
             winSize=win,
-            maxLevel=conf.levels,
+            maxLevel=min(conf.backward_levels, conf.levels),
             criteria=criteria,
             flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
         )
