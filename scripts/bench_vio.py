@@ -8,6 +8,13 @@ by the fixed-lag window and by batch smoothing, the fixed-lag/batch ratio, real-
 factor, update p50/p95 and recoveries.
 
     .venv/bin/python scripts/bench_vio.py [--seeds 0 1 2 3 4] [--presets euroc tablet]
+
+With `--against SUFFIX` it also prints each sequence's ATE against the runs of that
+suffix (`--against=` : the untagged runs) and their geometric mean with a 90 %
+bootstrap interval over the sequences. Judge a change that alters the tracks by
+that mean, not by single seeds: a round-off change (`--set
+frontend.klt.epsilon=0.00999`) moved single seeds' ATE by -6 to +32 % (docs/results.md,
+"Speed, session 9").
 """
 
 from __future__ import annotations
@@ -17,6 +24,8 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from frontend.datasets import is_sequence
 
@@ -38,6 +47,12 @@ def main() -> None:
         "--reuse-runs",
         action="store_true",
         help="only tabulate run folders that already have metrics.json",
+    )
+    parser.add_argument(
+        "--against",
+        default=None,
+        metavar="SUFFIX",
+        help="compare each run's ATE with the run folder of this suffix",
     )
     args = parser.parse_args()
     cli = [sys.executable, "-m", "backend.cli"]
@@ -98,6 +113,37 @@ def main() -> None:
             f"{t['real_time_factor']:5.2f} {t['update_ms_p50']:7.1f} "
             f"{t['update_ms_p95']:7.1f} {m['num_recoveries']:5d} {m['init_method']}"
         )
+    if args.against is not None:
+        compare(args.work, rows, args.against, args.tag)
+
+
+def compare(work: Path, rows: list, against: str, tag: str) -> None:
+    """Per-sequence ATE ratio against the runs with suffix `against`, and the
+    geometric mean with a 90 % bootstrap interval over the sequences."""
+    ratios = []
+    print(f"\nATE against run_*{against or ''} (ratio > 1: worse)")
+    for preset, seed, m in rows:
+        ref = work / f"run_{preset}_s{seed}{against}" / "metrics.json"
+        if not ref.is_file():
+            print(f"{preset:8} {seed:4d}  (no {ref.parent.name})")
+            continue
+        base = json.loads(ref.read_text())["ate"]["rmse_m"]
+        ratios.append(m["ate"]["rmse_m"] / base)
+        now = 100 * m["ate"]["rmse_m"]
+        change = 100 * (ratios[-1] - 1)
+        print(
+            f"{preset:8} {seed:4d} {100 * base:7.3f} -> {now:.3f} cm {change:+6.1f} %"
+        )
+    if len(ratios) < 2:
+        return
+    logs = np.log(ratios)
+    boot = np.random.default_rng(0).choice(logs, (10_000, len(logs))).mean(axis=1)
+    lo, hi = np.exp(np.percentile(boot, [5, 95]))
+    print(
+        f"geometric mean {np.exp(logs.mean()):.3f} (90 % interval {lo:.3f}-{hi:.3f})"
+        f" over {len(ratios)} sequences, range {min(ratios):.3f}-{max(ratios):.3f}"
+        f" ({tag or 'untagged'} against {against or 'untagged'})"
+    )
 
 
 if __name__ == "__main__":
