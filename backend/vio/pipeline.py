@@ -198,7 +198,7 @@ def run(
 ) -> RunResult:
     """Estimate the trajectory of a sequence (temporaries in `work_dir`, else the
     system's temporary folder)."""
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     seq = _trim(seq, conf.start_s, conf.max_duration_s)
     lag = conf.smoother.lag_s or noise.suggested_lag_s or 3.0
     params = preintegration_params(conf.noise, noise)
@@ -272,7 +272,16 @@ def run(
         "total_s": total,
         "sequence_s": span,
         "real_time_factor": span / total if total > 0 else float("inf"),
+        # CPU seconds: the frontend's process, and this one (the estimator; the
+        # frontend too when it is not parallel), and both per second of sequence
+        "frontend_cpu_s": fstats.cpu_s,
+        "estimator_cpu_s": time.process_time() - cpu_start,
     }
+    if conf.parallel_frontend:
+        cpu = timings["frontend_cpu_s"] + timings["estimator_cpu_s"]
+    else:
+        cpu = timings["estimator_cpu_s"]
+    timings["cpu_per_sequence_s"] = cpu / span if span > 0 else float("inf")
     # each smoother's keyframes as they left its window, in the order of est.kf_t
     smoothed = [sm.state(k) for sm, k in est.kf_refs]
     return RunResult(

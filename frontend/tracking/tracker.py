@@ -131,6 +131,7 @@ class FrontendStats:
         default_factory=dict
     )  # mean per processed frame
     ms_per_frame: float = 0.0
+    cpu_s: float = 0.0  # CPU time of the frontend's process (all its threads), s
 
 
 def image_status(conf: FrontendConfig, image: np.ndarray) -> FrameStatus:
@@ -499,7 +500,7 @@ def run_frontend(
     keyframe = np.zeros(len(left), bool)
     stats = FrontendStats(num_frames=len(left))
     stereo_counts: list[int] = []
-    wall = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     # PNG decoding (~4 ms per 752x480 image) runs ahead on the other core
     pool = ThreadPoolExecutor(max_workers=1)
     ahead = 4
@@ -566,6 +567,7 @@ def run_frontend(
     _fill_stats(
         stats, table, status, keyframe, fe, stereo_counts, time.perf_counter() - wall
     )
+    stats.cpu_s = time.process_time() - cpu
     if tracks_file is not None:
         table.save(tracks_file, left.timestamps, keyframe, status)
         return None, stats
