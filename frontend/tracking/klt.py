@@ -27,12 +27,14 @@ class KltConfig:
     """Convergence threshold, pixels."""
     max_fb_error_px: float = 0.5
     """Forward-backward round-trip error above which a track is dropped, pixels."""
-    backward_levels: int = 0
-    """Pyramid levels above the full image for the backward pass. It starts where
-    the track began: after a right forward track it is already at the answer and
-    needs no pyramid (0 costs a third of 3 levels and changed 5 of 5400 decisions
-    on EuRoC-preset frames; the tracked positions are the forward pass's either
-    way)."""
+    backward_levels: int | None = None
+    """Pyramid levels above the full image for the backward pass (None: `levels`).
+    It starts where the track began, so after a right forward track it is already
+    at the answer: 0 costs a third of 3 levels, and its kept positions are the
+    forward pass's. Not the default: on euroc_s1 it let 1.77 % of the observations
+    drift > 2 px off against 1.51 % (no-op controls 1.48-1.59 %; docs/results.md,
+    "Speed, session 9"); coarse levels also catch tracks that matched a look-alike
+    patch."""
     prewarp_min_deg: float = 2.0
     """From this rotation about the optical axis between two frames (the gyro's),
     the previous image is warped by the rotation's homography before KLT, degrees
@@ -94,7 +96,9 @@ def track(
             p1,
             back,
             winSize=win,
-            maxLevel=min(conf.backward_levels, conf.levels),
+            maxLevel=conf.levels
+            if conf.backward_levels is None
+            else min(conf.backward_levels, conf.levels),
             criteria=criteria,
             flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
         )
