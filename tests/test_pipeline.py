@@ -1,4 +1,5 @@
 import json
+import os
 
 import numpy as np
 import pytest
@@ -188,6 +189,14 @@ def test_run_cli_writes_run_folder(sim_stereo_seq, tmp_path):
     assert metrics["ate"]["rmse_m"] <= posyaw + 1e-12 < 3 * metrics["ate"]["rmse_m"]
     traj = read_tum(out / "trajectory.txt")
     assert len(traj) == metrics["num_frames"]
+    # CPU time of both processes, which bounds the real-time factor on few cores:
+    # each worked, and together they cannot exceed the cores times the wall time
+    t = metrics["timing"]
+    cpu = t["frontend_cpu_s"] + t["estimator_cpu_s"]
+    assert t["frontend_cpu_s"] > 0 and t["estimator_cpu_s"] > 0
+    assert t["cpu_per_sequence_s"] == pytest.approx(cpu / t["sequence_s"])
+    assert cpu <= (os.cpu_count() or 1) * t["total_s"] * 1.05
+    assert "CPU " in (out / "report.md").read_text()
     # the camera line states what the run estimated (td on a stereo rig too)
     cam = metrics["camera_timing"]
     assert cam["td_estimated"] and cam["exposure_changes"] == 0
