@@ -316,7 +316,9 @@ def render_frames(
         rng = np.random.default_rng([conf.seed, cam_idx, j])  # per image: order-free
         intensity = sim.gain[j] * intensity + sim.offset[j]  # auto exposure
         image = add_sensor_noise(intensity, conf.scene.image_noise_sigma, rng)
-        if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
+        # stored, not deflated, as EuRoC's own files (decoding 2.8 against 6.4 ms
+        # per 752x480 image at level 1, where the sensor noise defeats deflate)
+        if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 0]):
             raise OSError(f"{path}: could not write image")
 
     # ray casting runs in this thread while noise and PNG encoding overlap in another
