@@ -22,16 +22,13 @@ import argparse
 import sys
 from pathlib import Path
 
+from bench_speed import parse_variant  # scripts/ is on the path when run as a script
+
 from backend.stages import pipeline_config, resolve_timing
 from frontend.datasets import load_sequence
 from frontend.errors import InputError
 from frontend.sim.oracle import SimulationOracle, track_accuracy
 from frontend.tracking.tracker import run_frontend
-
-
-def parse_variant(text: str) -> tuple[str, list[str]]:
-    name, _, sets = text.partition(":")
-    return name, [s for s in sets.split(",") if s]
 
 
 def fail(message: str) -> None:

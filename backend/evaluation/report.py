@@ -230,12 +230,8 @@ def write_report(
         f" {t['real_time_factor']:.2f});"
         f" frontend {t['frontend_ms_per_frame']:.1f} ms/frame; smoother update p50"
         f" {t['update_ms_p50']:.1f} ms,"
-        f" p95 {t['update_ms_p95']:.1f} ms"
-        + (
-            f"; CPU {t['cpu_per_sequence_s']:.2f} s per s of data"
-            if "cpu_per_sequence_s" in t
-            else ""
-        ),
+        f" p95 {t['update_ms_p95']:.1f} ms;"
+        f" CPU {t['cpu_per_sequence_s']:.2f} s per s of data",
         f"- Recoveries: {metrics['num_recoveries']} {metrics['recoveries'] or ''};"
         " dropped frames:"
         f" {metrics['dropped_frames'] or 'none'}; zero-velocity keyframes:"

@@ -501,7 +501,8 @@ def run_frontend(
     stats = FrontendStats(num_frames=len(left))
     stereo_counts: list[int] = []
     wall, cpu = time.perf_counter(), time.process_time()
-    # PNG decoding (~4 ms per 752x480 image) runs ahead on the other core
+    # PNG decoding (752x480: ~3 ms stored, ~6 ms deflated) runs ahead on the other
+    # core
     pool = ThreadPoolExecutor(max_workers=1)
     ahead = 4
     pending = {
