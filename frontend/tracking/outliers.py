@@ -15,6 +15,9 @@ from ..geometry import log_so3
 class OutlierConfig:
     use_essential: bool = True
     """Reject tracks that violate the epipolar geometry of the two frames."""
+    every_frame: bool = True
+    """Test every frame's tracks against the previous frame's, besides the tests
+    against recent keyframes at each keyframe (`keyframe_threshold_px`)."""
     threshold_px: float = 1.0
     """Epipolar distance threshold, pixels (converted with the focal length)."""
     confidence: float = 0.999

@@ -342,6 +342,8 @@ class _Frontend:
             self.tick("anchor")
         else:
             live = live.with_positions(live.uv, undistort_points(self.model, live.uv))
+        if not self.conf.outliers.every_frame:
+            return live, image
         res = reject_outliers(
             self.conf.outliers, xy_prev, live.xy, self.focal, None if R is None else R.T
         )
