@@ -45,3 +45,23 @@ def test_so3_exp_log_round_trip(rng):
     w = rng.normal(size=(20, 3))
     w *= (rng.uniform(0, 3, 20) / np.linalg.norm(w, axis=1))[:, None]
     np.testing.assert_allclose(log_so3(exp_so3(w)), w, atol=1e-10)
+
+
+def test_so3_log_matches_scipy_one_matrix_and_stacked_near_zero_and_pi(rng):
+    from scipy.spatial.transform import Rotation
+
+    angles = np.concatenate(
+        [[0.0, 1e-9, 1e-5], rng.uniform(0, 3.1, 51), np.pi - np.array([1e-3, 1e-6, 0])]
+    )
+    u = rng.normal(size=(len(angles), 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    w = u * angles[:, None]
+    R = Rotation.from_rotvec(w).as_matrix()
+    ref = Rotation.from_matrix(R).as_rotvec()
+    one = np.array([log_so3(r) for r in R])  # the scalar path
+    many = log_so3(R)
+    for got in (one, many):
+        # at pi, w and -w are the same rotation
+        err = np.minimum(np.abs(got - ref).max(1), np.abs(got + ref).max(1))
+        assert err.max() < 1e-12
+    assert log_so3(R[:4].reshape(2, 2, 3, 3)).shape == (2, 2, 3)
