@@ -4,7 +4,8 @@ Runs the frontend (the pipeline's defaults plus each variant's `--set` overrides
 simulated sequences and compares every cam0 observation with the true image motion
 of the point its track started on (`frontend.sim.oracle.track_accuracy`). Prints one
 Markdown row per sequence and variant: tracks, observations, median track length,
-the share of tracks and of observations more than 2 px off, median and p99 error.
+the share of tracks and of observations more than 2 px off, median and p99 error,
+and the last three over the observations at keyframes only (all the smoother sees).
 
 Far less noisy than the smoother's ATE, which reacts chaotically to which tracks
 survive (docs/results.md, "Speed, session 9"). Add a no-op control variant (e.g.
@@ -52,8 +53,9 @@ def main() -> None:
     print(
         "| sequence | variant | tracks | observations | median track |"
         " tracks > 2 px off | observations > 2 px off | median px | p99 px |"
+        " at keyframes: > 2 px off | median px | p99 px |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- " * 12 + "|")
     for seq_dir in args.sequences:
         try:
             seq = load_sequence(seq_dir)
@@ -69,7 +71,9 @@ def main() -> None:
                 f"| {seq_dir.name} | {name} | {a.num_tracks} | {a.num_observations} |"
                 f" {a.median_track_length:.0f} | {100 * a.fraction_tracks_off:.2f} % |"
                 f" {100 * a.fraction_observations_off:.2f} % |"
-                f" {a.median_error_px:.3f} | {a.p99_error_px:.2f} |",
+                f" {a.median_error_px:.3f} | {a.p99_error_px:.2f} |"
+                f" {100 * a.keyframe_fraction_observations_off:.2f} % |"
+                f" {a.keyframe_median_error_px:.3f} | {a.keyframe_p99_error_px:.2f} |",
                 flush=True,
             )
 

@@ -105,6 +105,20 @@ class TrackAccuracy:
     fraction_observations_off: float
     median_error_px: float
     p99_error_px: float
+    # the same over the observations at keyframes only (all the smoother sees); NaN
+    # without keyframe flags
+    keyframe_fraction_observations_off: float = float("nan")
+    keyframe_median_error_px: float = float("nan")
+    keyframe_p99_error_px: float = float("nan")
+
+
+def _error_stats(e: np.ndarray, max_error_px: float) -> tuple[float, float, float]:
+    """Share above the threshold, median and p99 of errors (inf: point hidden)."""
+    if not len(e):
+        return 0.0, 0.0, 0.0
+    finite = e[np.isfinite(e)]
+    p99 = float(np.percentile(finite, 99)) if len(finite) else float("inf")
+    return float(np.mean(e > max_error_px)), float(np.median(e)), p99
 
 
 def track_accuracy(
@@ -139,15 +153,18 @@ def track_accuracy(
     )
     later = np.ones(len(tid), bool)
     later[starts] = False
-    e = errors[later]
+    kf = (
+        (float("nan"),) * 3
+        if tracks.keyframe is None
+        else _error_stats(errors[later & tracks.keyframe[fid]], max_error_px)
+    )
     return TrackAccuracy(
         len(starts),
         len(tid),
         float(np.median(lengths)),
         float(off_track.mean()),
-        float(np.mean(e > max_error_px)) if len(e) else 0.0,
-        float(np.median(e)) if len(e) else 0.0,
-        float(np.percentile(e[np.isfinite(e)], 99)) if len(e) else 0.0,
+        *_error_stats(errors[later], max_error_px),
+        *kf,
     )
 
 
