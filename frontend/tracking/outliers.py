@@ -15,9 +15,14 @@ from ..geometry import log_so3
 class OutlierConfig:
     use_essential: bool = True
     """Reject tracks that violate the epipolar geometry of the two frames."""
-    every_frame: bool = True
-    """Test every frame's tracks against the previous frame's, besides the tests
-    against recent keyframes at each keyframe (`keyframe_threshold_px`)."""
+    every_frame: bool = False
+    """Test every frame's tracks against the previous frame's too, besides the tests
+    against recent keyframes at each keyframe (`keyframe_threshold_px`). Off: over
+    one frame's baseline the test is skipped for parallax or rejected by the gyro on
+    half the frames, dropped 0-54 tracks per sequence where the keyframe tests drop
+    290-1106, and cost ~2 ms a frame; without it the tracks against the renderer's
+    truth and the ATE stay within no-op changes' spread (docs/results.md, "Speed,
+    session 10")."""
     threshold_px: float = 1.0
     """Epipolar distance threshold, pixels (converted with the focal length)."""
     confidence: float = 0.999
