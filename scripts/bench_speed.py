@@ -3,7 +3,8 @@
 Runs each sequence with each variant (a name and `--set` overrides), in a fresh
 process tree, one run at a time, and prints one Markdown row per run: real-time
 factor, frontend ms per frame (in its own process, beside the smoother), the
-smoother's keyframe update p50/p95, ATE (cm and % of path), track length, and the
+smoother's keyframe update p50/p95, the CPU seconds of both processes per second
+of data (2 / it bounds the real-time factor on two cores), ATE (cm and % of path), track length, and the
 machine's state: the 1-minute load average before the run and a CPU reference (a
 10^6-step Python loop, ms; compare it across tables before comparing speeds).
 
@@ -69,9 +70,10 @@ def main() -> None:
     variants = [parse_variant(v) for v in (args.variant or ["default"])]
     print(
         "| sequence | variant | RTF | frontend ms/frame | update p50 / p95 ms |"
-        " ATE cm | % path | keyframes | load 1 min | CPU ref ms |"
+        " CPU s per s of data | ATE cm | % path | keyframes | load 1 min |"
+        " CPU ref ms |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- " * 11 + "|")
     for seq in args.sequences:
         runs: dict[str, list[tuple[dict, float, float]]] = {n: [] for n, _ in variants}
         for r in range(args.repeat):  # variants interleaved: drift hits all alike
@@ -89,6 +91,7 @@ def main() -> None:
                 f"| {seq.name} | {name} | {t['real_time_factor']:.2f}{spread} |"
                 f" {t['frontend_ms_per_frame']:.1f} |"
                 f" {t['update_ms_p50']:.0f} / {t['update_ms_p95']:.0f} |"
+                f" {t['cpu_per_sequence_s']:.2f} |"
                 f" {100 * a['rmse_m']:.2f} | {a['rmse_percent_of_path']:.3f} |"
                 f" {m['num_keyframes']} | {load:.2f} |"
                 f" {statistics.median(x[2] for x in done):.0f} |",
