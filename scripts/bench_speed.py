@@ -5,8 +5,9 @@ process tree, one run at a time, and prints one Markdown row per run: real-time
 factor, frontend ms per frame (in its own process, beside the smoother), the
 smoother's keyframe update p50/p95, the CPU seconds of both processes per second
 of data (2 / it bounds the real-time factor on two cores), ATE (cm and % of path),
-track length, and the machine's state: the 1-minute load average before the run and a CPU reference (a
-10^6-step Python loop, ms; compare it across tables before comparing speeds).
+track length, and the machine's state: the 1-minute load average before the run
+and a CPU reference (a 10^6-step Python loop, ms; compare it across tables before
+comparing speeds).
 
     .venv/bin/python scripts/bench_speed.py SEQ [SEQ ...] \\
         [--variant base] [--variant fast:smoother.extra_iterations=0] \\
