@@ -372,3 +372,29 @@ def test_refinement_at_keyframes_only_keeps_keyframes_on_the_true_motion(
     assert acc["keyframes"].p99_error_px < 3.7
     assert acc["keyframes"].median_error_px < 1.5 * acc["every"].median_error_px
     assert acc["never"].median_error_px > 0.2  # this test can see refinement missing
+
+
+def test_frames_are_emitted_in_order_with_their_stereo_matches(sim_stereo_seq, tmp_path):
+    """Stereo matching runs beside the next frame's tracking: every frame still
+    reaches on_frame in order, with the right-image matches the table holds for it,
+    also around a missing image (the frame before it is emitted before the reset)."""
+    seq = load_sequence(sim_stereo_seq)
+    paths = list(seq.images[0].paths)
+    paths[20] = tmp_path / "missing.png"
+    left = replace(seq.images[0], paths=tuple(paths))
+    seq = replace(seq, images=(left, *seq.images[1:]))
+    frames = []
+    tracks, stats = run_frontend(FrontendConfig(), seq, frames.append)
+    assert [f.index for f in frames] == list(range(len(left)))
+    assert frames[20].status == int(FrameStatus.MISSING) and stats.num_resets == 1
+    right = tracks.cameras() == 1
+    matched = 0
+    for f in frames:
+        rows = right & (tracks.frame_idx == f.index)
+        by_id = dict(zip(tracks.track_id[rows].tolist(), tracks.xy[rows], strict=True))
+        has = np.all(np.isfinite(f.xy_right), axis=1)
+        assert set(f.ids[has].tolist()) == set(by_id)
+        for tid, xy in zip(f.ids[has].tolist(), f.xy_right[has], strict=True):
+            np.testing.assert_array_equal(xy, by_id[tid])
+        matched += int(has.sum())
+    assert matched > 100 * len(frames)  # the stereo matching did run
