@@ -374,10 +374,12 @@ def test_refinement_at_keyframes_only_keeps_keyframes_on_the_true_motion(
     assert acc["never"].median_error_px > 0.2  # this test can see refinement missing
 
 
-def test_frames_are_emitted_in_order_with_their_stereo_matches(sim_stereo_seq, tmp_path):
-    """Stereo matching runs beside the next frame's tracking: every frame still
-    reaches on_frame in order, with the right-image matches the table holds for it,
-    also around a missing image (the frame before it is emitted before the reset)."""
+def test_frames_are_emitted_in_order_with_their_stereo_matches(
+    sim_stereo_seq, tmp_path
+):
+    """Every frame reaches on_frame in order, with the right-image matches the table
+    holds for it, also around a missing image (streaming consumers rely on both;
+    a stereo matching run beside the next frame's tracking must keep them)."""
     seq = load_sequence(sim_stereo_seq)
     paths = list(seq.images[0].paths)
     paths[20] = tmp_path / "missing.png"

@@ -3,10 +3,8 @@
 Per frame: the image mapped to the stream's reference exposure (a gain and offset
 fitted to the tracks, `exposure.py`), KLT from the previous frame (initialized by the
 gyro rotation), then a refinement against each track's anchor image (the frame it was
-born in) that stops frame-to-frame drift, a forward-backward check, replenishment
-on a grid; at keyframes essential-matrix tests against recent keyframes (USAC,
-gyro-checked) and stereo matching, the latter in a thread beside the next frame's
-tracking (it needs nothing that frame makes; frames are emitted in order).
+born in) that stops frame-to-frame drift, a forward-backward check, an essential
+matrix test (USAC, gyro-checked), replenishment on a grid, stereo matching.
 """
 
 from __future__ import annotations
@@ -15,7 +13,7 @@ import logging
 import time
 from collections import Counter, defaultdict
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -41,7 +39,7 @@ from .klt import KltConfig, track
 from .outliers import OutlierConfig, reject_outliers
 from .photometric import normalize
 from .refine import refine
-from .stereo import StereoConfig, StereoMatches, StereoRig, match
+from .stereo import StereoConfig, StereoRig, match
 from .track_table import TrackTableBuilder
 
 logger = logging.getLogger(__name__)
@@ -467,19 +465,6 @@ def _pair_right(seq: Sequence, max_dt: float) -> np.ndarray:
     return np.where(np.abs(t1[near] - t0) <= max_dt, near, -1)
 
 
-@dataclass(frozen=True)
-class _Pending:
-    """A tracked frame waiting for its stereo matching (None: none) to be emitted."""
-
-    index: int
-    t: float
-    keyframe: bool
-    ids: np.ndarray
-    uv: np.ndarray
-    xy: np.ndarray
-    stereo: Future[tuple[StereoMatches | None, float]] | None  # match, seconds
-
-
 def _load(stream, i: int, what: str) -> np.ndarray | None:
     try:
         return stream.load(i)
@@ -525,49 +510,6 @@ def run_frontend(
     pending = {
         i: pool.submit(_load, left, i, "cam0") for i in range(min(ahead, len(left)))
     }
-    # a keyframe's stereo matching runs beside the next frame's tracking; each
-    # frame is emitted (table rows, on_frame) once its matching is done, in order
-    stereo_pool = ThreadPoolExecutor(max_workers=1) if rig is not None else None
-    waiting: _Pending | None = None
-
-    def emit(frame: _Pending) -> None:
-        xy_right = np.full((len(frame.ids), 2), np.nan)
-        table.add(frame.index, 0, frame.ids, frame.uv, frame.xy)
-        if frame.stereo is not None:
-            m, seconds = frame.stereo.result()
-            fe.timing["stereo"] += seconds
-            if m is not None:
-                table.add(
-                    frame.index, 1, frame.ids[m.ok], m.uv_right[m.ok], m.xy_right[m.ok]
-                )
-                stereo_counts.append(int(m.ok.sum()))
-                xy_right[m.ok] = m.xy_right[m.ok]
-        if on_frame is not None:
-            on_frame(
-                FrameResult(
-                    frame.index,
-                    frame.t,
-                    int(FrameStatus.OK),
-                    frame.keyframe,
-                    frame.ids,
-                    frame.xy,
-                    xy_right,
-                )
-            )
-
-    def stereo_task(
-        i: int, image: np.ndarray, uv: np.ndarray, xy: np.ndarray
-    ) -> tuple[StereoMatches | None, float]:
-        start = time.perf_counter()
-        assert rig is not None
-        right = _load(seq.images[1], int(right_idx[i]), "cam1")
-        if right is None or image_status(conf, right) is not FrameStatus.OK:
-            return None, time.perf_counter() - start
-        if conf.photometric_sigma_px > 0:
-            right = normalize(right, conf.photometric_sigma_px)
-        m = match(conf.stereo, conf.klt, rig, *fe.stereo_pair(image, right), uv, xy)
-        return m, time.perf_counter() - start
-
     for i in tqdm(
         range(len(left)), desc="track", unit="frame", disable=None, leave=False
     ):
@@ -578,9 +520,6 @@ def run_frontend(
         st = FrameStatus.MISSING if image is None else image_status(conf, image)
         status[i] = int(st)
         if st is not FrameStatus.OK:
-            if waiting is not None:
-                emit(waiting)
-                waiting = None
             if fe.prev is not None:
                 stats.num_resets += 1
                 logger.warning(
@@ -597,25 +536,36 @@ def run_frontend(
         if conf.photometric_sigma_px > 0:
             image = normalize(image, conf.photometric_sigma_px)
         live, keyframe[i], image = fe.step(i, t, image)
-        if waiting is not None:  # the previous frame's matching ran beside this step
-            emit(waiting)
-            waiting = None
-        stereo = None
+        xy_right = np.full((len(live), 2), np.nan)
+        table.add(i, 0, live.ids, live.uv, live.xy)
         if (
-            stereo_pool is not None
+            rig is not None
             and right_idx[i] >= 0
             and (keyframe[i] or not conf.stereo.keyframes_only)
         ):
-            stereo = stereo_pool.submit(stereo_task, i, image, live.uv, live.xy)
-        frame = _Pending(i, t, bool(keyframe[i]), live.ids, live.uv, live.xy, stereo)
-        if stereo is None:
-            emit(frame)
-        else:
-            waiting = frame
-    if waiting is not None:
-        emit(waiting)
-    if stereo_pool is not None:
-        stereo_pool.shutdown()
+            fe._t = time.perf_counter()
+            right = _load(seq.images[1], int(right_idx[i]), "cam1")
+            if right is not None and image_status(conf, right) is FrameStatus.OK:
+                if conf.photometric_sigma_px > 0:
+                    right = normalize(right, conf.photometric_sigma_px)
+                m = match(
+                    conf.stereo,
+                    conf.klt,
+                    rig,
+                    *fe.stereo_pair(image, right),
+                    live.uv,
+                    live.xy,
+                )
+                table.add(i, 1, live.ids[m.ok], m.uv_right[m.ok], m.xy_right[m.ok])
+                stereo_counts.append(int(m.ok.sum()))
+                xy_right[m.ok] = m.xy_right[m.ok]
+            fe.tick("stereo")
+        if on_frame is not None:
+            on_frame(
+                FrameResult(
+                    i, t, int(st), bool(keyframe[i]), live.ids, live.xy, xy_right
+                )
+            )
     pool.shutdown()
     _fill_stats(
         stats, table, status, keyframe, fe, stereo_counts, time.perf_counter() - wall
