@@ -127,6 +127,17 @@ def neighbour_affines(
     return A
 
 
+def compose_affines(
+    affines: np.ndarray, uv_prev: np.ndarray, uv_now: np.ndarray
+) -> np.ndarray:
+    """Each track's anchor -> current local affine (N, 2, 2), carried one frame on:
+    `affines` (anchor -> previous) times the frame-to-frame affine from the track's
+    neighbours among all tracks (`neighbour_affines`: every track is in both frames,
+    whatever its anchor). Unchanged with too few tracks for neighbours."""
+    step = neighbour_affines(uv_prev, uv_now)
+    return affines if step is None else np.einsum("nij,njk->nik", step, affines)
+
+
 def _mosaic(
     images: dict[int, np.ndarray],
     anchors: np.ndarray,
@@ -182,11 +193,16 @@ def refine(
     uv_anchor: np.ndarray,
     uv_now: np.ndarray,
     window_px: int = 11,
+    composed: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Refined positions (N, 2), success (N,) and KLT residual (N,) of points in
     `image`.
 
     A small window (11 px) keeps patches off nearby occlusion edges, which pull them.
+    Tracks of a big anchor group (> 10) warp their patch by the affine fitted to
+    their same-anchor neighbours' anchor -> current moves; the others by `composed`
+    (N, 2, 2; `compose_affines` along each track), or without it by their group's
+    homography (the identity below 8 points).
     """
     n = len(anchors)
     out, ok = uv_now.copy(), np.zeros(n, bool)
@@ -204,7 +220,9 @@ def refine(
             uv_anchor[big], uv_now[big], groups=inverse[big]
         )
     small = np.flatnonzero(~big if USE_NEIGHBOURS else np.ones(n, bool))
-    if len(small):  # small groups: the local affine of a fitted homography
+    if len(small) and composed is not None:
+        affines[small] = composed[small]
+    elif len(small):  # small groups: the local affine of a fitted homography
         affines[small] = _small_group_affines(
             model, uv_anchor[small], uv_now[small], inverse[small], focal
         )

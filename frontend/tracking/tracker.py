@@ -38,7 +38,7 @@ from .keyframes import KeyframeConfig, is_keyframe, rotation_compensated_paralla
 from .klt import KltConfig, track
 from .outliers import OutlierConfig, reject_outliers
 from .photometric import normalize
-from .refine import refine
+from .refine import compose_affines, refine
 from .stereo import StereoConfig, StereoRig, match
 from .track_table import TrackTableBuilder
 
@@ -156,11 +156,16 @@ class _Live:
     level: (
         np.ndarray
     )  # (N,) blurred intensity at birth, grey levels, reference exposure
+    affine: np.ndarray  # (N, 2, 2) anchor -> current local affine, composed per frame
+    # (the anchor refinement's patch warp for tracks of small anchor groups)
 
     @classmethod
     def empty(cls) -> _Live:
         e1, e2 = np.empty(0), np.empty((0, 2))
-        return cls(e2, e2, np.empty(0, np.int64), np.empty(0, np.int64), e2, e1)
+        return cls(
+            e2, e2, np.empty(0, np.int64), np.empty(0, np.int64), e2, e1,
+            np.empty((0, 2, 2)),
+        )  # fmt: skip
 
     def keep(self, mask: np.ndarray) -> _Live:
         return _Live(
@@ -170,10 +175,11 @@ class _Live:
             self.anchor[mask],
             self.anchor_uv[mask],
             self.level[mask],
+            self.affine[mask],
         )
 
     def with_positions(self, uv: np.ndarray, xy: np.ndarray) -> _Live:
-        return _Live(uv, xy, self.ids, self.anchor, self.anchor_uv, self.level)
+        return replace(self, uv=uv, xy=xy)
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -332,7 +338,9 @@ class _Frontend:
         self.dropped["klt"] += int((~ok).sum())
         self.tick("klt")
         xy_prev = live.xy[ok]
+        uv_prev = live.uv[ok]
         live = live.keep(ok).with_positions(uv[ok], live.xy[ok])
+        live = replace(live, affine=compose_affines(live.affine, uv_prev, live.uv))
         held = self._exposure(levels, live, live.uv, predicted=False)
         if held != used:
             image = held.stabilize(raw)
@@ -380,6 +388,7 @@ class _Frontend:
             live.anchor_uv,
             live.uv,
             self.conf.refine_window_px,
+            live.affine,
         )
         close = (
             np.linalg.norm(ref - live.uv, axis=1) < self.conf.max_anchor_disagreement_px
@@ -419,6 +428,7 @@ class _Frontend:
             np.concatenate([live.anchor, np.full(len(new), i)]),
             np.vstack([live.anchor_uv, new]),
             np.concatenate([live.level, level]),
+            np.concatenate([live.affine, np.broadcast_to(np.eye(2), (len(new), 2, 2))]),
         )
 
     def _check_against_keyframes(self, t: float, live: _Live) -> _Live:
