@@ -184,6 +184,29 @@ def capacity(shape: tuple[int, int]) -> int:
     return (shape[0] // PATCH_PX) * (shape[1] // PATCH_PX)
 
 
+def _group_affines(
+    model: CameraModel, anchors: np.ndarray, uv_anchor: np.ndarray, uv_now: np.ndarray
+) -> np.ndarray:
+    """(N, 2, 2) anchor -> current affines from each track's anchor group: fitted to
+    same-anchor neighbours in a big group (> 10), else the group's homography."""
+    n = len(anchors)
+    affines = np.empty((n, 2, 2))
+    groups, inverse, counts = np.unique(
+        anchors, return_inverse=True, return_counts=True
+    )
+    big = counts[inverse] > 10  # enough same-anchor neighbours for a local affine fit
+    if USE_NEIGHBOURS and big.any():
+        affines[big] = neighbour_affines(
+            uv_anchor[big], uv_now[big], groups=inverse[big]
+        )
+    small = np.flatnonzero(~big if USE_NEIGHBOURS else np.ones(n, bool))
+    if len(small):  # small groups: the local affine of a fitted homography
+        affines[small] = _small_group_affines(
+            model, uv_anchor[small], uv_now[small], inverse[small], float(model.K[0, 0])
+        )
+    return affines
+
+
 def refine(
     klt: KltConfig,
     model: CameraModel,
@@ -199,33 +222,22 @@ def refine(
     `image`.
 
     A small window (11 px) keeps patches off nearby occlusion edges, which pull them.
-    Tracks of a big anchor group (> 10) warp their patch by the affine fitted to
-    their same-anchor neighbours' anchor -> current moves; the others by `composed`
-    (N, 2, 2; `compose_affines` along each track), or without it by their group's
-    homography (the identity below 8 points).
+    Each patch is warped by `composed` (N, 2, 2: the anchor -> current affines
+    `compose_affines` carries along each track). Without it, tracks of a big anchor
+    group (> 10) take the affine fitted to their same-anchor neighbours' anchor ->
+    current moves, the others their group's homography (the identity below 8
+    points), the frontend's way before session 10: less accurate (docs/results.md,
+    "Speed, session 10").
     """
     n = len(anchors)
     out, ok = uv_now.copy(), np.zeros(n, bool)
     residual = np.full(n, np.inf)
     if n == 0:
         return out, ok, residual
-    focal = float(model.K[0, 0])
-    affines = np.empty((n, 2, 2))
-    groups, inverse, counts = np.unique(
-        anchors, return_inverse=True, return_counts=True
-    )
-    big = counts[inverse] > 10  # enough same-anchor neighbours for a local affine fit
-    if USE_NEIGHBOURS and big.any():
-        affines[big] = neighbour_affines(
-            uv_anchor[big], uv_now[big], groups=inverse[big]
-        )
-    small = np.flatnonzero(~big if USE_NEIGHBOURS else np.ones(n, bool))
-    if len(small) and composed is not None:
-        affines[small] = composed[small]
-    elif len(small):  # small groups: the local affine of a fitted homography
-        affines[small] = _small_group_affines(
-            model, uv_anchor[small], uv_now[small], inverse[small], focal
-        )
+    if composed is not None:
+        affines = np.array(composed, float)
+    else:
+        affines = _group_affines(model, anchors, uv_anchor, uv_now)
     window = min(window_px, PATCH_PX - 10)
     criteria = (
         cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS,

@@ -157,7 +157,7 @@ class _Live:
         np.ndarray
     )  # (N,) blurred intensity at birth, grey levels, reference exposure
     affine: np.ndarray  # (N, 2, 2) anchor -> current local affine, composed per frame
-    # (the anchor refinement's patch warp for tracks of small anchor groups)
+    # (the anchor refinement's patch warp)
 
     @classmethod
     def empty(cls) -> _Live:
