@@ -52,7 +52,7 @@ def exp_so3(rotvec: np.ndarray) -> np.ndarray:
 
 def _log_one(R: np.ndarray) -> np.ndarray:
     """log_so3 of one (3, 3) matrix in scalar arithmetic (the frontend calls it a
-    few times a frame: scipy's Rotation costs ~0.2 ms a call, this ~10 us)."""
+    few times a frame: scipy's Rotation costs ~0.2 ms a call, this ~5 us)."""
     (a, b, c), (d, e, f), (g, h, i) = R.tolist()
     tr = a + e + i
     k = max(range(4), key=(tr, a, e, i).__getitem__)
@@ -78,40 +78,11 @@ def _log_one(R: np.ndarray) -> np.ndarray:
 
 def log_so3(R: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) -> rotation vectors (..., 3) in rad, angle in
-    [0, pi]."""
+    [0, pi] (one matrix in scalar arithmetic, a stack by scipy)."""
     R = np.asarray(R, float)
     if R.shape == (3, 3):
         return _log_one(R)
-    tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
-    # Shepperd: the quaternion from the largest of w^2, x^2, y^2, z^2 (stable at pi)
-    cand = np.stack([tr, R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]], axis=-1)
-    k = np.argmax(cand, axis=-1)
-    q = np.empty(R.shape[:-2] + (4,))  # x, y, z, w
-    sel = k == 0
-    r = R[sel]
-    s = 2.0 * np.sqrt(1.0 + r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2])
-    q[sel] = np.stack(
-        [(r[:, 2, 1] - r[:, 1, 2]) / s, (r[:, 0, 2] - r[:, 2, 0]) / s,
-         (r[:, 1, 0] - r[:, 0, 1]) / s, 0.25 * s], axis=-1,
-    )  # fmt: skip
-    for i in range(3):
-        sel = k == i + 1
-        r = R[sel]
-        j, m = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + r[:, i, i] - r[:, j, j] - r[:, m, m])
-        qi = np.empty((len(r), 4))
-        qi[:, i] = 0.25 * s
-        qi[:, j] = (r[:, j, i] + r[:, i, j]) / s
-        qi[:, m] = (r[:, m, i] + r[:, i, m]) / s
-        qi[:, 3] = (r[:, m, j] - r[:, j, m]) / s
-        q[sel] = qi
-    q = np.where(q[..., 3:] < 0, -q, q)
-    v = q[..., :3]
-    n = np.linalg.norm(v, axis=-1)
-    angle = 2.0 * np.arctan2(n, q[..., 3])
-    # angle / sin(angle / 2), times v / |q|; 2 (1 + n^2 / 6) near 0
-    scale = np.where(n < 1e-8, 2.0, angle / np.where(n < 1e-8, 1.0, n))
-    return v * scale[..., None] / np.linalg.norm(q, axis=-1)[..., None]
+    return Rotation.from_matrix(R).as_rotvec()
 
 
 def skew(w: np.ndarray) -> np.ndarray:
