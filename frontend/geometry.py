@@ -50,6 +50,25 @@ def exp_so3(rotvec: np.ndarray) -> np.ndarray:
     return Rotation.from_rotvec(rotvec).as_matrix()
 
 
+def exp_one(rotvec: np.ndarray) -> np.ndarray:
+    """exp_so3 of one rotation vector (3,) by Rodrigues' formula in scalar arithmetic
+    (~4 us; scipy's Rotation costs ~50 us a call)."""
+    x, y, z = (float(v) for v in rotvec)
+    tt = x * x + y * y + z * z
+    if tt < 1e-8:  # Taylor to the angle's 4th power: below 1e-16
+        a, b = 1.0 - tt / 6.0, 0.5 - tt / 24.0
+    else:
+        th = math.sqrt(tt)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / tt
+    return np.array(
+        [
+            [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+            [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+            [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)],
+        ]
+    )
+
+
 def _log_one(R: np.ndarray) -> np.ndarray:
     """log_so3 of one (3, 3) matrix in scalar arithmetic (the frontend calls it a
     few times a frame: scipy's Rotation costs ~0.2 ms a call, this ~5 us)."""

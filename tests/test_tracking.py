@@ -175,20 +175,57 @@ def test_small_anchor_groups_get_their_own_homographys_affine(rng):
 def test_gyro_rotation_over_any_interval_of_a_constant_rate():
     """A constant body rate (200 Hz samples over 10 s): the rotation between any
     two times, also between samples, before the first and across the whole record,
-    is Rodrigues' exp(w (t1 - t0)) (analytic) within 1e-13 (measured 2.8e-14); an
-    empty interval the identity."""
+    is Rodrigues' exp(w (t1 - t0)) (analytic) within 1e-13 (measured 2.8e-14), both
+    integrated per call and from the orientations integrated once; an empty interval
+    the identity."""
     from scipy.spatial.transform import Rotation
 
-    from frontend.tracking.gyro import body_rotation
+    from frontend.tracking.gyro import GyroIntegrator, body_rotation
     from frontend.types import ImuSamples
 
     w = np.array([0.4, -1.1, 0.7])
     t = np.arange(0.0, 10.0, 0.005)
     imu = ImuSamples(t, np.tile(w, (len(t), 1)), np.zeros((len(t), 3)))
-    for t0, t1 in [(1.0012, 1.0317), (0.0, 9.995), (3.0, 3.2), (-0.1, 0.013)]:
+    once = GyroIntegrator(imu)
+    for t0, t1 in [
+        (1.0012, 1.0317),
+        (0.0, 9.995),
+        (3.0, 3.2),
+        (-0.1, 0.013),
+        (9.9, 10.3),
+        (4.0011, 4.0013),
+    ]:
         expected = Rotation.from_rotvec(w * (t1 - t0)).as_matrix()
         np.testing.assert_allclose(body_rotation(imu, t0, t1), expected, atol=1e-13)
+        np.testing.assert_allclose(once.rotation(t0, t1), expected, atol=1e-13)
     np.testing.assert_array_equal(body_rotation(imu, 2.0, 2.0), np.eye(3))
+    np.testing.assert_array_equal(once.rotation(2.0, 2.0), np.eye(3))
+
+
+def test_gyro_integrated_once_matches_integration_per_call_on_a_varying_rate():
+    """A gyro whose rate swings by 3 rad/s at 1-7 Hz, 400 Hz irregular samples over
+    60 s: `GyroIntegrator.rotation` (prefix products of the steps) agrees with
+    `body_rotation` (the same trapezoid steps multiplied per call) within 1e-13
+    over 500 random intervals up to 1.5 s, also across and beyond the record's ends
+    (measured 3.3e-14; the identity is up to 1.85 off)."""
+    from frontend.tracking.gyro import GyroIntegrator, body_rotation
+    from frontend.types import ImuSamples
+
+    rng = np.random.default_rng(3)
+    t = 1.7e9 + np.cumsum(rng.uniform(0.002, 0.003, 24000))
+    f = np.array([1.0, 3.3, 7.0])
+    gyro = 3.0 * np.sin(2 * np.pi * f * (t - t[0])[:, None] + [0.0, 1.0, 2.0])
+    imu = ImuSamples(t, gyro, np.zeros_like(gyro))
+    once = GyroIntegrator(imu)
+    worst = far = 0.0
+    for _ in range(500):
+        t0 = t[0] + rng.uniform(-0.5, 61.0)
+        t1 = t0 + rng.uniform(0.0, 1.5)
+        R = body_rotation(imu, t0, t1)
+        worst = max(worst, np.abs(once.rotation(t0, t1) - R).max())
+        far = max(far, np.abs(R - np.eye(3)).max())
+    assert worst < 1e-13
+    assert far > 1.0
 
 
 def test_local_affine_of_identity_homography_is_identity():

@@ -33,7 +33,7 @@ from .exposure import (
     blurred_levels,
     sample,
 )
-from .gyro import body_rotation, camera_rotation
+from .gyro import GyroIntegrator, camera_rotation
 from .keyframes import KeyframeConfig, is_keyframe, rotation_compensated_parallax
 from .klt import KltConfig, track
 from .outliers import OutlierConfig, reject_outliers
@@ -204,6 +204,11 @@ class _Frontend:
         self.next_id = 0
         self.since_refined = 0  # tracked frames since the last anchor refinement
         self.exposure = ExposureTracker(conf.exposure)
+        self.gyro = (
+            GyroIntegrator(seq.imu)
+            if conf.use_imu_prediction and len(seq.imu) >= 2
+            else None
+        )
         self.ess: Counter[str] = Counter()
         self.dropped: Counter[str] = Counter()
         self.prewarped = 0  # frames tracked from a gyro-warped previous image
@@ -237,11 +242,9 @@ class _Frontend:
 
     def gyro_rotation(self, t0: float, t1: float) -> np.ndarray | None:
         """cam_t0_from_cam_t1 from the gyro, or None without prediction."""
-        if not self.conf.use_imu_prediction or len(self.seq.imu) < 2:
+        if self.gyro is None:
             return None
-        return camera_rotation(
-            body_rotation(self.seq.imu, t0, t1), self.cal.body_from_cam
-        )
+        return camera_rotation(self.gyro.rotation(t0, t1), self.cal.body_from_cam)
 
     def step(self, i: int, t: float, raw: np.ndarray) -> tuple[_Live, bool, np.ndarray]:
         """Process one good frame; returns the live tracks, whether it is a keyframe
