@@ -467,3 +467,96 @@ def test_composed_affines_follow_a_track_through_changing_affine_motion(rng):
     assert np.abs(truth - np.eye(2)).max() > 0.3
     few = compose_affines(np.eye(2)[None].repeat(5, 0), uv[:5], uv[:5] + 1.0)
     np.testing.assert_array_equal(few, np.eye(2)[None].repeat(5, 0))
+
+
+def _patch_by_patch(images, anchors, uv_anchor, affines, cell):
+    """Reference for the mosaic's cells: one cv2.warpAffine per patch."""
+    half = cell // 2
+    out = np.zeros((len(anchors), cell, cell), np.uint8)
+    for i, (a, uv, A) in enumerate(zip(anchors, uv_anchor, affines, strict=True)):
+        M = np.hstack([A, (half - A @ uv)[:, None]])
+        out[i] = cv2.warpAffine(
+            images[a], M, (cell, cell), flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )  # fmt: skip
+    return out
+
+
+def _cells(mosaic, n, cell):
+    cols = mosaic.shape[1] // cell
+    rows = -(-n // cols)
+    grid = mosaic[: rows * cell, : cols * cell].reshape(rows, cell, cols, cell)
+    return grid.transpose(0, 2, 1, 3).reshape(-1, cell, cell)[:n]
+
+
+def test_atlas_mosaic_matches_one_warp_per_patch(rng):
+    """Warped birth patches cut by one remap of the anchor-image atlas equal those of
+    one warpAffine per patch (an independent OpenCV path), for 200 patches of 24
+    textured images under rotations to 30 deg and scales 0.8-1.25, some hanging over
+    the image's border: at most 1 grey level apart (fixed-point rounding), on under
+    1e-3 of the pixels (measured 3.3e-4). Images held apart (an atlas at its size
+    limit) go patch by patch: identical. Unwarped patches, the trivial answer, are
+    7 grey levels off on average."""
+    from frontend.tracking.refine import PATCH_PX, AnchorImages, _mosaic
+
+    h, w = 240, 320
+    images = {
+        10 + k: np.clip(make_texture(h, w, rng), 0, 255).astype(np.uint8)
+        for k in range(24)
+    }
+    n = 200
+    anchors = rng.choice(list(images), n)
+    uv = rng.uniform([-4, -4], [w + 3, h + 3], (n, 2))
+    ang = rng.uniform(-np.pi / 6, np.pi / 6, n)
+    scale = rng.uniform(0.8, 1.25, n)
+    c, s = np.cos(ang) * scale, np.sin(ang) * scale
+    affines = np.stack([np.stack([c, -s], 1), np.stack([s, c], 1)], 1)
+    affines[:, 0, 1] += rng.uniform(-0.1, 0.1, n)  # shear
+    ref = _patch_by_patch(images, anchors, uv, affines, PATCH_PX)
+    mosaic, centres = _mosaic(AnchorImages.of(images), anchors, uv, affines, (h, w))
+    got = _cells(mosaic, n, PATCH_PX)
+    np.testing.assert_array_equal(
+        centres[:3], [[PATCH_PX // 2 + k * PATCH_PX, PATCH_PX // 2] for k in range(3)]
+    )
+    diff = np.abs(got.astype(int) - ref)
+    assert diff.max() <= 1
+    assert (diff > 0).mean() < 1e-3
+
+    class Tiny(AnchorImages):
+        LIMIT_PX = 100  # no slot fits a 240 x 320 image
+
+    apart = Tiny.of(images)
+    assert not apart.slots and len(apart) == len(images)
+    mosaic, _ = _mosaic(apart, anchors, uv, affines, (h, w))
+    np.testing.assert_array_equal(_cells(mosaic, n, PATCH_PX), ref)
+    unwarped = _patch_by_patch(
+        images, anchors, uv, np.broadcast_to(np.eye(2), affines.shape), PATCH_PX
+    )
+    assert np.abs(unwarped.astype(int) - ref).mean() > 3
+
+
+def test_atlas_reuses_freed_slots_and_keeps_images_when_it_grows(rng):
+    """40 images (the atlas starts with 16 slots: it grows twice) read back
+    bit-identical after growth; forgetting some frees their slots for the next ones
+    (no growth), and a frame stored again replaces its image."""
+    from frontend.tracking.refine import AnchorImages
+
+    imgs = {k: rng.integers(0, 256, (48, 64), dtype=np.uint8) for k in range(40)}
+    store = AnchorImages()
+    for k, im in imgs.items():
+        store[k] = im
+    assert store.capacity == 64 and len(store) == 40
+    for k, im in imgs.items():
+        np.testing.assert_array_equal(store[k], im)
+    keep = set(range(0, 40, 3))
+    store.retain(keep)
+    assert len(store) == len(keep) and 1 not in store and 3 in store
+    for k in range(100, 150):
+        store[k] = imgs[k % 40]
+    assert store.capacity == 64
+    store[3] = imgs[7]
+    np.testing.assert_array_equal(store[3], imgs[7])
+    for k in [*sorted(keep - {3}), *range(100, 150)]:
+        np.testing.assert_array_equal(store[k], imgs[k % 40])
+    with pytest.raises(ValueError):
+        store[200] = np.zeros((10, 10), np.uint8)

@@ -18,7 +18,10 @@ from ..camera import project, undistort_points
 from ..types import CameraModel
 from .klt import KltConfig
 
-PATCH_PX = 31  # mosaic cell side; the KLT window must fit inside it
+PATCH_PX = 15
+"""Mosaic cell side: the single-level KLT reads the mosaic only at each cell's centre,
+in its window plus one pixel for the bilinear weights and one for the derivatives,
+so a cell holds windows up to PATCH_PX - 4 pixels."""
 STEP_PX = 2.0
 USE_NEIGHBOURS = True  # finite-difference step for the local affine, pixels
 
@@ -138,8 +141,94 @@ def compose_affines(
     return affines if step is None else np.einsum("nij,njk->nik", step, affines)
 
 
+class AnchorImages:
+    """Images by frame index (the tracks' anchor images and the previous frame), each
+    copied once into a slot of one atlas image, so that every track's warped birth
+    patch comes out of a single `cv2.remap` of the atlas (one `warpAffine` call per
+    patch cost ~8 us each, 170 a frame). `cv2.remap` reads coordinates as 16-bit
+    integers, so the atlas stays within 32767 px a side; images beyond its slots are
+    held apart and their patches warped one by one."""
+
+    LIMIT_PX = 32767
+
+    def __init__(self) -> None:
+        self.slots: dict[int, int] = {}  # frame -> slot
+        self.apart: dict[int, np.ndarray] = {}  # frames without a slot
+        self.atlas: np.ndarray | None = None
+        self.shape = (0, 0)  # each image's (h, w)
+        self.capacity = 0  # slots
+        self.free: list[int] = []
+
+    def _layout(self, slot: int) -> tuple[int, int]:
+        """(x0, y0) of a slot's top-left pixel: down a column, then the next."""
+        assert self.atlas is not None
+        h, w = self.shape
+        col, row = divmod(slot, self.LIMIT_PX // h)
+        return col * w, row * h
+
+    def _grow(self, shape: tuple[int, int]) -> None:
+        h, w = shape
+        per_col, cols = self.LIMIT_PX // h, self.LIMIT_PX // w
+        old = self.capacity
+        new = min(max(16, 2 * old), per_col * cols)
+        if new <= old:
+            return
+        atlas = np.zeros(
+            (min(new, per_col) * h, -(-new // per_col) * w), np.uint8
+        )  # fmt: skip
+        if self.atlas is not None:
+            atlas[: self.atlas.shape[0], : self.atlas.shape[1]] = self.atlas
+        self.atlas, self.shape, self.capacity = atlas, shape, new
+        self.free = sorted(set(range(old, new)) | set(self.free), reverse=True)
+
+    def __setitem__(self, frame: int, image: np.ndarray) -> None:
+        self.pop(frame)
+        if self.atlas is not None and image.shape != self.shape:
+            raise ValueError(f"image {image.shape} in an atlas of {self.shape}")
+        if not self.free:
+            self._grow(image.shape[:2])
+        if not self.free:
+            self.apart[frame] = image
+            return
+        slot = self.free.pop()
+        x0, y0 = self._layout(slot)
+        h, w = self.shape
+        self.atlas[y0 : y0 + h, x0 : x0 + w] = image  # type: ignore[index]
+        self.slots[frame] = slot
+
+    def __getitem__(self, frame: int) -> np.ndarray:
+        if frame in self.apart:
+            return self.apart[frame]
+        x0, y0 = self._layout(self.slots[frame])
+        h, w = self.shape
+        return self.atlas[y0 : y0 + h, x0 : x0 + w]  # type: ignore[index]
+
+    def __contains__(self, frame: object) -> bool:
+        return frame in self.slots or frame in self.apart
+
+    def __len__(self) -> int:
+        return len(self.slots) + len(self.apart)
+
+    def pop(self, frame: int) -> None:
+        self.apart.pop(frame, None)
+        if frame in self.slots:
+            self.free.append(self.slots.pop(frame))
+
+    def retain(self, frames: set[int]) -> None:
+        """Forget every image but those of `frames`."""
+        for frame in [f for f in [*self.slots, *self.apart] if f not in frames]:
+            self.pop(frame)
+
+    @classmethod
+    def of(cls, images: dict[int, np.ndarray]) -> AnchorImages:
+        out = cls()
+        for frame, image in images.items():
+            out[frame] = image
+        return out
+
+
 def _mosaic(
-    images: dict[int, np.ndarray],
+    images: AnchorImages,
     anchors: np.ndarray,
     uv_anchor: np.ndarray,
     affines: np.ndarray,
@@ -147,26 +236,58 @@ def _mosaic(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Warped anchor patches on a grid; returns the mosaic and each patch's centre."""
     h, w = shape
+    n = len(anchors)
     cols = w // PATCH_PX
     mosaic = np.zeros(shape, np.uint8)
     half = PATCH_PX // 2
-    k = np.arange(len(anchors))
-    rows, cols_ = np.divmod(k, cols)
+    rows, cols_ = np.divmod(np.arange(n), cols)
     centres = np.column_stack([cols_ * PATCH_PX + half, rows * PATCH_PX + half]).astype(
         float
     )
-    # patch-local dest = (half, half) + A (src - uv0): the anchor patch as seen now
+    n_rows = -(-n // cols)
+    cells = np.zeros((n_rows * cols, PATCH_PX, PATCH_PX), np.uint8)
+    # cell pixel (x, y) shows the anchor image at uv0 + A^-1 ((x, y) - half): the
+    # anchor patch as seen now; clamped to its image (= BORDER_REPLICATE)
+    a, b, c, d = (affines[:, i, j] for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
+    det = a * d - b * c
+    inv = np.stack([d, -b, -c, a], axis=1) / det[:, None]  # (N, 4), row-major
+    grid = np.arange(PATCH_PX, dtype=float) - half
+    gx, gy = grid[None, None, :], grid[None, :, None]
+    mx = (
+        uv_anchor[:, 0, None, None]
+        + inv[:, 0, None, None] * gx
+        + inv[:, 1, None, None] * gy
+    )
+    my = (
+        uv_anchor[:, 1, None, None]
+        + inv[:, 2, None, None] * gx
+        + inv[:, 3, None, None] * gy
+    )
+    slot = np.array([images.slots.get(a_, -1) for a_ in anchors.tolist()])
+    in_atlas = slot >= 0
+    if in_atlas.any():
+        assert images.atlas is not None
+        col, row = np.divmod(slot[in_atlas], images.LIMIT_PX // h)
+        origin = np.column_stack([col * w, row * h]).astype(float)
+        ax = np.clip(mx[in_atlas], 0, w - 1) + origin[:, 0, None, None]
+        ay = np.clip(my[in_atlas], 0, h - 1) + origin[:, 1, None, None]
+        k = int(in_atlas.sum())
+        got = cv2.remap(
+            images.atlas,
+            ax.astype(np.float32).reshape(k * PATCH_PX, PATCH_PX),
+            ay.astype(np.float32).reshape(k * PATCH_PX, PATCH_PX),
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        cells[:n][in_atlas] = got.reshape(k, PATCH_PX, PATCH_PX)
+    # images held apart (an atlas at its size limit): one warpAffine per patch
     offsets = half - np.einsum("nij,nj->ni", affines, uv_anchor)
     Ms = np.concatenate([affines, offsets[:, :, None]], axis=2)
-    # each patch warped in place into a whole number of mosaic rows of cells, then
-    # laid out in one copy
-    n_rows = -(-len(anchors) // cols)
-    cells = np.zeros((n_rows * cols, PATCH_PX, PATCH_PX), np.uint8)
     size = (PATCH_PX, PATCH_PX)
-    for i, (a, M) in enumerate(zip(anchors.tolist(), Ms, strict=True)):
+    for i in np.flatnonzero(~in_atlas).tolist():
         cv2.warpAffine(
-            images[a],
-            M,
+            images[int(anchors[i])],
+            Ms[i],
             size,
             dst=cells[i],
             flags=cv2.INTER_LINEAR,
@@ -210,7 +331,7 @@ def _group_affines(
 def refine(
     klt: KltConfig,
     model: CameraModel,
-    images: dict[int, np.ndarray],
+    images: AnchorImages | dict[int, np.ndarray],
     image: np.ndarray,
     anchors: np.ndarray,
     uv_anchor: np.ndarray,
@@ -238,12 +359,14 @@ def refine(
         affines = np.array(composed, float)
     else:
         affines = _group_affines(model, anchors, uv_anchor, uv_now)
-    window = min(window_px, PATCH_PX - 10)
+    window = min(window_px, PATCH_PX - 4)
     criteria = (
         cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS,
         klt.max_iterations,
         klt.epsilon,
     )
+    if not isinstance(images, AnchorImages):
+        images = AnchorImages.of(images)
     per_mosaic = capacity(image.shape)
     for start in range(0, n, per_mosaic):
         s = slice(start, min(n, start + per_mosaic))

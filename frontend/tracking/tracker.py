@@ -38,7 +38,7 @@ from .keyframes import KeyframeConfig, is_keyframe, rotation_compensated_paralla
 from .klt import KltConfig, track
 from .outliers import OutlierConfig, reject_outliers
 from .photometric import normalize
-from .refine import compose_affines, refine
+from .refine import AnchorImages, compose_affines, refine
 from .stereo import StereoConfig, StereoRig, match
 from .track_table import TrackTableBuilder
 
@@ -197,7 +197,7 @@ class _Frontend:
         limit = conf.stereo_clahe_clip_limit
         self.clahe = cv2.createCLAHE(limit, (8, 8)) if limit > 0 else None
         self.live = _Live.empty()
-        self.images: dict[int, np.ndarray] = {}  # anchor frame -> prepared image
+        self.images = AnchorImages()  # anchor frames' and the last prepared images
         self.prev: tuple[int, float] | None = None  # (frame, t)
         self.kf: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, ids, xy)
         self.kfs: list[tuple[float, np.ndarray, np.ndarray]] = []  # recent keyframes
@@ -232,9 +232,9 @@ class _Frontend:
         return left, cv2.addWeighted(right, gain, right, 0.0, offset)  # saturating
 
     def reset(self) -> None:
-        self.live, self.images, self.prev, self.kf, self.kfs = (
+        self.images.retain(set())
+        self.live, self.prev, self.kf, self.kfs = (
             _Live.empty(),
-            {},
             None,
             None,
             [],
@@ -283,7 +283,7 @@ class _Frontend:
             self.kfs = (self.kfs + [self.kf])[-self.conf.num_check_keyframes :]
         self.images[i] = image
         anchors = set(live.anchor.tolist()) | {i}
-        self.images = {k: v for k, v in self.images.items() if k in anchors}
+        self.images.retain(anchors)
         self.live, self.prev = live, (i, t)
         self.tick("keyframe")
         return live, keyframe, image
