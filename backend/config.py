@@ -53,6 +53,11 @@ class PipelineConfig:
     parallel_frontend: bool = True
     """Run the frontend in its own process, streaming frames to the smoother (2
     cores)."""
+    frontend_threads: int = 1
+    """OpenCV's threads in the frontend's own process (0: OpenCV's default, one per
+    core). Beside the smoother the two processes already fill two cores: a second
+    OpenCV thread makes the frontend alone ~15 % faster for ~25 % more CPU, which
+    the smoother then lacks (docs/results.md, "Speed, session 11")."""
 
 
 def load_pipeline_config(

@@ -53,6 +53,7 @@ WINDOW_PX = between(3, 101)
 RANGES: dict[str, Range] = {
     # pipeline (backend)
     "PipelineConfig.start_s": nonneg(DAY_S),
+    "PipelineConfig.frontend_threads": between(0, 1024),
     "PipelineConfig.max_duration_s": pos(DAY_S),
     "SmootherConfig.lag_s": pos(3600),
     "SmootherConfig.bias_segment_s": pos(3600),

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import gtsam
 import numpy as np
 from tqdm import tqdm
@@ -107,10 +108,14 @@ def _stack(
     )
 
 
-def _frontend_process(conf, seq: Sequence, tracks_file: Path, queue, parent: int):
-    """Runs in a spawned process that dies with its parent; the track table goes to
-    a file, not the queue."""
+def _frontend_process(
+    conf, seq: Sequence, tracks_file: Path, queue, parent: int, threads: int = 0
+):
+    """Runs in a spawned process that dies with its parent, with `threads` OpenCV
+    threads (0: OpenCV's default); the track table goes to a file, not the queue."""
     die_with_parent(parent)
+    if threads > 0:
+        cv2.setNumThreads(threads)
     try:
         _, stats = run_frontend(
             conf, seq, lambda f: put_watched(queue, ("frame", f), parent), tracks_file
@@ -140,7 +145,14 @@ def _frames(
     queue = ctx.Queue(maxsize=64)
     proc = ctx.Process(
         target=_frontend_process,
-        args=(conf.frontend, seq, tracks_file, queue, os.getpid()),
+        args=(
+            conf.frontend,
+            seq,
+            tracks_file,
+            queue,
+            os.getpid(),
+            conf.frontend_threads,
+        ),
         daemon=True,
     )
     with main_module_hidden():  # works from `python -` and unguarded scripts

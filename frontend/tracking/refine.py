@@ -102,31 +102,31 @@ def neighbour_affines(
 
     keys = uv_anchor if groups is None else np.column_stack([uv_anchor, groups * 1e6])
     _, nb = cKDTree(keys).query(keys, num_neighbours + 1)
-    src = (
-        uv_anchor[nb] - uv_anchor[:, None]
-    )  # (N, K+1, 2), first row is the point itself
+    src = uv_anchor[nb] - uv_anchor[:, None]  # (N, K+1, 2), first: the point itself
     dst = uv_now[nb] - uv_now[:, None]
     sx, sy = src[..., 0], src[..., 1]  # (N, K+1) each
     dx, dy = dst[..., 0], dst[..., 1]
-    w = np.ones(src.shape[:2])
-    for _ in range(2):  # weighted least squares dst = A src, then Cauchy reweighting
-        # the 2x2 normal equations per point, written out (einsum and a batched
-        # solve cost 4x more at these sizes)
-        wx, wy = w * sx, w * sy
-        a = (wx * sx).sum(1) + 1e-6
-        b = (wx * sy).sum(1)
-        c = (wy * sy).sum(1) + 1e-6
-        bx, by = (wx * dx).sum(1), (wy * dx).sum(1)  # first row of A
-        cx, cy = (wx * dy).sum(1), (wy * dy).sum(1)  # second row
+    # weighted least squares dst = A src, then Cauchy reweighting: the 2x2 normal
+    # equations' entries per point are weighted sums of these products, one batched
+    # product for all of them (einsum and a batched solve cost 4x more at these sizes)
+    products = np.stack(
+        [sx * sx, sx * sy, sy * sy, sx * dx, sy * dx, sx * dy, sy * dy], 2
+    )
+    w = np.ones((n, 1, src.shape[1]))
+    A = np.empty((n, 2, 2))
+    for last in (False, True):
+        a, b, c, bx, by, cx, cy = np.matmul(w, products)[:, 0].T
+        a, c = a + 1e-6, c + 1e-6
         det = a * c - b * b
-        A = np.empty((n, 2, 2))
-        A[:, 0, 0] = (c * bx - b * by) / det
+        A[:, 0, 0] = (c * bx - b * by) / det  # first row of A
         A[:, 0, 1] = (a * by - b * bx) / det
-        A[:, 1, 0] = (c * cx - b * cy) / det
+        A[:, 1, 0] = (c * cx - b * cy) / det  # second row
         A[:, 1, 1] = (a * cy - b * cx) / det
+        if last:
+            break
         ex = A[:, None, 0, 0] * sx + A[:, None, 0, 1] * sy - dx
         ey = A[:, None, 1, 0] * sx + A[:, None, 1, 1] * sy - dy
-        w = 1.0 / (1.0 + (np.hypot(ex, ey) / 0.5) ** 2)
+        w = (1.0 / (1.0 + (ex * ex + ey * ey) / 0.25))[:, None, :]  # scale 0.5 px
     return A
 
 
