@@ -100,6 +100,7 @@ RANGES: dict[str, Range] = {
     "VisionConfig.min_parallax_deg": ANGLE,
     "VisionConfig.min_mono_observations": between(2, 10_000),
     "VisionConfig.max_new_landmarks": between(0, 1_000_000),
+    "VisionConfig.max_right_views": between(0, 1_000_000),
     "VisionConfig.stereo_min_keyframes": between(1, 2),
     "ZuptConfig.max_flow_px": nonneg(),
     "ZuptConfig.max_gyro_std": nonneg(),

@@ -3,8 +3,9 @@
 Runs the frontend once per sequence (and per set of `frontend.*` overrides), caches
 its frames in --cache, then feeds them to the estimator for each variant and prints
 one Markdown row per run: backend seconds and real-time factor, ms per keyframe,
-the keyframe update p50/p95, keyframes and the ATE of the causal trajectory (SE(3),
-against the sequence's ground truth). Backend changes are compared on identical
+the keyframe update p50/p95, keyframes, the ATE of the causal trajectory (SE(3),
+against the sequence's ground truth) and an md5 of its poses rounded to 1e-9 (the
+same hash: the same output). Backend changes are compared on identical
 input this way, free of the frontend's timing noise and of its influence on which
 tracks survive.
 
@@ -79,6 +80,8 @@ def replay(seq_dir: Path, name: str, sets: list[str], cache: Path, profile: bool
         prof.disable()
     updates = np.concatenate([sm.stats.update_ms for sm in est.finished])
     span = frames[-1].timestamp - frames[0].timestamp
+    poses = np.round(np.stack([s[0] for s in est.out_states]), 9)
+    digest = hashlib.md5(poses.tobytes()).hexdigest()[:10]
     rmse = float("nan")
     if seq.ground_truth is not None:
         traj = _stack(est.out_t, est.out_states)
@@ -89,7 +92,8 @@ def replay(seq_dir: Path, name: str, sets: list[str], cache: Path, profile: bool
         f"| {seq_dir.name} | {name} | {wall:.1f} | {span / wall:.2f} |"
         f" {1e3 * wall / max(len(est.kf_t), 1):.0f} |"
         f" {np.percentile(updates, 50):.0f} / {np.percentile(updates, 95):.0f} |"
-        f" {len(est.kf_t)} | {len(est.segments)} | {100 * rmse:.3f} | {fe_ms:.1f} |",
+        f" {len(est.kf_t)} | {len(est.segments)} | {100 * rmse:.3f} | {fe_ms:.1f} |"
+        f" {digest} |",
         flush=True,
     )
     if prof is not None:
@@ -109,8 +113,9 @@ def main() -> None:
     print(
         "| sequence | variant | backend s | RTF (backend) | ms/keyframe |"
         " update p50 / p95 ms | keyframes | segments | ATE cm | frontend ms/frame |"
+        " poses md5 |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for seq_dir in args.sequences:
         for name, sets in variants:
             replay(seq_dir, name, sets, args.cache, args.profile)

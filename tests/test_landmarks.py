@@ -81,3 +81,58 @@ def test_second_view_that_disagrees_is_gated_and_starts_again(rng):
         2, 0.2, T1, _seen(cams, T1, points), -1, 5.0, graph, values, {}
     )
     assert len(marks.active) == 20 and counts.rejected == 0
+
+
+def _right_factors(graph, cams, poses, points, active) -> int:
+    """Projection factors whose measurement is cam1's pixel of their point (found
+    by projecting it into both cameras at its keyframe's pose)."""
+    from gtsam import Symbol
+
+    point_of = {j: points[tid] for tid, j in active.items()}
+    n = 0
+    for i in range(graph.size()):
+        f = graph.at(i)
+        if not isinstance(f, gtsam.GenericProjectionFactorCal3_S2):
+            continue
+        x, lm = (Symbol(key).index() for key in f.keys())  # noqa: SIM118 (a method)
+        pixels = []
+        for cam in cams:
+            cam_from_world = np.linalg.inv(poses[x] @ cam.body_from_cam)
+            pc = cam_from_world[:3, :3] @ point_of[lm] + cam_from_world[:3, 3]
+            pixels.append(cam.model.K[:2, :2] @ (pc[:2] / pc[2]) + cam.model.K[:2, 2])
+        d0, d1 = (np.linalg.norm(f.measured() - p) for p in pixels)
+        assert min(d0, d1) < 1e-6
+        n += d1 < d0
+    return n
+
+
+def test_known_landmarks_are_gated_and_their_cam1_views_capped(rng):
+    """Four keyframes of 20 stereo points: landmarks at the second, then every
+    known point seen again adds a cam0 factor and, by default, a cam1 factor;
+    with `max_right_views=2` the cam1 factors stop after the two of the first pair
+    and the second keyframe (counted on the factors' body_P_sensor). Points moved
+    by 30 cm are refused by the gate, all of them (and the trivial answer, no
+    gate, would add 20 cam0 factors)."""
+    cams = _rig()
+    points = rng.uniform([-1, -1, 3], [1, 1, 6], (20, 3))
+    poses = [np.eye(4) for _ in range(5)]
+    for k, T in enumerate(poses):
+        T[:3, 3] = [0.05 * k, 0.0, 0.02 * k]
+    counts = {}
+    for limit in (0, 2):
+        marks = _window(VisionConfig(max_right_views=limit), poses)
+        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        for k in range(4):
+            c = marks.observe(
+                k, 0.1 * k, poses[k], _seen(cams, poses[k], points), -1, 5.0,
+                graph, values, {},
+            )  # fmt: skip
+            assert c.rejected == 0
+        counts[limit] = _right_factors(graph, cams, poses, points, marks.active)
+        assert c.known == 20 and len(marks.active) == 20
+    assert counts == {0: 20 * 4, 2: 20 * 2}
+    moved = points + [0.3, 0.0, 0.0]
+    c = marks.observe(
+        4, 0.4, poses[4], _seen(cams, poses[4], moved), -1, 5.0, graph, values, {}
+    )
+    assert c.known == 20 and c.rejected == 20 and c.factors == 0

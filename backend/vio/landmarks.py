@@ -59,6 +59,11 @@ class VisionConfig:
     costs the smoother a landmark; on fast hand-held motion most tracks end before
     the next keyframe. The point is triangulated from the first pair at that
     keyframe's current estimate and gated in the new view."""
+    max_right_views: int = 0
+    """A stereo landmark's cam1 factors stop after this many (0: one at every
+    keyframe with a stereo match). The rig is rigid: once the first pairs have fixed
+    the depth, the cam0 views along the motion hold it, and each cam1 factor costs
+    the smoother as much as a cam0 one."""
     max_new_landmarks: int = 60
     """At most this many landmarks are created per keyframe, mono or stereo (bounds
     the update cost: on fast hand-held motion, where tracks live a few frames, 1000
@@ -112,6 +117,7 @@ class Landmarks:
         )
         self.active: dict[int, int] = {}  # track id -> landmark index, in the window
         self.points: dict[int, np.ndarray] = {}  # landmark index -> latest estimate
+        self.right_views: dict[int, int] = {}  # landmark index -> its cam1 factors
         self.mono: dict[int, list[tuple[int, np.ndarray]]] = {}  # track -> (kf, xy)
         # track -> its first stereo keyframe (kf, xy, xy_right), not yet a landmark
         self.stereo_first: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
@@ -147,6 +153,19 @@ class Landmarks:
         if pc[2] <= 1e-3:
             return np.inf
         return float(np.linalg.norm(pc[:2] / pc[2] - xy) * self.cams[cam].model.K[0, 0])
+
+    def reprojection_many_px(
+        self, cam_from_world: np.ndarray, points: np.ndarray, cam: int, xy: np.ndarray
+    ) -> np.ndarray:
+        """`reprojection_px` of points (N, 3) seen at xy (N, 2) by one camera, (N,)
+        (NaN where xy is)."""
+        pc = points @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
+        z = pc[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            err = np.linalg.norm(pc[:, :2] / z[:, None] - xy, axis=1)
+        err *= self.cams[cam].model.K[0, 0]
+        err[z <= 1e-3] = np.inf
+        return err
 
     def stereo_point(
         self, T: np.ndarray, xy: np.ndarray, xy_right: np.ndarray
@@ -189,9 +208,21 @@ class Landmarks:
     # --- factors -------------------------------------------------------------------
 
     def _projection(
-        self, graph, k: int, j: int, cam: int, xy: np.ndarray, counts: VisionCounts
+        self,
+        graph,
+        k: int,
+        j: int,
+        cam: int,
+        xy: np.ndarray,
+        counts: VisionCounts,
+        pixel: np.ndarray | None = None,
     ) -> None:
-        pixel = factors.to_pixels(self.cams[cam], xy)
+        """Keyframe k's projection factor of landmark j in camera `cam`, seen at
+        normalized xy (`pixel`: the same as an undistorted pixel, if known)."""
+        if pixel is None:
+            pixel = factors.to_pixels(self.cams[cam], xy)
+        if cam == 1:
+            self.right_views[j] = self.right_views.get(j, 0) + 1
         if self.refinement is not None:
             graph.add(self.refinement.projection(k, j, cam, pixel, self.noise))
         else:
@@ -202,6 +233,10 @@ class Landmarks:
             )
         self.num_factors += 1
         counts.factors += 1
+
+    def _wants_right(self, j: int) -> bool:
+        limit = self.conf.max_right_views
+        return limit <= 0 or self.right_views.get(j, 0) < limit
 
     def _create(self, graph, values, point: np.ndarray) -> int:
         j = self.next_index
@@ -276,22 +311,37 @@ class Landmarks:
         new_count = 0
         views = [self.cam_from_world(T_pred, c) for c in range(len(self.cams))]
         has_right = np.all(np.isfinite(obs.xy_right), axis=1).tolist()
-        for tid, xy, xr, right in zip(
-            obs.ids.tolist(), obs.xy, obs.xy_right, has_right, strict=True
+        # the gate of the observations of landmarks in the window, in one go
+        ids = obs.ids.tolist()
+        known = [i for i, tid in enumerate(ids) if tid in self.active]
+        err0, err1 = np.full(len(ids), np.inf), np.full(len(ids), np.inf)
+        if known:
+            points = np.array([self.points[self.active[ids[i]]] for i in known])
+            err0[known] = self.reprojection_many_px(views[0], points, 0, obs.xy[known])
+            if self.rig is not None:
+                err1[known] = self.reprojection_many_px(
+                    views[1], points, 1, obs.xy_right[known]
+                )
+        pixels = factors.to_pixels(self.cams[0], obs.xy)
+        pixels_right = (
+            factors.to_pixels(self.cams[1], obs.xy_right)
+            if self.rig is not None
+            else None
+        )
+        for i, (tid, xy, xr, right) in enumerate(
+            zip(ids, obs.xy, obs.xy_right, has_right, strict=True)
         ):
             j = self.active.get(tid)
             stereo = self.rig is not None and right
             if j is not None:
                 counts.known += 1
-                if self.reprojection_px(views[0], self.points[j], 0, xy) > gate_px:
+                if err0[i] > gate_px:
                     counts.rejected += 1
                     continue
-                self._projection(graph, k, j, 0, xy, counts)
-                if (
-                    stereo
-                    and self.reprojection_px(views[1], self.points[j], 1, xr) < gate_px
-                ):
-                    self._projection(graph, k, j, 1, xr, counts)
+                self._projection(graph, k, j, 0, xy, counts, pixels[i])
+                if stereo and err1[i] < gate_px and self._wants_right(j):
+                    assert pixels_right is not None
+                    self._projection(graph, k, j, 1, xr, counts, pixels_right[i])
                 stamps[L(j)] = t
                 continue
             if new_count >= self.conf.max_new_landmarks:
@@ -351,6 +401,7 @@ class Landmarks:
                 self.points[j] = est.atPoint3(L(j))
             else:
                 del self.active[tid]
+                self.right_views.pop(j, None)
 
     def take_batch(self, result: gtsam.Values) -> None:
         """Points from a batch solution (every landmark ever created)."""
