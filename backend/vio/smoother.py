@@ -282,8 +282,8 @@ class VioSmoother:
             logger.warning(
                 "smoother update failed at keyframe %d (%s): window reset",
                 len(self.times) - 1,
-                # GTSAM's message starts with an empty line
-                next((ln for ln in str(exc).splitlines() if ln.strip()), "")[:120],
+                # GTSAM's message: an empty line, the problem, the variable
+                " ".join([ln for ln in str(exc).splitlines() if ln.strip()][:2])[:160],
             )
             self.stats.recoveries["indeterminate_system"] += 1
             self._reset = True
