@@ -560,3 +560,34 @@ def test_atlas_reuses_freed_slots_and_keeps_images_when_it_grows(rng):
         np.testing.assert_array_equal(store[k], imgs[k % 40])
     with pytest.raises(ValueError):
         store[200] = np.zeros((10, 10), np.uint8)
+
+
+def test_essential_check_flags_outliers_and_rejects_a_gyro_that_disagrees(rng):
+    """Two views of 150 points 3-8 m away, 0.2 m and 4 deg apart, 0.3 px noise, 20
+    correspondences replaced by random ones. With the true rotation as the gyro's,
+    the test passes (the nearer of E's two rotations within 0.2 deg of the truth,
+    measured 0.007-0.056 over six seeds) and flags at least 18 of the 20 outliers
+    (measured 19-20) while keeping 95 % of the rest (measured all); with a
+    gyro 10 deg off it is rejected and keeps every track (a wrong E must not drop
+    good tracks). Keeping everything, the trivial answer, misses the outliers."""
+    from frontend.geometry import exp_so3
+    from frontend.tracking.outliers import OutlierConfig, reject_outliers
+
+    f = 450.0
+    n, bad = 150, 20
+    X0 = np.column_stack([rng.uniform(-3, 3, (n, 2)), rng.uniform(3, 8, n)])
+    R = exp_so3(
+        np.radians(4.0) * np.array([0.3, 0.9, 0.2]) / np.linalg.norm([0.3, 0.9, 0.2])
+    )
+    t = np.array([0.15, 0.05, 0.12])
+    X1 = X0 @ R.T + t
+    xy0 = X0[:, :2] / X0[:, 2:]
+    xy1 = X1[:, :2] / X1[:, 2:] + rng.normal(0, 0.3 / f, (n, 2))
+    xy1[:bad] = rng.uniform(-0.6, 0.6, (bad, 2))
+    res = reject_outliers(OutlierConfig(), xy0, xy1, f, R)
+    assert res.status == "ok" and res.rotation_error_deg < 0.2
+    assert (~res.inliers[:bad]).sum() >= 18
+    assert res.inliers[bad:].mean() >= 0.95
+    wrong = exp_so3(np.radians(10.0) * np.array([1.0, 0.0, 0.0])) @ R
+    res = reject_outliers(OutlierConfig(), xy0, xy1, f, wrong)
+    assert res.status == "rejected_gyro" and res.inliers.all()

@@ -75,8 +75,14 @@ def reject_outliers(
     inliers = mask.ravel().astype(bool)
     if cam1_from_cam0_gyro is None:
         return OutlierResult(inliers, "ok", None)
-    _, R, _, _ = cv2.recoverPose(E, xy0, xy1, np.eye(3), mask=mask.copy())
-    err = float(np.degrees(np.linalg.norm(log_so3(R @ cam1_from_cam0_gyro.T))))
+    # E's two rotations (the twisted pair, 180 deg apart about the baseline): the one
+    # nearer the gyro's (cv2.recoverPose's cheirality vote, which triangulates every
+    # point, cost ~0.9 ms a call)
+    R1, R2, _ = cv2.decomposeEssentialMat(E)
+    err = min(
+        float(np.degrees(np.linalg.norm(log_so3(R @ cam1_from_cam0_gyro.T))))
+        for R in (R1, R2)
+    )
     if err > conf.max_gyro_disagreement_deg:
         return OutlierResult(everyone, "rejected_gyro", err)
     return OutlierResult(inliers, "ok", err)
