@@ -55,9 +55,10 @@ class PipelineConfig:
     cores)."""
     frontend_threads: int = 1
     """OpenCV's threads in the frontend's own process (0: OpenCV's default, one per
-    core). Beside the smoother the two processes already fill two cores: a second
-    OpenCV thread makes the frontend alone ~15 % faster for ~25 % more CPU, which
-    the smoother then lacks (docs/results.md, "Speed, session 11")."""
+    core; without `parallel_frontend` OpenCV keeps its default). Beside the smoother
+    the two processes already fill two cores: a second OpenCV thread makes the
+    frontend alone ~20 % faster for 15-50 % more CPU, which the smoother then lacks
+    (docs/results.md, "Speed, session 11")."""
 
 
 def load_pipeline_config(

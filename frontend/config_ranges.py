@@ -136,7 +136,7 @@ RANGES: dict[str, Range] = {
     "SfmConfig.num_threads": between(-1, 1024),
     "SfmConfig.seed": SEED,
     # frontend
-    "FrontendConfig.refine_window_px": WINDOW_PX,
+    "FrontendConfig.refine_window_px": between(3, 11),  # the mosaic's 15 px cells
     "FrontendConfig.refine_every": between(0, 1_000_000),
     "FrontendConfig.photometric_sigma_px": nonneg(1000),
     "FrontendConfig.max_anchor_disagreement_px": pos(),

@@ -491,9 +491,10 @@ def _cells(mosaic, n, cell):
 
 def test_atlas_mosaic_matches_one_warp_per_patch(rng):
     """Warped birth patches cut by one remap of the anchor-image atlas equal those of
-    one warpAffine per patch (an independent OpenCV path), for 200 patches of 24
-    textured images under rotations to 30 deg and scales 0.8-1.25, some hanging over
-    the image's border: at most 1 grey level apart (fixed-point rounding), on under
+    one warpAffine per patch (an independent OpenCV path), for 2500 patches (more
+    than one remap call's 2184) of 24 textured 240 x 320 images, laid into a
+    1280 x 720 mosaic, under rotations to 30 deg and scales 0.8-1.25, some hanging
+    over the image's border: at most 1 grey level apart (fixed-point rounding), on under
     1e-3 of the pixels (measured 3.3e-4). Images held apart (an atlas at its size
     limit) go patch by patch: identical. Unwarped patches, the trivial answer, are
     7 grey levels off on average."""
@@ -504,7 +505,7 @@ def test_atlas_mosaic_matches_one_warp_per_patch(rng):
         10 + k: np.clip(make_texture(h, w, rng), 0, 255).astype(np.uint8)
         for k in range(24)
     }
-    n = 200
+    n = 2500
     anchors = rng.choice(list(images), n)
     uv = rng.uniform([-4, -4], [w + 3, h + 3], (n, 2))
     ang = rng.uniform(-np.pi / 6, np.pi / 6, n)
@@ -513,7 +514,9 @@ def test_atlas_mosaic_matches_one_warp_per_patch(rng):
     affines = np.stack([np.stack([c, -s], 1), np.stack([s, c], 1)], 1)
     affines[:, 0, 1] += rng.uniform(-0.1, 0.1, n)  # shear
     ref = _patch_by_patch(images, anchors, uv, affines, PATCH_PX)
-    mosaic, centres = _mosaic(AnchorImages.of(images), anchors, uv, affines, (h, w))
+    mosaic, centres = _mosaic(
+        AnchorImages.of(images), anchors, uv, affines, (720, 1280)
+    )
     got = _cells(mosaic, n, PATCH_PX)
     np.testing.assert_array_equal(
         centres[:3], [[PATCH_PX // 2 + k * PATCH_PX, PATCH_PX // 2] for k in range(3)]
@@ -527,7 +530,7 @@ def test_atlas_mosaic_matches_one_warp_per_patch(rng):
 
     apart = Tiny.of(images)
     assert not apart.slots and len(apart) == len(images)
-    mosaic, _ = _mosaic(apart, anchors, uv, affines, (h, w))
+    mosaic, _ = _mosaic(apart, anchors, uv, affines, (720, 1280))
     np.testing.assert_array_equal(_cells(mosaic, n, PATCH_PX), ref)
     unwarped = _patch_by_patch(
         images, anchors, uv, np.broadcast_to(np.eye(2), affines.shape), PATCH_PX
@@ -565,7 +568,7 @@ def test_atlas_reuses_freed_slots_and_keeps_images_when_it_grows(rng):
 def test_essential_check_flags_outliers_and_rejects_a_gyro_that_disagrees(rng):
     """Two views of 150 points 3-8 m away, 0.2 m and 4 deg apart, 0.3 px noise, 20
     correspondences replaced by random ones. With the true rotation as the gyro's,
-    the test passes (the nearer of E's two rotations within 0.2 deg of the truth,
+    the test passes (the cheirality vote's rotation within 0.2 deg of the truth,
     measured 0.007-0.056 over six seeds) and flags at least 18 of the 20 outliers
     (measured 19-20) while keeping 95 % of the rest (measured all); with a
     gyro 10 deg off it is rejected and keeps every track (a wrong E must not drop
@@ -591,3 +594,36 @@ def test_essential_check_flags_outliers_and_rejects_a_gyro_that_disagrees(rng):
     wrong = exp_so3(np.radians(10.0) * np.array([1.0, 0.0, 0.0])) @ R
     res = reject_outliers(OutlierConfig(), xy0, xy1, f, wrong)
     assert res.status == "rejected_gyro" and res.inliers.all()
+
+
+def test_cheirality_vote_finds_the_true_rotation_also_on_short_baselines():
+    """E of 60 two-view scenes (100 points 2-10 m away, rotations of ~0.1 rad,
+    baselines of 1, 10 and 30 cm, 1 px noise): the rotation of the motion that puts
+    the most inliers in front of both cameras is within 1.5 deg of the truth on
+    every scene (measured 0.50). cv2.recoverPose, the previous way (an independent
+    implementation, with a 50-unit distance cut), picks the 180 deg twin on 3 of
+    the 1 cm scenes; the twin, a trivial wrong answer, is ~180 deg off."""
+    from frontend.geometry import exp_so3, log_so3
+    from frontend.tracking.outliers import _in_front
+
+    worst, flipped = 0.0, 0
+    for seed in range(60):
+        rng = np.random.default_rng(seed)
+        X0 = np.column_stack([rng.uniform(-3, 3, (100, 2)), rng.uniform(2, 10, 100)])
+        R = exp_so3(rng.normal(0, 0.1, 3))
+        t = rng.normal(0, 1, 3) * [0.01, 0.1, 0.3][seed % 3]
+        X1 = X0 @ R.T + t
+        xy0 = X0[:, :2] / X0[:, 2:]
+        xy1 = X1[:, :2] / X1[:, 2:] + rng.normal(0, 1 / 450, (100, 2))
+        E, mask = cv2.findEssentialMat(
+            xy0, xy1, np.eye(3), method=cv2.USAC_ACCURATE, prob=0.999,
+            threshold=1 / 450,
+        )  # fmt: skip
+        inl = mask.ravel().astype(bool)
+        R1, R2, tt = cv2.decomposeEssentialMat(E)
+        got = _in_front(xy0[inl], xy1[inl], (R1, R2), tt.ravel())
+        worst = max(worst, np.degrees(np.linalg.norm(log_so3(got @ R.T))))
+        _, Rr, _, _ = cv2.recoverPose(E, xy0, xy1, np.eye(3), mask=mask.copy())
+        flipped += np.degrees(np.linalg.norm(log_so3(Rr @ R.T))) > 90
+    assert worst < 1.5
+    assert flipped >= 1

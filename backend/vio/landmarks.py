@@ -131,6 +131,7 @@ class Landmarks:
         self.active.clear()
         self.mono.clear()
         self.stereo_first.clear()
+        self.right_views.clear()
 
     # --- geometry ------------------------------------------------------------------
 
@@ -276,6 +277,7 @@ class Landmarks:
         self._projection(graph, k, j, 0, xy, counts)
         if (
             xy_right is not None
+            and self._wants_right(j)
             and self.reprojection_px(views[1], point, 1, xy_right) < gate_px
         ):
             self._projection(graph, k, j, 1, xy_right, counts)

@@ -75,14 +75,35 @@ def reject_outliers(
     inliers = mask.ravel().astype(bool)
     if cam1_from_cam0_gyro is None:
         return OutlierResult(inliers, "ok", None)
-    # E's two rotations (the twisted pair, 180 deg apart about the baseline): the one
-    # nearer the gyro's (cv2.recoverPose's cheirality vote, which triangulates every
-    # point, cost ~0.9 ms a call)
-    R1, R2, _ = cv2.decomposeEssentialMat(E)
-    err = min(
-        float(np.degrees(np.linalg.norm(log_so3(R @ cam1_from_cam0_gyro.T))))
-        for R in (R1, R2)
-    )
+    # E's four motions, as cv2.recoverPose: the one with the most inliers in front of
+    # both cameras (by depths in closed form; recoverPose triangulates every point,
+    # ~0.9 ms a call)
+    R1, R2, t = cv2.decomposeEssentialMat(E)
+    R = _in_front(xy0[inliers], xy1[inliers], (R1, R2), t.ravel())
+    err = float(np.degrees(np.linalg.norm(log_so3(R @ cam1_from_cam0_gyro.T))))
     if err > conf.max_gyro_disagreement_deg:
         return OutlierResult(everyone, "rejected_gyro", err)
     return OutlierResult(inliers, "ok", err)
+
+
+def _in_front(
+    xy0: np.ndarray, xy1: np.ndarray, rotations: tuple[np.ndarray, ...], t: np.ndarray
+) -> np.ndarray:
+    """The rotation of the motion (R, +-t) that puts the most correspondences in
+    front of both cameras (cheirality, as cv2.recoverPose; ties: the first). The
+    depth z0 of x0 solves z1 x1 = z0 R x0 + t in least squares across x1; z1 is the
+    third coordinate of z0 R x0 + t."""
+    r0 = np.column_stack([xy0, np.ones(len(xy0))])
+    r1 = np.column_stack([xy1, np.ones(len(xy1))])
+    best, best_count = rotations[0], -1
+    for R in rotations:
+        a = np.cross(r1, r0 @ R.T)  # x1 x (R x0)
+        for sign in (1.0, -1.0):
+            b = np.cross(r1, sign * t)  # x1 x t
+            denom = np.einsum("ij,ij->i", a, a)
+            z0 = -np.einsum("ij,ij->i", a, b) / np.where(denom > 0, denom, np.inf)
+            z1 = z0 * (r0 @ R.T)[:, 2] + sign * t[2]
+            count = int(np.count_nonzero((z0 > 0) & (z1 > 0)))
+            if count > best_count:
+                best, best_count = R, count
+    return best

@@ -149,7 +149,8 @@ class AnchorImages:
     integers, so the atlas stays within 32767 px a side; images beyond its slots are
     held apart and their patches warped one by one."""
 
-    LIMIT_PX = 32767
+    LIMIT_PX = 32766  # remap wants its source and maps below SHRT_MAX a side
+    MAX_PATCHES = LIMIT_PX // PATCH_PX  # patches per remap call (its maps' rows)
 
     def __init__(self) -> None:
         self.slots: dict[int, int] = {}  # frame -> slot
@@ -182,9 +183,9 @@ class AnchorImages:
         self.free = sorted(set(range(old, new)) | set(self.free), reverse=True)
 
     def __setitem__(self, frame: int, image: np.ndarray) -> None:
-        self.pop(frame)
         if self.atlas is not None and image.shape != self.shape:
             raise ValueError(f"image {image.shape} in an atlas of {self.shape}")
+        self.pop(frame)
         if not self.free:
             self._grow(image.shape[:2])
         if not self.free:
@@ -251,6 +252,7 @@ def _mosaic(
     a, b, c, d = (affines[:, i, j] for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
     det = a * d - b * c
     inv = np.stack([d, -b, -c, a], axis=1) / det[:, None]  # (N, 4), row-major
+    inv[~np.isfinite(inv).all(axis=1)] = [1.0, 0.0, 0.0, 1.0]  # singular: unwarped
     grid = np.arange(PATCH_PX, dtype=float) - half
     gx, gy = grid[None, None, :], grid[None, :, None]
     mx = (
@@ -264,27 +266,30 @@ def _mosaic(
         + inv[:, 3, None, None] * gy
     )
     slot = np.array([images.slots.get(a_, -1) for a_ in anchors.tolist()])
-    in_atlas = slot >= 0
-    if in_atlas.any():
+    in_atlas = np.flatnonzero(slot >= 0)
+    if len(in_atlas):
         assert images.atlas is not None
-        col, row = np.divmod(slot[in_atlas], images.LIMIT_PX // h)
-        origin = np.column_stack([col * w, row * h]).astype(float)
-        ax = np.clip(mx[in_atlas], 0, w - 1) + origin[:, 0, None, None]
-        ay = np.clip(my[in_atlas], 0, h - 1) + origin[:, 1, None, None]
-        k = int(in_atlas.sum())
-        got = cv2.remap(
-            images.atlas,
-            ax.astype(np.float32).reshape(k * PATCH_PX, PATCH_PX),
-            ay.astype(np.float32).reshape(k * PATCH_PX, PATCH_PX),
-            cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_REPLICATE,
-        )
-        cells[:n][in_atlas] = got.reshape(k, PATCH_PX, PATCH_PX)
+        ih, iw = images.shape  # the anchor images' size
+        col, row = np.divmod(slot[in_atlas], images.LIMIT_PX // ih)
+        ax = np.clip(mx[in_atlas], 0, iw - 1) + (col * iw)[:, None, None]
+        ay = np.clip(my[in_atlas], 0, ih - 1) + (row * ih)[:, None, None]
+        step = images.MAX_PATCHES
+        for s0 in range(0, len(in_atlas), step):
+            part = slice(s0, s0 + step)
+            k = len(in_atlas[part])
+            got = cv2.remap(
+                images.atlas,
+                ax[part].astype(np.float32).reshape(k * PATCH_PX, PATCH_PX),
+                ay[part].astype(np.float32).reshape(k * PATCH_PX, PATCH_PX),
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_REPLICATE,
+            )
+            cells[in_atlas[part]] = got.reshape(k, PATCH_PX, PATCH_PX)
     # images held apart (an atlas at its size limit): one warpAffine per patch
     offsets = half - np.einsum("nij,nj->ni", affines, uv_anchor)
     Ms = np.concatenate([affines, offsets[:, :, None]], axis=2)
     size = (PATCH_PX, PATCH_PX)
-    for i in np.flatnonzero(~in_atlas).tolist():
+    for i in np.flatnonzero(slot < 0).tolist():
         cv2.warpAffine(
             images[int(anchors[i])],
             Ms[i],

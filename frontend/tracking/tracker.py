@@ -69,7 +69,7 @@ class FrontendConfig:
     check: it drops tracks that disagree with their birth patch)."""
     refine_window_px: int = 11
     """KLT window of the anchor refinement, pixels (small: keeps off occlusion
-    edges)."""
+    edges; at most 11, what the refinement mosaic's 15 px cells hold)."""
     max_anchor_disagreement_px: float = 1.0
     """Drop a track whose anchor refinement moves it more than this, pixels."""
     keyframe_threshold_px: float = 0.5
