@@ -494,10 +494,10 @@ def test_atlas_mosaic_matches_one_warp_per_patch(rng):
     one warpAffine per patch (an independent OpenCV path), for 2500 patches (more
     than one remap call's 2184) of 24 textured 240 x 320 images, laid into a
     1280 x 720 mosaic, under rotations to 30 deg and scales 0.8-1.25, some hanging
-    over the image's border: at most 1 grey level apart (fixed-point rounding), on under
-    1e-3 of the pixels (measured 3.3e-4). Images held apart (an atlas at its size
-    limit) go patch by patch: identical. Unwarped patches, the trivial answer, are
-    7 grey levels off on average."""
+    over the image's border: at most 1 grey level apart (fixed-point rounding), on
+    under 1e-3 of the pixels (measured 2.6-3.0e-4 over three seeds). Images held
+    apart (an atlas at its size limit) go patch by patch: identical. Unwarped
+    patches, the trivial answer, are 7 grey levels off on average."""
     from frontend.tracking.refine import PATCH_PX, AnchorImages, _mosaic
 
     h, w = 240, 320

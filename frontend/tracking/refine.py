@@ -22,8 +22,9 @@ PATCH_PX = 15
 """Mosaic cell side: the single-level KLT reads the mosaic only at each cell's centre,
 in its window plus one pixel for the bilinear weights and one for the derivatives,
 so a cell holds windows up to PATCH_PX - 4 pixels."""
-STEP_PX = 2.0
-USE_NEIGHBOURS = True  # finite-difference step for the local affine, pixels
+STEP_PX = 2.0  # finite-difference step for the local affine, pixels
+USE_NEIGHBOURS = True  # big anchor groups' affines from neighbours (refine without
+# `composed`)
 
 
 def _homography(
@@ -160,8 +161,9 @@ class AnchorImages:
         self.capacity = 0  # slots
         self.free: list[int] = []
 
-    def _layout(self, slot: int) -> tuple[int, int]:
-        """(x0, y0) of a slot's top-left pixel: down a column, then the next."""
+    def _layout(self, slot):
+        """(x0, y0) of a slot's top-left pixel, or of an array of slots' (arrays):
+        down a column, then the next."""
         assert self.atlas is not None
         h, w = self.shape
         col, row = divmod(slot, self.LIMIT_PX // h)
@@ -270,9 +272,9 @@ def _mosaic(
     if len(in_atlas):
         assert images.atlas is not None
         ih, iw = images.shape  # the anchor images' size
-        col, row = np.divmod(slot[in_atlas], images.LIMIT_PX // ih)
-        ax = np.clip(mx[in_atlas], 0, iw - 1) + (col * iw)[:, None, None]
-        ay = np.clip(my[in_atlas], 0, ih - 1) + (row * ih)[:, None, None]
+        x0, y0 = images._layout(slot[in_atlas])
+        ax = np.clip(mx[in_atlas], 0, iw - 1) + x0[:, None, None]
+        ay = np.clip(my[in_atlas], 0, ih - 1) + y0[:, None, None]
         step = images.MAX_PATCHES
         for s0 in range(0, len(in_atlas), step):
             part = slice(s0, s0 + step)
