@@ -68,6 +68,40 @@ def test_euroc_round_trip_is_identical(small_asl):
     assert seq.images[0].load(3).shape == (48, 64)
 
 
+def _png_rows(path):
+    """(height, 1 + width) rows of an 8-bit grey PNG, read with zlib alone: the
+    first byte of each row is its filter type (0: none)."""
+    import struct
+    import zlib
+
+    data, pos, idat = path.read_bytes(), 8, b""
+    while pos < len(data):
+        (n,), kind = struct.unpack(">I", data[pos : pos + 4]), data[pos + 4 : pos + 8]
+        if kind == b"IHDR":
+            w, h, depth, colour = struct.unpack(">IIBB", data[pos + 8 : pos + 18])
+            assert (depth, colour) == (8, 0)
+        if kind == b"IDAT":
+            idat += data[pos + 8 : pos + 8 + n]
+        pos += 12 + n
+    return np.frombuffer(zlib.decompress(idat), np.uint8).reshape(h, w + 1)
+
+
+def test_images_are_written_stored_and_unfiltered(tmp_path, rng):
+    """Our writers' PNGs decode without work (docs/results.md, "Speed, session 12"):
+    deflate's stored blocks and no row filters, so the raw rows are the pixels."""
+    image = rng.integers(0, 256, (48, 64), dtype=np.uint8)
+    image[:, :32] = np.arange(32, dtype=np.uint8)  # a ramp: what filters would take
+    path = tmp_path / "a.png"
+    euroc.write_png(path, image)
+    rows = _png_rows(path)
+    assert (rows[:, 0] == 0).all()
+    np.testing.assert_array_equal(rows[:, 1:], image)
+    assert path.stat().st_size > image.size  # stored: no deflate either
+    import cv2
+
+    np.testing.assert_array_equal(cv2.imread(str(path), cv2.IMREAD_UNCHANGED), image)
+
+
 def test_short_ground_truth_form(tmp_path):
     path = tmp_path / "gt.csv"
     path.write_text(

@@ -21,7 +21,13 @@ from ..noise import ImuNoiseModel
 from ..types import CameraCalibration
 from .device import save_device
 from .euroc import asl_dir
-from .euroc_write import IMU_HEADER, POSE_HEADER, write_camera_yaml, write_imu_yaml
+from .euroc_write import (
+    IMU_HEADER,
+    POSE_HEADER,
+    write_camera_yaml,
+    write_imu_yaml,
+    write_png,
+)
 
 GROUND_TRUTH = "state_groundtruth_estimate0"
 
@@ -77,9 +83,6 @@ class AslStreamWriter:
     """Writes `root/<asl>/imu0`, `camN`, ground truth; use as a context manager."""
 
     def __init__(self, root: Path, num_cameras: int):
-        import cv2
-
-        self._cv2 = cv2
         self.root = Path(root)
         self.asl = asl_dir(self.root)
         self.stats = AslStats(
@@ -128,11 +131,7 @@ class AslStreamWriter:
                 f" {first[0]}x{first[1]}; a camera stream must keep one size"
             )
         path = self.asl / f"cam{cam}" / "data" / f"{ns}.png"
-        # stored, not deflated, as EuRoC's own files: every later run decodes a
-        # 752x480 image in ~2.8 ms against ~6.4 ms at level 1, for 1.6x the disk
-        level = [self._cv2.IMWRITE_PNG_COMPRESSION, 0]
-        if not self._cv2.imwrite(str(path), image, level):
-            raise OSError(f"{path}: could not write the image")
+        write_png(path, image)  # stored and unfiltered: fast to decode in every run
         self._cams[cam].write(f"{ns},{ns}.png\n")
 
     def pose(self, ns: int, position: np.ndarray, quat_wxyz: np.ndarray, where: str):

@@ -36,6 +36,7 @@ from .euroc_write import (  # noqa: F401  (the writers, re-exported)
     write_image_list,
     write_imu,
     write_imu_yaml,
+    write_png,
 )
 from .kalibr import as_number, noise_from_densities, read_kalibr_yaml
 from .registry import register_reader

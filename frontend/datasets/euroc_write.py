@@ -20,6 +20,23 @@ POSE_HEADER = "#timestamp," + ",".join(
 """Header of an 8-column ground-truth CSV (ns, position, quaternion wxyz)."""
 
 
+def write_png(path: Path, image: np.ndarray) -> None:
+    """Write one image as PNG, stored (deflate level 0) and unfiltered: decoding a
+    752x480 image takes ~0.3 ms, against ~1.9 ms for EuRoC's own stored files with
+    per-row Average/Paeth filters and ~3.7 ms at level 1, where the sensor noise
+    defeats deflate anyway (docs/results.md, "Speed, session 12")."""
+    import cv2
+
+    params = [
+        cv2.IMWRITE_PNG_COMPRESSION,
+        0,
+        cv2.IMWRITE_PNG_FILTER,
+        cv2.IMWRITE_PNG_FILTER_NONE,
+    ]
+    if not cv2.imwrite(str(path), image, params):
+        raise OSError(f"{path}: could not write the image")
+
+
 def _ns(t: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(t) * 1e9).astype(np.int64)
 

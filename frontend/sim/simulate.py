@@ -8,7 +8,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 from tqdm import tqdm
 
@@ -16,6 +15,7 @@ from ..config import StrEnum, dump_yaml
 from ..datasets import euroc
 from ..datasets.atomic import atomic_dir
 from ..datasets.device import save_device
+from ..datasets.euroc_write import write_png
 from ..errors import InputError
 from ..geometry import make_pose
 from ..noise import ImuNoiseModel
@@ -316,10 +316,7 @@ def render_frames(
         rng = np.random.default_rng([conf.seed, cam_idx, j])  # per image: order-free
         intensity = sim.gain[j] * intensity + sim.offset[j]  # auto exposure
         image = add_sensor_noise(intensity, conf.scene.image_noise_sigma, rng)
-        # stored, not deflated, as EuRoC's own files (decoding 2.8 against 6.4 ms
-        # per 752x480 image at level 1, where the sensor noise defeats deflate)
-        if not cv2.imwrite(str(path), image, [cv2.IMWRITE_PNG_COMPRESSION, 0]):
-            raise OSError(f"{path}: could not write image")
+        write_png(path, image)
 
     # ray casting runs in this thread while noise and PNG encoding overlap in another
     with ThreadPoolExecutor(max_workers=1) as pool:
