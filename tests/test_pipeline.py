@@ -73,6 +73,31 @@ def test_bias_models(sim_stereo_seq, bias_model, imu_factor):
         assert distinct > segments
 
 
+def test_marginalized_factors_slots_are_reused(sim_stereo_seq, monkeypatch):
+    """The fixed-lag smoother's factor graph stays the size of its window: iSAM2
+    keeps a removed factor's slot, and without findUnusedFactorSlots the empty
+    slots pile up with sequence length (gtsam#1452). With a 1 s window on this 3 s
+    sequence: 1872 slots for 1526 factors measured, 3157 without reuse."""
+    from backend.vio.smoother import VioSmoother
+
+    sizes = []
+    update = VioSmoother._update
+
+    def recorded(self, graph, values, stamps):
+        ok = update(self, graph, values, stamps)
+        factors = self.smoother.getFactors()
+        sizes.append((factors.size(), factors.nrFactors()))
+        return ok
+
+    monkeypatch.setattr(VioSmoother, "_update", recorded)
+    seq = load_sequence(sim_stereo_seq)
+    conf = load_pipeline_config([], ["smoother.lag_s=1.0"])
+    run(conf, seq, load_device(sim_stereo_seq / "device.yaml"))
+    slots, live = sizes[-1]
+    assert live > 500  # the window holds landmarks' factors
+    assert slots - live < 0.5 * live  # measured 0.23, 1.07 without reuse
+
+
 def test_mono_moving_start(sim_stereo_seq):
     """0.2 s of rest is too short for a static start: the visual-inertial alignment
     (scale, gravity, velocity, gyro bias) starts mono VIO, far better than the

@@ -95,15 +95,27 @@ def _in_front(
     third coordinate of z0 R x0 + t."""
     r0 = np.column_stack([xy0, np.ones(len(xy0))])
     r1 = np.column_stack([xy1, np.ones(len(xy1))])
+    c = _cross(r1, np.broadcast_to(t, r1.shape))  # x1 x t
     best, best_count = rotations[0], -1
     for R in rotations:
-        a = np.cross(r1, r0 @ R.T)  # x1 x (R x0)
-        for sign in (1.0, -1.0):
-            b = np.cross(r1, sign * t)  # x1 x t
-            denom = np.einsum("ij,ij->i", a, a)
-            z0 = -np.einsum("ij,ij->i", a, b) / np.where(denom > 0, denom, np.inf)
-            z1 = z0 * (r0 @ R.T)[:, 2] + sign * t[2]
-            count = int(np.count_nonzero((z0 > 0) & (z1 > 0)))
+        Rx0 = r0 @ R.T
+        a = _cross(r1, Rx0)  # x1 x (R x0)
+        denom = np.einsum("ij,ij->i", a, a)
+        z0 = -np.einsum("ij,ij->i", a, c) / np.where(denom > 0, denom, np.inf)
+        z1 = z0 * Rx0[:, 2] + t[2]
+        # -t flips both depths exactly: in front there is behind here
+        for count in (
+            int(np.count_nonzero((z0 > 0) & (z1 > 0))),
+            int(np.count_nonzero((z0 < 0) & (z1 < 0))),
+        ):
             if count > best_count:
                 best, best_count = R, count
     return best
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of (N, 3) arrays (np.cross's own arithmetic, ~10x less
+    overhead at these sizes)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.column_stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
