@@ -3,8 +3,8 @@
 OpenCV's Python bindings (5.x) take no prebuilt pyramids, so each call builds them.
 Under fast rotation about the optical axis the caller can pass the homography the
 gyro predicts: the previous image is warped by it first, so that KLT's square
-windows meet the patches as the new image shows them (a 21 px window rotated by 10
-deg moves its corners by 2.5 px; translational KLT cannot follow that).
+windows meet the patches as the new image shows them (a 15 px window rotated by 10
+deg moves its corners by 1.8 px; translational KLT cannot follow that).
 """
 
 from __future__ import annotations
@@ -17,8 +17,11 @@ import numpy as np
 
 @dataclass(frozen=True, kw_only=True)
 class KltConfig:
-    window_px: int = 21
-    """Lucas-Kanade window side, pixels."""
+    window_px: int = 15
+    """Lucas-Kanade window side, pixels. At ~170 points a call costs by the window's
+    area more than by the pyramids: 15 px takes ~0.78x of 21 px's time, with tracks
+    as close to the renderer's truth and the same ATE (docs/results.md, "Speed,
+    session 12")."""
     levels: int = 3
     """Pyramid levels above the full image."""
     max_iterations: int = 30
