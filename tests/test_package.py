@@ -22,3 +22,21 @@ def test_wheel_lists_every_subpackage():
     shipped = {p.parent.name for p in (ROOT / "configs").glob("*/*.yaml")}
     assert shipped >= {"devices", "sim", "experiments"}
     assert conf["package-data"]["mobivio_configs"] == ["*/*.yaml"]
+
+
+def test_the_frontend_process_imports_no_gtsam():
+    """The spawned frontend child imports its target's module: it must not pull in
+    GTSAM and the backend (0.3 s of the child's start, on the run's critical path)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, frontend.tracking.worker; "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+        "('gtsam', 'backend')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

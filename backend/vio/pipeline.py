@@ -14,14 +14,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import gtsam
 import numpy as np
 from tqdm import tqdm
 
 from frontend.noise import ImuNoiseModel
-from frontend.process import die_with_parent, main_module_hidden, put_watched
+from frontend.process import main_module_hidden
 from frontend.tracking.tracker import FrameResult, FrontendStats, run_frontend
+from frontend.tracking.worker import frontend_process
 from frontend.types import FrameStatus, Sequence, Trajectory
 
 from ..config import PipelineConfig
@@ -108,23 +108,6 @@ def _stack(
     )
 
 
-def _frontend_process(
-    conf, seq: Sequence, tracks_file: Path, queue, parent: int, threads: int = 0
-):
-    """Runs in a spawned process that dies with its parent, with `threads` OpenCV
-    threads (0: OpenCV's default); the track table goes to a file, not the queue."""
-    die_with_parent(parent)
-    if threads > 0:
-        cv2.setNumThreads(threads)
-    try:
-        _, stats = run_frontend(
-            conf, seq, lambda f: put_watched(queue, ("frame", f), parent), tracks_file
-        )
-        put_watched(queue, ("done", stats), parent)
-    except BaseException as exc:  # hand every failure to the parent, which re-raises
-        put_watched(queue, ("error", exc), parent)
-
-
 def _frames(
     conf: PipelineConfig, seq: Sequence, tracks_file: Path
 ) -> Iterator[tuple[str, Any]]:
@@ -144,7 +127,7 @@ def _frames(
     ctx = mp.get_context("spawn")
     queue = ctx.Queue(maxsize=64)
     proc = ctx.Process(
-        target=_frontend_process,
+        target=frontend_process,
         args=(
             conf.frontend,
             seq,
