@@ -26,7 +26,8 @@ def test_wheel_lists_every_subpackage():
 
 def test_the_frontend_process_imports_no_gtsam():
     """The spawned frontend child imports its target's module: it must not pull in
-    GTSAM and the backend (0.3 s of the child's start, on the run's critical path)."""
+    GTSAM and the backend (~0.2 s of the child's start, on the run's critical
+    path)."""
     import subprocess
     import sys
 

@@ -250,8 +250,7 @@ class VioSmoother:
         p.setRelinearizeThreshold(self.conf.relinearize_threshold)
         p.relinearizeSkip = self.conf.relinearize_skip
         # new factors take the slots of marginalized ones: else the graph's empty
-        # slots pile up (~330 a keyframe on euroc) and every update, a batch
-        # re-elimination of the window, walks them all (gtsam#1452)
+        # slots pile up with sequence length, ~330 a keyframe on euroc (gtsam#1452)
         p.findUnusedFactorSlots = True
         self.smoother = gtsam.IncrementalFixedLagSmoother(self.lag_s, p)
 

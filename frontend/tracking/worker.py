@@ -3,7 +3,7 @@ queue as they are tracked.
 
 Here rather than beside the smoother's loop in backend/vio/pipeline.py: a spawned
 child imports the module of its target, and this one leaves out GTSAM and the
-backend (the child's first frame 0.3 s sooner; docs/results.md, "Speed, session
+backend (the child's first frame ~0.2 s sooner; docs/results.md, "Speed, session
 12")."""
 
 from __future__ import annotations
