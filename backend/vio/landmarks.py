@@ -61,9 +61,9 @@ class VisionConfig:
     keyframe's current estimate and gated in the new view."""
     max_right_views: int = 0
     """A stereo landmark's cam1 factors stop after this many (0: one at every
-    keyframe with a stereo match). The rig is rigid: once the first pairs have fixed
-    the depth, the cam0 views along the motion hold it, and each cam1 factor costs
-    the smoother as much as a cam0 one."""
+    keyframe with a stereo match). Each cam1 factor costs the smoother as much as a
+    cam0 one, but they pay: on the five euroc bench sequences 1 made the ATE 1.32x
+    worse and 2 1.20x (docs/results.md, "Speed, session 12")."""
     max_new_landmarks: int = 60
     """At most this many landmarks are created per keyframe, mono or stereo (bounds
     the update cost: on fast hand-held motion, where tracks live a few frames, 1000
