@@ -161,7 +161,7 @@ class AnchorImages:
         self.capacity = 0  # slots
         self.free: list[int] = []
 
-    def _layout(self, slot):
+    def origin(self, slot):
         """(x0, y0) of a slot's top-left pixel, or of an array of slots' (arrays):
         down a column, then the next."""
         assert self.atlas is not None
@@ -194,7 +194,7 @@ class AnchorImages:
             self.apart[frame] = image
             return
         slot = self.free.pop()
-        x0, y0 = self._layout(slot)
+        x0, y0 = self.origin(slot)
         h, w = self.shape
         self.atlas[y0 : y0 + h, x0 : x0 + w] = image  # type: ignore[index]
         self.slots[frame] = slot
@@ -202,7 +202,7 @@ class AnchorImages:
     def __getitem__(self, frame: int) -> np.ndarray:
         if frame in self.apart:
             return self.apart[frame]
-        x0, y0 = self._layout(self.slots[frame])
+        x0, y0 = self.origin(self.slots[frame])
         h, w = self.shape
         return self.atlas[y0 : y0 + h, x0 : x0 + w]  # type: ignore[index]
 
@@ -272,7 +272,7 @@ def _mosaic(
     if len(in_atlas):
         assert images.atlas is not None
         ih, iw = images.shape  # the anchor images' size
-        x0, y0 = images._layout(slot[in_atlas])
+        x0, y0 = images.origin(slot[in_atlas])
         ax = np.clip(mx[in_atlas], 0, iw - 1) + x0[:, None, None]
         ay = np.clip(my[in_atlas], 0, ih - 1) + y0[:, None, None]
         step = images.MAX_PATCHES
