@@ -138,6 +138,9 @@ RANGES: dict[str, Range] = {
     # frontend
     "FrontendConfig.refine_window_px": between(3, 11),  # the mosaic's 15 px cells
     "FrontendConfig.refine_every": between(0, 1_000_000),
+    "SkipConfig.max_in_row": between(0, 100),
+    "SkipConfig.max_flow_px": nonneg(),
+    "SkipConfig.max_rotation_deg": nonneg(180),
     "FrontendConfig.photometric_sigma_px": nonneg(1000),
     "FrontendConfig.max_anchor_disagreement_px": pos(),
     "FrontendConfig.keyframe_threshold_px": nonneg(),

@@ -57,8 +57,12 @@ def _stepped(tmp_path, gain: float, offset: float):
 def _survivors(conf: FrontendConfig, seq) -> tuple[int, int]:
     tracks, _ = run_frontend(conf, seq)
     assert tracks is not None
-    before = set(tracks.track_id[tracks.frame_idx == 19].tolist())
-    after = set(tracks.track_id[tracks.frame_idx == 21].tolist())
+    # the last tracked frame before the step and the first after it (slow motion:
+    # frames may be skipped)
+    tracked = np.unique(tracks.frame_idx)
+    f0, f1 = tracked[tracked < 20].max(), tracked[tracked >= 20].min()
+    before = set(tracks.track_id[tracks.frame_idx == f0].tolist())
+    after = set(tracks.track_id[tracks.frame_idx == f1].tolist())
     return len(before), len(before & after)
 
 

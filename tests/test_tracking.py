@@ -15,7 +15,7 @@ from frontend.tracking.refine import (
     neighbour_affines,
 )
 from frontend.tracking.stereo import StereoRig
-from frontend.tracking.tracker import FrontendConfig, run_frontend
+from frontend.tracking.tracker import FrontendConfig, SkipConfig, run_frontend
 from frontend.types import CameraModel, FrameStatus, Tracks
 
 from .conftest import run_cli, shared
@@ -314,7 +314,8 @@ def test_bad_images_are_counted_and_survived(sim_stereo_seq, tmp_path, caplog):
     csv.write_text("\n".join(lines) + "\n")
     with caplog.at_level(logging.WARNING):
         seq = load_sequence(root)
-        tracks, stats = run_frontend(FrontendConfig(), seq)
+        # every frame tracked: a skipped frame is not read, whatever its file
+        tracks, stats = run_frontend(FrontendConfig(skip=SkipConfig(max_in_row=0)), seq)
     assert any("out of order" in r.getMessage() for r in caplog.records)
     assert len(seq.images[0]) == len(frames) - 1
     assert stats.frame_status == {
@@ -361,7 +362,8 @@ def test_real_euroc_feature_counts():
     _, stats = run_frontend(FrontendConfig(), seq)
     assert stats.mean_features_per_frame >= 150
     assert stats.mean_stereo_matches_per_frame >= 100
-    assert stats.frame_status == {"ok": 95}
+    assert set(stats.frame_status) <= {"ok", "skipped"}  # no bad image
+    assert sum(stats.frame_status.values()) == 95
 
 
 def test_detection_tolerates_points_outside_the_image(rng):
@@ -423,7 +425,8 @@ def test_frames_are_emitted_in_order_with_their_stereo_matches(
     left = replace(seq.images[0], paths=tuple(paths))
     seq = replace(seq, images=(left, *seq.images[1:]))
     frames = []
-    tracks, stats = run_frontend(FrontendConfig(), seq, frames.append)
+    conf = FrontendConfig(skip=SkipConfig(max_in_row=0))  # frame 20 is read
+    tracks, stats = run_frontend(conf, seq, frames.append)
     assert [f.index for f in frames] == list(range(len(left)))
     assert frames[20].status == int(FrameStatus.MISSING) and stats.num_resets == 1
     right = tracks.cameras() == 1
@@ -627,3 +630,54 @@ def test_cheirality_vote_finds_the_true_rotation_also_on_short_baselines():
         flipped += np.degrees(np.linalg.norm(log_so3(Rr @ R.T))) > 90
     assert worst < 1.5
     assert flipped >= 1
+
+
+def test_slow_motion_skips_every_other_frame_and_keeps_the_tracks(
+    sim_stereo_seq, frontend_run
+):
+    """On the tablet's hand-held motion (30 Hz) frames are skipped, never two in a
+    row, unread and out of the track table, yet reach on_frame (status `skipped`);
+    at keyframes the tracks stay as close to the renderer's truth as when every
+    frame is tracked (measured: 42 of 90 skipped; median 0.080 against 0.079 px,
+    p99 1.31 against 1.23 px; 10 keyframes both)."""
+    from frontend.sim.oracle import SimulationOracle, track_accuracy
+
+    seq, _, _ = frontend_run
+    frames = []
+    tracks, stats = run_frontend(FrontendConfig(), seq, frames.append)
+    every, _ = run_frontend(FrontendConfig(skip=SkipConfig(max_in_row=0)), seq)
+    n = len(seq.images[0])
+    assert [f.index for f in frames] == list(range(n))
+    skipped = np.array([f.status == int(FrameStatus.SKIPPED) for f in frames])
+    assert skipped.sum() > n // 4
+    assert not np.any(skipped[1:] & skipped[:-1])  # max_in_row=1
+    assert stats.frame_status == {"ok": n - skipped.sum(), "skipped": skipped.sum()}
+    assert not np.isin(tracks.frame_idx, np.flatnonzero(skipped)).any()
+    assert all(len(f.ids) == 0 for f in np.array(frames, object)[skipped])
+    oracle = SimulationOracle(sim_stereo_seq)
+    acc = track_accuracy(oracle, _keyframe_rows(tracks))
+    acc_every = track_accuracy(oracle, _keyframe_rows(every))
+    assert acc.median_error_px < 0.25
+    assert acc.p99_error_px < 3.7
+    assert acc.median_error_px < 1.5 * acc_every.median_error_px
+
+
+def test_fast_motion_tracks_every_frame(tmp_path):
+    """The same hand-held motion five times faster (0.25-1.75 Hz components): the
+    flow the gyro does not predict and the rotation per frame exceed the skip
+    limits, so frames are not skipped (a fixed half rate broke tracking on such
+    motion). Measured: 2 of 60 skipped (in the still start), 23 with the flow and
+    rotation limits off."""
+    out = tmp_path / "fast"
+    result = run_cli(
+        "simulate", str(out), "--preset", "tablet", "--seed", "2",
+        "--set", "duration_s=2.0",
+        "--set", "motion.handheld.frequency_range_hz=[0.25, 1.75]",
+        "--set", "motion.handheld.static_start_s=0.1",
+        "--set", "motion.handheld.ramp_s=0.2",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    seq = load_sequence(out)
+    _, stats = run_frontend(FrontendConfig(), seq)
+    skipped = stats.frame_status.get("skipped", 0)
+    assert skipped <= 6, stats.frame_status

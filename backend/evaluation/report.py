@@ -18,6 +18,12 @@ from ..vio.pipeline import RunResult  # noqa: E402
 from .metrics import Alignment, ate  # noqa: E402
 
 
+def _tracked(metrics: dict) -> str:
+    """' (N tracked)' when the frontend's rate cap skipped some frames."""
+    n = metrics.get("tracked_frames", metrics["num_frames"])
+    return "" if n == metrics["num_frames"] else f" ({n} tracked)"
+
+
 def _camera_line(cam: dict) -> str:
     """What the run did about the camera: clock offset, rolling shutter, exposure."""
     td = f"{1e3 * cam['td_s']:.1f} ms" + (
@@ -221,7 +227,8 @@ def write_report(
     lines = [
         f"# mobivio run: {seq.name}",
         "",
-        f"- {metrics['num_frames']} frames, {metrics['num_keyframes']} keyframes,"
+        f"- {metrics['num_frames']} frames{_tracked(metrics)},"
+        f" {metrics['num_keyframes']} keyframes,"
         f" {metrics['num_landmarks']} landmarks;"
         f" initialization: **{metrics['init_method']}**; window {metrics['lag_s']:.3g}"
         " s",

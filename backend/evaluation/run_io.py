@@ -155,7 +155,10 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
         "num_frames": f.num_frames,
         "num_keyframes": s.num_keyframes,
         "num_landmarks": s.num_landmarks,
-        "dropped_frames": {k: v for k, v in f.frame_status.items() if k != "ok"},
+        "tracked_frames": f.num_frames - f.frame_status.get("skipped", 0),
+        "dropped_frames": {
+            k: v for k, v in f.frame_status.items() if k not in ("ok", "skipped")
+        },
         "frames_without_imu": seq.frames_without_imu,
         "frontend_resets": f.num_resets,
         "recoveries": dict(s.recoveries),

@@ -203,6 +203,7 @@ METRIC_KEYS: dict[str, set[str] | None] = {
     "init_method": set(),
     "lag_s": set(),
     "num_frames": set(),
+    "tracked_frames": set(),
     "num_keyframes": set(),
     "num_landmarks": set(),
     "dropped_frames": None,

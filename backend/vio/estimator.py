@@ -27,7 +27,7 @@ import numpy as np
 from frontend.geometry import make_pose
 from frontend.noise import ImuNoiseModel
 from frontend.tracking.tracker import FrameResult
-from frontend.types import Sequence
+from frontend.types import FrameStatus, Sequence
 
 from ..config import PipelineConfig
 from .alignment import visual_inertial_alignment
@@ -145,7 +145,14 @@ class Estimator:
     # --- stream --------------------------------------------------------------------
 
     def feed(self, frame: FrameResult) -> None:
-        if self.timing.active:
+        """One frame: tracked (status ok), or skipped by the frontend while the
+        motion was slow (a frame between keyframes without observations: it gets
+        the IMU's prediction, at the time the tracked frames are placed at)."""
+        if frame.status == int(FrameStatus.SKIPPED):
+            frame = dataclasses.replace(
+                frame, timestamp=frame.timestamp + self.timing.td
+            )
+        elif self.timing.active:
             frame = self.timing.apply(frame)
         if self.smoother is not None:
             reason = self._interruption(frame)

@@ -209,7 +209,7 @@ def run(
             fstats = payload
             break
         frame: FrameResult = payload
-        if frame.status != int(FrameStatus.OK):
+        if frame.status not in (int(FrameStatus.OK), int(FrameStatus.SKIPPED)):
             est.skip(frame.timestamp, "no_image")
             continue
         if not _covered(seq, frame.timestamp):

@@ -4,7 +4,8 @@ Per frame: the image mapped to the stream's reference exposure (a gain and offse
 fitted to the tracks, `exposure.py`), KLT from the previous frame (initialized by the
 gyro rotation), then a refinement against each track's anchor image (the frame it was
 born in) that stops frame-to-frame drift, a forward-backward check, an essential
-matrix test (USAC, gyro-checked), replenishment on a grid, stereo matching.
+matrix test (USAC, gyro-checked), replenishment on a grid, stereo matching. While
+the motion is slow, every other frame is skipped (`SkipConfig`).
 """
 
 from __future__ import annotations
@@ -46,12 +47,39 @@ logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, kw_only=True)
+class SkipConfig:
+    """Frames left untracked while the motion is slow (a 30 Hz camera's every frame
+    is not needed then: only keyframes, 3-5 a second, reach the smoother). After a
+    tracked frame the next one is skipped when it would not be a keyframe (by the
+    time since the last one, or by the parallax and track loss since it,
+    extrapolated) and tracking straight on to the frame after it stays easy: the
+    flow the gyro did not predict (the last tracked step's KLT residual, per second)
+    would stay below `max_flow_px` over the longer step, and the gyro turns by less
+    than `max_rotation_deg` over it. On fast hand-held motion (median residual 5-9
+    px a frame, 2.4-3.7 deg) nothing is skipped; a fixed half rate there broke
+    tracking (docs/results.md, "Speed, session 13")."""
+
+    max_in_row: int = 1
+    """Frames skipped in a row at most (0: track every frame)."""
+    max_flow_px: float = 5.0
+    """Unpredicted image motion allowed over the step from the last tracked frame,
+    pixels (KLT's residual after the gyro's guess: 1.4-1.8 px a frame median on
+    the presets)."""
+    max_rotation_deg: float = 3.0
+    """Camera rotation allowed over that step, degrees (from the gyro; without a
+    gyro nothing is skipped)."""
+
+
+@dataclass(frozen=True, kw_only=True)
 class FrontendConfig:
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     klt: KltConfig = field(default_factory=KltConfig)
     outliers: OutlierConfig = field(default_factory=OutlierConfig)
     stereo: StereoConfig = field(default_factory=StereoConfig)
     keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
+    skip: SkipConfig = field(default_factory=SkipConfig)
+    """Frames left untracked while the motion is slow (status `skipped`; the
+    estimator gives them the IMU's prediction like any frame between keyframes)."""
     exposure: ExposureConfig = field(default_factory=ExposureConfig)
     """Exposure compensation (`tracking/exposure.py`): images mapped to one
     reference exposure before tracking, from a gain and offset fitted to the tracks."""
@@ -203,6 +231,9 @@ class _Frontend:
         self.kfs: list[tuple[float, np.ndarray, np.ndarray]] = []  # recent keyframes
         self.next_id = 0
         self.since_refined = 0  # tracked frames since the last anchor refinement
+        self.flow_rate: float | None = None  # last step's KLT residual, px/s
+        # (t, parallax px, tracked fraction) since the keyframe, at the last frame
+        self.since_kf: tuple[float, float, float] | None = None
         self.exposure = ExposureTracker(conf.exposure)
         self.gyro = (
             GyroIntegrator(seq.imu)
@@ -233,6 +264,7 @@ class _Frontend:
 
     def reset(self) -> None:
         self.images.retain(set())
+        self.flow_rate, self.since_kf = None, None
         self.live, self.prev, self.kf, self.kfs = (
             _Live.empty(),
             None,
@@ -245,6 +277,24 @@ class _Frontend:
         if self.gyro is None:
             return None
         return camera_rotation(self.gyro.rotation(t0, t1), self.cal.body_from_cam)
+
+    def can_skip_to(self, t_skip: float, t_next: float) -> bool:
+        """Whether the frame at t_skip can go untracked: it would not be a keyframe
+        (by time or by the parallax's growth so far), and tracking from the last
+        tracked frame straight to the frame at t_next stays within `skip`'s
+        limits."""
+        s = self.conf.skip
+        if self.prev is None or self.flow_rate is None or not len(self.live):
+            return False
+        if self.kf is not None and self._keyframe_due(t_skip):
+            return False
+        dt = t_next - self.prev[1]
+        if self.flow_rate * dt > s.max_flow_px:
+            return False
+        R = self.gyro_rotation(self.prev[1], t_next)
+        return R is not None and np.degrees(np.linalg.norm(log_so3(R))) < (
+            s.max_rotation_deg
+        )
 
     def step(self, i: int, t: float, raw: np.ndarray) -> tuple[_Live, bool, np.ndarray]:
         """Process one good frame; returns the live tracks, whether it is a keyframe
@@ -339,6 +389,12 @@ class _Frontend:
         )
         self.prewarped += prewarp is not None
         self.dropped["klt"] += int((~ok).sum())
+        moved = uv[ok] - (live.uv if guess is None else guess)[ok]
+        self.flow_rate = (
+            float(np.median(np.linalg.norm(moved, axis=1))) / (t - t_prev)
+            if ok.any() and t > t_prev
+            else None
+        )
         self.tick("klt")
         xy_prev = live.xy[ok]
         uv_prev = live.uv[ok]
@@ -463,7 +519,25 @@ class _Frontend:
             xy_kf[a], live.xy[b], None if R is None else R.T, self.focal
         )
         fraction = len(common) / max(len(ids_kf), 1)
+        self.since_kf = (t, parallax, fraction)
         return is_keyframe(self.conf.keyframes, t - t_kf, parallax, fraction)
+
+    def _keyframe_due(self, t: float) -> bool:
+        """Whether the frame at t would likely be a keyframe: by the time since the
+        last one, or by the parallax and track survival since it, extrapolated
+        linearly from the last tracked frame."""
+        assert self.kf is not None
+        t_kf = self.kf[0]
+        if self.since_kf is None or self.since_kf[0] <= t_kf:
+            return is_keyframe(self.conf.keyframes, t - t_kf, 0.0, 1.0)
+        t1, parallax, fraction = self.since_kf
+        grow = (t - t_kf) / (t1 - t_kf)
+        return is_keyframe(
+            self.conf.keyframes,
+            t - t_kf,
+            parallax * grow,
+            1.0 - (1.0 - fraction) * grow,
+        )
 
 
 def _pair_right(seq: Sequence, max_dt: float) -> np.ndarray:
@@ -523,13 +597,34 @@ def run_frontend(
     pending = {
         i: pool.submit(_load, left, i, "cam0") for i in range(min(ahead, len(left)))
     }
+    skip, in_row, e2 = False, 0, np.empty((0, 2))
+    stamps = np.asarray(left.timestamps, float)
     for i in tqdm(
         range(len(left)), desc="track", unit="frame", disable=None, leave=False
     ):
-        t = float(left.timestamps[i])
-        image = pending.pop(i).result()
+        t = float(stamps[i])
+        loading = pending.pop(i)
         if i + ahead < len(left):
             pending[i + ahead] = pool.submit(_load, left, i + ahead, "cam0")
+        if skip:  # slow motion: tracked from the frame before straight to the next
+            loading.cancel()
+            status[i] = int(FrameStatus.SKIPPED)
+            in_row += 1
+            skip = (
+                in_row < conf.skip.max_in_row
+                and i + 2 < len(left)
+                and fe.can_skip_to(float(stamps[i + 1]), float(stamps[i + 2]))
+            )
+            if on_frame is not None:
+                on_frame(
+                    FrameResult(
+                        i, t, int(FrameStatus.SKIPPED), False, np.empty(0, np.int64),
+                        e2, e2,
+                    )
+                )  # fmt: skip
+            continue
+        in_row = 0
+        image = loading.result()
         st = FrameStatus.MISSING if image is None else image_status(conf, image)
         status[i] = int(st)
         if st is not FrameStatus.OK:
@@ -540,7 +635,6 @@ def run_frontend(
                 )
             fe.reset()
             if on_frame is not None:
-                e2 = np.empty((0, 2))
                 on_frame(
                     FrameResult(i, t, int(st), False, np.empty(0, np.int64), e2, e2)
                 )
@@ -579,6 +673,11 @@ def run_frontend(
                     i, t, int(st), bool(keyframe[i]), live.ids, live.xy, xy_right
                 )
             )
+        skip = (
+            conf.skip.max_in_row > 0
+            and i + 2 < len(left)
+            and fe.can_skip_to(float(stamps[i + 1]), float(stamps[i + 2]))
+        )
     pool.shutdown()
     _fill_stats(
         stats, table, status, keyframe, fe, stereo_counts, time.perf_counter() - wall
