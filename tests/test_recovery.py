@@ -132,3 +132,48 @@ def test_imu_gap(mono_seq, tmp_path, gap_s):
         assert m["segments"][0]["end_reason"] == "imu_gap"
         for seg in m["ate_segments"]:
             assert seg["rmse_m"] < 0.045, seg
+
+
+class _FailingOnce:
+    """An IncrementalFixedLagSmoother whose update applies and then raises GTSAM's
+    indeterminant-system error once, as the real one does when its Cholesky loses a
+    pivot (the failed smoother holds the update's factors, values and times)."""
+
+    def __init__(self, real):
+        self.real = real
+
+    def update(self, *args):
+        self.real.update(*args)
+        raise RuntimeError(
+            "\nIndeterminant linear system detected while working near variable"
+            " 8646911284551352330 (Symbol: x10).\n"
+        )
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+
+def test_failed_cholesky_is_solved_again_without_a_reset(mono_seq, monkeypatch):
+    """iSAM2's Cholesky failing at one keyframe update (the euroc_s3 failure,
+    injected): the window is solved again with QR, the next update returns to
+    Cholesky, the run says so (`indeterminate_resolved`) and stays close to a run
+    without the failure. Measured ATE: 3.2 mm without the failure, 4.5 mm solved
+    again, 7.6 mm when the window is reset instead (the behaviour before)."""
+    from backend.vio.smoother import VioSmoother
+
+    _, m_clean = _run(mono_seq, "parallel_frontend=false")
+    real_update = VioSmoother._update
+    calls = {"n": 0}
+
+    def update(self, graph, values, stamps):
+        calls["n"] += 1
+        if calls["n"] == 18:  # mid-run, the window full
+            self.smoother = _FailingOnce(self.smoother)
+        return real_update(self, graph, values, stamps)
+
+    monkeypatch.setattr(VioSmoother, "_update", update)
+    _, m = _run(mono_seq, "parallel_frontend=false")
+    assert calls["n"] > 25
+    assert m["recoveries"] == {"indeterminate_resolved": 1}, m["recoveries"]
+    assert m["num_segments"] == 1
+    assert m["ate"]["rmse_m"] < 1.8 * m_clean["ate"]["rmse_m"]

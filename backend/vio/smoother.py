@@ -245,14 +245,47 @@ class VioSmoother:
         stamps[time_offset.td_key(k)] = t
         self.tds[k] = self.td
 
-    def _new_smoother(self) -> None:
+    def _new_smoother(self, factorization: str = "CHOLESKY") -> None:
         p = gtsam.ISAM2Params()
         p.setRelinearizeThreshold(self.conf.relinearize_threshold)
         p.relinearizeSkip = self.conf.relinearize_skip
         # new factors take the slots of marginalized ones: else the graph's empty
         # slots pile up with sequence length, ~330 a keyframe on euroc (gtsam#1452)
         p.findUnusedFactorSlots = True
+        p.setFactorization(factorization)
         self.smoother = gtsam.IncrementalFixedLagSmoother(self.lag_s, p)
+        self._resolved = False  # the last update was solved again with QR
+
+    def _resolve(
+        self,
+        factorization: str,
+        graph: gtsam.NonlinearFactorGraph | None = None,
+        values: gtsam.Values | None = None,
+        stamps: dict[int, float] | None = None,
+    ) -> bool:
+        """Solve the window from scratch in a new smoother: the current one's
+        factors (its marginal prior among them), linearization point and key times,
+        plus an update's new ones. Keeps the new smoother if that succeeds."""
+        old = self.smoother
+        held = old.getFactors()
+        everything = gtsam.NonlinearFactorGraph()
+        for i in range(held.size()):
+            if held.exists(i):
+                everything.add(held.at(i))
+        theta = gtsam.Values(old.getLinearizationPoint())
+        times = {int(key): float(t) for key, t in old.timestamps().items()}
+        if graph is not None:
+            everything.push_back(graph)
+        if values is not None:
+            theta.insert(values)
+        times.update(stamps or {})
+        self._new_smoother(factorization)
+        try:
+            self.smoother.update(everything, theta, times)  # type: ignore[arg-type]
+        except RuntimeError:
+            self.smoother = old
+            return False
+        return True
 
     def _priors(
         self,
@@ -275,22 +308,47 @@ class VioSmoother:
         values: gtsam.Values,
         stamps: dict[int, float],
     ) -> bool:
+        """One update of the window. When iSAM2's Cholesky fails ("indeterminant
+        linear system": it loses a pivot eliminating the keys that leave the window
+        first, on a well-posed problem; docs/results.md, "Speed, session 12"), the
+        window is solved again from scratch with QR, and the next update goes back
+        to Cholesky the same way; only if QR fails too is the window reset."""
         start = time.perf_counter()
+        rescue = not self._resolved  # the failed smoother will hold the update
         try:
-            # gtsam's stub wants Mapping[SupportsInt, ...]: dict keys are invariant
-            self.smoother.update(graph, values, stamps)  # type: ignore[arg-type]
+            if self._resolved:  # the last update was QR's: back to Cholesky
+                self._resolved = False
+                ok = self._resolve("CHOLESKY", graph, values, stamps)
+                if not ok:
+                    ok = self._resolved = self._resolve("QR", graph, values, stamps)
+                if not ok:
+                    raise RuntimeError("the window failed with QR too")
+            else:
+                # gtsam's stub wants Mapping[SupportsInt, ...]: keys are invariant
+                self.smoother.update(graph, values, stamps)  # type: ignore[arg-type]
             for _ in range(self.conf.extra_iterations):
                 self.smoother.update()
         except RuntimeError as exc:  # GTSAM's indeterminant system and friends
-            logger.warning(
-                "smoother update failed at keyframe %d (%s): window reset",
-                len(self.times) - 1,
-                # GTSAM's message: an empty line, the problem, the variable
-                " ".join([ln for ln in str(exc).splitlines() if ln.strip()][:2])[:160],
-            )
-            self.stats.recoveries["indeterminate_system"] += 1
-            self._reset = True
-            return False
+            # GTSAM's message: an empty line, the problem, the variable
+            what = " ".join([ln for ln in str(exc).splitlines() if ln.strip()][:2])
+            # the failed smoother holds the update's factors, values and stamps
+            if rescue and "ndetermin" in what and self._resolve("QR"):
+                self._resolved = True
+                logger.info(
+                    "smoother update failed at keyframe %d (%s): solved again with QR",
+                    len(self.times) - 1,
+                    what[:160],
+                )
+                self.stats.recoveries["indeterminate_resolved"] += 1
+            else:
+                logger.warning(
+                    "smoother update failed at keyframe %d (%s): window reset",
+                    len(self.times) - 1,
+                    what[:160],
+                )
+                self.stats.recoveries["indeterminate_system"] += 1
+                self._reset, self._resolved = True, False
+                return False
         finally:
             self.stats.update_ms.append(1e3 * (time.perf_counter() - start))
         if self.keep_full:
