@@ -328,7 +328,7 @@ class FrameStatus(int, Enum):
     MISSING = 1  # image file unreadable
     BLANK = 2  # (nearly) uniform image: lens cap, dark
     SATURATED = 3  # mostly white
-    SKIPPED = 4  # not tracked: above the frontend's `max_rate_hz`
+    SKIPPED = 4  # not tracked: slow motion (the frontend's `skip`)
 
 
 @dataclass(frozen=True)

@@ -314,7 +314,7 @@ def test_bad_images_are_counted_and_survived(sim_stereo_seq, tmp_path, caplog):
     csv.write_text("\n".join(lines) + "\n")
     with caplog.at_level(logging.WARNING):
         seq = load_sequence(root)
-        # every frame tracked: a skipped frame is not read, whatever its file
+        # every frame tracked: a skipped frame's file is never checked
         tracks, stats = run_frontend(FrontendConfig(skip=SkipConfig(max_in_row=0)), seq)
     assert any("out of order" in r.getMessage() for r in caplog.records)
     assert len(seq.images[0]) == len(frames) - 1
@@ -425,7 +425,7 @@ def test_frames_are_emitted_in_order_with_their_stereo_matches(
     left = replace(seq.images[0], paths=tuple(paths))
     seq = replace(seq, images=(left, *seq.images[1:]))
     frames = []
-    conf = FrontendConfig(skip=SkipConfig(max_in_row=0))  # frame 20 is read
+    conf = FrontendConfig(skip=SkipConfig(max_in_row=0))  # frame 20 is tracked
     tracks, stats = run_frontend(conf, seq, frames.append)
     assert [f.index for f in frames] == list(range(len(left)))
     assert frames[20].status == int(FrameStatus.MISSING) and stats.num_resets == 1
@@ -636,7 +636,7 @@ def test_slow_motion_skips_every_other_frame_and_keeps_the_tracks(
     sim_stereo_seq, frontend_run
 ):
     """On the tablet's hand-held motion (30 Hz) frames are skipped, never two in a
-    row, unread and out of the track table, yet reach on_frame (status `skipped`);
+    row, untracked and out of the track table, yet reach on_frame (status `skipped`);
     at keyframes the tracks stay as close to the renderer's truth as when every
     frame is tracked (measured: 42 of 90 skipped; median 0.080 against 0.079 px,
     p99 1.31 against 1.23 px; 10 keyframes both)."""

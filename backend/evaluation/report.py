@@ -19,7 +19,7 @@ from .metrics import Alignment, ate  # noqa: E402
 
 
 def _tracked(metrics: dict) -> str:
-    """' (N tracked)' when the frontend's rate cap skipped some frames."""
+    """' (N tracked)' when the frontend skipped frames (slow motion)."""
     n = metrics.get("tracked_frames", metrics["num_frames"])
     return "" if n == metrics["num_frames"] else f" ({n} tracked)"
 

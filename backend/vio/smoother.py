@@ -191,6 +191,7 @@ class VioSmoother:
         self.bridged_params = inflated_params(params, conf.gap_variance_factor)
         self.signals: KeyframeSignals | None = None  # of the newest keyframe
         self._reset = False
+        self._resolved = False  # the last update was solved again with QR
         self._base_gate_px = vision.max_reprojection_error_px
         self._gate_px = self._base_gate_px
         self._wide_gate_until = -1
@@ -254,7 +255,6 @@ class VioSmoother:
         p.findUnusedFactorSlots = True
         p.setFactorization(factorization)
         self.smoother = gtsam.IncrementalFixedLagSmoother(self.lag_s, p)
-        self._resolved = False  # the last update was solved again with QR
 
     def _resolve(
         self,
@@ -316,12 +316,9 @@ class VioSmoother:
         start = time.perf_counter()
         rescue = not self._resolved  # the failed smoother will hold the update
         try:
-            if self._resolved:  # the last update was QR's: back to Cholesky
-                self._resolved = False
-                ok = self._resolve("CHOLESKY", graph, values, stamps)
-                if not ok:
-                    ok = self._resolved = self._resolve("QR", graph, values, stamps)
-                if not ok:
+            if self._resolved:  # the last update was QR's: back to Cholesky, else QR
+                self._resolved = not self._resolve("CHOLESKY", graph, values, stamps)
+                if self._resolved and not self._resolve("QR", graph, values, stamps):
                     raise RuntimeError("the window failed with QR too")
             else:
                 # gtsam's stub wants Mapping[SupportsInt, ...]: keys are invariant
