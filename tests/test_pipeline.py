@@ -98,6 +98,61 @@ def test_marginalized_factors_slots_are_reused(sim_stereo_seq, monkeypatch):
     assert slots - live < 0.5 * live  # measured 0.23, 1.07 without reuse
 
 
+@pytest.mark.parametrize("ended", [True, False])
+def test_marginal_prior_holds_only_tracked_landmarks(sim_stereo_seq, monkeypatch, ended):
+    """A landmark whose track ended leaves the window with the oldest keyframe that
+    saw it, so the marginal prior ties poses, not landmarks that can never be seen
+    again (issue #17: the prior's landmarks were most of an update's elimination).
+    The reference is the frontend's tracks: a landmark is ended once a keyframe's
+    observations lack its track id. With a 1 s window on this 3 s sequence the
+    prior held 0 ended landmarks (of up to 148) measured, and up to 29 (of 155)
+    with `vision.marginalize_ended=false`; the ATE is the same either way (0.095 %
+    of path)."""
+    import gtsam
+    from gtsam.symbol_shorthand import L
+
+    from backend.vio.landmarks import Landmarks
+    from backend.vio.smoother import VioSmoother
+
+    gone: set[int] = set()  # landmark keys of ended tracks
+    in_prior: list[tuple[int, int]] = []  # per update: (ended, all) landmarks in it
+    observe, update = Landmarks.observe, VioSmoother._update
+
+    def observed(self, k, t, T, obs, *args):
+        counts = observe(self, k, t, T, obs, *args)
+        seen = set(obs.ids.tolist())
+        gone.update(L(j) for tid, j in self.active.items() if tid not in seen)
+        return counts
+
+    def updated(self, graph, values, stamps):
+        ok = update(self, graph, values, stamps)
+        held = self.smoother.getFactors()
+        keys = set()
+        for i in range(held.size()):
+            f = held.at(i) if held.exists(i) else None
+            if isinstance(f, gtsam.LinearContainerFactor):
+                keys.update(f.keys())
+        marks = {key for key in keys if gtsam.Symbol(key).chr() == ord("l")}
+        in_prior.append((len(marks & gone), len(marks)))
+        return ok
+
+    monkeypatch.setattr(Landmarks, "observe", observed)
+    monkeypatch.setattr(VioSmoother, "_update", updated)
+    seq = load_sequence(sim_stereo_seq)
+    conf = load_pipeline_config(
+        [], ["smoother.lag_s=1.0", f"vision.marginalize_ended={str(ended).lower()}"]
+    )
+    res = run(conf, seq, load_device(sim_stereo_seq / "device.yaml"))
+    worst = max(n for n, _ in in_prior)
+    assert max(m for _, m in in_prior) > 20  # tracked landmarks do enter it
+    if ended:
+        assert worst == 0
+    else:  # the contrast: without it ended landmarks stay in the prior
+        assert worst > 10
+    a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
+    assert a.trans_stats["rmse"] < 0.009 * seq.ground_truth.path_length_m
+
+
 def test_mono_moving_start(sim_stereo_seq):
     """0.2 s of rest is too short for a static start: the visual-inertial alignment
     (scale, gravity, velocity, gyro bias) starts mono VIO, far better than the

@@ -69,6 +69,13 @@ class VisionConfig:
     the update cost: on fast hand-held motion, where tracks live a few frames, 1000
     made the smoother 1.8x slower for 4 % less ATE; on slower motion fewer are new
     anyway; docs/results.md, issue #17)."""
+    marginalize_ended: bool = True
+    """A landmark whose track has ended (its keyframe brought no observation of
+    it) leaves the window with the oldest keyframe that saw it, not with the newest:
+    its factors enter the marginal prior as ties among those keyframes' poses, and
+    the prior holds only landmarks still tracked. Nothing can observe it again, so
+    only relinearization is lost; an update's cost is mostly the prior's landmarks
+    (docs/results.md, "Speed, session 14")."""
 
 
 @dataclass
@@ -122,6 +129,8 @@ class Landmarks:
         # track -> its first stereo keyframe (kf, xy, xy_right), not yet a landmark
         self.stereo_first: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
         self.next_index = 0
+        self.first_keyframe: dict[int, int] = {}  # landmark index -> first view's kf
+        self.ended: set[int] = set()  # landmarks whose track ended, still in window
         self._views: dict[int, np.ndarray] = {}  # keyframe -> cam0_from_world
         self.num_created = 0
         self.num_factors = 0
@@ -132,6 +141,8 @@ class Landmarks:
         self.mono.clear()
         self.stereo_first.clear()
         self.right_views.clear()
+        self.first_keyframe.clear()
+        self.ended.clear()
 
     # --- geometry ------------------------------------------------------------------
 
@@ -224,6 +235,7 @@ class Landmarks:
             pixel = factors.to_pixels(self.cams[cam], xy)
         if cam == 1:
             self.right_views[j] = self.right_views.get(j, 0) + 1
+        self.first_keyframe[j] = min(k, self.first_keyframe.get(j, k))
         if self.refinement is not None:
             graph.add(self.refinement.projection(k, j, cam, pixel, self.noise))
         else:
@@ -394,7 +406,17 @@ class Landmarks:
                 self._projection(graph, kk, j, 0, v, counts)
             self.active[tid], stamps[L(j)] = j, t
             del self.mono[tid]
+        if self.conf.marginalize_ended:
+            self._retire_ended(set(ids), stamps)
         return counts
+
+    def _retire_ended(self, seen: set[int], stamps: dict[int, float]) -> None:
+        """Landmarks of tracks missing from this keyframe leave the window with the
+        oldest keyframe that saw them (track ids are never reused)."""
+        for tid, j in self.active.items():
+            if tid not in seen and j not in self.ended:
+                self.ended.add(j)
+                stamps[L(j)] = self.time_of(self.first_keyframe[j])
 
     def refresh(self, est: gtsam.Values) -> None:
         """Take the smoother's estimates; forget landmarks it marginalized."""
@@ -404,6 +426,8 @@ class Landmarks:
             else:
                 del self.active[tid]
                 self.right_views.pop(j, None)
+                self.first_keyframe.pop(j, None)
+                self.ended.discard(j)
 
     def take_batch(self, result: gtsam.Values) -> None:
         """Points from a batch solution (every landmark ever created)."""
