@@ -5,7 +5,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+
+
+def _rotation():
+    """scipy's Rotation, imported when first needed: importing scipy.spatial takes
+    ~0.4 s, which every frontend child process paid before its first frame."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
 
 
 def make_pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -36,18 +43,18 @@ def matrix_from_quat_wxyz(quat_wxyz: np.ndarray) -> np.ndarray:
 
         i = int(np.flatnonzero(np.ravel(bad))[0])
         raise InputError(f"quaternion {i} has zero or non-finite norm")
-    return Rotation.from_quat(q[..., [1, 2, 3, 0]]).as_matrix()
+    return _rotation().from_quat(q[..., [1, 2, 3, 0]]).as_matrix()
 
 
 def quat_wxyz_from_matrix(R: np.ndarray) -> np.ndarray:
     """(N, 3, 3) -> (N, 4) w, x, y, z with w >= 0."""
-    q = Rotation.from_matrix(R).as_quat()[..., [3, 0, 1, 2]]
+    q = _rotation().from_matrix(R).as_quat()[..., [3, 0, 1, 2]]
     return np.where(q[..., :1] < 0, -q, q)
 
 
 def exp_so3(rotvec: np.ndarray) -> np.ndarray:
     """Rotation vectors (..., 3) in rad -> rotation matrices (..., 3, 3)."""
-    return Rotation.from_rotvec(rotvec).as_matrix()
+    return _rotation().from_rotvec(rotvec).as_matrix()
 
 
 def exp_one(rotvec: np.ndarray) -> np.ndarray:
@@ -101,7 +108,7 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     R = np.asarray(R, float)
     if R.shape == (3, 3):
         return _log_one(R)
-    return Rotation.from_matrix(R).as_rotvec()
+    return _rotation().from_matrix(R).as_rotvec()
 
 
 def skew(w: np.ndarray) -> np.ndarray:

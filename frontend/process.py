@@ -5,10 +5,14 @@ caller's `__main__` in the child (to find objects pickled from it). That fails f
 `python -` (no file to re-run) and recurses in a script without an `if __name__ ==
 "__main__":` guard. The processes mobivio starts run library functions on library
 objects only, so they are started with the main module hidden: the child never
-imports the caller's script.
+imports the caller's script. Where there is one (POSIX) they come from a fork server
+(`child_context`) that has imported the frontend once: a spawned child spent ~0.6 s
+importing before its first frame, a forked one starts in milliseconds. `warm_up`
+starts the server early, beside the caller's own imports.
 
-Dying: a worker calls `die_with_parent` first and puts its results with
-`put_watched`, so no orphan is left after kill -9 of mobivio.
+Dying: a worker calls `die_with_parent` first (the parent-death signal, and a watch
+on the parent's pid) and puts its results with `put_watched`, so no orphan is left
+after kill -9 of mobivio.
 """
 
 from __future__ import annotations
@@ -16,10 +20,13 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import logging
+import multiprocessing
 import os
 import queue as queue_module
 import signal
 import sys
+import threading
+import time
 from collections.abc import Iterator, MutableMapping
 from typing import Any
 
@@ -27,18 +34,41 @@ logger = logging.getLogger(__name__)
 
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 POLL_S = 1.0
-"""How often a blocked `put_watched` checks that its parent is alive, seconds."""
+"""How often a child checks that its parent is alive, seconds."""
 
 
 def die_with_parent(parent_pid: int) -> None:
-    """Ask the kernel to SIGKILL this process when its parent dies (Linux), and exit
-    now if the parent is already gone (it may die before the request is made)."""
+    """Exit once process `parent_pid` is gone: now if it already is (it may die
+    before this runs), else within `POLL_S` (a watchdog thread). Where the kernel
+    parent is that process (a spawned child, Linux) its death also SIGKILLs this one
+    at once. A fork server's child has the server as its kernel parent, and the
+    server lives as long as its children (each holds its alive pipe), hence the
+    watchdog: without it a child blocked on a full queue would keep both for ever."""
     if sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
             libc = ctypes.CDLL(None, use_errno=True)
             libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    if os.getppid() != parent_pid:
+    if not _alive(parent_pid):
         os._exit(1)
+
+    def watch() -> None:
+        while _alive(parent_pid):
+            time.sleep(POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+
+
+def _alive(pid: int) -> bool:
+    """Whether process `pid` exists (a forkserver's child has the server, not the
+    process that asked for it, as its parent)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process took the number
+        return False
+    return True
 
 
 def put_watched(queue: Any, item: Any, parent_pid: int) -> None:
@@ -50,7 +80,7 @@ def put_watched(queue: Any, item: Any, parent_pid: int) -> None:
             queue.put(item, timeout=POLL_S)
             return
         except queue_module.Full:
-            if os.getppid() != parent_pid:
+            if not _alive(parent_pid):
                 logger.warning("parent process %d is gone; frontend exits", parent_pid)
                 os._exit(1)
 
@@ -78,6 +108,35 @@ def patched(
                 mapping.pop(k, None)
             else:
                 mapping[k] = v
+
+
+PRELOAD = ["frontend.tracking.worker", "scipy.spatial"]
+"""What the fork server imports once, so that its children start with it."""
+
+
+def child_context() -> Any:
+    """The start method for mobivio's helper processes: a fork server where there is
+    one (POSIX), else spawn. A spawned child imports numpy, OpenCV, scipy and the
+    frontend before its first frame (~0.6 s); the fork server imports them once, in
+    a process of its own, and forks each child from that clean, single-threaded
+    state (a child forked from the caller would inherit GTSAM's and OpenCV's
+    threads)."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(PRELOAD)
+    return ctx
+
+
+def warm_up() -> None:
+    """Start the fork server now, so that its imports run beside the caller's own
+    (the first child is then forked in milliseconds)."""
+    ctx = child_context()
+    if ctx.get_start_method() == "forkserver":
+        from multiprocessing import forkserver
+
+        with main_module_hidden():
+            forkserver.ensure_running()
 
 
 def main_module_hidden() -> contextlib.AbstractContextManager[None]:

@@ -37,6 +37,17 @@ def _children(pid: int) -> list[int]:
     return out
 
 
+def _descendants(pid: int) -> list[int]:
+    """Children of `pid`, their children and so on: a forked frontend is the fork
+    server's child."""
+    out, todo = [], [pid]
+    while todo:
+        kids = _children(todo.pop())
+        out += kids
+        todo += kids
+    return out
+
+
 def _alive(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
@@ -60,11 +71,11 @@ def _wait_for_frontend(proc: subprocess.Popen, out: Path, timeout_s: float = 120
     t_end = time.monotonic() + timeout_s
     while time.monotonic() < t_end:
         assert proc.poll() is None, proc.communicate()
-        kids = [k for k in _children(proc.pid) if _alive(k)]
         # the spill folder exists once run_frontend has started (the child has set
         # its parent-death signal: before that it only imports modules, and exits
         # on its own once they are imported if its parent is gone)
         work = list(out.parent.glob(f".{out.name}.tmp-*/work/mobivio-tracks-*/*.rows"))
+        kids = [k for k in _descendants(proc.pid) if _alive(k)]  # after: it exists
         if kids and work:
             return kids
         time.sleep(0.2)
@@ -78,8 +89,9 @@ def test_killed_run_leaves_no_orphan_and_reruns(sig, tiny_seq: Path, tmp_path: P
     5 s, temporaries were inside the output's staging folder (none in /tmp), and a
     rerun (same command, no --overwrite) cleans them and succeeds.
 
-    Fails without the parent-death signal (the child is orphaned, blocked on its full
-    queue) and with the track table back in the system temporary folder.
+    Fails without the parent-death watch (the child is orphaned, blocked on its full
+    queue, and keeps the fork server it came from) and with the track table back in
+    the system temporary folder.
     """
     out = tmp_path / "run"
     proc = _start_run(tiny_seq, out)
@@ -215,7 +227,7 @@ def test_killed_experiment_resumes_without_loss(tiny_seq: Path, tmp_path: Path):
         assert proc.poll() is None, proc.communicate()
         done = list(runs.glob("*/result.json"))
         tracking = list(runs.glob(".*.tmp-*/work/mobivio-tracks-*/*.rows"))
-        kids = [k for k in _children(proc.pid) if _alive(k)]
+        kids = [k for k in _descendants(proc.pid) if _alive(k)]
         if done and tracking and kids:
             break
         time.sleep(0.2)

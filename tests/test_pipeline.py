@@ -99,7 +99,9 @@ def test_marginalized_factors_slots_are_reused(sim_stereo_seq, monkeypatch):
 
 
 @pytest.mark.parametrize("ended", [True, False])
-def test_marginal_prior_holds_only_tracked_landmarks(sim_stereo_seq, monkeypatch, ended):
+def test_marginal_prior_holds_only_tracked_landmarks(
+    sim_stereo_seq, monkeypatch, ended
+):
     """A landmark whose track ended leaves the window with the oldest keyframe that
     saw it, so the marginal prior ties poses, not landmarks that can never be seen
     again (issue #17: the prior's landmarks were most of an update's elimination).

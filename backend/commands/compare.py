@@ -46,6 +46,10 @@ def add_compare(sub: argparse._SubParsersAction) -> None:
 def run_compare(args: argparse.Namespace) -> int:
     from frontend.datasets import is_sequence
     from frontend.errors import InputError
+    from frontend.process import warm_up
+
+    if len(args.inputs) == 1 and is_sequence(args.inputs[0]):
+        warm_up()  # a VIO run follows: its frontend's fork server starts now
 
     from ..stages import compare_runs, run_and_compare
 

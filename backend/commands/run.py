@@ -59,6 +59,9 @@ def add_run(sub: argparse._SubParsersAction) -> None:
 
 
 def run_run(args: argparse.Namespace) -> int:
+    from frontend.process import warm_up
+
+    warm_up()  # the frontend's fork server imports beside the backend's imports
     from frontend.datasets import load_sequence
     from frontend.errors import InputError
 

@@ -29,7 +29,7 @@ from frontend.datasets.atomic import (
     write_text_atomic,
 )
 from frontend.paths import checked_name, inside
-from frontend.process import die_with_parent
+from frontend.process import die_with_parent, warm_up
 
 from .spec import Experiment, RunSpec, SequenceSpec
 
@@ -197,6 +197,11 @@ def _one_math_thread_per_process() -> contextlib.AbstractContextManager[None]:
     return patched(os.environ, unset)
 
 
+def _worker_started(parent_pid: int) -> None:
+    die_with_parent(parent_pid)  # no orphan workers after kill -9
+    warm_up()  # each run's frontend is forked from the worker's fork server
+
+
 def _local_run(runs: list[tuple[RunSpec, str, str]], jobs: int):
     if jobs <= 1:
         for r in runs:
@@ -208,7 +213,7 @@ def _local_run(runs: list[tuple[RunSpec, str, str]], jobs: int):
         ProcessPoolExecutor(
             max_workers=jobs,
             mp_context=spawn,
-            initializer=die_with_parent,  # no orphan workers after kill -9
+            initializer=_worker_started,
             initargs=(os.getpid(),),
         ) as pool,
     ):

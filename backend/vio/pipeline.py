@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import multiprocessing as mp
 import os
 import queue as queue_module
 import tempfile
@@ -19,7 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from frontend.noise import ImuNoiseModel
-from frontend.process import main_module_hidden
+from frontend.process import child_context, main_module_hidden
 from frontend.tracking.tracker import FrameResult, FrontendStats, run_frontend
 from frontend.tracking.worker import frontend_process
 from frontend.types import FrameStatus, Sequence, Trajectory
@@ -124,7 +123,7 @@ def _frames(
         yield from (("frame", f) for f in frames)
         yield "done", stats
         return
-    ctx = mp.get_context("spawn")
+    ctx = child_context()
     queue = ctx.Queue(maxsize=64)
     proc = ctx.Process(
         target=frontend_process,
