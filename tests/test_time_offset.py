@@ -199,3 +199,61 @@ def test_td_recovered_from_vision_poses_and_the_imu():
         )
         err = gtsam.Pose3.Logmap(sc.pose(t).between(gtsam.Pose3(T)))
         assert np.abs(err).max() < 5e-4, (k, err)  # measured 1.7e-4
+
+
+def test_offset_imu_factor_answers_each_point_afresh():
+    """The factor keeps its last linearization (iSAM2 relinearizes it at the same
+    point at most updates). Moving any one input (a pose, a velocity, a bias, a
+    td) and moving back must give what a new factor gives there: a signature that
+    missed one input would return the stale Jacobian (off by O(1) here)."""
+    rng = np.random.default_rng(1)
+    imu = _imu(_scenario(), np.arange(0.0, 2.0, 0.002))
+    bias = gtsam.imuBias.ConstantBias()
+    pim = preintegrate(_params(), imu, 0.5, 0.8, bias, combined=True)
+    inner = gtsam.CombinedImuFactor(X(2), V(2), X(3), V(3), B(2), B(3), pim)
+    placements = {
+        k: Placement(
+            0.003 * k,
+            BodyMotion(
+                rng.normal(size=3), 5 * rng.normal(size=3), 3 * rng.normal(size=3)
+            ),
+        )
+        for k in (2, 3)
+    }
+    base = gtsam.Values()
+    for k in (2, 3):
+        base.insert(X(k), gtsam.Pose3.Expmap(0.3 * rng.normal(size=6)))
+        base.insert(V(k), rng.normal(size=3))
+        base.insert(td_key(k), np.array([-10.0 + k]))
+    for key in _bias_keys(inner):
+        base.insert(
+            key,
+            gtsam.imuBias.ConstantBias(
+                0.1 * rng.normal(size=3), 0.01 * rng.normal(size=3)
+            ),
+        )
+
+    def moved(key, delta) -> gtsam.Values:
+        step = gtsam.VectorValues()
+        for k in base.keys():  # noqa: SIM118
+            dim = {"x": 6, "v": 3, "b": 6, "d": 1}[chr(gtsam.Symbol(k).chr())]
+            step.insert(k, delta if k == key else np.zeros(dim))
+        return base.retract(step)
+
+    points = [base]
+    points += [moved(X(3), 0.2 * rng.normal(size=6)), base]
+    points += [moved(V(2), rng.normal(size=3)), base]
+    points += [moved(B(3), 0.05 * rng.normal(size=6)), base]
+    points += [moved(td_key(2), np.array([4.0])), base]
+    kept = offset_imu_factor(inner, placements)
+    previous = None
+    for values in points:
+        A, b = kept.linearize(values).jacobian()
+        A_new, b_new = offset_imu_factor(inner, placements).linearize(values).jacobian()
+        np.testing.assert_array_equal(A, A_new)
+        np.testing.assert_array_equal(b, b_new)
+        assert kept.error(values) == offset_imu_factor(inner, placements).error(values)
+        Ab = np.column_stack([A, b])
+        if previous is not None:
+            assert np.abs(Ab - previous).max() > 1e-3  # every move changes it
+        previous = Ab

@@ -156,20 +156,48 @@ def offset_imu_factor(
     }
     # evaluateError fills these in place (the factor's own Jacobians)
     blocks = [np.zeros((rows, _DIMS[c]), order="F") for c in chars]
+    # the last linearization: its inputs, error and Jacobians. iSAM2 relinearizes
+    # every factor at each of this smoother's updates (a batch step: a keyframe
+    # touches most landmarks), but most variables keep their linearization point,
+    # so most calls see the inputs of the last one; Python is the cost here
+    last: dict = {"inputs": None}
 
     def error(this, values: gtsam.Values, H) -> np.ndarray:
-        ends = {}  # keyframe -> (R, v, d, phi, Rphi, S)
-        args: list = []
+        raw = {}  # keyframe -> (X(k), V(k), D(k)) as stored
+        biases = []
         for sym, c, key in zip(symbols, chars, keys, strict=True):
             if c == "b":
-                args.append(values.atConstantBias(key))
+                biases.append(values.atConstantBias(key))
+            elif (k := sym.index()) not in raw:
+                raw[k] = (
+                    values.atPose3(X(k)),
+                    values.atVector(V(k)),
+                    values.atVector(td_key(k))[0],
+                )
+        inputs = np.concatenate(
+            [
+                np.concatenate([X_k.matrix()[:3].ravel(), v, [td]])
+                for X_k, v, td in raw.values()
+            ]
+            + [b.vector() for b in biases]
+        ).tobytes()
+        if inputs == last["inputs"]:  # the same point: the same answer
+            if H is not None:
+                for n, block in enumerate(last["H"]):
+                    H[n] = block
+            return last["e"]
+        ends = {}  # keyframe -> (X_k, R, v, d, phi, Rphi, S)
+        args: list = []
+        b_iter = iter(biases)
+        for sym, c in zip(symbols, chars, strict=True):
+            if c == "b":
+                args.append(next(b_iter))
                 continue
             k = sym.index()
             if k not in ends:
-                X_k = values.atPose3(X(k))
-                v = values.atVector(V(k))
+                X_k, v, td = raw[k]
                 place = placements[k]
-                d = place.td_s - values.atVector(td_key(k))[0] * MS
+                d = place.td_s - td * MS
                 R = X_k.rotation().matrix()
                 phi, u = shift(place.motion, R, v, d)
                 Rphi = gtsam.Rot3.Expmap(phi)
@@ -203,10 +231,10 @@ def offset_imu_factor(
                 [motion.omega + motion.omega_rate * d, R.T @ v + motion.accel * d]
             )
             H_td[k] = -(AM @ dq + A_v @ (R @ motion.accel))[:, None] * MS
+        out += [H_td[k] for k in ends_of]
         for n, block in enumerate(out):
             H[n] = block
-        for n, k in enumerate(ends_of):
-            H[len(keys) + n] = H_td[k]
+        last.update(inputs=inputs, e=e, H=out)
         return e
 
     return gtsam.CustomFactor(
