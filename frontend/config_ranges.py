@@ -56,6 +56,7 @@ RANGES: dict[str, Range] = {
     "PipelineConfig.frontend_threads": between(0, 1024),
     "PipelineConfig.max_duration_s": pos(DAY_S),
     "SmootherConfig.lag_s": pos(3600),
+    "SmootherConfig.max_window_keyframes": between(0, 1_000_000),
     "SmootherConfig.bias_segment_s": pos(3600),
     "SmootherConfig.substeps": between(1, 100),
     "SmootherConfig.relinearize_threshold": nonneg(),

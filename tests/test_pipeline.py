@@ -155,6 +155,39 @@ def test_marginal_prior_holds_only_tracked_landmarks(
     assert a.trans_stats["rmse"] < 0.009 * seq.ground_truth.path_length_m
 
 
+def test_window_holds_at_most_its_keyframes(sim_stereo_seq, monkeypatch):
+    """`smoother.max_window_keyframes` ends the window before `lag_s` when keyframes
+    come fast: counted in the smoother's own estimate after each update. With 5 on
+    this 3 s sequence (3 s window) at most 5 poses measured, 10 without the cap;
+    the ATE 0.096 % of path either way."""
+    import gtsam
+
+    from backend.vio.smoother import VioSmoother
+
+    poses: list[int] = []
+    update = VioSmoother._update
+
+    def counted(self, graph, values, stamps):
+        ok = update(self, graph, values, stamps)
+        keys = self.smoother.calculateEstimate().keys()
+        poses.append(sum(gtsam.Symbol(k).chr() == ord("x") for k in keys))
+        return ok
+
+    monkeypatch.setattr(VioSmoother, "_update", counted)
+    seq = load_sequence(sim_stereo_seq)
+    noise = load_device(sim_stereo_seq / "device.yaml")
+    for cap, check in ((5, lambda n: n <= 5), (0, lambda n: n > 7)):
+        poses.clear()
+        conf = load_pipeline_config(
+            [], ["smoother.lag_s=3.0", f"smoother.max_window_keyframes={cap}"]
+        )
+        res = run(conf, seq, noise)
+        assert check(max(poses)), (cap, max(poses))
+        a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
+        assert a.trans_stats["rmse"] < 0.009 * seq.ground_truth.path_length_m
+        assert not res.smoother.recoveries
+
+
 def test_mono_moving_start(sim_stereo_seq):
     """0.2 s of rest is too short for a static start: the visual-inertial alignment
     (scale, gravity, velocity, gyro bias) starts mono VIO, far better than the

@@ -3,9 +3,11 @@
 States X(k), V(k) per keyframe and bias keys B(k); IMU factors join consecutive
 keyframes, as the bias model says (`imu_links.py`: one bias per keyframe with a
 random walk, or one per segment); explicit landmarks L(j) with projection factors
-(`landmarks.py`). The window is `lag_s` seconds: older states and landmarks not seen
-since are marginalized, so cost per keyframe stays flat. After an indeterminate
-update the window restarts from the predicted state with the `reset_*` priors.
+(`landmarks.py`). The window is `lag_s` seconds, and at most `max_window_keyframes`
+keyframes: older states and landmarks not seen since are marginalized, so cost per
+keyframe stays flat. An update Cholesky cannot solve ("indeterminant linear
+system") is solved again with QR; only if that fails too does the window restart
+from the predicted state with the `reset_*` priors.
 """
 
 from __future__ import annotations
@@ -58,6 +60,13 @@ class SmootherConfig:
     """fixed_lag (causal, bounded cost) or batch (full smoothing at the end)."""
     lag_s: float | None = None
     """Window length, seconds; None: the device file's suggested_lag_s, else 3 s."""
+    max_window_keyframes: int = 20
+    """The window also ends at this many keyframes (0: only `lag_s` bounds it; a
+    mono landmark needs `min_mono_observations` keyframes in the window). On
+    the presets' motion 3 s hold 11-13 keyframes and this never binds; on fast
+    hand-held motion keyframes come 7-11 a second, and 27-32 of them made each
+    update slower for no accuracy (TUM-VI room1/room2 and EuRoC V1_02 motion:
+    the same ATE; docs/results.md, "Speed, session 14")."""
     bias_model: BiasModel = BiasModel.RANDOM_WALK
     """random_walk: one bias per keyframe, random walk between consecutive ones;
     constant: one bias shared by every keyframe of a segment (`bias_segment_s`), so it
@@ -474,7 +483,9 @@ class VioSmoother:
         if self.td_prior is not None:
             self._add_td(k, t, graph, values, stamps, prior=k == 0)
         self.estimates[k] = (T_pred, v_pred, bias)  # provisional, for triangulation
-        oldest_t = t - 0.8 * self.lag_s  # keyframes older may leave the window now
+        lag = self._window_s(k, t)
+        self.smoother.setSmootherLag(lag)
+        oldest_t = t - 0.8 * lag  # keyframes older may leave the window now
         counts = self.landmarks.observe(
             k, t, T_img, obs, oldest_t, self._gate_px, graph, values, stamps
         )
@@ -497,6 +508,14 @@ class VioSmoother:
             self._reset,
         )
         return k
+
+    def _window_s(self, k: int, t: float) -> float:
+        """The window's length at keyframe k (time t): `lag_s`, or shorter so that
+        it holds at most `max_window_keyframes` keyframes."""
+        cap = self.conf.max_window_keyframes
+        if cap <= 0 or k < cap:
+            return self.lag_s
+        return min(self.lag_s, t - self.times[k - cap + 1] + 1e-6)
 
     def _read_estimate(self, k: int) -> None:
         est = self.smoother.calculateEstimate()
