@@ -85,6 +85,19 @@ def _bias_keys(inner) -> list[int]:
     return [k for k in inner.keys() if chr(gtsam.Symbol(k).chr()) == "b"]  # noqa: SIM118
 
 
+def _random_placements(rng) -> dict[int, Placement]:
+    """Keyframes 2 and 3 placed at 6 and 9 ms, with random body motion."""
+    return {
+        k: Placement(
+            0.003 * k,
+            BodyMotion(
+                rng.normal(size=3), 5 * rng.normal(size=3), 3 * rng.normal(size=3)
+            ),
+        )
+        for k in (2, 3)
+    }
+
+
 def test_offset_imu_factor_jacobians_match_numerical_differentiation():
     """Both IMU factor types, wrapped, against central differences of their own
     error (GTSAM's factors inside, so this checks the chain rule of the shift)."""
@@ -98,15 +111,7 @@ def test_offset_imu_factor_jacobians_match_numerical_differentiation():
         gtsam.CombinedImuFactor(X(2), V(2), X(3), V(3), B(2), B(3), pim_c),
         gtsam.ImuFactor(X(2), V(2), X(3), V(3), B(2), pim_i),
     ):
-        placements = {
-            k: Placement(
-                0.003 * k,
-                BodyMotion(
-                    rng.normal(size=3), 5 * rng.normal(size=3), 3 * rng.normal(size=3)
-                ),
-            )
-            for k in (2, 3)
-        }
+        placements = _random_placements(rng)
         f = offset_imu_factor(inner, placements)
         values = gtsam.Values()
         for k in (2, 3):
@@ -211,15 +216,7 @@ def test_offset_imu_factor_answers_each_point_afresh():
     bias = gtsam.imuBias.ConstantBias()
     pim = preintegrate(_params(), imu, 0.5, 0.8, bias, combined=True)
     inner = gtsam.CombinedImuFactor(X(2), V(2), X(3), V(3), B(2), B(3), pim)
-    placements = {
-        k: Placement(
-            0.003 * k,
-            BodyMotion(
-                rng.normal(size=3), 5 * rng.normal(size=3), 3 * rng.normal(size=3)
-            ),
-        )
-        for k in (2, 3)
-    }
+    placements = _random_placements(rng)
     base = gtsam.Values()
     for k in (2, 3):
         base.insert(X(k), gtsam.Pose3.Expmap(0.3 * rng.normal(size=6)))
