@@ -597,8 +597,21 @@ def run_frontend(
     pending = {
         i: pool.submit(_load, left, i, "cam0") for i in range(min(ahead, len(left)))
     }
-    skip, in_row, e2 = False, 0, np.empty((0, 2))
+    skip, in_row = False, 0
     stamps = np.asarray(left.timestamps, float)
+
+    def skip_next(i: int) -> bool:
+        """Whether frame i + 1 goes untracked, `in_row` frames up to i skipped."""
+        return (
+            in_row < conf.skip.max_in_row
+            and i + 2 < len(left)
+            and fe.can_skip_to(float(stamps[i + 1]), float(stamps[i + 2]))
+        )
+
+    def untracked(i: int, t: float, st: FrameStatus) -> FrameResult:
+        e2 = np.empty((0, 2))
+        return FrameResult(i, t, int(st), False, np.empty(0, np.int64), e2, e2)
+
     for i in tqdm(
         range(len(left)), desc="track", unit="frame", disable=None, leave=False
     ):
@@ -610,18 +623,9 @@ def run_frontend(
             loading.cancel()
             status[i] = int(FrameStatus.SKIPPED)
             in_row += 1
-            skip = (
-                in_row < conf.skip.max_in_row
-                and i + 2 < len(left)
-                and fe.can_skip_to(float(stamps[i + 1]), float(stamps[i + 2]))
-            )
+            skip = skip_next(i)
             if on_frame is not None:
-                on_frame(
-                    FrameResult(
-                        i, t, int(FrameStatus.SKIPPED), False, np.empty(0, np.int64),
-                        e2, e2,
-                    )
-                )  # fmt: skip
+                on_frame(untracked(i, t, FrameStatus.SKIPPED))
             continue
         in_row = 0
         image = loading.result()
@@ -635,9 +639,7 @@ def run_frontend(
                 )
             fe.reset()
             if on_frame is not None:
-                on_frame(
-                    FrameResult(i, t, int(st), False, np.empty(0, np.int64), e2, e2)
-                )
+                on_frame(untracked(i, t, st))
             continue
         assert image is not None
         if conf.photometric_sigma_px > 0:
@@ -673,11 +675,7 @@ def run_frontend(
                     i, t, int(st), bool(keyframe[i]), live.ids, live.xy, xy_right
                 )
             )
-        skip = (
-            conf.skip.max_in_row > 0
-            and i + 2 < len(left)
-            and fe.can_skip_to(float(stamps[i + 1]), float(stamps[i + 2]))
-        )
+        skip = skip_next(i)  # in_row is 0 here
     pool.shutdown()
     _fill_stats(
         stats, table, status, keyframe, fe, stereo_counts, time.perf_counter() - wall
