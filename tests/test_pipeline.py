@@ -152,7 +152,8 @@ def test_marginal_prior_holds_only_tracked_landmarks(
     else:  # the contrast: without it ended landmarks stay in the prior
         assert worst > 10
     a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
-    assert a.trans_stats["rmse"] < 0.009 * seq.ground_truth.path_length_m
+    # 0.096 % of path measured; a constant pose scores ~40 %
+    assert a.trans_stats["rmse"] < 0.003 * seq.ground_truth.path_length_m
 
 
 def test_window_holds_at_most_its_keyframes(sim_stereo_seq, monkeypatch):
@@ -184,7 +185,8 @@ def test_window_holds_at_most_its_keyframes(sim_stereo_seq, monkeypatch):
         res = run(conf, seq, noise)
         assert check(max(poses)), (cap, max(poses))
         a = ate(seq.ground_truth, res.trajectory, interpolate_reference=True)
-        assert a.trans_stats["rmse"] < 0.009 * seq.ground_truth.path_length_m
+        # 0.096 % of path measured both ways
+        assert a.trans_stats["rmse"] < 0.003 * seq.ground_truth.path_length_m
         assert not res.smoother.recoveries
 
 
