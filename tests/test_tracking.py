@@ -681,3 +681,40 @@ def test_fast_motion_tracks_every_frame(tmp_path):
     _, stats = run_frontend(FrontendConfig(), seq)
     skipped = stats.frame_status.get("skipped", 0)
     assert skipped <= 6, stats.frame_status
+
+
+def test_right_images_read_ahead_match_at_keyframes_and_survive_bad_files(
+    sim_stereo_seq, tmp_path, caplog
+):
+    """With stereo at keyframes only, right images are read ahead for the frames
+    likely to be keyframes: every keyframe still gets its matches, no other frame
+    does, and an unreadable right image at a keyframe costs that keyframe's matches
+    only (a warning, the left tracks unchanged)."""
+    from frontend.tracking.stereo import StereoConfig
+
+    conf = FrontendConfig(stereo=StereoConfig(keyframes_only=True))
+    seq = load_sequence(sim_stereo_seq)
+
+    def right_rows(tracks):
+        cam1 = tracks.cameras() == 1
+        return {int(f): int(n) for f, n in zip(*np.unique(
+            tracks.frame_idx[cam1], return_counts=True), strict=True)}  # fmt: skip
+
+    clean, _ = run_frontend(conf, seq)
+    keyframes = np.flatnonzero(clean.keyframe)
+    assert set(right_rows(clean)) == set(keyframes.tolist())
+    assert min(right_rows(clean).values()) > 50
+    bad = [int(k) for k in keyframes[[3, 6, 9]]]
+    paths = list(seq.images[1].paths)
+    for k in bad:
+        paths[k] = tmp_path / f"missing_{k}.png"
+    right = replace(seq.images[1], paths=tuple(paths))
+    broken = replace(seq, images=(seq.images[0], right))
+    with caplog.at_level(logging.WARNING):
+        tracks, stats = run_frontend(conf, broken)
+    assert set(right_rows(tracks)) == set(keyframes.tolist()) - set(bad)
+    assert stats.num_resets == 0
+    warned = [r.getMessage() for r in caplog.records if "cam1 frame" in r.getMessage()]
+    assert sorted(int(m.split()[2].rstrip(":")) for m in warned) == bad
+    left, left_clean = tracks.cameras() == 0, clean.cameras() == 0
+    np.testing.assert_array_equal(tracks.xy[left], clean.xy[left_clean])

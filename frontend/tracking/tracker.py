@@ -522,6 +522,10 @@ class _Frontend:
         self.since_kf = (t, parallax, fraction)
         return is_keyframe(self.conf.keyframes, t - t_kf, parallax, fraction)
 
+    def keyframe_likely(self, t: float) -> bool:
+        """Whether the frame at t, not yet tracked, will likely be a keyframe."""
+        return self.kf is None or self._keyframe_due(t)
+
     def _keyframe_due(self, t: float) -> bool:
         """Whether the frame at t would likely be a keyframe: by the time since the
         last one, or by the parallax and track survival since it, extrapolated
@@ -590,9 +594,12 @@ def run_frontend(
     stats = FrontendStats(num_frames=len(left))
     stereo_counts: list[int] = []
     wall, cpu = time.perf_counter(), time.process_time()
-    # PNG decoding (752x480: ~3 ms stored, ~6 ms deflated) runs ahead on the other
-    # core
+    # PNG decoding (752x480: ~1 ms stored, ~4.7 ms deflated) runs ahead on the other
+    # core; a right image is read when its frame starts if it will likely be a
+    # keyframe (the extrapolation that skips frames: 218 of 222 on euroc_s0, 4 read
+    # in vain), so that it is decoded while the left image is tracked
     pool = ThreadPoolExecutor(max_workers=1)
+    right_pool = ThreadPoolExecutor(max_workers=1) if rig is not None else None
     ahead = 4
     pending = {
         i: pool.submit(_load, left, i, "cam0") for i in range(min(ahead, len(left)))
@@ -644,6 +651,15 @@ def run_frontend(
         assert image is not None
         if conf.photometric_sigma_px > 0:
             image = normalize(image, conf.photometric_sigma_px)
+        right_loading = None
+        if (
+            right_pool is not None
+            and right_idx[i] >= 0
+            and (not conf.stereo.keyframes_only or fe.keyframe_likely(t))
+        ):
+            right_loading = right_pool.submit(
+                _load, seq.images[1], int(right_idx[i]), "cam1"
+            )
         live, keyframe[i], image = fe.step(i, t, image)
         xy_right = np.full((len(live), 2), np.nan)
         table.add(i, 0, live.ids, live.uv, live.xy)
@@ -653,7 +669,11 @@ def run_frontend(
             and (keyframe[i] or not conf.stereo.keyframes_only)
         ):
             fe._t = time.perf_counter()
-            right = _load(seq.images[1], int(right_idx[i]), "cam1")
+            right = (
+                _load(seq.images[1], int(right_idx[i]), "cam1")
+                if right_loading is None
+                else right_loading.result()
+            )
             if right is not None and image_status(conf, right) is FrameStatus.OK:
                 if conf.photometric_sigma_px > 0:
                     right = normalize(right, conf.photometric_sigma_px)
@@ -669,6 +689,8 @@ def run_frontend(
                 stereo_counts.append(int(m.ok.sum()))
                 xy_right[m.ok] = m.xy_right[m.ok]
             fe.tick("stereo")
+        elif right_loading is not None:
+            right_loading.cancel()  # read in vain (if it has started)
         if on_frame is not None:
             on_frame(
                 FrameResult(
@@ -677,6 +699,8 @@ def run_frontend(
             )
         skip = skip_next(i)  # in_row is 0 here
     pool.shutdown()
+    if right_pool is not None:
+        right_pool.shutdown()
     _fill_stats(
         stats, table, status, keyframe, fe, stereo_counts, time.perf_counter() - wall
     )
