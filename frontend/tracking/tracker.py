@@ -690,7 +690,7 @@ def run_frontend(
                 xy_right[m.ok] = m.xy_right[m.ok]
             fe.tick("stereo")
         elif right_loading is not None:
-            right_loading.cancel()  # read in vain (if it has started)
+            right_loading.cancel()  # not needed (read in vain if it had started)
         if on_frame is not None:
             on_frame(
                 FrameResult(
