@@ -375,6 +375,26 @@ def test_detection_tolerates_points_outside_the_image(rng):
     assert 0 < len(new) <= 20
 
 
+def test_detections_land_on_true_corners():
+    """On a checkerboard (junctions known: every 48 px from 24.5) each junction but
+    the one an existing feature holds gets exactly one detection, though more are
+    wanted: Shi-Tomasi's other maxima of a blurred X-junction (diagonally off it,
+    2.1 px measured, 4 px apart) fall to the minimum distance."""
+    from frontend.tracking.detect import DetectorConfig, detect
+
+    h, w, cell, first = 240, 336, 48, 24.5
+    y, x = np.mgrid[0:h, 0:w]
+    board = ((np.floor((x - 24.3) / cell) + np.floor((y - 24.3) / cell)) % 2) * 160
+    image = cv2.GaussianBlur((board + 40).astype(np.uint8), (5, 5), 1.0)
+    conf = DetectorConfig(max_features=96, grid_rows=4, grid_cols=6)
+    existing = np.array([[first + 2 * cell, first + 2 * cell]])
+    new = detect(conf, image, existing, 60)
+    junction = np.round((new - first) / cell) * cell + first
+    assert np.linalg.norm(new - junction, axis=1).max() < 3.0  # random: 1 % a point
+    assert len(np.unique(junction, axis=0)) == len(new) == 7 * 5 - 1
+    assert not np.any(np.all(junction == existing, axis=1))
+
+
 def _keyframe_rows(tracks: Tracks) -> Tracks:
     rows = tracks.keyframe[tracks.frame_idx]
     return Tracks(
