@@ -11,7 +11,7 @@ tracks survive.
 
     .venv/bin/python scripts/bench_backend.py SEQ [SEQ ...] \\
         [--variant before:vision.stereo_min_keyframes=1,smoother.extra_iterations=1] \\
-        [--variant after] [--profile]
+        [--variant after] [--profile [tottime|cumtime]]
 
 A variant is `name` (the defaults) or `name:key=value,key=value`; `frontend.*` keys
 make a frontend run of their own.
@@ -60,7 +60,7 @@ def frames_of(
     return frames, stats.ms_per_frame
 
 
-def replay(seq_dir: Path, name: str, sets: list[str], cache: Path, profile: bool):
+def replay(seq_dir: Path, name: str, sets: list[str], cache: Path, profile: str | None):
     seq = load_sequence(seq_dir)
     conf = resolve_timing(pipeline_config(None, sets), seq)
     frames, fe_ms = frames_of(seq, conf, sets, cache)
@@ -97,7 +97,7 @@ def replay(seq_dir: Path, name: str, sets: list[str], cache: Path, profile: bool
         flush=True,
     )
     if prof is not None:
-        pstats.Stats(prof).sort_stats("tottime").print_stats(15)
+        pstats.Stats(prof).sort_stats(profile).print_stats(25)
 
 
 def main() -> None:
@@ -107,7 +107,13 @@ def main() -> None:
     parser.add_argument("sequences", type=Path, nargs="+")
     parser.add_argument("--variant", action="append", default=[])
     parser.add_argument("--cache", type=Path, default=Path("out/bench_backend"))
-    parser.add_argument("--profile", action="store_true", help="cProfile each replay")
+    parser.add_argument(
+        "--profile",
+        nargs="?",
+        const="tottime",
+        choices=["tottime", "cumtime"],
+        help="cProfile each replay; print its top 25 by this (default tottime)",
+    )
     args = parser.parse_args()
     variants = [parse_variant(v) for v in (args.variant or ["default"])]
     print(
