@@ -64,9 +64,7 @@ def _alive(pid: int) -> bool:
     process that asked for it, as its parent)."""
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # someone else's process took the number
+    except (ProcessLookupError, PermissionError):  # gone, or its number reused
         return False
     return True
 

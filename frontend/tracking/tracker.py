@@ -615,6 +615,9 @@ def run_frontend(
             and fe.can_skip_to(float(stamps[i + 1]), float(stamps[i + 2]))
         )
 
+    def read_right(i: int) -> np.ndarray | None:
+        return _load(seq.images[1], int(right_idx[i]), "cam1")
+
     def untracked(i: int, t: float, st: FrameStatus) -> FrameResult:
         e2 = np.empty((0, 2))
         return FrameResult(i, t, int(st), False, np.empty(0, np.int64), e2, e2)
@@ -657,9 +660,7 @@ def run_frontend(
             and right_idx[i] >= 0
             and (not conf.stereo.keyframes_only or fe.keyframe_likely(t))
         ):
-            right_loading = right_pool.submit(
-                _load, seq.images[1], int(right_idx[i]), "cam1"
-            )
+            right_loading = right_pool.submit(read_right, i)
         live, keyframe[i], image = fe.step(i, t, image)
         xy_right = np.full((len(live), 2), np.nan)
         table.add(i, 0, live.ids, live.uv, live.xy)
@@ -669,11 +670,7 @@ def run_frontend(
             and (keyframe[i] or not conf.stereo.keyframes_only)
         ):
             fe._t = time.perf_counter()
-            right = (
-                _load(seq.images[1], int(right_idx[i]), "cam1")
-                if right_loading is None
-                else right_loading.result()
-            )
+            right = read_right(i) if right_loading is None else right_loading.result()
             if right is not None and image_status(conf, right) is FrameStatus.OK:
                 if conf.photometric_sigma_px > 0:
                     right = normalize(right, conf.photometric_sigma_px)
