@@ -18,7 +18,15 @@ from .conftest import run_cli, shared
 STATS = ("rmse", "mean", "median", "std", "min", "max", "sse")
 
 
-def evo_ape(ref_path, est_path, kind, correct_scale, align=True, max_diff=0.01):
+def evo_ape(
+    ref_path,
+    est_path,
+    kind,
+    correct_scale,
+    align=True,
+    max_diff=0.01,
+    relation=metrics.PoseRelation.translation_part,
+):
     """What evo_ape computes, through evo's own API."""
     if kind == "kitti":
         ref, est = (
@@ -39,7 +47,7 @@ def evo_ape(ref_path, est_path, kind, correct_scale, align=True, max_diff=0.01):
     est = copy.deepcopy(est)
     if align:
         est.align(ref, correct_scale=correct_scale)
-    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape = metrics.APE(relation)
     ape.process_data((ref, est))
     return ape.get_all_statistics()
 
@@ -104,6 +112,19 @@ def test_ate_equals_evo(ref_name, est_name, kind, align):
         assert ours.trans_stats[key] == pytest.approx(
             theirs[key], rel=1e-6, abs=1e-9
         ), key
+    # the rotation errors are ours (stacked), evo's statistics: against evo's loop
+    theirs = evo_ape(
+        root / ref_name,
+        root / est_name,
+        kind,
+        align is Alignment.SIM3,
+        align is not Alignment.NONE,
+        relation=metrics.PoseRelation.rotation_angle_deg,
+    )
+    assert theirs["max"] > 0.5  # degrees: real rotation errors, not a trivial case
+    for key in STATS:
+        expected = pytest.approx(theirs[key], rel=1e-9, abs=1e-12)
+        assert ours.rot_stats[key] == expected, key
 
 
 @pytest.mark.parametrize(
@@ -211,3 +232,21 @@ def test_eval_cli(tmp_path):
     )
     bad = run_cli("eval", str(root / "KITTI_00_gt.txt"), str(tmp_path / "none.txt"))
     assert bad.returncode == 2 and "none.txt" in bad.stderr
+
+
+def test_landmarks_ply_reads_back_in_open3d_bit_for_bit(tmp_path):
+    """Our PLY writer (no open3d import in `run`) against open3d's reader: the same
+    doubles, an empty cloud as zero points, no temporary file left."""
+    import open3d as o3d
+
+    from backend.evaluation.run_io import write_ply
+
+    pts = np.random.default_rng(3).normal(scale=5.0, size=(737, 3))
+    pts[0] = [1e-300, -0.0, 1e12]  # extremes survive as doubles
+    write_ply(tmp_path / "landmarks.ply", pts)
+    got = np.asarray(o3d.io.read_point_cloud(tmp_path / "landmarks.ply").points)
+    assert got.shape == pts.shape and np.array_equal(got, pts)
+    write_ply(tmp_path / "empty.ply", np.empty((0, 3)))
+    assert len(o3d.io.read_point_cloud(tmp_path / "empty.ply").points) == 0
+    assert b"\nelement vertex 0\n" in (tmp_path / "empty.ply").read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.ply", "landmarks.ply"]

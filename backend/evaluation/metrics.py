@@ -15,7 +15,7 @@ from evo.core.trajectory import PosePath3D, PoseTrajectory3D
 
 from frontend.config import StrEnum
 from frontend.errors import InputError
-from frontend.geometry import quat_wxyz_from_matrix
+from frontend.geometry import log_so3, quat_wxyz_from_matrix
 from frontend.types import Trajectory
 
 
@@ -174,12 +174,12 @@ def ate(
         T = _posyaw_align(r, e)
     trans = metrics.APE(metrics.PoseRelation.translation_part)
     trans.process_data((r, e))
-    rot = metrics.APE(metrics.PoseRelation.rotation_angle_deg)
-    rot.process_data((r, e))
-    rot_stats = {  # a position-only reference has no rotations to compare
-        k: float("nan") if position_only else float(v)
-        for k, v in rot.get_all_statistics().items()
-    }
+    if position_only:  # a position-only reference has no rotations to compare
+        rot_stats = dict.fromkeys(trans.get_all_statistics(), float("nan"))
+    else:
+        rot = metrics.APE(metrics.PoseRelation.rotation_angle_deg)
+        rot.error = rotation_errors_deg(r, e)  # evo's statistics of these errors
+        rot_stats = {k: float(v) for k, v in rot.get_all_statistics().items()}
     return AteResult(
         alignment.value,
         r.num_poses,
@@ -192,6 +192,16 @@ def ate(
         r,
         T,
     )
+
+
+def rotation_errors_deg(ref: PosePath3D, est: PosePath3D) -> np.ndarray:
+    """(N,) angles of est^-1 ref's rotations, degrees: what evo's APE computes for
+    `rotation_angle_deg`, on the stacked poses (evo's loop over poses cost ~0.4 ms a
+    pose, 1.5 s of a 30 s run's metrics)."""
+    R_ref = np.asarray(ref.poses_se3)[:, :3, :3]
+    R_est = np.asarray(est.poses_se3)[:, :3, :3]
+    rel = np.swapaxes(R_est, 1, 2) @ R_ref
+    return np.degrees(np.linalg.norm(log_so3(rel), axis=-1))
 
 
 def _point_trajectory(traj: Trajectory, point_in_body: np.ndarray) -> Trajectory:

@@ -12,7 +12,12 @@ from typing import Any
 import numpy as np
 
 from frontend.config import dump_yaml
-from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic
+from frontend.datasets.atomic import (
+    atomic_dir,
+    json_text,
+    write_bytes_atomic,
+    write_text_atomic,
+)
 from frontend.datasets.euroc_write import write_camera_yaml
 from frontend.datasets.tum import format_tum
 from frontend.geometry import quat_wxyz_from_matrix
@@ -118,30 +123,21 @@ def segment_metrics(result: RunResult) -> dict[str, Any]:
 
 
 def write_ply(path: Path, points: np.ndarray) -> None:
-    """Points (N, 3) as PLY (open3d; it refuses empty clouds, which get a bare
-    header)."""
-    if len(points) == 0:
-        header = "".join(
-            f"{line}\n"
-            for line in (
-                "ply",
-                "format ascii 1.0",
-                "element vertex 0",
-                *(f"property double {c}" for c in "xyz"),
-                "end_header",
-            )
+    """Points (N, 3) as binary little-endian PLY with double x, y, z (the layout
+    open3d writes; written here, because importing open3d cost 0.8 s of every run),
+    atomically."""
+    pts = np.ascontiguousarray(np.asarray(points, float).reshape(-1, 3), "<f8")
+    header = "".join(
+        f"{line}\n"
+        for line in (
+            "ply",
+            "format binary_little_endian 1.0",
+            f"element vertex {len(pts)}",
+            *(f"property double {c}" for c in "xyz"),
+            "end_header",
         )
-        write_text_atomic(path, header)
-        return
-    import open3d as o3d
-
-    cloud = o3d.geometry.PointCloud(
-        o3d.utility.Vector3dVector(points.astype(np.float64))
     )
-    tmp = path.with_name(path.name + ".tmp.ply")
-    if not o3d.io.write_point_cloud(tmp, cloud):
-        raise OSError(f"{path}: could not write point cloud")
-    tmp.replace(path)
+    write_bytes_atomic(path, header.encode("ascii") + pts.tobytes())
 
 
 def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
