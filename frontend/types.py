@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import zipfile
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
@@ -331,6 +332,16 @@ class FrameStatus(int, Enum):
     SKIPPED = 4  # not tracked: slow motion (the frontend's `skip`)
 
 
+def npz_writer(path: Path) -> zipfile.ZipFile:
+    """A zip file for `tracks.npz`'s arrays (np.load reads it), deflated at zlib's
+    fastest level: np.savez_compressed's default level took 0.24 s for a 30 s tablet
+    table at the end of every run, level 1 takes 0.09 s for 4 % more bytes
+    (docs/results.md, "Speed, session 16")."""
+    return zipfile.ZipFile(
+        path, "w", zipfile.ZIP_DEFLATED, allowZip64=True, compresslevel=1
+    )
+
+
 @dataclass(frozen=True)
 class Tracks:
     """Flat table of feature observations (one row per track, frame and camera).
@@ -375,13 +386,16 @@ class Tracks:
         return self.camera if self.camera is not None else np.zeros(len(self), np.int64)
 
     def save(self, path: Path) -> None:
-        """Write `tracks.npz` atomically."""
+        """Write `tracks.npz` atomically (np.load reads it)."""
         import os
 
-        arrays = {k: v for k, v in self.__dict__.items() if v is not None}
         path = Path(path)
         tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez_compressed(tmp, **arrays)
+        with npz_writer(tmp) as zf:
+            for name, array in self.__dict__.items():
+                if array is not None:
+                    with zf.open(f"{name}.npy", "w", force_zip64=True) as out:
+                        np.lib.format.write_array(out, np.asanyarray(array))
         os.replace(tmp, path)
 
     @classmethod

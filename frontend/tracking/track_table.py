@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import os
 import shutil
-import zipfile
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from ..types import Tracks
+from ..types import Tracks, npz_writer
 
 # row fields of `Tracks`, in file order: (dtype, per-row shape)
 ROW_FIELDS: dict[str, tuple[type, tuple[int, ...]]] = {
@@ -104,7 +103,7 @@ class TrackTableBuilder:
         path = Path(path)
         tmp = path.with_name(path.name + ".tmp.npz")
         fmt = np.lib.format
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+        with npz_writer(tmp) as zf:
             arrays = self._frame_arrays(frame_timestamps, keyframe, frame_status)
             for name, array in arrays.items():
                 with zf.open(f"{name}.npy", "w", force_zip64=True) as out:
