@@ -101,26 +101,24 @@ def test_ate_equals_evo(ref_name, est_name, kind, align):
     ours = ate(
         load_trajectory(root / ref_name), load_trajectory(root / est_name), align
     )
-    theirs = evo_ape(
-        root / ref_name,
-        root / est_name,
-        kind,
-        align is Alignment.SIM3,
-        align is not Alignment.NONE,
-    )
+
+    def evo(relation):
+        return evo_ape(
+            root / ref_name,
+            root / est_name,
+            kind,
+            align is Alignment.SIM3,
+            align is not Alignment.NONE,
+            relation=relation,
+        )
+
+    theirs = evo(metrics.PoseRelation.translation_part)
     for key in STATS:
         assert ours.trans_stats[key] == pytest.approx(
             theirs[key], rel=1e-6, abs=1e-9
         ), key
     # the rotation errors are ours (stacked), evo's statistics: against evo's loop
-    theirs = evo_ape(
-        root / ref_name,
-        root / est_name,
-        kind,
-        align is Alignment.SIM3,
-        align is not Alignment.NONE,
-        relation=metrics.PoseRelation.rotation_angle_deg,
-    )
+    theirs = evo(metrics.PoseRelation.rotation_angle_deg)
     assert theirs["max"] > 0.5  # degrees: real rotation errors, not a trivial case
     for key in STATS:
         expected = pytest.approx(theirs[key], rel=1e-9, abs=1e-12)
