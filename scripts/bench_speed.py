@@ -5,9 +5,10 @@ process tree, one run at a time, and prints one Markdown row per run: real-time
 factor, frontend ms per frame (in its own process, beside the smoother), the
 smoother's keyframe update p50/p95, the CPU seconds of both processes per second
 of data (2 / it bounds the real-time factor on two cores), ATE (cm and % of path),
-track length, and the machine's state: the 1-minute load average before the run
-and a CPU reference (a 10^6-step Python loop, ms; compare it across tables before
-comparing speeds).
+keyframes, the seconds the command spent outside the pipeline (start-up, loading,
+writing the run folder), and the machine's state: the 1-minute load average before
+the run and a CPU reference (a 10^6-step Python loop, ms; compare it across tables
+before comparing speeds).
 
     .venv/bin/python scripts/bench_speed.py SEQ [SEQ ...] \\
         [--variant base] [--variant fast:smoother.extra_iterations=0] \\
@@ -48,15 +49,19 @@ def parse_variant(text: str) -> tuple[str, list[str]]:
 
 
 def run_once(seq: Path, out: Path, sets: list[str]) -> dict:
+    """The run's metrics.json, with the whole command's wall time beside it
+    (`command_s`: start-up, loading and writing the run folder included)."""
     cmd = [sys.executable, "-m", "backend.cli", "run", str(seq), "--out", str(out)]
     cmd += ["--overwrite"]
     for s in sets:
         cmd += ["--set", s]
+    start = time.perf_counter()
     done = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    wall = time.perf_counter() - start
     if done.returncode != 0:
         tail = done.stderr.decode(errors="replace").strip().splitlines()[-1:]
         raise SystemExit(f"run failed ({done.returncode}): {' '.join(cmd)}: {tail}")
-    return json.loads((out / "metrics.json").read_text())
+    return {**json.loads((out / "metrics.json").read_text()), "command_s": wall}
 
 
 def main() -> None:
@@ -71,10 +76,10 @@ def main() -> None:
     variants = [parse_variant(v) for v in (args.variant or ["default"])]
     print(
         "| sequence | variant | RTF | frontend ms/frame | update p50 / p95 ms |"
-        " CPU s per s of data | ATE cm | % path | keyframes | load 1 min |"
-        " CPU ref ms |"
+        " CPU s per s of data | ATE cm | % path | keyframes | outside s |"
+        " load 1 min | CPU ref ms |"
     )
-    print("| --- " * 11 + "|")
+    print("| --- " * 12 + "|")
     for seq in args.sequences:
         runs: dict[str, list[tuple[dict, float, float]]] = {n: [] for n, _ in variants}
         for r in range(args.repeat):  # variants interleaved: drift hits all alike
@@ -94,7 +99,8 @@ def main() -> None:
                 f" {t['update_ms_p50']:.0f} / {t['update_ms_p95']:.0f} |"
                 f" {t['cpu_per_sequence_s']:.2f} |"
                 f" {100 * a['rmse_m']:.2f} | {a['rmse_percent_of_path']:.3f} |"
-                f" {m['num_keyframes']} | {load:.2f} |"
+                f" {m['num_keyframes']} | {m['command_s'] - t['total_s']:.1f} |"
+                f" {load:.2f} |"
                 f" {statistics.median(x[2] for x in done):.0f} |",
                 flush=True,
             )
