@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import zipfile
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
@@ -332,14 +335,31 @@ class FrameStatus(int, Enum):
     SKIPPED = 4  # not tracked: slow motion (the frontend's `skip`)
 
 
-def npz_writer(path: Path) -> zipfile.ZipFile:
-    """A zip file for `tracks.npz`'s arrays (np.load reads it), deflated at zlib's
-    fastest level: np.savez_compressed's default level took 0.24 s for a 30 s tablet
-    table at the end of every run, level 1 takes 0.09 s for 4 % more bytes
-    (docs/results.md, "Speed, session 16")."""
-    return zipfile.ZipFile(
-        path, "w", zipfile.ZIP_DEFLATED, allowZip64=True, compresslevel=1
-    )
+@contextlib.contextmanager
+def npz_file(path: Path) -> Iterator[zipfile.ZipFile]:
+    """A `.npz` written atomically (np.load reads it): entries go to a temporary file
+    next to `path`, renamed over it when the block ends, removed if it fails. Deflated
+    at zlib's fastest level: np.savez_compressed's default level took 0.24 s for a
+    30 s tablet track table at the end of every run, level 1 takes 0.08 s for 4 % more
+    bytes (docs/results.md, "Speed, session 16")."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    try:
+        with zipfile.ZipFile(
+            tmp, "w", zipfile.ZIP_DEFLATED, allowZip64=True, compresslevel=1
+        ) as zf:
+            yield zf
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def npz_array(zf: zipfile.ZipFile, name: str, array: np.ndarray) -> None:
+    """One array of an `npz_file`, as np.savez writes it."""
+    with zf.open(f"{name}.npy", "w", force_zip64=True) as out:
+        np.lib.format.write_array(out, np.asanyarray(array), allow_pickle=False)
 
 
 @dataclass(frozen=True)
@@ -387,16 +407,10 @@ class Tracks:
 
     def save(self, path: Path) -> None:
         """Write `tracks.npz` atomically (np.load reads it)."""
-        import os
-
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp.npz")
-        with npz_writer(tmp) as zf:
+        with npz_file(path) as zf:
             for name, array in self.__dict__.items():
                 if array is not None:
-                    with zf.open(f"{name}.npy", "w", force_zip64=True) as out:
-                        np.lib.format.write_array(out, np.asanyarray(array))
-        os.replace(tmp, path)
+                    npz_array(zf, name, array)
 
     @classmethod
     def load(cls, path: Path) -> Tracks:

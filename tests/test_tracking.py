@@ -300,6 +300,23 @@ def test_tracks_file_round_trip(tmp_path, frontend_run):
         np.testing.assert_array_equal(getattr(back, name), getattr(tracks, name))
 
 
+def test_tracks_file_failed_write_keeps_the_old_file_and_no_temporary(tmp_path):
+    """A write that fails half way (an object array np.load could not read back)
+    leaves the previous tracks.npz as it was and no temporary file."""
+    from frontend.types import npz_array, npz_file
+
+    path = tmp_path / "tracks.npz"
+    with npz_file(path) as zf:
+        npz_array(zf, "frame_idx", np.arange(3))
+    before = path.read_bytes()
+    with pytest.raises(ValueError), npz_file(path) as zf:
+        npz_array(zf, "frame_idx", np.arange(5))
+        npz_array(zf, "uv", np.array([object()]))
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["tracks.npz"]
+    assert np.load(path)["frame_idx"].tolist() == [0, 1, 2]
+
+
 def test_bad_images_are_counted_and_survived(sim_stereo_seq, tmp_path, caplog):
     root = tmp_path / "seq"
     shutil.copytree(sim_stereo_seq, root)

@@ -197,7 +197,9 @@ def ate(
 def rotation_errors_deg(ref: PosePath3D, est: PosePath3D) -> np.ndarray:
     """(N,) angles of est^-1 ref's rotations, degrees: what evo's APE computes for
     `rotation_angle_deg`, on the stacked poses (evo's loop over poses cost ~0.4 ms a
-    pose, 1.5 s of a 30 s run's metrics)."""
+    pose, 1.5 s of a 30 s run's metrics). Unlike evo, a rotation more than 1e-6 off
+    orthonormal is not refused: scipy takes its nearest rotation (`Trajectory` allows
+    1e-5, where evo raised)."""
     R_ref = np.asarray(ref.poses_se3)[:, :3, :3]
     R_est = np.asarray(est.poses_se3)[:, :3, :3]
     rel = np.swapaxes(R_est, 1, 2) @ R_ref

@@ -126,7 +126,11 @@ def write_ply(path: Path, points: np.ndarray) -> None:
     """Points (N, 3) as binary little-endian PLY with double x, y, z (the layout
     open3d writes; written here, because importing open3d cost 0.8 s of every run),
     atomically."""
-    pts = np.ascontiguousarray(np.asarray(points, float).reshape(-1, 3), "<f8")
+    pts = np.ascontiguousarray(points, "<f8")
+    if pts.size == 0:
+        pts = pts.reshape(0, 3)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"{path}: points must be (N, 3), got {pts.shape}")
     header = "".join(
         f"{line}\n"
         for line in (

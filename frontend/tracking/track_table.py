@@ -7,14 +7,13 @@ A long sequence's table grows with its length (~56 bytes per observation: 36 MB 
 
 from __future__ import annotations
 
-import os
 import shutil
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from ..types import Tracks, npz_writer
+from ..types import Tracks, npz_array, npz_file
 
 # row fields of `Tracks`, in file order: (dtype, per-row shape)
 ROW_FIELDS: dict[str, tuple[type, tuple[int, ...]]] = {
@@ -100,14 +99,11 @@ class TrackTableBuilder:
             return
         for f in self._files.values():
             f.close()
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp.npz")
         fmt = np.lib.format
-        with npz_writer(tmp) as zf:
+        with npz_file(path) as zf:
             arrays = self._frame_arrays(frame_timestamps, keyframe, frame_status)
             for name, array in arrays.items():
-                with zf.open(f"{name}.npy", "w", force_zip64=True) as out:
-                    fmt.write_array(out, array)
+                npz_array(zf, name, array)
             for name, (dtype, shape) in ROW_FIELDS.items():
                 header = {
                     "descr": fmt.dtype_to_descr(np.dtype(dtype)),
@@ -118,5 +114,4 @@ class TrackTableBuilder:
                     fmt.write_array_header_1_0(out, header)
                     with open(self.spill_dir / f"{name}.raw", "rb") as raw:
                         shutil.copyfileobj(raw, out, 1 << 20)
-        os.replace(tmp, path)
         shutil.rmtree(self.spill_dir, ignore_errors=True)
