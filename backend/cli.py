@@ -14,15 +14,21 @@ import threading
 from typing import Any
 
 from frontend import __version__
-from frontend.datasets.atomic import release_all
 from frontend.errors import InputError
-
-from . import commands
 
 logger = logging.getLogger("mobivio")
 
+FORKS_FRONTEND = ("run", "compare", "experiment")
+"""Commands whose first work is a VIO run: the frontend's fork server is started
+before the command modules are even imported, so that its own imports (OpenCV,
+scipy, the frontend; ~0.5 s) run beside this process's instead of ahead of the
+first frame (which came 0.49-0.57 s into a run when the server started from the
+command; docs/results.md, "Speed, session 16")."""
+
 
 def build_parser() -> argparse.ArgumentParser:
+    from . import commands
+
     parser = argparse.ArgumentParser(prog="mobivio", description=__doc__)
     parser.add_argument("--version", action="version", version=f"mobivio {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -44,6 +50,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    words = [a for a in (sys.argv[1:] if argv is None else argv) if a[:1] != "-"]
+    if words[:1] and words[0] in FORKS_FRONTEND:
+        from frontend.process import warm_up
+
+        warm_up()
     args = build_parser().parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
@@ -69,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: interrupted", file=sys.stderr)
         return 130
     finally:
+        from frontend.datasets.atomic import release_all
+
         release_all()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
