@@ -7,6 +7,7 @@ Each subcommand prints one line and exits with code 2 on bad input.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import signal
 import sys
@@ -54,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     if words[:1] and words[0] in FORKS_FRONTEND:
         from frontend.process import warm_up
 
-        warm_up()
+        with contextlib.suppress(OSError):  # the command's own warm_up reports it
+            warm_up()
     args = build_parser().parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
