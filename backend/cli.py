@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     if words[:1] and words[0] in FORKS_FRONTEND:
         from frontend.process import warm_up
 
-        with contextlib.suppress(OSError):  # the command's own warm_up reports it
+        with contextlib.suppress(OSError):  # the frontend's own start reports it
             warm_up()
     args = build_parser().parse_args(argv)
     logging.basicConfig(
