@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import os
-import zipfile
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
@@ -13,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .files import npz_array, npz_file
 from .noise import ImuNoiseModel
 
 
@@ -333,33 +330,6 @@ class FrameStatus(int, Enum):
     BLANK = 2  # (nearly) uniform image: lens cap, dark
     SATURATED = 3  # mostly white
     SKIPPED = 4  # not tracked: slow motion (the frontend's `skip`)
-
-
-@contextlib.contextmanager
-def npz_file(path: Path) -> Iterator[zipfile.ZipFile]:
-    """A `.npz` written atomically (np.load reads it): entries go to a temporary file
-    next to `path`, renamed over it when the block ends, removed if it fails. Deflated
-    at zlib's fastest level: np.savez_compressed's default level took 0.24 s for a
-    30 s tablet track table at the end of every run, level 1 takes 0.08 s for 4 % more
-    bytes (docs/results.md, "Speed, session 16")."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    try:
-        with zipfile.ZipFile(
-            tmp, "w", zipfile.ZIP_DEFLATED, allowZip64=True, compresslevel=1
-        ) as zf:
-            yield zf
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-
-
-def npz_array(zf: zipfile.ZipFile, name: str, array: np.ndarray) -> None:
-    """One array of an `npz_file`, as np.savez writes it."""
-    with zf.open(f"{name}.npy", "w", force_zip64=True) as out:
-        np.lib.format.write_array(out, np.asanyarray(array), allow_pickle=False)
 
 
 @dataclass(frozen=True)

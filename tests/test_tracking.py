@@ -303,7 +303,7 @@ def test_tracks_file_round_trip(tmp_path, frontend_run):
 def test_tracks_file_failed_write_keeps_the_old_file_and_no_temporary(tmp_path):
     """A write that fails half way (an object array np.load could not read back)
     leaves the previous tracks.npz as it was and no temporary file."""
-    from frontend.types import npz_array, npz_file
+    from frontend.files import npz_array, npz_file
 
     path = tmp_path / "tracks.npz"
     with npz_file(path) as zf:

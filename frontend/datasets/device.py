@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +10,7 @@ import yaml
 from ..errors import InputError, MissingInputError
 from ..noise import ImuNoiseModel, sigma_from_density
 from ..safe_yaml import read_yaml_file
+from .atomic import write_text_atomic
 
 _SENSOR_KEYS = {
     "sigma_per_sample",
@@ -173,9 +173,6 @@ def device_to_dict(noise: ImuNoiseModel) -> dict:
 
 def save_device(path: Path, noise: ImuNoiseModel, header: str = "") -> None:
     """Write a device file atomically."""
-    path = Path(path)
     text = "".join(f"# {line}\n" for line in header.splitlines())
     text += yaml.safe_dump(device_to_dict(noise), sort_keys=False)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    write_text_atomic(path, text)

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
 
 from ..geometry import make_pose, quat_wxyz_from_matrix
 from ..types import Trajectory
+from .atomic import write_text_atomic
 from .csvio import check_increasing, read_numeric_csv, rotations_from_rows
 
 logger = logging.getLogger(__name__)
@@ -49,7 +49,4 @@ def format_tum(traj: Trajectory) -> str:
 
 def write_tum(path: Path, traj: Trajectory) -> None:
     """Write `traj` atomically (temporary file, then rename)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(format_tum(traj), encoding="utf-8")
-    os.replace(tmp, path)
+    write_text_atomic(path, format_tum(traj))

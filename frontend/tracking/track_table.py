@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..types import Tracks, npz_array, npz_file
+from ..files import npz_array, npz_file
+from ..types import Tracks
 
 # row fields of `Tracks`, in file order: (dtype, per-row shape)
 ROW_FIELDS: dict[str, tuple[type, tuple[int, ...]]] = {
