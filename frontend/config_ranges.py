@@ -240,7 +240,33 @@ RANGES: dict[str, Range] = {
     "AutoExposureConfig.offset_amplitude": nonneg(255),
     "HandheldConfig.sample_rate_hz": pos(10_000),
     "HandheldConfig.translation_delay_s": nonneg(3600),
+    # mobivio imu consistency (backend/evaluation/consistency.py)
+    "ConsistencyConfig.windows_s": pos(DAY_S),
+    "ConsistencyConfig.spacing_s": pos(DAY_S),
+    "ConsistencyConfig.flight_speed_m_s": nonneg(1000),
+    "ConsistencyConfig.margin_s": nonneg(DAY_S),
+    "ConsistencyConfig.substeps": between(1, 1000),
+    "ConsistencyConfig.short_window_s": pos(DAY_S),
+    "ConsistencyConfig.gt_position_sigma_m": nonneg(1000),
+    "ConsistencyConfig.gt_velocity_sigma_m_s": nonneg(1000),
+    "ConsistencyConfig.gt_attitude_sigma_rad": nonneg(10),
+    "ConsistencyConfig.gt_gyro_bias_sigma_rad_s": nonneg(10),
+    "ConsistencyConfig.gt_accel_bias_sigma_m_s2": nonneg(100),
 }
+
+LENGTHS: dict[str, tuple[int, ...]] = {
+    "CameraSimConfig.intrinsics": (4,),
+    "SceneConfig.room_size_m": (3,),
+    "HandheldConfig.center_m": (3,),
+    "HandheldConfig.amplitude_m": (3,),
+    "HandheldConfig.target_amplitude_m": (3,),
+    "HandheldConfig.frequency_range_hz": (2,),
+    "ConsistencyConfig.windows_s": tuple(range(1, 65)),
+}
+"""Allowed numbers of items of tuple fields (`ClassName.field`)."""
+
+INCREASING = {"HandheldConfig.frequency_range_hz"}
+"""Tuple fields whose items must not decrease (a (low, high) range)."""
 
 ORDERED: tuple[tuple[str, str, str], ...] = (
     ("KeyframeConfig", "min_interval_s", "max_interval_s"),
@@ -252,7 +278,17 @@ ORDERED: tuple[tuple[str, str, str], ...] = (
 
 
 def check_value(cls_name: str, name: str, value: Any, where: str) -> None:
-    """InputError if a numeric `value` is not finite or outside its range."""
+    """InputError if a numeric `value` is not finite or outside its range, or a tuple
+    has the wrong number of items or (a range) decreases."""
+    key = f"{cls_name}.{name}"
+    if isinstance(value, tuple) and key in LENGTHS and len(value) not in LENGTHS[key]:
+        n = LENGTHS[key]
+        want = f"{n[0]}" if len(n) == 1 else f"{n[0]} to {n[-1]}"
+        raise InputError(f"{where}: {len(value)} values given; it takes {want}")
+    if isinstance(value, tuple) and key in INCREASING and list(value) != sorted(value):
+        raise InputError(
+            f"{where}: {list(value)} decreases; give the range from low to high"
+        )
     items = value if isinstance(value, tuple) else (value,)
     for x in items:
         if isinstance(x, bool) or not isinstance(x, (int, float)):

@@ -179,6 +179,17 @@ def _remove_device(seq: Path) -> None:
     (seq / "device.yaml").unlink()
 
 
+def _cam_edit(old: str, new: str) -> Callable[[Path], None]:
+    """Replace `old` by `new` in cam0/sensor.yaml (which must hold `old`)."""
+
+    def mutate(q: Path) -> None:
+        text = (q / CAM).read_text()
+        assert old in text, old
+        (q / CAM).write_text(text.replace(old, new))
+
+    return mutate
+
+
 CASES: list[Case] = [
     # --- sequence folders, checked at load (`info` loads like `run` does)
     Case("missing-folder", lambda s, d: ["info", str(d / "nope")], "not found"),
@@ -616,7 +627,141 @@ CASES: list[Case] = [
         "0",
     ),
     experiment("exp-not-mapping", "- 1\n", "mapping"),
+    # --- outputs that are, or hold, the input (--overwrite would delete it)
+    Case("out-is-input", lambda s, d: _onto_input(s, d, "run", "seq"), "is the input"),
+    Case("out-holds-input", lambda s, d: _onto_input(s, d, "run", "."), "holds the"),
+    Case("track-onto-input", lambda s, d: _onto_input(s, d, "track", "seq"), "is the"),
+    Case(
+        "out-unwritable",
+        lambda s, d: ["run", str(s), "--out", "/proc/mobivio-out"],
+        "cannot write there",
+    ),
+    Case(
+        "export-noise-unwritable",
+        lambda s, d: [
+            "export-noise",
+            "asus_tf201",
+            "/proc/x.yaml",
+            "--format",
+            "kalibr",
+        ],
+        "cannot write there",
+    ),  # fmt: skip
+    Case(
+        "eval-json-onto-input",
+        lambda s, d: [
+            "eval",
+            str(s / GT),
+            str(tum_of(s, d / "e.txt")),
+            "--json",
+            str(d / "e.txt"),
+        ],
+        "would replace a file of the input",
+    ),  # fmt: skip
+    Case(
+        "eval-json-in-run-folder",
+        lambda s, d: _json_into(s, d),
+        "would replace a file of the input",
+    ),
+    Case(
+        "eval-json-folder",
+        lambda s, d: [
+            "eval",
+            str(s / GT),
+            str(tum_of(s, d / "e.txt")),
+            "--json",
+            str(d),
+        ],
+        "is a folder",
+    ),  # fmt: skip
+    Case(
+        "compare-set-with-run-dirs",
+        lambda s, d: ["compare", str(d), str(d), "--set", "smoother.lag_s=5"],
+        "only used when compare runs",
+    ),
+    # --- simulator lists of the wrong length or order
+    sim_set("sim-intrinsics-short", "takes 4", "--set", "camera.intrinsics=[500,500]"),
+    sim_set("sim-center-short", "takes 3", "--set", "motion.handheld.center_m=[0,0]"),
+    sim_set(
+        "sim-frequencies-reversed",
+        "decreases",
+        "--set",
+        "motion.handheld.frequency_range_hz=[0.5,0.1]",
+    ),
+    # --- imu consistency numbers
+    Case(
+        "consistency-windows-nan",
+        lambda s, d: [
+            "imu",
+            "consistency",
+            str(s),
+            "--windows",
+            "nan",
+            "--out",
+            str(d / "out"),
+        ],
+        "finite and > 0",
+    ),  # fmt: skip
+    Case(
+        "consistency-spacing-0",
+        lambda s, d: [
+            "imu",
+            "consistency",
+            str(s),
+            "--set",
+            "consistency.spacing_s=0",
+            "--out",
+            str(d / "out"),
+        ],
+        "spacing_s",
+    ),  # fmt: skip
+    Case(
+        "consistency-gt-sigma-negative",
+        lambda s, d: [
+            "imu",
+            "consistency",
+            str(s),
+            "--set",
+            "consistency.gt_position_sigma_m=-1",
+            "--out",
+            str(d / "out"),
+        ],
+        "gt_position_sigma_m",
+    ),  # fmt: skip
+    # --- camera models the ASL reader does not read (were taken as pinhole)
+    seq_case(
+        "camera-model-omni",
+        _cam_edit("camera_model: pinhole", "camera_model: omni"),
+        "camera_model 'omni' is not supported",
+    ),  # fmt: skip
+    seq_case(
+        "intrinsics-short",
+        _cam_edit("intrinsics: [250", "intrinsics: [250]  #"),
+        "intrinsics [fu, fv, cu, cv] must hold 4",
+    ),  # fmt: skip
+    seq_case(
+        "distortion-model-unknown",
+        _cam_edit("distortion_model: radial-tangential", "distortion_model: weird"),
+        "use one of none, radial-tangential",
+    ),  # fmt: skip
 ]
+
+
+def _onto_input(src: Path, d: Path, cmd: str, out: str) -> list[str]:
+    """`cmd` on a copy of the sequence in d/seq, its output d/out, --overwrite."""
+    seq = copy_seq(src, d / "seq")
+    if cmd == "track":
+        return ["track", str(seq), "--out", str(d / out), "--overwrite"]
+    return ["run", str(seq), "--out", str(d / out), "--overwrite"]
+
+
+def _json_into(src: Path, d: Path) -> list[str]:
+    """eval whose --json names a file that exists in the estimate's folder."""
+    run = d / "run"
+    run.mkdir()
+    tum_of(src, run / "trajectory.txt")
+    (run / "metrics.json").write_text("{}")
+    return ["eval", str(src / GT), str(run), "--json", str(run / "metrics.json")]
 
 
 def _snapshot(d: Path) -> set[str]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterable
 from pathlib import Path
 
 from frontend.datasets.atomic import OutputClaim, claim_output
@@ -32,8 +33,11 @@ def config_file(args: argparse.Namespace) -> Path | None:
     return getattr(args, "config", None)
 
 
-def check_output_dir(path: Path, overwrite: bool) -> OutputClaim:
+def check_output_dir(
+    path: Path, overwrite: bool, inputs: Iterable[Path | None] = ()
+) -> OutputClaim:
     """Claim an output folder for this command: refuse to replace an existing one
-    unless asked to, and fail if another mobivio process is writing it (the claim is
-    released when the command ends, see `backend.cli.main`)."""
-    return claim_output(path, overwrite)
+    unless asked to, or one that is or holds an input (`inputs`: the command's input
+    files and folders), and fail if another mobivio process is writing it (the claim
+    is released when the command ends, see `backend.cli.main`)."""
+    return claim_output(path, overwrite, inputs)

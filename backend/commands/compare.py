@@ -56,7 +56,9 @@ def run_compare(args: argparse.Namespace) -> int:
     if len(args.inputs) == 1 and is_sequence(args.inputs[0]):
         seq_dir = args.inputs[0]
         out = args.out or seq_dir.with_name(seq_dir.name + "_compare")
-        claim = check_output_dir(out, args.overwrite)  # temporaries beside it
+        claim = check_output_dir(  # temporaries beside it
+            out, args.overwrite, [seq_dir, args.config]
+        )
         run, sfm, comparison = run_and_compare(
             seq_dir, out, args.config, None, args.set, args.sfm_set, claim.work_dir
         )
@@ -71,8 +73,16 @@ def run_compare(args: argparse.Namespace) -> int:
         )
     elif len(args.inputs) == 2:
         run_dir, sfm_dir = args.inputs
+        given = [o for o, v in (("--config", args.config), ("--set", args.set),
+                                 ("--sfm-set", args.sfm_set)) if v]  # fmt: skip
+        if given:
+            raise InputError(
+                f"{' and '.join(given)}: only used when compare runs the VIO and"
+                " COLMAP (one SEQUENCE argument); RUN_DIR SFM_DIR are compared as"
+                " they are"
+            )
         report_dir = args.out or run_dir.with_name(run_dir.name + "_vs_sfm")
-        check_output_dir(report_dir, args.overwrite)
+        check_output_dir(report_dir, args.overwrite, [run_dir, sfm_dir])
         comparison = compare_runs(run_dir, sfm_dir)
         comparison.write(report_dir)
     else:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from frontend.errors import InputError
@@ -66,8 +67,27 @@ def _row(name: str, stats: dict[str, float], keys: tuple[str, ...]) -> str:
     return f"{name:22}" + "".join(f" {stats[k]:11.6g}" for k in keys)
 
 
+def _check_json(args: argparse.Namespace) -> None:
+    """The --json file may be new or an earlier result; never a folder, an input, or
+    a file inside an input folder (a run's own metrics.json)."""
+    path = args.json
+    if path is None:
+        return
+    if path.is_dir():
+        raise InputError(f"--json {path}: is a folder; give the file to write")
+    real = Path(os.path.realpath(path))
+    for given in (args.gt, args.est):
+        inp = Path(os.path.realpath(given))
+        if real == inp or (path.exists() and inp in real.parents):
+            raise InputError(
+                f"--json {path}: would replace a file of the input {given}; write the"
+                " JSON elsewhere"
+            )
+
+
 def run_eval(args: argparse.Namespace) -> int:
     _check_numbers(args)
+    _check_json(args)
     gt, est = load_for_evaluation(args.gt), load_for_evaluation(args.est)
     align = Alignment(args.align)
     a = ate(gt, est, align, args.max_diff, args.interpolate_gt)
@@ -94,8 +114,20 @@ def run_eval(args: argparse.Namespace) -> int:
     for name, stats in rpe_m.items():
         if stats is not None:
             print(_row(f"RPE {name} (m)", stats, keys))
+    short = [name for name, stats in rpe_m.items() if stats is None]
+    if short:
+        print(
+            f"RPE {', '.join(short)}: left out, no pair of poses that far apart along"
+            " the path (set the segment lengths with --delta)"
+        )
     if args.json:
         from frontend.datasets.atomic import json_text, write_text_atomic
 
-        write_text_atomic(args.json, json_text(out))
+        try:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            write_text_atomic(args.json, json_text(out))
+        except OSError as exc:
+            raise InputError(
+                f"--json {args.json}: cannot write it ({exc.strerror or exc})"
+            ) from None
     return 0

@@ -57,13 +57,14 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     from ..experiments.runner import Executor, run_experiment
     from ..experiments.spec import load_experiment
 
-    exp = load_experiment(
-        experiment_path(args.file), quick=args.quick
-    )  # validated before anything runs
+    exp_file = experiment_path(args.file)
+    exp = load_experiment(exp_file, quick=args.quick)  # validated before anything runs
     out = args.out or Path("experiments") / exp.name
     if args.jobs < 1:
         raise InputError(f"--jobs {args.jobs}: must be at least 1")
-    claim_output(out, overwrite=True)  # the lock only: one writer per experiment
+    # the lock only (one writer per experiment); never a folder holding an input
+    inputs = [exp_file, *(s.path for s in exp.sequences)]
+    claim_output(out, overwrite=True, inputs=inputs)
     if out.exists() and any(out.iterdir()):
         if args.overwrite:
             shutil.rmtree(out)

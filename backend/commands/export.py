@@ -4,6 +4,7 @@ and `mobivio export-noise DEVICE OUT --format F` (IMU noise for other VIOs)."""
 from __future__ import annotations
 
 import argparse
+import tempfile
 from pathlib import Path
 
 from frontend.errors import InputError
@@ -84,12 +85,20 @@ def add_export_noise(sub: argparse._SubParsersAction) -> None:
 
 
 def claim_file(path: Path, overwrite: bool) -> Path:
-    """Refuse to replace a file unless asked, or to write onto a folder."""
+    """Refuse to replace a file unless asked, to write onto a folder, or to write
+    where files cannot be made (tried with a temporary file beside it)."""
     if path.is_dir():
         raise InputError(f"{path}: is a folder; give the file to write")
     if path.exists() and not overwrite:
         raise InputError(f"{path}: already exists; pass --overwrite to replace it")
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}."):
+            pass
+    except OSError as exc:
+        raise InputError(
+            f"{path}: cannot write there ({exc.strerror or exc}); choose another path"
+        ) from None
     return path
 
 
@@ -109,8 +118,8 @@ def run_export(args: argparse.Namespace) -> int:
     runs = [exports.read_run(d, args.trajectory) for d in run_dirs]
     traj = runs[0].trajectory
     if args.format in ("rpg", "colmap"):
-        check_output_dir(out, args.overwrite)
         seq = exports.run_sequence_of(runs[0], args.sequence)
+        check_output_dir(out, args.overwrite, [*run_dirs, seq.root])
         if args.format == "rpg":
             _write_rpg(out, runs, seq, args.align)
             print(f"wrote {out}: {len(runs)} trial(s), align_type {args.align}")

@@ -67,7 +67,9 @@ def run_import(args: argparse.Namespace) -> int:
         )
     if not bag and (args.imu_topic or args.cam_topic or args.gt_topic):
         raise InputError(f"{src}: --imu-topic, --cam-topic, --gt-topic: bags only")
-    check_output_dir(args.out_dir, args.overwrite)
+    check_output_dir(
+        args.out_dir, args.overwrite, [args.source, args.calib, args.imu_calib]
+    )
     with atomic_dir(args.out_dir) as tmp:
         if bag:
             conf = BagImportConfig(

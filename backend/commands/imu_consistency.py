@@ -56,8 +56,10 @@ def _windows(text: str) -> tuple[float, ...]:
         raise InputError(
             f"--windows {text!r}: expected seconds separated by commas, e.g. 0.5,1,2"
         ) from None
-    if not values or min(values) <= 0:
-        raise InputError(f"--windows {text!r}: window lengths must be > 0 seconds")
+    if not values or not all(0 < v < float("inf") for v in values):
+        raise InputError(
+            f"--windows {text!r}: window lengths must be finite and > 0 seconds"
+        )
     return tuple(sorted(values))
 
 
@@ -74,7 +76,7 @@ def run_consistency(args: argparse.Namespace) -> int:
     from ..vio.noise_model import preintegration_params
 
     out_dir = args.out or Path(f"consistency_{args.sequence.resolve().name}")
-    check_output_dir(out_dir, args.overwrite)
+    check_output_dir(out_dir, args.overwrite, [args.sequence, args.device, args.config])
     conf = layered(
         ConsistencyRunConfig,
         [args.config] if args.config else [],

@@ -82,7 +82,8 @@ def run_run(args: argparse.Namespace) -> int:
             "two SEQUENCE folders have the same name and would share a run folder;"
             " run them separately with --out"
         )
-    claims = [check_output_dir(out, args.overwrite) for out in outs]
+    inputs = [*args.sequences, args.config]
+    claims = [check_output_dir(out, args.overwrite, inputs) for out in outs]
     seqs = []  # every sequence is loaded and checked before the first run starts
     for seq_dir in args.sequences:
         seq = load_sequence(seq_dir)

@@ -29,7 +29,7 @@ def run_sfm_command(args: argparse.Namespace) -> int:
     from ..stages import sfm_sequence
 
     out_dir = args.out or args.sequence.with_name(args.sequence.name + "_sfm")
-    check_output_dir(out_dir, args.overwrite)
+    check_output_dir(out_dir, args.overwrite, [args.sequence, args.config])
     sfm = sfm_sequence(args.sequence, args.config, args.set)
     sfm.write(out_dir)
     info = sfm.info

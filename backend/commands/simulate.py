@@ -48,7 +48,7 @@ def add_simulate(sub: argparse._SubParsersAction) -> None:
 def run_simulate(args: argparse.Namespace) -> int:
     from ..stages import simulate_sequence
 
-    check_output_dir(args.out_dir, args.overwrite)
+    check_output_dir(args.out_dir, args.overwrite, [args.config])
     n = simulate_sequence(args.out_dir, args.preset, args.config, args.set, args.seed)
     print(
         f"wrote {args.out_dir}: {n['duration_s']:g} s, {n['num_imu_samples']} IMU"

@@ -37,7 +37,7 @@ def add_track(sub: argparse._SubParsersAction) -> None:
 
 def run_track(args: argparse.Namespace) -> int:
     out_dir = args.out or args.sequence.with_name(args.sequence.name + "_tracks")
-    check_output_dir(out_dir, args.overwrite)
+    check_output_dir(out_dir, args.overwrite, [args.sequence, config_file(args)])
     files = [f] if (f := config_file(args)) else []
     conf = layered(FrontendConfig, files, args.set, where="frontend config")
     seq = load_sequence(args.sequence)

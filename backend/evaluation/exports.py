@@ -81,7 +81,11 @@ def read_run(run_dir: Path, trajectory_name: str = DEFAULT_TRAJECTORY) -> RunFol
 
 def run_sequence_of(run: RunFolder, sequence: Path | None = None) -> Sequence:
     """The sequence a run was made from (its metrics' sequence_path, or `sequence`)."""
-    path = Path(sequence) if sequence is not None else run.sequence_path
+    if sequence is not None:
+        if not Path(sequence).exists():
+            raise MissingInputError(f"--sequence {sequence}: not found")
+        return load_sequence(Path(sequence))
+    path = run.sequence_path
     if not path.exists():
         raise MissingInputError(
             f"{path}: the run's sequence is not there any more; pass --sequence"

@@ -21,7 +21,7 @@ import logging
 import math
 import os
 import shutil
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -88,20 +88,45 @@ def _remove_stale(out_dir: Path) -> None:
         shutil.rmtree(stale, ignore_errors=True)
 
 
-def claim_output(out_dir: Path, overwrite: bool) -> OutputClaim:
+def check_not_input(out: Path, inputs: Iterable[Path | None]) -> None:
+    """InputError if `out` is one of `inputs` or holds one: replacing it would delete
+    what the command reads."""
+    out_real = Path(os.path.realpath(out))
+    for given in inputs:
+        if given is None:
+            continue
+        real = Path(os.path.realpath(given))
+        if real == out_real or out_real in real.parents:
+            what = "is" if real == out_real else "holds"
+            raise InputError(
+                f"{out}: {what} the input {given}; choose an output outside it"
+            )
+
+
+def claim_output(
+    out_dir: Path, overwrite: bool, inputs: Iterable[Path | None] = ()
+) -> OutputClaim:
     """Lock `out_dir` for this process until `release` (re-entrant per process).
 
-    InputError if it exists and `overwrite` is false, if it is not a folder, or if
-    another process holds it.
+    InputError if it exists and `overwrite` is false, if it is not a folder, if it is
+    or holds one of `inputs` (the command's input files and folders), if it cannot be
+    written there, or if another process holds it.
     """
     out_dir = Path(os.path.abspath(out_dir))
+    check_not_input(out_dir, inputs)
     if str(out_dir) in _CLAIMS:
         return _CLAIMS[str(out_dir)]
     created = [p for p in out_dir.parents if not p.exists()]
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
     lock_path = out_dir.with_name(f".{out_dir.name}.lock")
     try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
         fd = _lock(lock_path, out_dir)
+    except OSError as exc:
+        _remove_empty(created)
+        raise InputError(
+            f"{out_dir}: cannot write there ({exc.strerror or exc});"
+            " choose another output folder"
+        ) from None
     except BaseException:
         _remove_empty(created)
         raise

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import io
+import warnings
 import zlib
 from pathlib import Path
 from typing import Any
@@ -74,7 +75,9 @@ def read_numeric_csv(
         "ndmin": 2,
     }
     try:
-        values = np.loadtxt(io.StringIO(text), dtype=np.float64, **kwargs)
+        with warnings.catch_warnings():  # an empty file is reported below, in a line
+            warnings.filterwarnings("ignore", "loadtxt: input contained no data")
+            values = np.loadtxt(io.StringIO(text), dtype=np.float64, **kwargs)
         first = values[:, 0]
         if int_first_column and len(values):
             first = np.loadtxt(io.StringIO(text), dtype=np.int64, usecols=0, **kwargs)[

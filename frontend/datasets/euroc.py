@@ -16,6 +16,7 @@ from ..paths import checked_name
 from ..types import (
     CameraCalibration,
     CameraModel,
+    DistortionModel,
     ImageStream,
     ImuSamples,
     Sequence,
@@ -38,7 +39,7 @@ from .euroc_write import (  # noqa: F401  (the writers, re-exported)
     write_imu_yaml,
     write_png,
 )
-from .kalibr import as_number, noise_from_densities, read_kalibr_yaml
+from .kalibr import as_number, noise_from_densities, numbers, read_kalibr_yaml
 from .registry import register_reader
 
 logger = logging.getLogger(__name__)
@@ -77,34 +78,53 @@ def _matrix4(path: Path, value: object) -> np.ndarray:
     return m
 
 
+_ASL_DISTORTIONS = {
+    "none": DistortionModel.NONE,
+    "radial-tangential": DistortionModel.RADTAN,
+    "radtan": DistortionModel.RADTAN,
+    "equidistant": DistortionModel.EQUIDISTANT,
+    "equi": DistortionModel.EQUIDISTANT,
+    "fisheye": DistortionModel.EQUIDISTANT,
+}
+"""`distortion_model` names of ASL `sensor.yaml` files (EuRoC, TUM-VI, Kalibr)."""
+
+
 def read_camera_calibration(path: Path, name: str) -> CameraCalibration:
-    """Camera intrinsics, distortion and `body_from_cam` from `camN/sensor.yaml`."""
+    """Camera intrinsics, distortion and `body_from_cam` from `camN/sensor.yaml`.
+    Pinhole cameras only (`camera_model`), with radial-tangential, equidistant or no
+    distortion."""
     data = read_sensor_yaml(path)
+    camera = str(data.get("camera_model", "pinhole"))
+    if camera.lower() != "pinhole":
+        raise InputError(
+            f"{path}: camera_model {camera!r} is not supported; mobivio reads pinhole"
+            " cameras (radial-tangential or equidistant distortion): recalibrate"
+            " with Kalibr's --models pinhole-radtan or pinhole-equi"
+        )
+    distortion = str(data.get("distortion_model", "none"))
+    if distortion.lower() not in _ASL_DISTORTIONS:
+        raise InputError(
+            f"{path}: distortion_model {distortion!r} is not supported; use one of"
+            f" {', '.join(_ASL_DISTORTIONS)}"
+        )
+    for key in ("resolution", "intrinsics", "T_BS"):
+        if key not in data:
+            raise InputError(f"{path}: missing field {key!r}")
+    width, height = numbers(path, "resolution", data["resolution"], 2)
+    intrinsics = numbers(path, "intrinsics [fu, fv, cu, cv]", data["intrinsics"], 4)
+    model = _ASL_DISTORTIONS[distortion.lower()]
+    coeffs = data.get("distortion_coefficients", [0.0] * 4)
+    if model is DistortionModel.NONE and coeffs is None:
+        coeffs = [0.0] * 4
+    coeffs = numbers(path, "distortion_coefficients", coeffs, 4)
     try:
-        width, height = data["resolution"]
-        model = CameraModel.from_intrinsics(
-            width,
-            height,
-            data["intrinsics"],
-            _distortion_name(data.get("distortion_model", "none")),
-            data.get("distortion_coefficients", [0.0] * 4),
+        cam = CameraModel.from_intrinsics(
+            int(width), int(height), intrinsics, model, coeffs
         )
-        return CameraCalibration(
-            name, model, _matrix4(path, data["T_BS"]), float(data.get("rate_hz", 0.0))
-        )
-    except KeyError as exc:
-        raise InputError(f"{path}: missing field {exc.args[0]!r}") from None
+        rate = float(data.get("rate_hz", 0.0))
     except (TypeError, ValueError) as exc:
         raise InputError(f"{path}: {exc}") from None
-
-
-def _distortion_name(name: str) -> str:
-    aliases = {
-        "radtan": "radial-tangential",
-        "equi": "equidistant",
-        "fisheye": "equidistant",
-    }
-    return aliases.get(name, name)
+    return CameraCalibration(name, cam, _matrix4(path, data["T_BS"]), rate)
 
 
 def read_imu(path: Path) -> ImuSamples:

@@ -88,7 +88,8 @@ def read_kalibr_yaml(
     return data
 
 
-def _numbers(path: Path, field: str, value: object, n: int) -> np.ndarray:
+def numbers(path: Path, field: str, value: object, n: int) -> np.ndarray:
+    """`n` finite numbers from a YAML field (InputError naming it otherwise)."""
     try:
         arr = np.asarray(value, dtype=float).ravel()
     except (TypeError, ValueError):
@@ -99,7 +100,7 @@ def _numbers(path: Path, field: str, value: object, n: int) -> np.ndarray:
 
 
 def _matrix(path: Path, field: str, value: object) -> np.ndarray:
-    return _numbers(path, field, value, 16).reshape(4, 4)
+    return numbers(path, field, value, 16).reshape(4, 4)
 
 
 def _camera_model(path: Path, cam: str, block: dict) -> CameraModel:
@@ -118,12 +119,12 @@ def _camera_model(path: Path, cam: str, block: dict) -> CameraModel:
     for key in ("intrinsics", "resolution"):
         if key not in block:
             raise InputError(f"{path}: {cam}.{key} is missing; add it")
-    fu, fv, cu, cv = _numbers(path, f"{cam}.intrinsics", block["intrinsics"], 4)
-    w, h = _numbers(path, f"{cam}.resolution", block["resolution"], 2)
+    fu, fv, cu, cv = numbers(path, f"{cam}.intrinsics", block["intrinsics"], 4)
+    w, h = numbers(path, f"{cam}.resolution", block["resolution"], 2)
     coeffs = np.zeros(4)
     if _DISTORTIONS[distortion] is not DistortionModel.NONE:
         field = f"{cam}.distortion_coeffs"
-        coeffs = _numbers(path, field, block.get("distortion_coeffs"), 4)
+        coeffs = numbers(path, field, block.get("distortion_coeffs"), 4)
     try:
         return CameraModel.from_intrinsics(
             int(w), int(h), [fu, fv, cu, cv], _DISTORTIONS[distortion], coeffs

@@ -88,11 +88,16 @@ def _rows(path: Path, cols: int, time_col: int, unit: str | None) -> tuple:
                 t = fields[time_col]
                 ns = int(t) if unit == "ns" else round(float(t) * 1e9)
                 row = [float(x) for i, x in enumerate(fields[:cols]) if i != time_col]
-            except ValueError:
+            except (ValueError, OverflowError):
                 raise InputError(
                     f"{path}: line {lineno}: {text[:60]!r} is not {cols} numbers"
                     f" (time in {unit}); fix or remove that row"
                 ) from None
+            if not 0 <= ns < 2**63:
+                raise InputError(
+                    f"{path}: line {lineno}: time {fields[time_col]} {unit} is out of"
+                    f" range; is the column really in {unit} (the header says so)?"
+                )
             if not np.all(np.isfinite(row)):
                 raise InputError(f"{path}: line {lineno}: NaN or infinite value")
             stamps.append(ns)
@@ -114,14 +119,35 @@ def _unit(path: Path, name: str) -> str:
     )
 
 
+MAX_JUMP_S = 60.0
+"""A stream whose consecutive stamps (sorted) jump by more than this is refused: a
+stamp in the wrong unit or from another clock, not a pause of the phone."""
+
+
 def _sorted(path: Path, ns: np.ndarray, values: np.ndarray) -> tuple:
-    """Sorted by time, repeated stamps dropped (phones log some twice)."""
+    """Sorted by time (with a warning when rows were out of order), repeated stamps
+    dropped (phones log some twice); InputError if the stamps jump."""
+    back = int((np.diff(ns) < 0).sum())
+    if back:
+        logger.warning("%s: %d rows out of time order, sorted", path, back)
     order = np.argsort(ns, kind="stable")
     ns, values = ns[order], values[order]
+    jump = np.diff(ns) > MAX_JUMP_S * 1e9
+    if jump.any():
+        k = int(np.flatnonzero(jump)[0])
+        raise InputError(
+            f"{path}: the stamps jump from {ns[k]} to {ns[k + 1]} ns"
+            f" ({(ns[k + 1] - ns[k]) * 1e-9:.3g} s); fix or remove the stray row"
+        )
     keep = np.r_[True, np.diff(ns) > 0]
     if (~keep).any():
         logger.warning("%s: %d repeated stamps dropped", path, int((~keep).sum()))
     return ns[keep], values[keep]
+
+
+def _stream(path: Path, cols: int, time_col: int, unit: str | None) -> tuple:
+    """One CSV stream read (`_rows`) and put in time order (`_sorted`)."""
+    return _sorted(path, *_rows(path, cols, time_col, unit))
 
 
 def one_clock(gyro: tuple, accel: tuple, where: str) -> tuple:
@@ -172,8 +198,8 @@ def _image_frames(folder: Path, names: list[str], where: str) -> Iterator[np.nda
 def _opencamera(folder: Path) -> tuple:
     prefix = _prefix(folder)
     assert prefix is not None
-    gyro = _sorted(folder, *_rows(folder / f"{prefix}_gyro.csv", 4, 3, "ns"))
-    accel = _sorted(folder, *_rows(folder / f"{prefix}_accel.csv", 4, 3, "ns"))
+    gyro = _stream(folder / f"{prefix}_gyro.csv", 4, 3, "ns")
+    accel = _stream(folder / f"{prefix}_accel.csv", 4, 3, "ns")
     stamps_path = next(
         (
             folder / f"{prefix}{s}"
@@ -251,11 +277,11 @@ def _frames_csv(path: Path) -> tuple[np.ndarray, list[str]]:
 
 def _generic(folder: Path) -> tuple:
     if (folder / "imu.csv").is_file():
-        ns, v = _sorted(folder, *_rows(folder / "imu.csv", 7, 0, None))
+        ns, v = _stream(folder / "imu.csv", 7, 0, None)
         gyro, accel = (ns, v[:, 0:3]), (ns, v[:, 3:6])
     else:
-        gyro = _sorted(folder, *_rows(folder / "gyro.csv", 4, 0, None))
-        accel = _sorted(folder, *_rows(folder / "accel.csv", 4, 0, None))
+        gyro = _stream(folder / "gyro.csv", 4, 0, None)
+        accel = _stream(folder / "accel.csv", 4, 0, None)
     frame_ns, names = _frames_csv(folder / "frames.csv")
     if names:
         images = _image_frames(folder / "images", names, str(folder / "frames.csv"))
