@@ -216,6 +216,14 @@ CASES: dict[str, tuple[Callable[[Path], list[str]], str]] = {
         lambda d: phone(d, IMU_OK + "5,abc,0,0,0,0,9.8\n"),
         "imu.csv: line 52",
     ),
+    "phone-seconds-header-ns-values": (  # 1.6e18 "s": beyond int64 nanoseconds
+        lambda d: phone(d, IMU_OK.replace("t_ns", "t_s").replace("\n1", "\n16")),
+        "is out of range; is the column really in s",
+    ),
+    "phone-stray-stamp": (
+        lambda d: phone(d, IMU_OK + f"{T0 * 10**9},0,0,0,0,0,9.81\n"),
+        "imu.csv: the stamps jump from",
+    ),
     "phone-frame-name": (
         lambda d: phone(d, IMU_OK, "t_ns,filename\n1,../x.png\n2,b.png\n"),
         "is not a plain folder or file name",

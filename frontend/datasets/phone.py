@@ -137,7 +137,8 @@ def _sorted(path: Path, ns: np.ndarray, values: np.ndarray) -> tuple:
         k = int(np.flatnonzero(jump)[0])
         raise InputError(
             f"{path}: the stamps jump from {ns[k]} to {ns[k + 1]} ns"
-            f" ({(ns[k + 1] - ns[k]) * 1e-9:.3g} s); fix or remove the stray row"
+            f" ({(ns[k + 1] - ns[k]) * 1e-9:.3g} s): fix or remove a stray row, or"
+            " check the time unit the header names"
         )
     keep = np.r_[True, np.diff(ns) > 0]
     if (~keep).any():
