@@ -137,3 +137,27 @@ def test_compare_without_ground_truth_uses_colmap(run_dir, tiny_seq, tmp_path):
     text = (report / "report.md").read_text()
     assert "Reference: COLMAP" in text and "not errors against truth" in text
     assert (report / "figures" / "trajectories.png").is_file()
+
+
+def test_poses_match_their_images_across_the_clock_offset():
+    """Run poses are stamped in the IMU clock, t_cam + td, with td refined online
+    (here from 0 to 1.5 ms over the run). Every pose finds its own image, and a pose
+    between two frames finds none. Fails with the old 1 ms match on camera stamps:
+    the later half of the frames found no image."""
+    from backend.baselines.colmap_export import matched_frames
+    from frontend.types import Trajectory
+
+    stamps = 100.0 + np.arange(90) / 30.0
+    td = np.linspace(0.0, 1.5e-3, len(stamps))
+    t = np.r_[stamps + td, stamps[40] + 1.5e-3 + 1 / 60.0]  # the last: mid-way
+    order = np.argsort(t)
+    traj = Trajectory(t[order], np.broadcast_to(np.eye(4), (len(t), 4, 4)).copy())
+    rows, idx = matched_frames(traj, stamps, td_s=1.5e-3)
+    assert len(rows) == len(stamps)
+    np.testing.assert_allclose(traj.timestamps[rows] - td, stamps[idx], atol=1e-9)
+    np.testing.assert_array_equal(idx, np.arange(len(stamps)))
+    # a 20 ms offset (a phone's): matched through td, not by a wider tolerance
+    late = Trajectory(stamps + 0.02, traj.world_from_body[: len(stamps)])
+    rows, idx = matched_frames(late, stamps, td_s=0.02)
+    np.testing.assert_array_equal(idx, np.arange(len(stamps)))
+    assert len(matched_frames(late, stamps)[0]) == 0

@@ -32,8 +32,10 @@ from .sfm import colmap_camera
 logger = logging.getLogger(__name__)
 
 MAX_STAMP_DIFF_S = 1e-3
-"""A pose belongs to the image whose stamp is this close (run frames are stamped with
-the image time)."""
+"""A pose belongs to the image whose stamp, moved to the IMU clock by the run's final
+td, is this close, or within a quarter of the image interval if that is more: run
+frames are stamped t_cam + td with the td of their time (refined online, so early
+frames' td differs from the final one by up to a few milliseconds)."""
 
 
 @dataclass(frozen=True)
@@ -53,10 +55,17 @@ def _image_root(seq: Sequence) -> Path:
     return Path(os.path.commonpath(folders))
 
 
-def matched_frames(traj: Trajectory, stamps: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(pose rows, image indices) of poses whose time matches an image stamp."""
+def matched_frames(
+    traj: Trajectory, stamps: np.ndarray, td_s: float = 0.0
+) -> tuple[np.ndarray, ...]:
+    """(pose rows, image indices) of poses whose time matches an image stamp (camera
+    clock; `td_s`: the run's camera-IMU offset, t_imu = t_cam + td)."""
     if len(stamps) == 0:
         return np.empty(0, int), np.empty(0, int)
+    tolerance = MAX_STAMP_DIFF_S
+    if len(stamps) > 1:
+        tolerance = max(tolerance, 0.25 * float(np.median(np.diff(stamps))))
+    stamps = np.asarray(stamps, float) + td_s
     j = np.clip(np.searchsorted(stamps, traj.timestamps), 1, len(stamps) - 1)
     j = np.where(
         np.abs(stamps[j - 1] - traj.timestamps) <= np.abs(stamps[j] - traj.timestamps),
@@ -64,7 +73,7 @@ def matched_frames(traj: Trajectory, stamps: np.ndarray) -> tuple[np.ndarray, ..
         j,
     )
     j = np.where(len(stamps) == 1, 0, j)
-    ok = np.abs(stamps[j] - traj.timestamps) <= MAX_STAMP_DIFF_S
+    ok = np.abs(stamps[j] - traj.timestamps) <= tolerance
     return np.flatnonzero(ok), j[ok]
 
 
@@ -72,6 +81,7 @@ def build_reconstruction(
     traj: Trajectory,
     seq: Sequence,
     points: np.ndarray | None = None,
+    td_s: float = 0.0,
 ):  # -> tuple[pycolmap.Reconstruction, ColmapExport]
     """A pycolmap Reconstruction with one camera per sequence camera and one posed
     image per matched frame (COLMAP ids start at 1)."""
@@ -100,7 +110,7 @@ def build_reconstruction(
         )
         rec.add_camera_with_trivial_rig(camera)
         cameras.append({"name": calib.name, "model": model_name, "params": params})
-        rows, idx = matched_frames(traj, stream.timestamps)
+        rows, idx = matched_frames(traj, stream.timestamps, td_s)
         world_from_cam = traj.world_from_body[rows] @ calib.body_from_cam
         for i, T in zip(idx, world_from_cam, strict=True):
             cam_from_world = inverse(T)
@@ -115,16 +125,15 @@ def build_reconstruction(
         counts[calib.name] = len(rows)
         if len(rows) < len(traj):
             logger.warning(
-                "%s: %d of %d poses match no image stamp within %g s",
+                "%s: %d of %d poses match no image stamp",
                 calib.name,
                 len(traj) - len(rows),
                 len(traj),
-                MAX_STAMP_DIFF_S,
             )
     if image_id == 1:
         raise InputError(
-            f"{seq.root}: no pose of the run matches an image stamp within"
-            f" {MAX_STAMP_DIFF_S} s: is this the run's sequence?"
+            f"{seq.root}: no pose of the run matches an image stamp (with the"
+            f" run's td {td_s:g} s): is this the run's sequence?"
         )
     num_points = 0
     if points is not None:

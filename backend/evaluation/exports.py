@@ -46,6 +46,13 @@ class RunFolder:
     metrics: dict
 
     @property
+    def td_s(self) -> float:
+        """The run's final camera-IMU clock offset (t_imu = t_cam + td), s; 0 for a
+        run without one."""
+        td = self.metrics.get("camera_timing", {}).get("td_s", 0.0)
+        return float(td) if isinstance(td, (int, float)) else 0.0
+
+    @property
     def sequence_path(self) -> Path:
         path = self.metrics.get("sequence_path")
         if not isinstance(path, str):
