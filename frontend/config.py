@@ -197,14 +197,49 @@ def dump_yaml(conf: Any) -> str:
     return yaml.safe_dump(to_dict(conf), sort_keys=False)
 
 
-def absolutize(data: dict[str, Any], keys: set[str], base_dir: Path) -> dict[str, Any]:
-    """Copy of `data` with relative paths under `keys` made relative to `base_dir`."""
+NAME_OR_PATH_KEYS = {"device"}
+"""Keys that hold a preset name or a file path: taken as a path (and made relative to
+the file that holds it) when the value has a .yaml/.yml suffix or a '/'."""
+
+
+def _is_path_value(key: str, value: str, keys: set[str]) -> bool:
+    if key in keys:
+        return True
+    return key in NAME_OR_PATH_KEYS and (
+        "/" in value or Path(value).suffix in (".yaml", ".yml")
+    )
+
+
+def absolutize(
+    data: dict[str, Any],
+    keys: set[str],
+    base_dir: Path,
+    contained_in: str | None = None,
+    _prefix: str = "",
+) -> dict[str, Any]:
+    """Copy of `data` with relative paths under `keys` (and `NAME_OR_PATH_KEYS` values
+    that are paths) made relative to `base_dir`. With `contained_in` (the file
+    holding `data`, for messages) a relative path must stay inside `base_dir`: a name
+    read from a file never leads outside the folder the user named (an absolute path
+    is the file author's explicit choice)."""
     out: dict[str, Any] = {}
     for k, v in data.items():
         if isinstance(v, dict):
-            out[k] = absolutize(v, keys, base_dir)
-        elif k in keys and isinstance(v, str) and v and not Path(v).is_absolute():
-            out[k] = str((base_dir / v).resolve())
+            out[k] = absolutize(v, keys, base_dir, contained_in, f"{_prefix}{k}.")
+        elif (
+            isinstance(v, str)
+            and v
+            and _is_path_value(k, v, keys)
+            and not Path(v).is_absolute()
+        ):
+            resolved = (base_dir / v).resolve()
+            base = base_dir.resolve()
+            if contained_in and resolved != base and base not in resolved.parents:
+                raise InputError(
+                    f"{contained_in}: {_prefix}{k} {v!r} leads outside {base}; give"
+                    " a path inside that folder, or an absolute path"
+                )
+            out[k] = str(resolved)
         else:
             out[k] = v
     return out
@@ -231,7 +266,12 @@ def layered(
     for layer in layers:
         if isinstance(layer, Path):
             named.append(
-                (str(layer), absolutize(load_yaml(layer), set(path_keys), layer.parent))
+                (
+                    str(layer),
+                    absolutize(
+                        load_yaml(layer), set(path_keys), layer.parent, str(layer)
+                    ),
+                )
             )
         elif isinstance(layer, tuple):
             named.append(layer)

@@ -627,6 +627,31 @@ CASES: list[Case] = [
         "0",
     ),
     experiment("exp-not-mapping", "- 1\n", "mapping"),
+    # --- paths written in files stay inside the file's folder
+    experiment("exp-path-dotdot", "sequences: [{path: ../../x}]\n", "leads outside"),
+    experiment(
+        "exp-preset-dotdot",
+        "sequences: [{simulate: {preset: ../../../../etc/hostname}}]\n",
+        "simulate.preset '../../../../etc/hostname' leads outside",
+    ),
+    Case(
+        "sim-config-trajectory-dotdot",
+        with_file(
+            "sim.yaml",
+            "motion: {source: file, trajectory_path: ../../../etc/hostname}\n",
+            lambda src, d, f: ["simulate", d / "out", "--config", f],
+        ),
+        "motion.trajectory_path '../../../etc/hostname' leads outside",
+    ),
+    Case(
+        "sim-config-device-dotdot",
+        with_file(
+            "sim.yaml",
+            "imu: {device: ../dev.yaml}\n",
+            lambda src, d, f: ["simulate", d / "out", "--config", f],
+        ),
+        "imu.device '../dev.yaml' leads outside",
+    ),
     # --- outputs that are, or hold, the input (--overwrite would delete it)
     Case("out-is-input", lambda s, d: _onto_input(s, d, "run", "seq"), "is the input"),
     Case("out-holds-input", lambda s, d: _onto_input(s, d, "run", "."), "holds the"),

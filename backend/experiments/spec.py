@@ -13,7 +13,7 @@ import itertools
 import json
 import logging
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -157,12 +157,28 @@ def dotted_to_nested(overrides: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _path_in_file(path: Path, value: str, where: str) -> Path:
+    """A path written in the experiment file: a relative one is taken from the
+    file's folder and must stay inside it (a name read from a file never leads
+    outside the folder the user named); an absolute one is the author's choice."""
+    if Path(value).is_absolute():
+        return Path(value)
+    base = path.parent.resolve()
+    resolved = (base / value).resolve()
+    if resolved != base and base not in resolved.parents:
+        raise InputError(
+            f"{path}: {where} {value!r} leads outside {base}; give a path inside"
+            " that folder, or an absolute path"
+        )
+    return resolved
+
+
 def _sequences(path: Path, items: tuple[SequenceEntry, ...]):
     out = []
     for i, item in enumerate(items):
         where = f"sequences[{i}]"
         if item.path is not None:
-            p = (path.parent / item.path).resolve()
+            p = _path_in_file(path, item.path, f"{where}.path")
             if not is_sequence(p):
                 raise InputError(
                     f"{path}: sequences[{i}].path {p} is not a sequence folder in a"
@@ -173,11 +189,15 @@ def _sequences(path: Path, items: tuple[SequenceEntry, ...]):
             continue
         sim = item.simulate
         assert sim is not None  # SequenceEntry checks one of the two is given
+        if "/" in sim.preset or Path(sim.preset).suffix in (".yaml", ".yml"):
+            # a preset file: from the experiment file's folder, wherever mobivio runs
+            preset = _path_in_file(path, sim.preset, f"{where}.simulate.preset")
+            sim = replace(sim, preset=str(preset))
         try:
             sim_preset_path(sim.preset)
         except InputError as exc:
             raise InputError(f"{path}: sequences[{i}].simulate.preset: {exc}") from None
-        label = item.label or f"{sim.preset}_s{sim.seed}"
+        label = item.label or f"{Path(sim.preset).stem}_s{sim.seed}"
         label = checked_name(label, f"{path}: {where}.label")
         _check_simulate(path, where, sim)
         out.append(SequenceSpec(label, None, sim.preset, sim.seed, dict(sim.set)))
