@@ -114,6 +114,11 @@ def simulate_sequence(
     noise = load_device(device_path(conf.imu.device))
     trajectory = None
     if conf.motion.source is MotionSource.FILE:
+        if not conf.motion.trajectory_path:
+            raise InputError(
+                "motion.source is 'file' but motion.trajectory_path is not set; pass"
+                " --set motion.trajectory_path=FILE (TUM, or a EuRoC ground-truth CSV)"
+            )
         path = Path(conf.motion.trajectory_path)
         trajectory = (
             read_ground_truth(path) if path.suffix == ".csv" else read_tum(path)
@@ -227,6 +232,19 @@ class Sfm:
         return Path(out_dir)
 
 
+def sfm_config_of(
+    config: ConfigSource = None, overrides: Seq[str] = (), set_name: str = "--set"
+) -> Any:  # baselines.sfm.SfmConfig
+    """The SfM config: defaults <- `config` <- `overrides` (named `set_name` in
+    messages)."""
+    from .baselines.sfm import SfmConfig
+
+    return layered(
+        SfmConfig, config_layers(config), overrides, where="sfm config",
+        set_name=set_name,
+    )  # fmt: skip
+
+
 def sfm_sequence(
     sequence: Sequence | str | Path,
     config: ConfigSource = None,
@@ -235,9 +253,9 @@ def sfm_sequence(
 ) -> Sfm:
     """SIFT, sequential matching and incremental mapping with pycolmap (database and
     model in `work_dir`, else in the system's temporary folder)."""
-    from .baselines.sfm import SfmConfig, run_sfm
+    from .baselines.sfm import run_sfm
 
-    conf = layered(SfmConfig, config_layers(config), overrides, where="sfm config")
+    conf = sfm_config_of(config, overrides)
     seq = as_sequence(sequence)
     work = tempfile.TemporaryDirectory(prefix="mobivio-sfm-", dir=work_dir)
     return Sfm(conf, seq, run_sfm(conf, seq, Path(work.name) / "colmap"), work)
@@ -283,6 +301,7 @@ def run_and_compare(
     """The whole chain into `out_dir`/run, /sfm and /report (temporaries in
     `work_dir`, else in the system's temporary folder)."""
     out_dir = Path(out_dir)
+    sfm_config_of(sfm_config, sfm_overrides, "--sfm-set")  # checked before the VIO runs
     seq = as_sequence(sequence)
     run = run_sequence(seq, config, overrides, work_dir)
     run.write(out_dir / "run")

@@ -255,6 +255,7 @@ def layered(
     overrides: typing.Sequence[str] = (),
     path_keys: typing.Collection[str] = (),
     where: str = "config",
+    set_name: str = "--set",
 ) -> C:
     """The one config-layering function: defaults <- each layer in order <- `--set`.
 
@@ -279,7 +280,7 @@ def layered(
             named.append((where, layer))
     if overrides:
         sets = parse_overrides(list(overrides))
-        named.append(("--set", absolutize(sets, set(path_keys), Path.cwd())))
+        named.append((set_name, absolutize(sets, set(path_keys), Path.cwd())))
     data: dict[str, Any] = {}
     for name, layer in named:
         try:

@@ -627,6 +627,36 @@ CASES: list[Case] = [
         "0",
     ),
     experiment("exp-not-mapping", "- 1\n", "mapping"),
+    Case("exp-resume-other", lambda s, d: _resume_other(d), "holds experiment 'other'"),
+    experiment(
+        "exp-resume-and-overwrite",
+        "sequences: [{simulate: {preset: tablet}}]\n",
+        "choose one",
+        "--resume",
+        "--overwrite",
+    ),
+    experiment(
+        "exp-address-local",
+        "sequences: [{simulate: {preset: tablet}}]\n",
+        "only with --executor ray",
+        "--address",
+        "127.0.0.1:6379",
+    ),
+    Case(
+        "compare-sfm-set-unknown",  # refused before the VIO runs (nothing written)
+        lambda s, d: [
+            "compare",
+            str(s),
+            "--out",
+            str(d / "out"),
+            "--sfm-set",
+            "nosuch=1",
+        ],
+        "--sfm-set: unknown key 'nosuch'",
+    ),  # fmt: skip
+    sim_set(
+        "sim-file-no-path", "trajectory_path is not set", "--set", "motion.source=file"
+    ),  # fmt: skip
     # --- paths written in files stay inside the file's folder
     experiment("exp-path-dotdot", "sequences: [{path: ../../x}]\n", "leads outside"),
     experiment(
@@ -770,6 +800,15 @@ CASES: list[Case] = [
         "use one of none, radial-tangential",
     ),  # fmt: skip
 ]
+
+
+def _resume_other(d: Path) -> list[str]:
+    """--resume into a folder that holds another experiment's tables."""
+    exp = d / "exp.yaml"
+    exp.write_text("name: mine\nsequences: [{simulate: {preset: tablet}}]\n")
+    (d / "out").mkdir()
+    (d / "out" / "metadata.json").write_text('{"experiment": "other"}')
+    return ["experiment", str(exp), "--out", str(d / "out"), "--resume"]
 
 
 def _onto_input(src: Path, d: Path, cmd: str, out: str) -> list[str]:

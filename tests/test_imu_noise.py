@@ -76,6 +76,31 @@ def test_gravity_removed_stream_is_recognised(static_log):
     assert result.gravity_removed
 
 
+def test_a_log_in_the_wrong_unit_or_not_at_rest_is_flagged(static_log, rng):
+    """The static log (no warnings above) read as if in g (|a| ~ 96 m/s^2), and with
+    the device shaken (1 m/s^2, 0.2 rad/s of motion on every sample): each gets its
+    own warning; a device file from them would be silently wrong."""
+    from dataclasses import replace
+
+    from frontend.types import ImuSamples
+
+    log = read_imu_log(static_log[0])
+    s = log.samples
+
+    def warnings_of(gyro, accel):
+        changed = replace(log, samples=ImuSamples(s.timestamps, gyro, accel))
+        return characterize(CharacterizeConfig(), changed).warnings
+
+    in_g = warnings_of(s.gyro, 9.80665 * s.accel)
+    assert any("check the accelerometer unit" in w for w in in_g), in_g
+    shaken = warnings_of(
+        s.gyro + 0.2 * rng.standard_normal(s.gyro.shape),
+        s.accel + rng.standard_normal(s.accel.shape),
+    )
+    assert any("likely moved" in w for w in shaken), shaken
+    assert not any("unit" in w for w in shaken)
+
+
 def test_cli_writes_all_outputs_without_nan(static_log, tmp_path):
     path, _ = static_log
     out = tmp_path / "noise"

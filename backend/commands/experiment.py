@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -62,6 +63,10 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     out = args.out or Path("experiments") / exp.name
     if args.jobs < 1:
         raise InputError(f"--jobs {args.jobs}: must be at least 1")
+    if args.resume and args.overwrite:
+        raise InputError("--resume and --overwrite: choose one (continue or restart)")
+    if args.address and Executor(args.executor) is not Executor.RAY:
+        raise InputError(f"--address {args.address}: only with --executor ray")
     # the lock only (one writer per experiment); never a folder holding an input
     inputs = [exp_file, *(s.path for s in exp.sequences)]
     claim_output(out, overwrite=True, inputs=inputs)
@@ -73,6 +78,8 @@ def run_experiment_command(args: argparse.Namespace) -> int:
                 f"{out}: already exists; pass --resume to continue it or --overwrite"
                 " to restart"
             )
+        else:
+            _check_same_experiment(out, exp.name)
     rows = run_experiment(
         exp, out, Executor(args.executor), args.jobs, args.address, args.resume
     )
@@ -89,3 +96,17 @@ def run_experiment_command(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 1 if failed else 0
+
+
+def _check_same_experiment(out: Path, name: str) -> None:
+    """--resume continues the experiment a folder holds, not another one."""
+    meta = out / "metadata.json"
+    try:
+        held = json.loads(meta.read_text()).get("experiment")
+    except (OSError, ValueError, AttributeError):
+        return  # no tables yet (killed before the first): nothing to tell apart
+    if held is not None and held != name:
+        raise InputError(
+            f"{out}: holds experiment {held!r}, not {name!r}; resume it with its own"
+            " file, or choose another --out"
+        )

@@ -138,6 +138,35 @@ def _gravity(accel_mean: np.ndarray) -> tuple[str | None, bool]:
     ), False
 
 
+MOVING_ACCEL_STD = 0.3
+"""m/s^2: per-sample accelerometer noise above this (consumer MEMS: 0.002-0.05) says
+the device moved during the log."""
+MOVING_GYRO_STD = 0.05
+"""rad/s: the same for the gyroscope (consumer MEMS: 0.0005-0.01)."""
+
+
+def _static_checks(
+    accel_mean: np.ndarray, gravity_removed: bool, cov: np.ndarray
+) -> list[str]:
+    """Warnings when the log does not look like a device at rest, or like m/s^2."""
+    out = []
+    norm = float(np.linalg.norm(accel_mean))
+    if not gravity_removed and not 8.8 <= norm <= 10.8:
+        out.append(
+            f"mean |accel| is {norm:.3g} m/s^2 where a device at rest reads ~9.81:"
+            " check the accelerometer unit (--accel-unit)"
+        )
+    std = np.sqrt(np.diag(cov))
+    gyro, accel = float(std[:3].max()), float(std[3:].max())
+    if accel > MOVING_ACCEL_STD or gyro > MOVING_GYRO_STD:
+        out.append(
+            f"per-sample noise up to {accel:.3g} m/s^2 and {gyro:.3g} rad/s is far"
+            " above a MEMS IMU's at rest: the device likely moved during the log;"
+            " record it lying still"
+        )
+    return out
+
+
 def characterize(conf: CharacterizeConfig, log: ImuLog) -> NoiseCharacterization:
     """Analyse a static log; raises InputError when it cannot be analysed at all."""
     samples = log.samples
@@ -217,6 +246,7 @@ def characterize(conf: CharacterizeConfig, log: ImuLog) -> NoiseCharacterization
         fits,
     )
     warnings += _cross_check(result, conf.agreement_tolerance)
+    warnings += _static_checks(data[:, 3:].mean(0), gravity_removed, cov)
     for s_name, st in axes.items():
         if (
             st.quantization_step is not None
