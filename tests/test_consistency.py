@@ -11,6 +11,7 @@ import pytest
 from backend.evaluation.consistency import (
     ConsistencyConfig,
     recommended_inflation,
+    usable_windows,
     window_nees,
 )
 from backend.vio.noise_model import NoiseConfig, preintegration_params
@@ -95,6 +96,19 @@ def test_recommended_inflation_undoes_a_wrong_scale(synthetic):
     model (errors unchanged, covariance / 9): recommended ~3."""
     assert 0.85 < recommended_inflation([synthetic], 1.0) < 1.15
     assert 2.5 < recommended_inflation([synthetic], 1.0, inflation=1 / 3) * 9 < 3.5
+
+
+def test_a_short_sequence_keeps_the_windows_that_fit():
+    """8 s of ground truth, 1 s margins, 1.5 s spacing: a window of L s has starts
+    1, 2.5, ... below 7 - L, so 5 s leaves 1 start and 2 s leaves 3 (1, 2.5, 4): the
+    5 s window is left out and the others kept; with only 5 s windows it fails."""
+    from frontend.errors import InputError
+
+    seq = synthetic_sequence(NOISE, 8.0, seed=1)
+    conf = ConsistencyConfig(flight_speed_m_s=0.0)  # (0.25, 0.5, 1, 2, 5)
+    assert usable_windows(seq.ground_truth, conf) == (0.25, 0.5, 1.0, 2.0)
+    with pytest.raises(InputError, match="only 1 windows of 5"):
+        usable_windows(seq.ground_truth, ConsistencyConfig(windows_s=(5.0,)))
 
 
 def test_ground_truth_error_is_accounted_for(synthetic_seq):

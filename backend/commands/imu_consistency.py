@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import logging
 import time
 from pathlib import Path
 
@@ -14,6 +15,8 @@ from frontend.datasets.atomic import atomic_dir
 from frontend.errors import InputError
 
 from .common import check_output_dir
+
+logger = logging.getLogger(__name__)
 
 
 def add_consistency(imu_sub: argparse._SubParsersAction) -> None:
@@ -68,6 +71,7 @@ def run_consistency(args: argparse.Namespace) -> int:
     from ..evaluation.consistency import (
         ConsistencyRunConfig,
         recommended_inflation,
+        usable_windows,
         window_nees,
         window_starts,
     )
@@ -103,6 +107,17 @@ def run_consistency(args: argparse.Namespace) -> int:
     noise = resolve_noise(PipelineConfig(noise=conf.noise), seq)
     params = preintegration_params(conf.noise, noise)
     c = conf.consistency
+    lengths = usable_windows(seq.ground_truth, c)
+    if lengths != tuple(sorted(c.windows_s)):
+        left = sorted(set(c.windows_s) - set(lengths))
+        logger.warning(
+            "%s: windows of %s s leave fewer than 3 windows in the ground truth;"
+            " left out",
+            args.sequence,
+            ", ".join(f"{x:g}" for x in left),
+        )
+        c = dataclasses.replace(c, windows_s=lengths)
+        conf = dataclasses.replace(conf, consistency=c)
     starts = window_starts(seq.ground_truth, c)
     windows = [window_nees(c, params, seq, L, starts) for L in c.windows_s]
     recommended = recommended_inflation(windows, c.short_window_s, conf.noise.inflation)

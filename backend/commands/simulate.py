@@ -6,6 +6,8 @@ import argparse
 import logging
 from pathlib import Path
 
+from frontend.errors import InputError
+
 from ..resources import sim_presets
 from .common import check_output_dir
 
@@ -48,6 +50,8 @@ def add_simulate(sub: argparse._SubParsersAction) -> None:
 def run_simulate(args: argparse.Namespace) -> int:
     from ..stages import simulate_sequence
 
+    if args.seed is not None and not 0 <= args.seed < 2**32:
+        raise InputError(f"--seed {args.seed}: must be >= 0 and < 2^32")
     check_output_dir(args.out_dir, args.overwrite, [args.config])
     n = simulate_sequence(args.out_dir, args.preset, args.config, args.set, args.seed)
     print(

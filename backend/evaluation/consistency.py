@@ -29,7 +29,7 @@ way on a recording's first seconds at rest (rotor vibration the datasheet ignore
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import gtsam
 import numpy as np
@@ -152,6 +152,21 @@ def window_starts(gt: Trajectory, conf: ConsistencyConfig) -> np.ndarray:
             f" {hi - lo:.1f} s of ground truth: use shorter consistency.windows_s"
         )
     return starts
+
+
+def usable_windows(gt: Trajectory, conf: ConsistencyConfig) -> tuple[float, ...]:
+    """The window lengths of `conf` without the longest ones that leave fewer than 3
+    windows in the ground truth (a short sequence still tests its short windows);
+    InputError (window_starts') when not even the shortest fits."""
+    lengths = tuple(sorted(conf.windows_s))
+    for n in range(len(lengths), 1, -1):
+        try:
+            window_starts(gt, replace(conf, windows_s=lengths[:n]))
+        except InputError:
+            continue
+        return lengths[:n]
+    window_starts(gt, replace(conf, windows_s=lengths[:1]))
+    return lengths[:1]
 
 
 def _error(pred: gtsam.NavState, T0: np.ndarray, T1: np.ndarray) -> np.ndarray:
