@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from frontend.config import Layer, dump_yaml, layered, to_dict
+from frontend.config import Layer, absolutize, dump_yaml, layered, load_yaml, to_dict
 from frontend.datasets import load_sequence
 from frontend.datasets.atomic import atomic_dir, write_text_atomic
 from frontend.errors import InputError
@@ -27,7 +27,7 @@ from frontend.noise import ImuNoiseModel
 from frontend.types import Sequence, Trajectory
 
 from .config import PipelineConfig
-from .resources import device_path, pipeline_path, sim_preset_path
+from .resources import CONFIGS_DIR, device_path, pipeline_path, sim_preset_path
 
 logger = logging.getLogger(__name__)
 
@@ -90,6 +90,32 @@ def resolve_timing(conf: PipelineConfig, seq: Sequence) -> PipelineConfig:
 # --- simulate -> sequence folder -----------------------------------------------------
 
 
+def simulator_config(
+    preset: str = "tablet",
+    config: ConfigSource = None,
+    overrides: Seq[str] = (),
+    seed: int | None = None,
+) -> Any:  # frontend.sim.SimulatorConfig
+    """The simulator config: the preset <- `config` <- `overrides` <- `seed`."""
+    from frontend.sim import SimulatorConfig
+
+    preset_file = sim_preset_path(preset)
+    layers: list[Layer] = [preset_file, *config_layers(config)]
+    if preset_file.resolve().is_relative_to(CONFIGS_DIR.resolve()):
+        # a shipped preset may name the project's data beside the repository (euroc:
+        # ../shared/data); the rule that paths stay inside the file's folder is for
+        # the files users bring
+        layers[0] = (
+            f"preset {preset}",
+            absolutize(load_yaml(preset_file), {"trajectory_path"}, preset_file.parent),
+        )
+    sets = [*overrides, *([f"seed={seed}"] if seed is not None else [])]
+    conf = layered(
+        SimulatorConfig, layers, sets, {"trajectory_path"}, f"simulator ({preset})"
+    )
+    return conf
+
+
 def simulate_sequence(
     out_dir: Path,
     preset: str = "tablet",
@@ -103,14 +129,10 @@ def simulate_sequence(
     from frontend.datasets.device import load_device
     from frontend.datasets.euroc import read_ground_truth
     from frontend.datasets.tum import read_tum
-    from frontend.sim import SimulatorConfig, simulate, write_sequence
+    from frontend.sim import simulate, write_sequence
     from frontend.sim.simulate import MotionSource
 
-    layers = [sim_preset_path(preset), *config_layers(config)]
-    sets = [*overrides, *([f"seed={seed}"] if seed is not None else [])]
-    conf = layered(
-        SimulatorConfig, layers, sets, {"trajectory_path"}, f"simulator ({preset})"
-    )
+    conf = simulator_config(preset, config, overrides, seed)
     noise = load_device(device_path(conf.imu.device))
     trajectory = None
     if conf.motion.source is MotionSource.FILE:

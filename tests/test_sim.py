@@ -1,9 +1,11 @@
 import hashlib
+from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from backend.resources import sim_presets
 from frontend.camera import project
 from frontend.datasets import load_sequence
 from frontend.datasets.tum import read_tum
@@ -183,3 +185,16 @@ def test_simulate_cli_rejects_bad_config(tmp_path):
     result = run_cli("simulate", str(tmp_path / "x"), "--preset", "nope")
     assert result.returncode == 2 and "tablet" in result.stderr
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("preset", sim_presets())
+def test_every_shipped_preset_builds_its_config(preset):
+    """The presets load through the same layering as `mobivio simulate` (the euroc
+    preset names ../shared/data, outside configs/sim: shipped presets may; a user's
+    file may not, tests/test_bad_input.py)."""
+    from backend.stages import simulator_config
+    from frontend.sim.simulate import MotionSource
+
+    conf = simulator_config(preset)
+    if conf.motion.source is MotionSource.FILE:
+        assert Path(conf.motion.trajectory_path).is_absolute()
