@@ -219,7 +219,9 @@ def _log_frames(
     for cam_index, (calib, stream) in enumerate(
         zip(seq.cameras, seq.images, strict=True)
     ):
-        rows, idx = matched_frames(traj, stream.timestamps, run.td_s)
+        rows, idx = matched_frames(
+            traj, stream.timestamps, run.pose_td(traj.timestamps)
+        )
         for n, (row, i) in enumerate(zip(rows, idx, strict=True)):
             if n % conf.image_step:
                 continue

@@ -139,25 +139,32 @@ def test_compare_without_ground_truth_uses_colmap(run_dir, tiny_seq, tmp_path):
     assert (report / "figures" / "trajectories.png").is_file()
 
 
-def test_poses_match_their_images_across_the_clock_offset():
-    """Run poses are stamped in the IMU clock, t_cam + td, with td refined online
-    (here from 0 to 1.5 ms over the run). Every pose finds its own image, and a pose
-    between two frames finds none. Fails with the old 1 ms match on camera stamps:
-    the later half of the frames found no image."""
+def test_poses_match_their_images_across_the_clock_offset(tmp_path):
+    """Run poses are stamped in the IMU clock, t_cam + td, with the td of the last
+    keyframe before them (refined online; here 0 for the first 5 frames, then 30 ms,
+    a phone's). Through states.csv's td every pose finds its own image; with the
+    final td alone the early poses find none, and never a neighbour's image (a
+    quarter-interval tolerance paired poses 1-4 with images 0-3; the old 1 ms match
+    on camera stamps lost every pose after the step)."""
     from backend.baselines.colmap_export import matched_frames
+    from backend.evaluation.exports import RunFolder
     from frontend.types import Trajectory
 
-    stamps = 100.0 + np.arange(90) / 30.0
-    td = np.linspace(0.0, 1.5e-3, len(stamps))
-    t = np.r_[stamps + td, stamps[40] + 1.5e-3 + 1 / 60.0]  # the last: mid-way
-    order = np.argsort(t)
-    traj = Trajectory(t[order], np.broadcast_to(np.eye(4), (len(t), 4, 4)).copy())
-    rows, idx = matched_frames(traj, stamps, td_s=1.5e-3)
-    assert len(rows) == len(stamps)
-    np.testing.assert_allclose(traj.timestamps[rows] - td, stamps[idx], atol=1e-9)
-    np.testing.assert_array_equal(idx, np.arange(len(stamps)))
-    # a 20 ms offset (a phone's): matched through td, not by a wider tolerance
-    late = Trajectory(stamps + 0.02, traj.world_from_body[: len(stamps)])
-    rows, idx = matched_frames(late, stamps, td_s=0.02)
-    np.testing.assert_array_equal(idx, np.arange(len(stamps)))
-    assert len(matched_frames(late, stamps)[0]) == 0
+    stamps = 100.0 + np.arange(10) / 30.0
+    td = np.where(np.arange(10) < 5, 0.0, 0.03)
+    traj = Trajectory(stamps + td, np.broadcast_to(np.eye(4), (10, 4, 4)).copy())
+    # keyframes 0 and 4 (at their placed times): frames after keyframe 4 use its td
+    header = "t,px,py,pz,qw,qx,qy,qz,vx,vy,vz,bgx,bgy,bgz,bax,bay,baz,segment,td_s"
+    rows = [[traj.timestamps[k], *[0.0] * 16, 0, [0.0, 0.03][k == 4]] for k in (0, 4)]
+    (tmp_path / "states.csv").write_text(
+        header + "\n" + "\n".join(",".join(map(str, r)) for r in rows) + "\n"
+    )
+    run = RunFolder(tmp_path, traj, "trajectory.txt", {"camera_timing": {"td_s": 0.03}})
+    np.testing.assert_allclose(run.pose_td(traj.timestamps), td)
+    rows_, idx = matched_frames(traj, stamps, run.pose_td(traj.timestamps))
+    np.testing.assert_array_equal(rows_, np.arange(10))
+    np.testing.assert_array_equal(idx, np.arange(10))
+    rows_, idx = matched_frames(traj, stamps, run.td_s)
+    np.testing.assert_array_equal(rows_, idx)  # never a neighbour's image
+    np.testing.assert_array_equal(rows_, np.arange(5, 10))
+    assert len(matched_frames(traj, stamps)[0]) == 5  # no td: the early ones only

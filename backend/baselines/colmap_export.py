@@ -32,10 +32,10 @@ from .sfm import colmap_camera
 logger = logging.getLogger(__name__)
 
 MAX_STAMP_DIFF_S = 1e-3
-"""A pose belongs to the image whose stamp, moved to the IMU clock by the run's final
-td, is this close, or within a quarter of the image interval if that is more: run
-frames are stamped t_cam + td with the td of their time (refined online, so early
-frames' td differs from the final one by up to a few milliseconds)."""
+"""A pose belongs to the image whose stamp is this close once the pose's time is
+taken back to the camera clock (run frames are stamped t_cam + td, with the td in use
+then: `RunFolder.pose_td`). Far below an image interval, so a pose never pairs with
+a neighbouring frame's image."""
 
 
 @dataclass(frozen=True)
@@ -56,24 +56,21 @@ def _image_root(seq: Sequence) -> Path:
 
 
 def matched_frames(
-    traj: Trajectory, stamps: np.ndarray, td_s: float = 0.0
+    traj: Trajectory, stamps: np.ndarray, td_s: float | np.ndarray = 0.0
 ) -> tuple[np.ndarray, ...]:
     """(pose rows, image indices) of poses whose time matches an image stamp (camera
-    clock; `td_s`: the run's camera-IMU offset, t_imu = t_cam + td)."""
+    clock). `td_s`: the camera-IMU offset each pose was placed with (one value, or
+    one per pose; t_imu = t_cam + td)."""
     if len(stamps) == 0:
         return np.empty(0, int), np.empty(0, int)
-    tolerance = MAX_STAMP_DIFF_S
-    if len(stamps) > 1:
-        tolerance = max(tolerance, 0.25 * float(np.median(np.diff(stamps))))
-    stamps = np.asarray(stamps, float) + td_s
-    j = np.clip(np.searchsorted(stamps, traj.timestamps), 1, len(stamps) - 1)
-    j = np.where(
-        np.abs(stamps[j - 1] - traj.timestamps) <= np.abs(stamps[j] - traj.timestamps),
-        j - 1,
-        j,
-    )
-    j = np.where(len(stamps) == 1, 0, j)
-    ok = np.abs(stamps[j] - traj.timestamps) <= tolerance
+    stamps = np.asarray(stamps, float)
+    t = traj.timestamps - np.asarray(td_s, float)  # the poses in the camera clock
+    if len(stamps) == 1:
+        j = np.zeros(len(t), int)
+    else:  # the nearer of the two stamps around each pose
+        j = np.clip(np.searchsorted(stamps, t), 1, len(stamps) - 1)
+        j = np.where(np.abs(stamps[j - 1] - t) <= np.abs(stamps[j] - t), j - 1, j)
+    ok = np.abs(stamps[j] - t) <= MAX_STAMP_DIFF_S
     return np.flatnonzero(ok), j[ok]
 
 
@@ -81,7 +78,7 @@ def build_reconstruction(
     traj: Trajectory,
     seq: Sequence,
     points: np.ndarray | None = None,
-    td_s: float = 0.0,
+    td_s: float | np.ndarray = 0.0,
 ):  # -> tuple[pycolmap.Reconstruction, ColmapExport]
     """A pycolmap Reconstruction with one camera per sequence camera and one posed
     image per matched frame (COLMAP ids start at 1)."""
@@ -132,8 +129,8 @@ def build_reconstruction(
             )
     if image_id == 1:
         raise InputError(
-            f"{seq.root}: no pose of the run matches an image stamp (with the"
-            f" run's td {td_s:g} s): is this the run's sequence?"
+            f"{seq.root}: no pose of the run matches an image stamp (camera-IMU"
+            " offset taken into account): is this the run's sequence?"
         )
     num_points = 0
     if points is not None:

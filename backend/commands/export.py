@@ -162,7 +162,9 @@ def _write_colmap(out: Path, run, seq, with_points: bool) -> dict[str, int]:
     from ..evaluation.exports import read_landmarks
 
     points = read_landmarks(run.path) if with_points else None
-    rec, info = build_reconstruction(run.trajectory, seq, points, run.td_s)
+    rec, info = build_reconstruction(
+        run.trajectory, seq, points, run.pose_td(run.trajectory.timestamps)
+    )
     with atomic_dir(out) as tmp:
         rec.write_text(str(tmp))
         # point_triangulator pairs database and model by id: a database holding

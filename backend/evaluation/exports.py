@@ -8,6 +8,7 @@ COLMAP export (camera poses) is `backend/baselines/colmap_export.py`.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,8 +50,29 @@ class RunFolder:
     def td_s(self) -> float:
         """The run's final camera-IMU clock offset (t_imu = t_cam + td), s; 0 for a
         run without one."""
-        td = self.metrics.get("camera_timing", {}).get("td_s", 0.0)
-        return float(td) if isinstance(td, (int, float)) else 0.0
+        timing = self.metrics.get("camera_timing")
+        td = timing.get("td_s") if isinstance(timing, dict) else None
+        if isinstance(td, bool) or not isinstance(td, (int, float)):
+            return 0.0
+        return float(td) if math.isfinite(td) else 0.0
+
+    def pose_td(self, times: np.ndarray) -> np.ndarray:
+        """The td each pose at `times` (IMU clock) was placed with: a frame is
+        stamped t_cam + td with the td of the last keyframe before it (states.csv's
+        td_s, refined online); the final td without states.csv."""
+        times = np.asarray(times, float)
+        states = self.path / "states.csv"
+        try:
+            table = np.loadtxt(states, delimiter=",", skiprows=1, ndmin=2)
+            with open(states, encoding="utf-8") as f:
+                header = f.readline().strip().split(",")
+        except (OSError, ValueError):
+            return np.full(len(times), self.td_s)
+        if header[-1] != "td_s" or len(table) == 0 or table.shape[1] != len(header):
+            return np.full(len(times), self.td_s)
+        t_kf, td_kf = table[:, 0], table[:, -1]
+        k = np.searchsorted(t_kf, times, side="left") - 1
+        return td_kf[np.clip(k, 0, len(t_kf) - 1)]
 
     @property
     def sequence_path(self) -> Path:
