@@ -711,13 +711,35 @@ CASES: list[Case] = [
             "--json",
             str(d / "e.txt"),
         ],
-        "would replace a file of the input",
+        "would replace the input",
     ),  # fmt: skip
     Case(
         "eval-json-in-run-folder",
-        lambda s, d: _json_into(s, d),
-        "would replace a file of the input",
+        lambda s, d: _json_into(s, d, "metrics.json"),
+        "would replace a file of",
     ),
+    Case(
+        "eval-json-again-in-run-folder",  # an earlier result is replaced: allowed
+        lambda s, d: _json_into(s, d, "ate.json"),
+        None,
+    ),
+    Case(
+        "export-onto-run-file",
+        lambda s, d: _export_onto_run_file(s, d),
+        "would replace a file of",
+    ),
+    Case(
+        "export-noise-onto-device",
+        lambda s, d: [
+            "export-noise",
+            str(_device_copy(d)),
+            str(_device_copy(d)),
+            "--format",
+            "kalibr",
+            "--overwrite",
+        ],
+        "would replace the input",
+    ),  # fmt: skip
     Case(
         "eval-json-folder",
         lambda s, d: [
@@ -802,6 +824,24 @@ CASES: list[Case] = [
 ]
 
 
+def _export_onto_run_file(src: Path, d: Path) -> list[str]:
+    run = d / "run"
+    run.mkdir()
+    tum_of(src, run / "trajectory.txt")
+    (run / "metrics.json").write_text("{}")
+    out = str(run / "trajectory.txt")
+    return ["export", str(run), out, "--format", "euroc", "--overwrite"]
+
+
+def _device_copy(d: Path) -> Path:
+    from backend.resources import device_path
+
+    path = d / "dev.yaml"
+    if not path.exists():
+        shutil.copyfile(device_path("asus_tf201"), path)
+    return path
+
+
 def _resume_other(d: Path) -> list[str]:
     """--resume into a folder that holds another experiment's tables."""
     exp = d / "exp.yaml"
@@ -819,13 +859,13 @@ def _onto_input(src: Path, d: Path, cmd: str, out: str) -> list[str]:
     return ["run", str(seq), "--out", str(d / out), "--overwrite"]
 
 
-def _json_into(src: Path, d: Path) -> list[str]:
-    """eval whose --json names a file that exists in the estimate's folder."""
+def _json_into(src: Path, d: Path, name: str) -> list[str]:
+    """eval whose --json names a file that exists in the estimate's run folder."""
     run = d / "run"
     run.mkdir()
     tum_of(src, run / "trajectory.txt")
-    (run / "metrics.json").write_text("{}")
-    return ["eval", str(src / GT), str(run), "--json", str(run / "metrics.json")]
+    (run / name).write_text("{}")
+    return ["eval", str(src / GT), str(run), "--json", str(run / name)]
 
 
 def _snapshot(d: Path) -> set[str]:

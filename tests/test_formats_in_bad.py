@@ -218,7 +218,7 @@ CASES: dict[str, tuple[Callable[[Path], list[str]], str]] = {
     ),
     "phone-seconds-header-ns-values": (  # 1.6e18 "s": beyond int64 nanoseconds
         lambda d: phone(d, IMU_OK.replace("t_ns", "t_s").replace("\n1", "\n16")),
-        "is out of range; is the column really in s",
+        "is out of range; is the time column really in s?",
     ),
     "phone-stray-stamp": (
         lambda d: phone(d, IMU_OK + f"{T0 * 10**9},0,0,0,0,0,9.81\n"),

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
 from frontend.errors import InputError
@@ -69,20 +68,19 @@ def _row(name: str, stats: dict[str, float], keys: tuple[str, ...]) -> str:
 
 def _check_json(args: argparse.Namespace) -> None:
     """The --json file may be new or an earlier result; never a folder, an input, or
-    a file inside an input folder (a run's own metrics.json)."""
-    path = args.json
-    if path is None:
+    a run folder's own file (its metrics.json)."""
+    from frontend.datasets.atomic import check_file_not_input
+
+    from ..evaluation.exports import RUN_FILES
+
+    if args.json is None:
         return
-    if path.is_dir():
-        raise InputError(f"--json {path}: is a folder; give the file to write")
-    real = Path(os.path.realpath(path))
-    for given in (args.gt, args.est):
-        inp = Path(os.path.realpath(given))
-        if real == inp or (path.exists() and inp in real.parents):
-            raise InputError(
-                f"--json {path}: would replace a file of the input {given}; write the"
-                " JSON elsewhere"
-            )
+    if args.json.is_dir():
+        raise InputError(f"--json {args.json}: is a folder; give the file to write")
+    try:
+        check_file_not_input(args.json, [args.gt, args.est], RUN_FILES)
+    except InputError as exc:
+        raise InputError(f"--json {exc}") from None
 
 
 def run_eval(args: argparse.Namespace) -> int:

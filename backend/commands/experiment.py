@@ -10,7 +10,7 @@ from pathlib import Path
 from frontend.datasets.atomic import claim_output
 from frontend.errors import InputError
 
-from ..resources import CONFIGS_DIR, experiment_path
+from ..resources import CONFIGS_DIR, experiment_path, sim_preset_path
 
 
 def add_experiment(sub: argparse._SubParsersAction) -> None:
@@ -69,6 +69,7 @@ def run_experiment_command(args: argparse.Namespace) -> int:
         raise InputError(f"--address {args.address}: only with --executor ray")
     # the lock only (one writer per experiment); never a folder holding an input
     inputs = [exp_file, *(s.path for s in exp.sequences)]
+    inputs += [sim_preset_path(s.preset) for s in exp.sequences if s.preset]
     claim_output(out, overwrite=True, inputs=inputs)
     if out.exists() and any(out.iterdir()):
         if args.overwrite:

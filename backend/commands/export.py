@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 
 from frontend.errors import InputError
@@ -84,9 +85,15 @@ def add_export_noise(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_export_noise)
 
 
-def claim_file(path: Path, overwrite: bool) -> Path:
-    """Refuse to replace a file unless asked, to write onto a folder, or to write
-    where files cannot be made (tried with a temporary file beside it)."""
+def claim_file(path: Path, overwrite: bool, inputs: Iterable[Path | None] = ()) -> Path:
+    """Refuse to replace a file unless asked, to write onto a folder, onto an input
+    or a run folder's own file (`inputs`), or where files cannot be made (tried with
+    a temporary file beside it)."""
+    from frontend.datasets.atomic import check_file_not_input
+
+    from ..evaluation.exports import RUN_FILES
+
+    check_file_not_input(path, inputs, RUN_FILES)
     if path.is_dir():
         raise InputError(f"{path}: is a folder; give the file to write")
     if path.exists() and not overwrite:
@@ -127,7 +134,7 @@ def run_export(args: argparse.Namespace) -> int:
             info = _write_colmap(out, runs[0], seq, args.points)
             print(f"wrote {out}: COLMAP model, images {info}")
         return 0
-    claim_file(out, args.overwrite)
+    claim_file(out, args.overwrite, [*run_dirs, args.sequence])
     if args.format == "tum":
         from frontend.datasets.tum import format_tum
 
@@ -135,7 +142,9 @@ def run_export(args: argparse.Namespace) -> int:
     elif args.format == "euroc":
         write_text_atomic(out, exports.euroc_csv(traj))
     else:
-        times = claim_file(exports.kitti_times_path(out), args.overwrite)
+        times = claim_file(
+            exports.kitti_times_path(out), args.overwrite, [*run_dirs, args.sequence]
+        )
         write_text_atomic(out, exports.kitti_text(traj))
         write_text_atomic(times, exports.kitti_times(traj))
     print(f"wrote {out}: {len(traj)} poses ({args.format})")
@@ -194,6 +203,6 @@ def run_export_noise(args: argparse.Namespace) -> int:
     path = device_path(args.device)
     noise = with_rate(load_device(path), args.rate)
     text = export_noise(noise, NoiseFormat(args.format), args.inflate, str(path))
-    write_text_atomic(claim_file(args.out, args.overwrite), text)
+    write_text_atomic(claim_file(args.out, args.overwrite, [args.device]), text)
     print(f"wrote {args.out}: {args.format} IMU noise of {noise.name}")
     return 0

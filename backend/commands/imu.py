@@ -84,7 +84,7 @@ def run_characterize(args: argparse.Namespace) -> int:
             raise InputError(f"{flag} {value:g}: must be a positive number")
     stem = args.log.name.split(".")[0]
     out_dir = args.out or Path(f"imu_noise_{stem}")
-    check_output_dir(out_dir, args.overwrite, [args.log])
+    check_output_dir(out_dir, args.overwrite, [args.log, args.config])
     log_conf = LogConfig(
         format=LogFormat(args.format),
         rate_hz=args.rate,

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from frontend.errors import InputError
 
-from ..resources import sim_presets
+from ..resources import sim_preset_path, sim_presets
 from .common import check_output_dir
 
 logger = logging.getLogger("mobivio")
@@ -52,7 +52,8 @@ def run_simulate(args: argparse.Namespace) -> int:
 
     if args.seed is not None and not 0 <= args.seed < 2**32:
         raise InputError(f"--seed {args.seed}: must be >= 0 and < 2^32")
-    check_output_dir(args.out_dir, args.overwrite, [args.config])
+    preset = sim_preset_path(args.preset)  # a shipped preset or the user's file
+    check_output_dir(args.out_dir, args.overwrite, [args.config, preset])
     n = simulate_sequence(args.out_dir, args.preset, args.config, args.set, args.seed)
     print(
         f"wrote {args.out_dir}: {n['duration_s']:g} s, {n['num_imu_samples']} IMU"

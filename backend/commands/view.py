@@ -41,7 +41,7 @@ def run_view(args: argparse.Namespace) -> int:
     if args.save is not None:
         if args.save.suffix != ".rrd":
             raise InputError(f"--save {args.save}: the file name must end in .rrd")
-        claim_file(args.save, args.overwrite)
+        claim_file(args.save, args.overwrite, [args.run_dir, args.sequence])
     run = read_run(args.run_dir)
     info = view_run(
         run, args.save, args.sequence, ViewConfig(image_step=args.image_step)

@@ -34,6 +34,15 @@ EUROC_STATE_HEADER = (
 )
 STATES_COLUMNS = 19  # states.csv: t, p, q wxyz, v, bg, ba, segment, td_s
 COVARIANCE_FILE = "keyframe_covariance.csv"  # written with smoother.covariance
+RUN_FILES = frozenset(
+    {
+        "config.yaml", "frame_status.csv", "frontend_stats.json", "keyframes.txt",
+        "keyframes_fixed_lag.txt", "landmarks.ply", "metrics.json", "report.md",
+        "states.csv", "tracks.npz", "trajectory.txt", "trajectory_batch.txt",
+        COVARIANCE_FILE,
+    }
+)  # fmt: skip
+"""The files `mobivio run` writes into a run folder (outputs must not replace them)."""
 COVARIANCE_COLUMNS = 14  # t, segment, position (world) and rotation upper triangles
 
 

@@ -237,6 +237,11 @@ def run_experiment(
     runs_dir.mkdir(exist_ok=True)
     for stale in runs_dir.rglob(".*.tmp-*"):  # half-written folders of a killed runner
         shutil.rmtree(stale, ignore_errors=True)
+    if not (out_dir / "metadata.json").exists():  # whose folder this is, from the
+        # start (--resume checks it); rewritten with the results at the end
+        write_text_atomic(
+            out_dir / "metadata.json", json.dumps(metadata(exp), indent=1)
+        )
     seq_dirs = prepare_sequences(exp, out_dir / "data")
     todo = []
     for r in exp.runs:

@@ -93,13 +93,32 @@ def check_not_input(out: Path, inputs: Iterable[Path | None]) -> None:
     what the command reads."""
     out_real = Path(os.path.realpath(out))
     for given in inputs:
-        if given is None:
-            continue
+        if given is None or not os.path.lexists(given):
+            continue  # a preset name (`--config phone`), not a file
         real = Path(os.path.realpath(given))
         if real == out_real or out_real in real.parents:
             what = "is" if real == out_real else "holds"
             raise InputError(
                 f"{out}: {what} the input {given}; choose an output outside it"
+            )
+
+
+def check_file_not_input(
+    path: Path, inputs: Iterable[Path | None], own_names: Iterable[str] = ()
+) -> None:
+    """InputError if the file `path` is one of `inputs`, or an existing file named
+    in `own_names` (a run folder's own files) directly inside an input folder."""
+    real = Path(os.path.realpath(path))
+    names = set(own_names)
+    for given in inputs:
+        if given is None or not os.path.lexists(given):
+            continue
+        inp = Path(os.path.realpath(given))
+        own = real.parent == inp and real.name in names and real.exists()
+        if real == inp or own:
+            raise InputError(
+                f"{path}: would replace {'the input' if real == inp else 'a file of'}"
+                f" {given}; write it elsewhere"
             )
 
 

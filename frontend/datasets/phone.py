@@ -96,7 +96,7 @@ def _rows(path: Path, cols: int, time_col: int, unit: str | None) -> tuple:
             if not 0 <= ns < 2**63:
                 raise InputError(
                     f"{path}: line {lineno}: time {fields[time_col]} {unit} is out of"
-                    f" range; is the column really in {unit} (the header says so)?"
+                    f" range; is the time column really in {unit}?"
                 )
             if not np.all(np.isfinite(row)):
                 raise InputError(f"{path}: line {lineno}: NaN or infinite value")
