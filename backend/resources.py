@@ -30,6 +30,8 @@ CONFIGS_DIR = _configs_dir()
 def _named(kind: str, name_or_path: str) -> Path:
     path = Path(name_or_path)
     if path.suffix in (".yaml", ".yml") or path.exists():
+        if path.is_dir():
+            raise MissingInputError(f"{path}: is a folder; give a {kind} YAML file")
         if not path.is_file():
             raise MissingInputError(f"{path}: {kind} file not found")
         return path

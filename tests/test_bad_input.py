@@ -729,6 +729,11 @@ CASES: list[Case] = [
         "would replace a file of",
     ),
     Case(
+        "export-noise-folder",
+        lambda s, d: ["export-noise", str(d), str(d / "x.yaml"), "--format", "kalibr"],
+        "is a folder; give a devices YAML file",
+    ),
+    Case(
         "export-noise-onto-device",
         lambda s, d: [
             "export-noise",

@@ -224,6 +224,12 @@ CASES: dict[str, tuple[Callable[[Path], list[str]], str]] = {
         lambda d: phone(d, IMU_OK + f"{T0 * 10**9},0,0,0,0,0,9.81\n"),
         "imu.csv: the stamps jump from",
     ),
+    "phone-missing-image": (
+        lambda d: phone(
+            d, IMU_OK, f"t_ns,filename\n{T0 + 10**8},a.png\n{T0 + 2 * 10**8},b.png\n"
+        ),
+        "a.png: image not found (named in",
+    ),
     "phone-frame-name": (
         lambda d: phone(d, IMU_OK, "t_ns,filename\n1,../x.png\n2,b.png\n"),
         "is not a plain folder or file name",

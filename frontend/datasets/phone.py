@@ -188,6 +188,8 @@ def _image_frames(folder: Path, names: list[str], where: str) -> Iterator[np.nda
 
     for name in names:
         path = inside(folder / name, folder, where)
+        if not path.is_file():  # (cv2.imread would print a warning of its own first)
+            raise InputError(f"{path}: image not found (named in {where})")
         image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if image is None:
             raise InputError(f"{path}: cannot read image (missing or corrupt file)")
