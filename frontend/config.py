@@ -14,6 +14,7 @@ import yaml
 
 from .config_ranges import check_order, check_value
 from .errors import InputError, MissingInputError
+from .paths import looks_like_path, path_in_file
 from .safe_yaml import parse_yaml, read_yaml_file
 
 C = TypeVar("C")
@@ -199,15 +200,11 @@ def dump_yaml(conf: Any) -> str:
 
 NAME_OR_PATH_KEYS = {"device"}
 """Keys that hold a preset name or a file path: taken as a path (and made relative to
-the file that holds it) when the value has a .yaml/.yml suffix or a '/'."""
+the file that holds it) when the value `looks_like_path`."""
 
 
 def _is_path_value(key: str, value: str, keys: set[str]) -> bool:
-    if key in keys:
-        return True
-    return key in NAME_OR_PATH_KEYS and (
-        "/" in value or Path(value).suffix in (".yaml", ".yml")
-    )
+    return key in keys or (key in NAME_OR_PATH_KEYS and looks_like_path(value))
 
 
 def absolutize(
@@ -232,14 +229,11 @@ def absolutize(
             and _is_path_value(k, v, keys)
             and not Path(v).is_absolute()
         ):
-            resolved = (base_dir / v).resolve()
-            base = base_dir.resolve()
-            if contained_in and resolved != base and base not in resolved.parents:
-                raise InputError(
-                    f"{contained_in}: {_prefix}{k} {v!r} leads outside {base}; give"
-                    " a path inside that folder, or an absolute path"
-                )
-            out[k] = str(resolved)
+            if contained_in:
+                where = f"{contained_in}: {_prefix}{k}"
+                out[k] = str(path_in_file(v, base_dir, where))
+            else:
+                out[k] = str((base_dir / v).resolve())
         else:
             out[k] = v
     return out

@@ -51,3 +51,25 @@ def inside(path: Path, root: Path, where: str) -> Path:
             " symlink or rename the entry"
         )
     return resolved
+
+
+def looks_like_path(value: str) -> bool:
+    """Whether a name-or-path value (a preset, a device) names a file: it has a '/'
+    or a .yaml/.yml suffix."""
+    return "/" in value or Path(value).suffix in (".yaml", ".yml")
+
+
+def path_in_file(value: str, folder: Path, where: str) -> Path:
+    """A path written in a file in `folder`: an absolute one as it is (the author's
+    explicit choice); a relative one taken from `folder`, and it must stay inside it
+    (a name read from a file never leads outside the folder the user named)."""
+    if Path(value).is_absolute():
+        return Path(value)
+    base = Path(folder).resolve()
+    resolved = (base / value).resolve()
+    if resolved != base and base not in resolved.parents:
+        raise InputError(
+            f"{where} {value!r} leads outside {base}; give a path inside that folder,"
+            " or an absolute path"
+        )
+    return resolved

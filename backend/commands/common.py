@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
-from frontend.datasets.atomic import OutputClaim, claim_output
+from frontend.datasets.atomic import OutputClaim, check_file_not_input, claim_output
+from frontend.errors import InputError
 
 
 def add_config_options(
@@ -41,3 +43,25 @@ def check_output_dir(
     files and folders), and fail if another mobivio process is writing it (the claim
     is released when the command ends, see `backend.cli.main`)."""
     return claim_output(path, overwrite, inputs)
+
+
+def claim_file(path: Path, overwrite: bool, inputs: Iterable[Path | None] = ()) -> Path:
+    """Refuse to replace a file unless asked, to write onto a folder, onto an input
+    or a run folder's own file (`inputs`), or where files cannot be made (tried with
+    a temporary file beside it)."""
+    from ..evaluation.exports import RUN_FILES
+
+    check_file_not_input(path, inputs, RUN_FILES)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; give the file to write")
+    if path.exists() and not overwrite:
+        raise InputError(f"{path}: already exists; pass --overwrite to replace it")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}."):
+            pass
+    except OSError as exc:
+        raise InputError(
+            f"{path}: cannot write there ({exc.strerror or exc}); choose another path"
+        ) from None
+    return path

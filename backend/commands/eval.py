@@ -9,6 +9,7 @@ from frontend.errors import InputError
 
 from ..evaluation.metrics import Alignment, ate, rpe
 from ..evaluation.trajectory_io import load_for_evaluation
+from .common import claim_file
 
 DELTAS_M = (1.0, 2.0, 5.0, 10.0)
 
@@ -66,26 +67,10 @@ def _row(name: str, stats: dict[str, float], keys: tuple[str, ...]) -> str:
     return f"{name:22}" + "".join(f" {stats[k]:11.6g}" for k in keys)
 
 
-def _check_json(args: argparse.Namespace) -> None:
-    """The --json file may be new or an earlier result; never a folder, an input, or
-    a run folder's own file (its metrics.json)."""
-    from frontend.datasets.atomic import check_file_not_input
-
-    from ..evaluation.exports import RUN_FILES
-
-    if args.json is None:
-        return
-    if args.json.is_dir():
-        raise InputError(f"--json {args.json}: is a folder; give the file to write")
-    try:
-        check_file_not_input(args.json, [args.gt, args.est], RUN_FILES)
-    except InputError as exc:
-        raise InputError(f"--json {exc}") from None
-
-
 def run_eval(args: argparse.Namespace) -> int:
     _check_numbers(args)
-    _check_json(args)
+    if args.json is not None:  # an earlier result may be replaced, an input not
+        claim_file(args.json, True, [args.gt, args.est])
     gt, est = load_for_evaluation(args.gt), load_for_evaluation(args.est)
     align = Alignment(args.align)
     a = ate(gt, est, align, args.max_diff, args.interpolate_gt)
@@ -122,7 +107,6 @@ def run_eval(args: argparse.Namespace) -> int:
         from frontend.datasets.atomic import json_text, write_text_atomic
 
         try:
-            args.json.parent.mkdir(parents=True, exist_ok=True)
             write_text_atomic(args.json, json_text(out))
         except OSError as exc:
             raise InputError(

@@ -4,13 +4,11 @@ and `mobivio export-noise DEVICE OUT --format F` (IMU noise for other VIOs)."""
 from __future__ import annotations
 
 import argparse
-import tempfile
-from collections.abc import Iterable
 from pathlib import Path
 
 from frontend.errors import InputError
 
-from .common import check_output_dir
+from .common import check_output_dir, claim_file
 
 TRAJECTORY_FORMATS = ("tum", "euroc", "kitti", "rpg", "colmap")
 NOISE_FORMATS = ("kalibr", "openvins", "vins", "orbslam3", "basalt")
@@ -83,30 +81,6 @@ def add_export_noise(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
     p.set_defaults(func=run_export_noise)
-
-
-def claim_file(path: Path, overwrite: bool, inputs: Iterable[Path | None] = ()) -> Path:
-    """Refuse to replace a file unless asked, to write onto a folder, onto an input
-    or a run folder's own file (`inputs`), or where files cannot be made (tried with
-    a temporary file beside it)."""
-    from frontend.datasets.atomic import check_file_not_input
-
-    from ..evaluation.exports import RUN_FILES
-
-    check_file_not_input(path, inputs, RUN_FILES)
-    if path.is_dir():
-        raise InputError(f"{path}: is a folder; give the file to write")
-    if path.exists() and not overwrite:
-        raise InputError(f"{path}: already exists; pass --overwrite to replace it")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}."):
-            pass
-    except OSError as exc:
-        raise InputError(
-            f"{path}: cannot write there ({exc.strerror or exc}); choose another path"
-        ) from None
-    return path
 
 
 def run_export(args: argparse.Namespace) -> int:

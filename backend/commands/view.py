@@ -33,7 +33,7 @@ def run_view(args: argparse.Namespace) -> int:
 
     from ..evaluation.exports import read_run
     from ..viewer import ViewConfig, import_rerun, view_run
-    from .export import claim_file
+    from .common import claim_file
 
     import_rerun()  # fail before any work when the extra is missing
     if args.image_step < 1:

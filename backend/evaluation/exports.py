@@ -69,17 +69,16 @@ class RunFolder:
         """The td each pose at `times` (IMU clock) was placed with: a frame is
         stamped t_cam + td with the td of the last keyframe before it (states.csv's
         td_s, refined online); the final td without states.csv."""
+        from frontend.datasets.csvio import read_numeric_csv
+
         times = np.asarray(times, float)
-        states = self.path / "states.csv"
-        try:
-            table = np.loadtxt(states, delimiter=",", skiprows=1, ndmin=2)
-            with open(states, encoding="utf-8") as f:
-                header = f.readline().strip().split(",")
-        except (OSError, ValueError):
+        try:  # an older run's states.csv has no td_s column
+            t_kf, v = read_numeric_csv(
+                self.path / "states.csv", STATES_COLUMNS, skip_rows=1
+            )
+        except (OSError, InputError):
             return np.full(len(times), self.td_s)
-        if header[-1] != "td_s" or len(table) == 0 or table.shape[1] != len(header):
-            return np.full(len(times), self.td_s)
-        t_kf, td_kf = table[:, 0], table[:, -1]
+        td_kf = v[:, -1]
         k = np.searchsorted(t_kf, times, side="left") - 1
         return td_kf[np.clip(k, 0, len(t_kf) - 1)]
 

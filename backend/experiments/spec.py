@@ -22,7 +22,7 @@ import yaml
 from frontend.config import dump_yaml, from_dict, layered, load_yaml, merge
 from frontend.datasets import is_sequence
 from frontend.errors import InputError
-from frontend.paths import checked_name
+from frontend.paths import checked_name, looks_like_path, path_in_file
 
 from ..config import PipelineConfig
 from ..resources import sim_preset_path
@@ -157,28 +157,12 @@ def dotted_to_nested(overrides: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _path_in_file(path: Path, value: str, where: str) -> Path:
-    """A path written in the experiment file: a relative one is taken from the
-    file's folder and must stay inside it (a name read from a file never leads
-    outside the folder the user named); an absolute one is the author's choice."""
-    if Path(value).is_absolute():
-        return Path(value)
-    base = path.parent.resolve()
-    resolved = (base / value).resolve()
-    if resolved != base and base not in resolved.parents:
-        raise InputError(
-            f"{path}: {where} {value!r} leads outside {base}; give a path inside"
-            " that folder, or an absolute path"
-        )
-    return resolved
-
-
 def _sequences(path: Path, items: tuple[SequenceEntry, ...]):
     out = []
     for i, item in enumerate(items):
         where = f"sequences[{i}]"
         if item.path is not None:
-            p = _path_in_file(path, item.path, f"{where}.path")
+            p = path_in_file(item.path, path.parent, f"{path}: {where}.path")
             if not is_sequence(p):
                 raise InputError(
                     f"{path}: sequences[{i}].path {p} is not a sequence folder in a"
@@ -189,9 +173,11 @@ def _sequences(path: Path, items: tuple[SequenceEntry, ...]):
             continue
         sim = item.simulate
         assert sim is not None  # SequenceEntry checks one of the two is given
-        if "/" in sim.preset or Path(sim.preset).suffix in (".yaml", ".yml"):
+        if looks_like_path(sim.preset):
             # a preset file: from the experiment file's folder, wherever mobivio runs
-            preset = _path_in_file(path, sim.preset, f"{where}.simulate.preset")
+            preset = path_in_file(
+                sim.preset, path.parent, f"{path}: {where}.simulate.preset"
+            )
             sim = replace(sim, preset=str(preset))
         try:
             sim_preset_path(sim.preset)

@@ -88,14 +88,19 @@ def _remove_stale(out_dir: Path) -> None:
         shutil.rmtree(stale, ignore_errors=True)
 
 
+def _real_inputs(inputs: Iterable[Path | None]) -> Iterator[tuple[Path, Path]]:
+    """(as given, resolved) of the inputs that exist: a preset name (`--config
+    phone`) or an option left out is no file."""
+    for given in inputs:
+        if given is not None and os.path.lexists(given):
+            yield Path(given), Path(os.path.realpath(given))
+
+
 def check_not_input(out: Path, inputs: Iterable[Path | None]) -> None:
     """InputError if `out` is one of `inputs` or holds one: replacing it would delete
     what the command reads."""
     out_real = Path(os.path.realpath(out))
-    for given in inputs:
-        if given is None or not os.path.lexists(given):
-            continue  # a preset name (`--config phone`), not a file
-        real = Path(os.path.realpath(given))
+    for given, real in _real_inputs(inputs):
         if real == out_real or out_real in real.parents:
             what = "is" if real == out_real else "holds"
             raise InputError(
@@ -110,10 +115,7 @@ def check_file_not_input(
     in `own_names` (a run folder's own files) directly inside an input folder."""
     real = Path(os.path.realpath(path))
     names = set(own_names)
-    for given in inputs:
-        if given is None or not os.path.lexists(given):
-            continue
-        inp = Path(os.path.realpath(given))
+    for given, inp in _real_inputs(inputs):
         own = real.parent == inp and real.name in names and real.exists()
         if real == inp or own:
             raise InputError(
