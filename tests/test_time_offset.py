@@ -4,8 +4,11 @@ numerical differentiation, and td recovered by a small graph."""
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import gtsam
 import numpy as np
+import pytest
 from gtsam.symbol_shorthand import B, V, X
 
 from backend.vio.preintegration import preintegrate
@@ -254,3 +257,75 @@ def test_offset_imu_factor_answers_each_point_afresh():
         if previous is not None:
             assert np.abs(Ab - previous).max() > 1e-3  # every move changes it
         previous = Ab
+
+
+def _frame(index: int, t: float):
+    from frontend.tracking.tracker import FrameResult
+
+    e2 = np.empty((0, 2))
+    return FrameResult(index, t, 0, False, np.empty(0, np.int64), e2, e2)
+
+
+def test_frames_stay_in_camera_order_when_the_td_estimate_jumps():
+    """While a hand-held start settles the smoother's td can jump (by 42 ms at one
+    keyframe on a phone sequence with TUM-VI room4's motion, which then failed:
+    "trajectory timestamps not increasing"). Frames at 30 Hz, a keyframe every
+    third, the estimate jumping by 42-80 ms every 15 frames: the placed times keep
+    the cameras' order, td moves by at most half a frame interval per keyframe and
+    reaches each estimate; a steady estimate is followed exactly; a frame stamped
+    1 ms after the one before, just after a step down, keeps that frame's td."""
+    from backend.vio.timing import CameraTiming, TimingConfig
+
+    rate, n = 30.0, 60
+    stamps = 100.0 + np.arange(n) / rate
+    cal = SimpleNamespace(model=None)
+    timing = CameraTiming(TimingConfig(), cal, stamps)  # type: ignore[arg-type]
+    assert timing.max_step_s == pytest.approx(0.5 / rate)
+    estimates = [-0.042, 0.02, -0.03, 0.05]  # each held for 5 keyframes
+    placed, tds = [], []
+    for i, t in enumerate(stamps):
+        placed.append(timing.apply(_frame(i, t)).timestamp)
+        if i % 3 == 2:
+            before = timing.td
+            timing.follow(estimates[i // 15])
+            tds.append(timing.td)
+            assert abs(timing.td - before) <= 0.5 / rate + 1e-12
+    assert np.all(np.diff(placed) > 0.4 / rate)
+    for j, target in enumerate(estimates):  # each reached within its 5 keyframes
+        assert tds[5 * j + 4] == pytest.approx(target, abs=1e-12)
+    steady = CameraTiming(TimingConfig(), cal, stamps)  # type: ignore[arg-type]
+    for td in (0.001, -0.004, 0.003):
+        steady.follow(td)
+        assert steady.td == td
+    # a jittered stamp 1 ms after the last frame, right after a step down
+    timing = CameraTiming(TimingConfig(), cal, stamps)  # type: ignore[arg-type]
+    first = timing.apply(_frame(0, 100.0)).timestamp
+    timing.follow(-0.01)
+    second = timing.apply(_frame(1, 100.001))
+    assert second.timestamp > first
+    assert timing.placed_with(second) == 0.0  # the last frame's td, held
+
+
+def test_a_run_survives_td_jumps_of_the_smoother(tiny_seq, monkeypatch):
+    """The whole pipeline with the smoother's td estimate replaced by one that
+    jumps by 100 ms between keyframes: the run completes and its trajectory is in
+    time order (before the fix: "trajectory timestamps not increasing")."""
+    from backend.config import load_pipeline_config
+    from backend.vio import smoother as smoother_module
+    from backend.vio.pipeline import run
+    from frontend.datasets import load_sequence
+    from frontend.datasets.device import load_device
+
+    def jumping(values, k):
+        return 0.05 if k % 2 else -0.05
+
+    monkeypatch.setattr(smoother_module.time_offset, "td_of", jumping)
+    seq = load_sequence(tiny_seq)
+    conf = load_pipeline_config(
+        [], ["timing.estimate_td=on", "parallel_frontend=false"]
+    )
+    res = run(conf, seq, load_device(tiny_seq / "device.yaml"))
+    assert len(res.trajectory.timestamps) > 30
+    assert np.all(np.diff(res.trajectory.timestamps) > 0)
+    steps = np.abs(np.diff(res.keyframe_td))
+    assert steps.max() <= 0.5 / 30 + 1e-9 and steps.max() > 0.01

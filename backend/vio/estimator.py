@@ -134,7 +134,8 @@ class Estimator:
         self.healthy_calibration: tuple[gtsam.Pose3, gtsam.Cal3_S2] | None = None
         self.last_t: float | None = None  # newest frame fed to the smoother
         self.prev_obs: KeyframeObservations | None = None
-        self.timing = CameraTiming(conf.timing, seq.cameras[0])
+        stamps = seq.images[0].timestamps if seq.images else None
+        self.timing = CameraTiming(conf.timing, seq.cameras[0], stamps)
         self.kf_td: list[float] = []
         self.use_stereo = (
             len(seq.cameras) > 1
@@ -150,7 +151,7 @@ class Estimator:
         the IMU's prediction, at the time the tracked frames are placed at)."""
         if frame.status == int(FrameStatus.SKIPPED):
             frame = dataclasses.replace(
-                frame, timestamp=frame.timestamp + self.timing.td
+                frame, timestamp=frame.timestamp + self.timing.place(frame.timestamp)
             )
         elif self.timing.active:
             frame = self.timing.apply(frame)

@@ -68,25 +68,47 @@ class TimingConfig:
 
 class CameraTiming:
     """Shifts frame times by td (the config's, or the smoother's estimate with
-    estimate_td) and corrects rolling shutter."""
+    estimate_td) and corrects rolling shutter.
 
-    def __init__(self, conf: TimingConfig, cam: CameraCalibration):
+    The placed times stay in the cameras' order. The estimate can jump while a
+    hand-held start settles (measured: by 42 ms at one keyframe on a phone sequence
+    with TUM-VI room4's motion, 30 Hz), and a frame placed with it would land before
+    the frame ahead of it. So td moves by at most half the camera's median frame
+    interval per keyframe (`follow`), and a frame that would still come no later
+    than the last one placed keeps the last td (`apply`). The smoother's td state
+    is not held back: each keyframe's vision pose is tied to its IMU pose over the
+    difference between the state and the td the frame was placed with
+    (`time_offset.py`)."""
+
+    def __init__(
+        self,
+        conf: TimingConfig,
+        cam: CameraCalibration,
+        frame_times: np.ndarray | None = None,
+    ):
+        """frame_times: cam0's stamps (their median interval bounds td's step)."""
         self.conf, self.cam = conf, cam
         self.readout = conf.readout_s or 0.0
         self.estimate = conf.estimate_td is TdEstimation.ON
         self.td = conf.td_s
+        steps = np.diff(np.asarray(frame_times if frame_times is not None else []))
+        self.max_step_s = 0.5 * float(np.median(steps)) if len(steps) else np.inf
         self.prev: tuple[float, np.ndarray, np.ndarray] | None = None
         self.velocity: dict[int, np.ndarray] = {}
         self.placed: dict[int, float] = {}  # frame index -> td it was placed with
+        self.last_placed: tuple[float, float] | None = None  # (placed time, td)
 
     @property
     def active(self) -> bool:
         return self.readout > 0 or self.td != 0 or self.estimate
 
     def follow(self, td: float) -> None:
-        """The smoother's estimate, for the frames to come."""
+        """The smoother's estimate, for the frames to come: within
+        `td_max_offset_s` of the prior, and at most `max_step_s` from the last."""
         span = self.conf.td_max_offset_s
-        self.td = float(np.clip(td, self.conf.td_s - span, self.conf.td_s + span))
+        target = float(np.clip(td, self.conf.td_s - span, self.conf.td_s + span))
+        step = self.max_step_s
+        self.td = float(np.clip(target, self.td - step, self.td + step))
 
     def placed_with(self, frame: FrameResult) -> float:
         """The td `apply` placed this frame with (and forget older frames')."""
@@ -95,11 +117,22 @@ class CameraTiming:
             del self.placed[index]
         return td
 
+    def place(self, t: float) -> float:
+        """The td a frame stamped t (camera clock) is placed with: the current one,
+        unless that would place it no later than the frame before (then that
+        frame's)."""
+        td = self.td
+        if self.last_placed is not None and t + td <= self.last_placed[0]:
+            td = self.last_placed[1]  # a short interval just after a td step
+        self.last_placed = (t + td, td)
+        return td
+
     def apply(self, frame: FrameResult) -> FrameResult:
         """The frame at IMU time t + td, its observations rolling-shutter corrected."""
         t = frame.timestamp
+        td = self.place(t)
         if self.estimate:
-            self.placed[frame.index] = self.td
+            self.placed[frame.index] = td
         vel = np.zeros_like(frame.xy)
         if self.prev is not None and len(frame.ids):
             t0, ids0, xy0 = self.prev
@@ -116,7 +149,7 @@ class CameraTiming:
             xy = xy - vel * dt[:, None]
         return FrameResult(
             frame.index,
-            t + self.td,
+            t + td,
             frame.status,
             frame.keyframe,
             frame.ids,
