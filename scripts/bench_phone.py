@@ -17,7 +17,10 @@ or extrinsics and intrinsics). Prints ATE
 5 s on, and the error of the extrinsic rotation the run ended with (degrees).
 
     .venv/bin/python scripts/bench_phone.py [--seeds 0 1 2 3 4] [--duration 20]
-        [--preset phone] [--variants default off ...]
+        [--preset phone] [--variants default off ...] [--set KEY=VALUE --tag NAME]
+
+`--set` adds a pipeline override to every variant, for an A/B of a change against
+the same sequences; `--tag` keeps those runs apart (`run_..._VARIANT_TAG`).
 """
 
 from __future__ import annotations
@@ -97,6 +100,10 @@ def main() -> None:
     parser.add_argument("--work", type=Path, default=Path("out/bench_phone"))
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS))
     parser.add_argument("--preset", default="phone", help="simulator preset")
+    parser.add_argument(
+        "--set", action="append", default=[], help="override added to every variant"
+    )
+    parser.add_argument("--tag", default="", help="suffix of the run folders")
     args = parser.parse_args()
     cli = [sys.executable, "-m", "backend.cli"]
     print(
@@ -121,7 +128,9 @@ def main() -> None:
                     sets += _timing_sets(seq)[:1]
                 else:
                     sets.append(item)
-            out = args.work / f"run_{args.preset}_s{seed}_{variant}"
+            sets += args.set
+            tag = f"_{args.tag}" if args.tag else ""
+            out = args.work / f"run_{args.preset}_s{seed}_{variant}{tag}"
             if not (out / "metrics.json").is_file():
                 cmd = [*cli, "run", str(seq), "--out", str(out), "--overwrite"]
                 for item in sets:

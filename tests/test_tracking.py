@@ -36,12 +36,13 @@ def test_klt_recovers_known_shift(rng):
 
 
 @pytest.mark.parametrize("seed", [0, 3])
-def test_backward_check_without_pyramid_drops_occluded_tracks(seed):
+def test_backward_check_with_few_levels_drops_occluded_tracks(seed):
     """A third of the features' patches are replaced in the second image (an
-    occluder): the forward-backward check with the backward pass at 0 levels
-    (`klt.backward_levels=0`) keeps as few wrong tracks as at 3 levels (the
-    default): measured 6 and 5-7 of ~150 points over five textures, where no check
-    keeps 66-85; tracks far from any occluder stay (measured 98-100 %)."""
+    occluder): the forward-backward check with the backward pass at 1 level (the
+    default, `klt.backward_levels=1`) or 0 keeps about as few wrong tracks as at the
+    forward pass's 3: measured 8-13 and 9-15 against 7-14 of ~150 points over five
+    textures, where no check keeps 64-79; tracks far from any occluder stay
+    (measured 96-100 %)."""
     rng = np.random.default_rng(seed)
     image = np.clip(make_texture(480, 640, rng), 0, 255).astype(np.uint8)
     other = np.clip(make_texture(480, 640, rng), 0, 255).astype(np.uint8)
@@ -66,10 +67,12 @@ def test_backward_check_without_pyramid_drops_occluded_tracks(seed):
         return int((ok & ~right).sum()), float(ok[clear].mean())
 
     assert bad.sum() > 40 and clear.sum() > 30
-    wrong, kept = wrong_and_clear_kept(backward_levels=0)
-    assert wrong <= 20 and kept >= 0.95
-    wrong3, _ = wrong_and_clear_kept()
-    assert wrong <= wrong3 + 5
+    assert KltConfig().backward_levels == 1
+    wrong3, _ = wrong_and_clear_kept(backward_levels=None)  # the forward's 3 levels
+    for levels in (1, 0):
+        wrong, kept = wrong_and_clear_kept(backward_levels=levels)
+        assert wrong <= 20 and kept >= 0.95
+        assert wrong <= wrong3 + 5
     uv, ok = track(KltConfig(), image, moved, pts, image_size=(640, 480),
                    check_backward=False)  # fmt: skip
     assert (ok & (np.linalg.norm(uv - pts - shift, axis=1) >= 0.5)).sum() > 40

@@ -30,14 +30,17 @@ class KltConfig:
     """Convergence threshold, pixels."""
     max_fb_error_px: float = 0.5
     """Forward-backward round-trip error above which a track is dropped, pixels."""
-    backward_levels: int | None = None
+    backward_levels: int | None = 1
     """Pyramid levels above the full image for the backward pass (None: `levels`).
     It starts where the track began, so after a right forward track it is already
-    at the answer: 0 costs a third of 3 levels, and its kept positions are the
-    forward pass's. Not the default: on euroc_s1 it let 1.77 % of the observations
-    drift > 2 px off against 1.51 % (no-op controls 1.48-1.59 %; docs/results.md,
-    "Speed, session 9"); coarse levels also catch tracks that matched a look-alike
-    patch."""
+    at the answer, and the kept positions are the forward pass's whatever its
+    levels. One coarse level still catches a track that matched a look-alike patch
+    nearby; it costs ~0.9 ms less a tracked frame than 3 levels (the frontend
+    0.3-1.2 ms a frame faster in the pipeline, 6-14 % more real time). The ATE over
+    the ten bench_vio sequences is 0.955x that of 3 levels (every one within +4 %),
+    and the tracks against the renderer's truth are as good (docs/results.md,
+    "Speed, session 18"). 0 levels moved single seeds' ATE by -44 to +62 %
+    (session 9)."""
     prewarp_min_deg: float = 2.0
     """From this rotation about the optical axis between two frames (the gyro's),
     the previous image is warped by the rotation's homography before KLT, degrees
