@@ -105,6 +105,8 @@ def main() -> None:
     )
     parser.add_argument("--tag", default="", help="suffix of the run folders")
     args = parser.parse_args()
+    if args.set and not args.tag:
+        parser.error("--set needs --tag (else the runs without it would be reused)")
     cli = [sys.executable, "-m", "backend.cli"]
     print(
         f"{'seed':>4} {'variant':12} {'path m':>7} {'ATE cm':>7} {'% path':>7} seg"

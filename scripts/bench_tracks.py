@@ -12,7 +12,7 @@ survive (docs/results.md, "Speed, session 9"). Add a no-op control variant (e.g.
 `ctl:frontend.klt.epsilon=0.00999`): its distance from the defaults is the noise.
 
     .venv/bin/python scripts/bench_tracks.py SEQ [SEQ ...] \\
-        [--variant base] [--variant bl1:frontend.klt.backward_levels=1]
+        [--variant base] [--variant bl3:frontend.klt.backward_levels=null]
 
 A variant is `name` (the defaults) or `name:key=value,key=value`.
 """

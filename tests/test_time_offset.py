@@ -269,41 +269,43 @@ def _frame(index: int, t: float):
 def test_frames_stay_in_camera_order_when_the_td_estimate_jumps():
     """While a hand-held start settles the smoother's td can jump (by 42 ms at one
     keyframe on a phone sequence with TUM-VI room4's motion, which then failed:
-    "trajectory timestamps not increasing"). Frames at 30 Hz, a keyframe every
-    third, the estimate jumping by 42-80 ms every 15 frames: the placed times keep
-    the cameras' order, td moves by at most half a frame interval per keyframe and
-    reaches each estimate; a steady estimate is followed exactly; a frame stamped
-    1 ms after the one before, just after a step down, keeps that frame's td."""
+    "trajectory timestamps not increasing"). Frames at ~30 Hz with jittered stamps
+    (one 1 ms after the frame before, right after a keyframe), a keyframe every
+    third, the estimate jumping by 42-80 ms every 21 frames: the placed times keep
+    the cameras' order with at least half an interval between frames, td moves by
+    under half the interval to the next frame at each keyframe, is the same for
+    every frame up to the next keyframe, and reaches each estimate; a steady
+    estimate is followed exactly."""
     from backend.vio.timing import CameraTiming, TimingConfig
 
-    rate, n = 30.0, 60
-    stamps = 100.0 + np.arange(n) / rate
+    rng = np.random.default_rng(3)
+    steps = rng.uniform(0.025, 0.04, 83)
+    steps[17] = 0.001  # frame 18 is stamped 1 ms after keyframe 17
+    stamps = 100.0 + np.concatenate([[0.0], np.cumsum(steps)])
     cal = SimpleNamespace(model=None)
     timing = CameraTiming(TimingConfig(), cal, stamps)  # type: ignore[arg-type]
-    assert timing.max_step_s == pytest.approx(0.5 / rate)
-    estimates = [-0.042, 0.02, -0.03, 0.05]  # each held for 5 keyframes
-    placed, tds = [], []
+    estimates = [-0.042, 0.02, -0.03, 0.05]  # each held for 7 keyframes
+    placed, tds, used = [], [], []
     for i, t in enumerate(stamps):
-        placed.append(timing.apply(_frame(i, t)).timestamp)
+        frame = timing.apply(_frame(i, t))
+        placed.append(frame.timestamp)
+        used.append(timing.placed_with(frame))
         if i % 3 == 2:
             before = timing.td
-            timing.follow(estimates[i // 15])
+            timing.follow(estimates[i // 21])
             tds.append(timing.td)
-            assert abs(timing.td - before) <= 0.5 / rate + 1e-12
-    assert np.all(np.diff(placed) > 0.4 / rate)
-    for j, target in enumerate(estimates):  # each reached within its 5 keyframes
-        assert tds[5 * j + 4] == pytest.approx(target, abs=1e-12)
+            j = min(i + 1, 83)  # after the last frame: the interval before it
+            assert abs(timing.td - before) < 0.5 * (stamps[j] - stamps[j - 1])
+    assert np.all(np.diff(placed) > 0.5 * steps)
+    np.testing.assert_allclose(np.array(placed) - stamps, used, atol=1e-9)
+    assert all(used[i] == used[i - 1] for i in range(1, len(used)) if i % 3 != 0)
+    for j, target in enumerate(estimates):  # each reached within its 7 keyframes
+        assert tds[7 * j + 6] == pytest.approx(target, abs=1e-12)
     steady = CameraTiming(TimingConfig(), cal, stamps)  # type: ignore[arg-type]
+    steady.place(0)
     for td in (0.001, -0.004, 0.003):
         steady.follow(td)
         assert steady.td == td
-    # a jittered stamp 1 ms after the last frame, right after a step down
-    timing = CameraTiming(TimingConfig(), cal, stamps)  # type: ignore[arg-type]
-    first = timing.apply(_frame(0, 100.0)).timestamp
-    timing.follow(-0.01)
-    second = timing.apply(_frame(1, 100.001))
-    assert second.timestamp > first
-    assert timing.placed_with(second) == 0.0  # the last frame's td, held
 
 
 def test_a_run_survives_td_jumps_of_the_smoother(tiny_seq, monkeypatch):

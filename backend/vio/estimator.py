@@ -151,7 +151,7 @@ class Estimator:
         the IMU's prediction, at the time the tracked frames are placed at)."""
         if frame.status == int(FrameStatus.SKIPPED):
             frame = dataclasses.replace(
-                frame, timestamp=frame.timestamp + self.timing.place(frame.timestamp)
+                frame, timestamp=frame.timestamp + self.timing.place(frame.index)
             )
         elif self.timing.active:
             frame = self.timing.apply(frame)
@@ -404,7 +404,7 @@ class Estimator:
             self.last, self.prev_obs = (t, state), obs
             if self.timing.estimate:
                 self.timing.follow(self.smoother.td)
-            self.kf_td.append(self.timing.td)  # the estimate at this keyframe
+            self.kf_td.append(self.timing.td)  # the td the frames after it are placed with
             self.kf_t.append(t)
             self.kf_states.append(state)
             self.kf_segment.append(seg)

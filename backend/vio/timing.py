@@ -73,12 +73,14 @@ class CameraTiming:
     The placed times stay in the cameras' order. The estimate can jump while a
     hand-held start settles (measured: by 42 ms at one keyframe on a phone sequence
     with TUM-VI room4's motion, 30 Hz), and a frame placed with it would land before
-    the frame ahead of it. So td moves by at most half the camera's median frame
-    interval per keyframe (`follow`), and a frame that would still come no later
-    than the last one placed keeps the last td (`apply`). The smoother's td state
-    is not held back: each keyframe's vision pose is tied to its IMU pose over the
-    difference between the state and the td the frame was placed with
-    (`time_offset.py`)."""
+    the frame ahead of it. So at each keyframe td moves by less than half the
+    interval to the next frame (`follow`): the next frame lands at least half an
+    interval after the last one, and every frame up to the next keyframe is placed
+    with that one td, which the keyframe's row of the run records (states.csv: the
+    COLMAP export takes poses back to the camera clock with it). The smoother's td
+    state is not held back: each keyframe's vision pose is tied to its IMU pose over
+    the difference between the state and the td the frame was placed with
+    (`time_offset.py`), so the placement catches up within a few keyframes."""
 
     def __init__(
         self,
@@ -86,28 +88,38 @@ class CameraTiming:
         cam: CameraCalibration,
         frame_times: np.ndarray | None = None,
     ):
-        """frame_times: cam0's stamps (their median interval bounds td's step)."""
+        """frame_times: cam0's stamps, indexed like the frames' `index` (they bound
+        td's step)."""
         self.conf, self.cam = conf, cam
         self.readout = conf.readout_s or 0.0
         self.estimate = conf.estimate_td is TdEstimation.ON
         self.td = conf.td_s
-        steps = np.diff(np.asarray(frame_times if frame_times is not None else []))
-        self.max_step_s = 0.5 * float(np.median(steps)) if len(steps) else np.inf
+        self.frame_times = np.asarray(frame_times if frame_times is not None else [])
         self.prev: tuple[float, np.ndarray, np.ndarray] | None = None
         self.velocity: dict[int, np.ndarray] = {}
         self.placed: dict[int, float] = {}  # frame index -> td it was placed with
-        self.last_placed: tuple[float, float] | None = None  # (placed time, td)
+        self.last_index: int | None = None  # of the last frame placed
 
     @property
     def active(self) -> bool:
         return self.readout > 0 or self.td != 0 or self.estimate
+
+    def max_step_s(self) -> float:
+        """How far td may move now: just under half the interval from the last
+        frame placed to the next one (after the last frame: to the one before; no
+        limit without stamps)."""
+        i, times = self.last_index, self.frame_times
+        if i is None or len(times) < 2 or i >= len(times):
+            return np.inf
+        j = i + 1 if i + 1 < len(times) else i
+        return 0.499 * float(times[j] - times[j - 1])
 
     def follow(self, td: float) -> None:
         """The smoother's estimate, for the frames to come: within
         `td_max_offset_s` of the prior, and at most `max_step_s` from the last."""
         span = self.conf.td_max_offset_s
         target = float(np.clip(td, self.conf.td_s - span, self.conf.td_s + span))
-        step = self.max_step_s
+        step = self.max_step_s()
         self.td = float(np.clip(target, self.td - step, self.td + step))
 
     def placed_with(self, frame: FrameResult) -> float:
@@ -117,20 +129,15 @@ class CameraTiming:
             del self.placed[index]
         return td
 
-    def place(self, t: float) -> float:
-        """The td a frame stamped t (camera clock) is placed with: the current one,
-        unless that would place it no later than the frame before (then that
-        frame's)."""
-        td = self.td
-        if self.last_placed is not None and t + td <= self.last_placed[0]:
-            td = self.last_placed[1]  # a short interval just after a td step
-        self.last_placed = (t + td, td)
-        return td
+    def place(self, index: int) -> float:
+        """The td frame `index` is placed with (all frames pass here in order)."""
+        self.last_index = index
+        return self.td
 
     def apply(self, frame: FrameResult) -> FrameResult:
         """The frame at IMU time t + td, its observations rolling-shutter corrected."""
         t = frame.timestamp
-        td = self.place(t)
+        td = self.place(frame.index)
         if self.estimate:
             self.placed[frame.index] = td
         vel = np.zeros_like(frame.xy)
