@@ -404,7 +404,7 @@ class Estimator:
             self.last, self.prev_obs = (t, state), obs
             if self.timing.estimate:
                 self.timing.follow(self.smoother.td)
-            self.kf_td.append(self.timing.td)  # the td the frames after it are placed with
+            self.kf_td.append(self.timing.td)  # placing the frames after it
             self.kf_t.append(t)
             self.kf_states.append(state)
             self.kf_segment.append(seg)
