@@ -331,3 +331,43 @@ def test_a_run_survives_td_jumps_of_the_smoother(tiny_seq, monkeypatch):
     assert np.all(np.diff(res.trajectory.timestamps) > 0)
     steps = np.abs(np.diff(res.keyframe_td))
     assert steps.max() <= 0.5 / 30 + 1e-9 and steps.max() > 0.01
+
+
+def test_poses_go_back_to_their_image_stamps_after_a_waiting_start(
+    tiny_seq, monkeypatch
+):
+    """A start that waits for its visual-inertial alignment buffers frames, placed
+    with the td of that moment, and replays them. Each keyframe's recorded td
+    (states.csv; what the COLMAP export and the viewer take each pose back to its
+    image stamp with, from the last keyframe before it) must be the td the frames
+    after it were placed with, also while the smoother's estimate moves during the
+    replay (here it jumps by 100 ms between keyframes): every pose then lands within
+    1 ms of its image (before the fix a 1 s phone start-up lost 26 of 599 poses)."""
+    from backend.baselines.colmap_export import matched_frames
+    from backend.config import load_pipeline_config
+    from backend.vio import smoother as smoother_module
+    from backend.vio.pipeline import run
+    from frontend.datasets import load_sequence
+    from frontend.datasets.device import load_device
+
+    monkeypatch.setattr(
+        smoother_module.time_offset, "td_of", lambda values, k: 0.05 * (-1) ** k
+    )
+    seq = load_sequence(tiny_seq)
+    conf = load_pipeline_config(
+        [],
+        [
+            "timing.estimate_td=on",
+            "parallel_frontend=false",
+            "init.mode=visual_inertial",
+        ],
+    )
+    res = run(conf, seq, load_device(tiny_seq / "device.yaml"))
+    assert res.segments[0].ready_t > res.segments[0].start_t  # it waited
+    t_kf, times = res.keyframes.timestamps, res.trajectory.timestamps
+    k = np.clip(np.searchsorted(t_kf, times, side="left") - 1, 0, len(t_kf) - 1)
+    rows, _ = matched_frames(
+        res.trajectory, seq.images[0].timestamps, res.keyframe_td[k]
+    )
+    assert len(times) > 30 and len(rows) == len(times)
+    assert np.ptp(res.keyframe_td) > 0.01  # td did move

@@ -108,6 +108,7 @@ class Estimator:
         self.segments: list[Segment] = []
         self.health: HealthMonitor | None = None
         self.pending: list[FrameResult] = []
+        self.replaying = False  # stepping the frames buffered while a start waited
         self.wait_start: float | None = None
         self.out_t: list[float] = []
         self.out_states: list[State] = []
@@ -343,12 +344,26 @@ class Estimator:
         self.last_t = None
         first_out, first_kf = len(self.out_t), len(self.kf_t)
         smoother = self.smoother
-        for frame in pending:
-            if self.smoother is None:  # failed again while replaying
-                self._buffer(frame)
-            else:
-                self._step(frame)
+        # the buffered frames were placed (t_cam + td) as they came, with one td: it
+        # stays until the last of them, so that each keyframe's recorded td is what
+        # the frames after it were placed with (the COLMAP export inverts with it)
+        self.replaying = True
+        try:
+            for frame in pending:
+                if self.smoother is None:  # failed again while replaying
+                    self._buffer(frame)
+                else:
+                    self._step(frame)
+        finally:
+            self.replaying = False
         if self.smoother is smoother:
+            if (
+                self.timing.estimate
+                and len(self.kf_t) > first_kf
+                and self.kf_t[-1] == pending[-1].timestamp
+            ):  # the buffer ended with a keyframe: the frames to come follow it
+                self.timing.follow(smoother.td)
+                self.kf_td[-1] = self.timing.td
             self._report_at_ready(first_out, first_kf)
 
     def _report_at_ready(self, first_out: int, first_kf: int) -> None:
@@ -402,7 +417,7 @@ class Estimator:
             self.healthy = state
             self.healthy_calibration = self.smoother.calibration_estimate()
             self.last, self.prev_obs = (t, state), obs
-            if self.timing.estimate:
+            if self.timing.estimate and not self.replaying:
                 self.timing.follow(self.smoother.td)
             self.kf_td.append(self.timing.td)  # placing the frames after it
             self.kf_t.append(t)
