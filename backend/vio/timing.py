@@ -12,7 +12,8 @@ velocity over the readout, first-order velocities from the previous frame.
 Online td (`timing.estimate_td`): td is a state of the smoother, each keyframe's
 vision pose tied to its IMU pose by the body's motion over the offset
 (`time_offset.py`); frames are placed with the latest estimate (within
-`td_max_offset_s` of the prior).
+`td_max_offset_s` of the prior, and moved by under half a frame interval per
+keyframe: `CameraTiming`).
 
 Tried and dropped (issue #14, docs/results.md): PnP rotations of every tracked frame
 against the gyro over shifted intervals (sigma ~2 ms over 5 s: a mono window's PnP
