@@ -702,6 +702,32 @@ def test_slow_motion_skips_every_other_frame_and_keeps_the_tracks(
     assert acc.median_error_px < 1.5 * acc_every.median_error_px
 
 
+def test_flow_prediction_starts_klt_where_it_finds_the_tracks(sim_stereo_seq):
+    """With `use_flow_prediction` (off by default) each track's last unpredicted image
+    motion (the translation's flow), added to the gyro's rotation, puts KLT's start
+    closer to where KLT then finds the track,
+    and the tracks stay as close to the renderer's truth. Measured (every frame
+    tracked): median start error 0.24 px against 1.02 px with the rotation alone;
+    median error against the truth 0.075 px both, p99 1.39 px both."""
+    from frontend.sim.oracle import SimulationOracle, track_accuracy
+
+    seq = load_sequence(sim_stereo_seq)
+    every = SkipConfig(max_in_row=0)
+    tracks, stats = run_frontend(
+        FrontendConfig(skip=every, use_flow_prediction=True), seq
+    )
+    rotation_only, base = run_frontend(FrontendConfig(skip=every), seq)
+    assert base.prediction_error_px > 0.5  # the translation's flow is there to see
+    assert stats.prediction_error_px < 0.7 * base.prediction_error_px
+    assert stats.prediction_error_px < 0.75
+    oracle = SimulationOracle(sim_stereo_seq)
+    acc = track_accuracy(oracle, tracks)
+    acc_base = track_accuracy(oracle, rotation_only)
+    assert acc.median_error_px < 0.2
+    assert acc.median_error_px < 1.2 * acc_base.median_error_px
+    assert acc.p99_error_px < 1.5 * acc_base.p99_error_px
+
+
 def test_fast_motion_tracks_every_frame(tmp_path):
     """The same hand-held motion five times faster (0.25-1.75 Hz components): the
     flow the gyro does not predict and the rotation per frame exceed the skip

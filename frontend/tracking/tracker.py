@@ -53,7 +53,7 @@ class SkipConfig:
     tracked frame the next one is skipped when it would not be a keyframe (by the
     time since the last one, or by the parallax and track loss since it,
     extrapolated) and tracking straight on to the frame after it stays easy: the
-    flow the gyro did not predict (the last tracked step's KLT residual, per second)
+    flow the prediction missed (the last tracked step's KLT residual, per second)
     would stay below `max_flow_px` over the longer step, and the gyro turns by less
     than `max_rotation_deg` over it. On fast hand-held motion (median residual 5-9
     px a frame, 2.4-3.7 deg) nothing is skipped; a fixed half rate there broke
@@ -63,8 +63,8 @@ class SkipConfig:
     """Frames skipped in a row at most (0: track every frame)."""
     max_flow_px: float = 5.0
     """Unpredicted image motion allowed over the step from the last tracked frame,
-    pixels (KLT's residual after the gyro's guess: 1.4-1.8 px a frame median on
-    the presets)."""
+    pixels (KLT's residual after the prediction; with the gyro's alone 1.4-1.8 px a
+    frame median on the presets)."""
     max_rotation_deg: float = 3.0
     """Camera rotation allowed over that step, degrees (from the gyro; without a
     gyro nothing is skipped)."""
@@ -85,6 +85,17 @@ class FrontendConfig:
     reference exposure before tracking, from a gain and offset fitted to the tracks."""
     use_imu_prediction: bool = True
     """Predict feature positions from the gyro rotation between frames."""
+    use_flow_prediction: bool = False
+    """Add to each track's predicted position the image motion the rotation did not
+    explain at its last step (the translation's flow), scaled to this step's length
+    (constant velocity; not across a gap of more than 3 steps). KLT then starts
+    7-11x closer to where it finds the tracks (median 0.3-0.6 px against 2.4-5.3 px
+    with the rotation alone, on seven sequences), so more frames pass `skip`'s flow
+    limit: the frontend is 7-13 % faster, the tracks as close to the renderer's
+    truth. Off by default: over 30 bench_vio sequences its ATE is 1.019x (90 %
+    interval 0.985-1.055) with 7 beyond +10 % (a no-op control: 2 of 20), which the
+    issue's per-seed accuracy rule does not allow (docs/results.md, "Speed, session
+    19")."""
     use_anchor_refinement: bool = True
     """Re-track each feature from its anchor image to stop frame-to-frame drift."""
     refine_every: int = 1
@@ -154,6 +165,9 @@ class FrontendStats:
     dropped: dict[str, int] = field(default_factory=dict)  # tracks lost, by reason
     exposure_changes: int = 0  # frames whose exposure compensation was refitted
     prewarped_frames: int = 0  # frames tracked from a gyro-warped previous image
+    prediction_error_px: float = 0.0
+    """Median over the tracked steps of each step's median distance between where KLT
+    found the tracks and where the motion prediction put them, pixels."""
     exposure_gain_range: tuple[float, float] = (1.0, 1.0)  # over the frames, min/max
     timing_ms: dict[str, float] = field(
         default_factory=dict
@@ -186,13 +200,15 @@ class _Live:
     )  # (N,) blurred intensity at birth, grey levels, reference exposure
     affine: np.ndarray  # (N, 2, 2) anchor -> current local affine, composed per frame
     # (the anchor refinement's patch warp)
+    flow: np.ndarray  # (N, 2) px/s: the image motion the rotation did not predict,
+    # over the track's last step (born tracks: the other tracks' median)
 
     @classmethod
     def empty(cls) -> _Live:
         e1, e2 = np.empty(0), np.empty((0, 2))
         return cls(
             e2, e2, np.empty(0, np.int64), np.empty(0, np.int64), e2, e1,
-            np.empty((0, 2, 2)),
+            np.empty((0, 2, 2)), e2,
         )  # fmt: skip
 
     def keep(self, mask: np.ndarray) -> _Live:
@@ -204,6 +220,7 @@ class _Live:
             self.anchor_uv[mask],
             self.level[mask],
             self.affine[mask],
+            self.flow[mask],
         )
 
     def with_positions(self, uv: np.ndarray, xy: np.ndarray) -> _Live:
@@ -232,6 +249,7 @@ class _Frontend:
         self.next_id = 0
         self.since_refined = 0  # tracked frames since the last anchor refinement
         self.flow_rate: float | None = None  # last step's KLT residual, px/s
+        self.last_dt: float | None = None  # the last tracked step's length, s
         # (t, parallax px, tracked fraction) since the keyframe, at the last frame
         self.since_kf: tuple[float, float, float] | None = None
         self.exposure = ExposureTracker(conf.exposure)
@@ -243,6 +261,8 @@ class _Frontend:
         self.ess: Counter[str] = Counter()
         self.dropped: Counter[str] = Counter()
         self.prewarped = 0  # frames tracked from a gyro-warped previous image
+        self.residual_px: list[float] = []  # per tracked step: KLT's median distance
+        # from the predicted positions
         self.timing: dict[str, float] = defaultdict(float)
         self._t = 0.0
 
@@ -264,7 +284,7 @@ class _Frontend:
 
     def reset(self) -> None:
         self.images.retain(set())
-        self.flow_rate, self.since_kf = None, None
+        self.flow_rate, self.since_kf, self.last_dt = None, None, None
         self.live, self.prev, self.kf, self.kfs = (
             _Live.empty(),
             None,
@@ -362,14 +382,20 @@ class _Frontend:
         refine: bool,
     ) -> tuple[_Live, np.ndarray]:
         live, (j, t_prev) = self.live, self.prev  # type: ignore[misc]
+        dt = t - t_prev
         R = self.gyro_rotation(t_prev, t)
-        guess = None
+        rotated = live.uv  # where the rotation alone puts each track
         if R is not None:
             rays = np.hstack([live.xy, np.ones((len(live), 1))]) @ R  # rows: R^T x
-            guess = live.uv.copy()
+            rotated = live.uv.copy()
             front = rays[:, 2] > 0.1
-            guess[front] = project(self.model, rays[front])
-        prewarp = self._prewarp(R, live.uv, guess)
+            rotated[front] = project(self.model, rays[front])
+        guess = None if R is None else rotated
+        # constant velocity over short steps only: not across a gap in the images
+        short = self.last_dt is not None and 0 < dt <= 3.0 * self.last_dt
+        if self.conf.use_flow_prediction and short and live.flow.any():
+            guess = rotated + live.flow * dt
+        prewarp = self._prewarp(R, live.uv, rotated if R is not None else None)
         self.tick("klt")
         # the exposure first from where the gyro puts the tracks (a sudden step must
         # not break KLT), then again from where KLT found them
@@ -390,12 +416,11 @@ class _Frontend:
         self.prewarped += prewarp is not None
         self.dropped["klt"] += int((~ok).sum())
         moved = uv[ok] - (live.uv if guess is None else guess)[ok]
-        self.flow_rate = (
-            float(np.median(np.linalg.norm(moved, axis=1))) / (t - t_prev)
-            if ok.any() and t > t_prev
-            else None
-        )
+        if ok.any():
+            self.residual_px.append(float(np.median(np.linalg.norm(moved, axis=1))))
+        self.flow_rate = self.residual_px[-1] / dt if ok.any() and dt > 0 else None
         self.tick("klt")
+        tracked = np.flatnonzero(ok)  # rows of the tracks still alive, before KLT
         xy_prev = live.xy[ok]
         uv_prev = live.uv[ok]
         live = live.keep(ok).with_positions(uv[ok], live.xy[ok])
@@ -406,9 +431,13 @@ class _Frontend:
         if refine:
             kept, live = self._refine(image, live)
             xy_prev = xy_prev[kept]
+            tracked = tracked[kept]
             self.tick("anchor")
         else:
             live = live.with_positions(live.uv, undistort_points(self.model, live.uv))
+        if dt > 0:
+            live = replace(live, flow=(live.uv - rotated[tracked]) / dt)
+            self.last_dt = dt
         if not self.conf.outliers.every_frame:
             return live, image
         res = reject_outliers(
@@ -480,6 +509,7 @@ class _Frontend:
             if levels is None
             else self.exposure.exposure.to_reference(sample(levels, new))
         )
+        flow = np.median(live.flow, axis=0) if len(live) else np.zeros(2)
         return _Live(
             np.vstack([live.uv, new]),
             np.vstack([live.xy, undistort_points(self.model, new)]),
@@ -488,6 +518,7 @@ class _Frontend:
             np.vstack([live.anchor_uv, new]),
             np.concatenate([live.level, level]),
             np.concatenate([live.affine, np.broadcast_to(np.eye(2), (len(new), 2, 2))]),
+            np.vstack([live.flow, np.broadcast_to(flow, (len(new), 2))]),
         )
 
     def _check_against_keyframes(self, t: float, live: _Live) -> _Live:
@@ -736,6 +767,9 @@ def _fill_stats(
     stats.dropped = dict(fe.dropped)
     stats.exposure_changes = fe.exposure.changes
     stats.prewarped_frames = fe.prewarped
+    stats.prediction_error_px = (
+        float(np.median(fe.residual_px)) if fe.residual_px else 0.0
+    )
     stats.exposure_gain_range = fe.exposure.gain_range
     n = max(int(ok.sum()), 1)
     stats.timing_ms = {k: 1e3 * v / n for k, v in fe.timing.items()}
