@@ -705,8 +705,8 @@ def test_slow_motion_skips_every_other_frame_and_keeps_the_tracks(
 def test_flow_prediction_starts_klt_where_it_finds_the_tracks(sim_stereo_seq):
     """With `use_flow_prediction` (off by default) each track's last unpredicted image
     motion (the translation's flow), added to the gyro's rotation, puts KLT's start
-    closer to where KLT then finds the track,
-    and the tracks stay as close to the renderer's truth. Measured (every frame
+    closer to where KLT then finds the track, and the tracks stay as close to the
+    renderer's truth. Measured (every frame
     tracked): median start error 0.24 px against 1.02 px with the rotation alone;
     median error against the truth 0.075 px both, p99 1.39 px both."""
     from frontend.sim.oracle import SimulationOracle, track_accuracy

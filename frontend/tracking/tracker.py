@@ -46,6 +46,11 @@ from .track_table import TrackTableBuilder
 logger = logging.getLogger(__name__)
 
 
+_FLOW_STEPS_MAX = 3.0
+"""The flow prediction extrapolates a track's last step over at most this many of
+its lengths (`FrontendConfig.use_flow_prediction`)."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class SkipConfig:
     """Frames left untracked while the motion is slow (a 30 Hz camera's every frame
@@ -392,10 +397,10 @@ class _Frontend:
             rotated[front] = project(self.model, rays[front])
         guess = None if R is None else rotated
         # constant velocity over short steps only: not across a gap in the images
-        short = self.last_dt is not None and 0 < dt <= 3.0 * self.last_dt
+        short = self.last_dt is not None and 0 < dt <= _FLOW_STEPS_MAX * self.last_dt
         if self.conf.use_flow_prediction and short and live.flow.any():
             guess = rotated + live.flow * dt
-        prewarp = self._prewarp(R, live.uv, rotated if R is not None else None)
+        prewarp = self._prewarp(R, live.uv, rotated)
         self.tick("klt")
         # the exposure first from where the gyro puts the tracks (a sudden step must
         # not break KLT), then again from where KLT found them
@@ -449,18 +454,19 @@ class _Frontend:
         return live.keep(res.inliers), image
 
     def _prewarp(
-        self, R: np.ndarray | None, uv: np.ndarray, guess: np.ndarray | None
+        self, R: np.ndarray | None, uv: np.ndarray, rotated: np.ndarray
     ) -> np.ndarray | None:
         """The homography taking the previous image to this one under the gyro's
         rotation, when that turns about the optical axis by at least
         `klt.prewarp_min_deg` (else None): fitted by least squares to the tracks'
-        predicted moves, so that it follows the lens distortion too."""
+        moves from `uv` to `rotated` (where the rotation puts them), so that it
+        follows the lens distortion too."""
         limit = self.conf.klt.prewarp_min_deg
-        if R is None or guess is None or limit <= 0 or len(uv) < 8:
+        if R is None or limit <= 0 or len(uv) < 8:
             return None
         if abs(np.degrees(log_so3(R)[2])) < limit:
             return None
-        H, _ = cv2.findHomography(uv.astype(np.float64), guess.astype(np.float64), 0)
+        H, _ = cv2.findHomography(uv.astype(np.float64), rotated.astype(np.float64), 0)
         return H
 
     def _refine(self, image: np.ndarray, live: _Live) -> tuple[np.ndarray, _Live]:
