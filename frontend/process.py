@@ -133,8 +133,31 @@ def warm_up() -> None:
     if ctx.get_start_method() == "forkserver":
         from multiprocessing import forkserver
 
-        with main_module_hidden():
+        with starting_child():
             forkserver.ensure_running()
+
+
+OPENCV_POOL_ENV = {
+    "OPENCV_THREAD_POOL_ACTIVE_WAIT_WORKER": "0",
+    "OPENCV_THREAD_POOL_ACTIVE_WAIT_MAIN": "0",
+}
+"""OpenCV's thread pool (pthreads, the wheels' framework) in helper processes: its
+threads sleep between jobs instead of spinning. With spinning, a second OpenCV thread
+in the frontend burnt ~50 % more CPU, which the smoother beside it lacks; without it,
+the frontend alone is ~12 % faster for ~8 % more CPU, with the same tracks
+(docs/results.md, "Speed, session 20"). OpenCV reads these once, as cv2 loads: only
+a fresh interpreter (the fork server, a spawned child) sees them. A value the user
+set is kept."""
+
+
+@contextlib.contextmanager
+def starting_child() -> Iterator[None]:
+    """While a child process or the fork server is being started: `__main__` looks
+    interactive (`main_module_hidden`) and the environment carries
+    `OPENCV_POOL_ENV`."""
+    unset = {k: v for k, v in OPENCV_POOL_ENV.items() if k not in os.environ}
+    with main_module_hidden(), patched(os.environ, unset):
+        yield
 
 
 def main_module_hidden() -> contextlib.AbstractContextManager[None]:

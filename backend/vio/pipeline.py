@@ -18,7 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from frontend.noise import ImuNoiseModel
-from frontend.process import child_context, main_module_hidden
+from frontend.process import child_context, starting_child
 from frontend.tracking.tracker import FrameResult, FrontendStats, run_frontend
 from frontend.tracking.worker import frontend_process
 from frontend.types import FrameStatus, Sequence, Trajectory
@@ -137,7 +137,7 @@ def _frames(
         ),
         daemon=True,
     )
-    with main_module_hidden():  # works from `python -` and unguarded scripts
+    with starting_child():  # works from `python -` and unguarded scripts
         proc.start()
     try:
         while True:
