@@ -16,7 +16,10 @@ before comparing speeds).
 
 A variant is `name` (the defaults) or `name:key=value,key=value`. With --repeat the
 variants are interleaved (the machine's drift hits all alike) and each row shows
-the median run (by real-time factor) with the spread.
+the median run (by real-time factor) with the spread. With two variants or more a
+second table gives each one's real-time factor over the first variant's, round by
+round (paired: the drift between rounds cancels), and their geometric mean with a
+90 % bootstrap interval over every sequence and round.
 """
 
 from __future__ import annotations
@@ -80,6 +83,7 @@ def main() -> None:
         " load 1 min | CPU ref ms |"
     )
     print("| --- " * 12 + "|")
+    paired: list[tuple[str, str, list[float]]] = []
     for seq in args.sequences:
         runs: dict[str, list[tuple[dict, float, float]]] = {n: [] for n, _ in variants}
         for r in range(args.repeat):  # variants interleaved: drift hits all alike
@@ -104,6 +108,40 @@ def main() -> None:
                 f" {statistics.median(x[2] for x in done):.0f} |",
                 flush=True,
             )
+        first = variants[0][0]
+        for name, _ in variants[1:]:
+            paired.append((seq.name, name, rtf_ratios(runs[name], runs[first])))
+    if paired and args.repeat > 1:
+        print_paired(paired, variants[0][0])
+
+
+def rtf_ratios(runs: list[tuple[dict, float, float]], base: list) -> list[float]:
+    """Real-time factor over the first variant's, round by round (a round's runs
+    follow each other, so the machine's drift between rounds cancels)."""
+    return [
+        b[0]["timing"]["real_time_factor"] / a[0]["timing"]["real_time_factor"]
+        for b, a in zip(runs, base, strict=True)
+    ]
+
+
+def print_paired(paired: list[tuple[str, str, list[float]]], first: str) -> None:
+    """Each variant's paired ratios per sequence, then their geometric mean over
+    every sequence and round with a 90 % bootstrap interval."""
+    import numpy as np
+
+    print(f"\n| sequence | variant | RTF / {first}'s, round by round | median |")
+    print("| --- " * 4 + "|")
+    for seq, name, ratios in paired:
+        each = ", ".join(f"{r:.3f}" for r in ratios)
+        print(f"| {seq} | {name} | {each} | {statistics.median(ratios):.3f} |")
+    for name in dict.fromkeys(n for _, n, _ in paired):
+        logs = np.log([r for _, n, rs in paired if n == name for r in rs])
+        boot = np.random.default_rng(0).choice(logs, (10_000, len(logs))).mean(1)
+        lo, hi = np.exp(np.percentile(boot, [5, 95]))
+        print(
+            f"{name} / {first}: geometric mean {np.exp(logs.mean()):.3f}"
+            f" (90 % interval {lo:.3f}-{hi:.3f}) over {len(logs)} paired runs"
+        )
 
 
 if __name__ == "__main__":
