@@ -432,24 +432,27 @@ def _keyframe_rows(tracks: Tracks) -> Tracks:
 def test_refinement_at_keyframes_only_keeps_keyframes_on_the_true_motion(
     sim_stereo_seq, frontend_run
 ):
-    """`refine_every=0` refines at keyframes only (all the smoother sees): there the
-    tracks stay as close to the truth as with refinement at every frame, and closer
-    than with no refinement at all."""
+    """`refine_every=0` refines at keyframes only (all the smoother sees), the
+    default every 2nd frame: at keyframes the tracks stay as close to the truth as
+    with refinement at every frame, and closer than with no refinement at all."""
     from frontend.sim.oracle import SimulationOracle, track_accuracy
 
-    seq, every, _ = frontend_run
+    seq, default, _ = frontend_run
     oracle = SimulationOracle(sim_stereo_seq)
     runs = {
-        "every": every,
+        "every": run_frontend(FrontendConfig(refine_every=1), seq)[0],
+        "default": default,
         "keyframes": run_frontend(FrontendConfig(refine_every=0), seq)[0],
         "never": run_frontend(FrontendConfig(use_anchor_refinement=False), seq)[0],
     }
     acc = {k: track_accuracy(oracle, _keyframe_rows(v)) for k, v in runs.items()}
-    # measured median (p99) at keyframes: every frame 0.081 (1.22) px, keyframes
-    # only 0.081 (1.23) px, never 0.34 (2.14) px
-    assert acc["keyframes"].median_error_px < 0.25
-    assert acc["keyframes"].p99_error_px < 3.7
-    assert acc["keyframes"].median_error_px < 1.5 * acc["every"].median_error_px
+    # measured median (p99) at keyframes: every frame 0.080 (1.31) px, every 2nd
+    # (the default) 0.080 (1.31) px, keyframes only 0.080 (1.25) px, never 0.30
+    # (1.76) px
+    for name in ("default", "keyframes"):
+        assert acc[name].median_error_px < 0.25, name
+        assert acc[name].p99_error_px < 3.7, name
+        assert acc[name].median_error_px < 1.5 * acc["every"].median_error_px, name
     assert acc["never"].median_error_px > 0.2  # this test can see refinement missing
 
 

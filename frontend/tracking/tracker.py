@@ -103,10 +103,16 @@ class FrontendConfig:
     19")."""
     use_anchor_refinement: bool = True
     """Re-track each feature from its anchor image to stop frame-to-frame drift."""
-    refine_every: int = 1
-    """Run the anchor refinement every this many frames, and at every keyframe
+    refine_every: int = 2
+    """Run the anchor refinement every this many tracked frames, and at every keyframe
     whatever the count (0: at keyframes only). Frame-to-frame drift between
-    refinements is small and only keyframes reach the smoother."""
+    refinements is small and only keyframes reach the smoother. Every 2nd rather than
+    every frame: the frontend 5-9 % faster alone, the real-time factor 1.072x paired
+    (90 % interval 1.047-1.099, six sequences), the tracks at keyframes as close to
+    the renderer's truth. The ATE over 30 bench_vio sequences is 0.989x (0.966-1.012)
+    with one beyond +10 % (+13 %), where a round-off control reads 0.998x with two
+    beyond (+19 %); over seven phone sequences 1.079x against the control's 1.086x
+    (docs/results.md, "Speed, session 20")."""
     backward_check: bool = True
     """Track each point back to the previous frame and drop it unless it returns
     within `klt.max_fb_error_px` (the anchor refinement is a second, independent
