@@ -57,7 +57,7 @@ class PipelineConfig:
     """OpenCV's threads in the frontend's own process (0: OpenCV's default, one per
     core; without `parallel_frontend` OpenCV keeps its default). Its pool sleeps
     between jobs (`frontend.process.OPENCV_POOL_ENV`), so a second thread makes the
-    frontend alone 12-18 % faster for the same tracks and nearly the same CPU; 2 pays
+    frontend alone 12-18 % faster for the same tracks and 0-8 % more CPU; 2 pays
     where a core is free beside the smoother's. On two cores it does not: with
     the smoother's keyframe updates on the other core it read -5 to +19 % end to end,
     and the update p50 rose 1-3 ms (docs/results.md, "Speed, session 20")."""

@@ -144,7 +144,7 @@ OPENCV_POOL_ENV = {
 """OpenCV's thread pool (pthreads, the wheels' framework) in helper processes: its
 threads sleep between jobs instead of spinning. With spinning, a second OpenCV thread
 in the frontend burnt ~50 % more CPU, which the smoother beside it lacks; without it,
-the frontend alone is ~12 % faster for ~8 % more CPU, with the same tracks
+the frontend alone is 12-18 % faster for 0-8 % more CPU, with the same tracks
 (docs/results.md, "Speed, session 20"). OpenCV reads these once, as cv2 loads: only
 a fresh interpreter (the fork server, a spawned child) sees them. A value the user
 set is kept."""

@@ -16,7 +16,7 @@ before comparing speeds).
 
 A variant is `name` (the defaults) or `name:key=value,key=value`. With --repeat the
 variants are interleaved (the machine's drift hits all alike) and each row shows
-the median run (by real-time factor) with the spread. With two variants or more a
+the median run (by real-time factor) with the spread; with two variants or more, a
 second table gives each one's real-time factor over the first variant's, round by
 round (paired: the drift between rounds cancels), and their geometric mean with a
 90 % bootstrap interval over every sequence and round.
@@ -44,6 +44,10 @@ def cpu_reference_ms() -> float:
             s += i
         best = min(best, time.perf_counter() - start)
     return 1e3 * best
+
+
+Run = tuple[dict, float, float]
+"""One run: its metrics, the load average before it and the CPU reference, ms."""
 
 
 def parse_variant(text: str) -> tuple[str, list[str]]:
@@ -83,9 +87,10 @@ def main() -> None:
         " load 1 min | CPU ref ms |"
     )
     print("| --- " * 12 + "|")
+    first = variants[0][0]
     paired: list[tuple[str, str, list[float]]] = []
     for seq in args.sequences:
-        runs: dict[str, list[tuple[dict, float, float]]] = {n: [] for n, _ in variants}
+        runs: dict[str, list[Run]] = {n: [] for n, _ in variants}
         for r in range(args.repeat):  # variants interleaved: drift hits all alike
             for name, sets in variants:
                 load, ref = os.getloadavg()[0], cpu_reference_ms()
@@ -108,14 +113,13 @@ def main() -> None:
                 f" {statistics.median(x[2] for x in done):.0f} |",
                 flush=True,
             )
-        first = variants[0][0]
         for name, _ in variants[1:]:
             paired.append((seq.name, name, rtf_ratios(runs[name], runs[first])))
     if paired and args.repeat > 1:
-        print_paired(paired, variants[0][0])
+        print_paired(paired, first)
 
 
-def rtf_ratios(runs: list[tuple[dict, float, float]], base: list) -> list[float]:
+def rtf_ratios(runs: list[Run], base: list[Run]) -> list[float]:
     """Real-time factor over the first variant's, round by round (a round's runs
     follow each other, so the machine's drift between rounds cancels)."""
     return [
