@@ -29,6 +29,8 @@ from pathlib import Path
 
 from bench_speed import cpu_reference_ms  # scripts/ is on the path when run as a script
 
+from frontend.datasets import is_sequence
+
 DEMO_SFM = ["frame_step=3"]  # scripts/demo.sh's
 
 
@@ -37,7 +39,8 @@ def _command(args: list[str]) -> None:
     done = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     if done.returncode != 0:
         tail = done.stderr.decode(errors="replace").strip().splitlines()[-1:]
-        raise SystemExit(f"failed ({done.returncode}): {' '.join(cmd)}: {tail}")
+        print(f"failed ({done.returncode}): {' '.join(cmd)}: {tail}", file=sys.stderr)
+        raise SystemExit(done.returncode)  # 2: the user's mistake, as mobivio's
 
 
 def vio_once(seq: Path, out: Path, sets: list[str]) -> dict:
@@ -75,6 +78,10 @@ def main() -> None:
     args = parser.parse_args()
     if args.rounds < 1:
         parser.error(f"--rounds {args.rounds}: give 1 or more")
+    if not is_sequence(args.sequence):
+        parser.error(
+            f"{args.sequence}: not a sequence mobivio reads (see mobivio run --help)"
+        )
     sfm_sets = DEMO_SFM if args.sfm_set is None else args.sfm_set
     cores = len(os.sched_getaffinity(0))
     print(f"{args.sequence}: {cores} cores; COLMAP with {' '.join(sfm_sets) or '-'}")
