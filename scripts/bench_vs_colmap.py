@@ -2,14 +2,14 @@
 the demo's images), measured round by round.
 
 Each round runs `mobivio run` and `mobivio sfm` on the same sequence, one after the
-other in fresh processes (as `mobivio compare` does, with the demo's `--sfm-set`
-defaults: every 3rd frame), and prints the two run times, COLMAP's stages, their
+other as `mobivio compare` does, each in a fresh process (COLMAP with the demo's
+`--sfm-set`: every 3rd frame), and prints the two run times, COLMAP's stages, their
 ratio, and the ratio's bound from the VIO's CPU time: COLMAP's time over the VIO's
 CPU seconds (both processes) spread perfectly over the cores. No scheduling of the
 VIO's two processes can beat that bound without less work a frame.
 
 On this project's hosts the speed drifts by 2x within minutes (the CPU reference, a
-10^6-step Python loop, read 41-127 ms in one session), and both tools slow alike; a
+10^6-step Python loop, read 18-127 ms in one session), and both tools slow alike; a
 single demo's ratio read 24.8-30.4x across sessions. The median over rounds is the
 figure to quote.
 
@@ -34,8 +34,10 @@ from frontend.datasets import is_sequence
 DEMO_SFM = ["frame_step=3"]  # scripts/demo.sh's
 
 
-def _command(args: list[str]) -> None:
+def _command(args: list[str], sets: list[str]) -> None:
+    """`mobivio ARGS --set S ... --overwrite`; a failure exits with its code."""
     cmd = [sys.executable, "-m", "backend.cli", *args, "--overwrite"]
+    cmd += [a for s in sets for a in ("--set", s)]
     done = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     if done.returncode != 0:
         tail = done.stderr.decode(errors="replace").strip().splitlines()[-1:]
@@ -45,17 +47,13 @@ def _command(args: list[str]) -> None:
 
 def vio_once(seq: Path, out: Path, sets: list[str]) -> dict:
     """The run's timing (metrics.json)."""
-    _command(
-        ["run", str(seq), "--out", str(out), *[a for s in sets for a in ("--set", s)]]
-    )
+    _command(["run", str(seq), "--out", str(out)], sets)
     return json.loads((out / "metrics.json").read_text())["timing"]
 
 
 def sfm_once(seq: Path, out: Path, sets: list[str]) -> dict:
     """COLMAP's stage times and registered images (sfm.json)."""
-    _command(
-        ["sfm", str(seq), "--out", str(out), *[a for s in sets for a in ("--set", s)]]
-    )
+    _command(["sfm", str(seq), "--out", str(out)], sets)
     info = json.loads((out / "sfm.json").read_text())
     return {**info["timings_s"], "registered": info["num_registered"],
             "images": info["num_images"]}  # fmt: skip
