@@ -78,7 +78,7 @@ def _wait_for_frontend(proc: subprocess.Popen, out: Path, timeout_s: float = 120
         kids = [k for k in _descendants(proc.pid) if _alive(k)]  # after: it exists
         if kids and work:
             return kids
-        time.sleep(0.2)
+        time.sleep(0.01)  # a short sequence tracks for only ~0.1-0.2 s on a fast host
     raise AssertionError("the frontend did not start")
 
 
@@ -230,7 +230,7 @@ def test_killed_experiment_resumes_without_loss(tiny_seq: Path, tmp_path: Path):
         kids = [k for k in _descendants(proc.pid) if _alive(k)]
         if done and tracking and kids:
             break
-        time.sleep(0.2)
+        time.sleep(0.01)  # the tiny sequence tracks for ~0.1-0.2 s on a fast host
     else:
         raise AssertionError("the second run did not start")
     finished = done[0].stat().st_mtime_ns
