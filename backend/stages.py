@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from frontend.clock import prior_td
 from frontend.config import Layer, absolutize, dump_yaml, layered, load_yaml, to_dict
 from frontend.datasets import load_sequence
 from frontend.datasets.atomic import atomic_dir, write_text_atomic
@@ -64,7 +65,7 @@ def resolve_noise(conf: PipelineConfig, seq: Sequence) -> ImuNoiseModel:
 
 
 def resolve_timing(conf: PipelineConfig, seq: Sequence) -> PipelineConfig:
-    """The camera-IMU offset prior: `timing.td_s` when set (non-zero), else the one
+    """The camera-IMU offset prior: `timing.td_s` when set (0 included), else the one
     the sequence states (Kalibr's `timeshift_cam_imu`, same sign: t_imu = t_cam +
     td); the rolling-shutter readout: `timing.readout_s` when set (0: global
     shutter), else the sequence's `rolling_shutter_readout_s`. The run's saved
@@ -72,11 +73,13 @@ def resolve_timing(conf: PipelineConfig, seq: Sequence) -> PipelineConfig:
     import dataclasses
 
     timing = conf.timing
-    if seq.td_s and timing.td_s == 0.0:
-        logger.info(
-            "%s: camera-IMU offset td = %.6f s (from the sequence)", seq.root, seq.td_s
-        )
-        timing = dataclasses.replace(timing, td_s=seq.td_s)
+    if timing.td_s is None:
+        td = prior_td(timing.td_s, seq.td_s)
+        if seq.td_s is not None:
+            logger.info(
+                "%s: camera-IMU offset td = %.6f s (from the sequence)", seq.root, td
+            )
+        timing = dataclasses.replace(timing, td_s=td)
     if seq.readout_s and timing.readout_s is None:
         logger.info(
             "%s: rolling-shutter readout %.4f s (from the sequence)",

@@ -18,6 +18,7 @@ from backend.vio.calibration import (
     Refinement,
     rig_error,
 )
+from backend.vio.window import GraphDelta, KeyframeContext
 from frontend.datasets import load_sequence
 from frontend.datasets.euroc import read_camera_calibration, read_sensor_yaml
 from frontend.types import CameraCalibration, CameraModel
@@ -70,8 +71,9 @@ def _recover(rng, refine: CalibrationRefinement, K_written: np.ndarray):
     ref = Refinement(
         CalibrationConfig(refine=refine), (_written(K_written, E_written.matrix()),)
     )
-    graph, values, stamps = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
-    ref.start(graph, values, stamps, 0.0)
+    delta = GraphDelta()
+    ref.begin(0.0, delta)
+    graph, values = delta.graph, delta.values
     # the camera looks along world +z from around the origin; points ahead of it
     points = np.column_stack(
         [rng.uniform(-2, 2, 150), rng.uniform(-1.5, 1.5, 150), rng.uniform(1.5, 4, 150)]
@@ -93,7 +95,8 @@ def _recover(rng, refine: CalibrationRefinement, K_written: np.ndarray):
         ).compose(look)
         graph.add(gtsam.PriorFactorPose3(X(k), body, pose_noise))
         values.insert(X(k), body)
-        ref.keyframe(k, X(k), body.matrix(), graph, values, stamps, float(k))
+        kf = KeyframeContext(k, float(k), body.matrix(), k == 0, None, 5.0, 0.0, None)
+        ref.keyframe(kf, delta)  # type: ignore[arg-type]
         camera = gtsam.PinholeCameraCal3_S2(body * E_true, K_true)
         for j, p in enumerate(points):
             uv = camera.project(p) + rng.normal(0, 0.5, 2)
@@ -212,8 +215,8 @@ def test_new_segment_starts_from_the_last_healthy_calibration(
     what the failing keyframe's update made of it (which differs)."""
     from backend.config import load_pipeline_config
     from backend.vio import estimator as est_mod
+    from backend.vio.calibration import Refinement
     from backend.vio.pipeline import run
-    from backend.vio.smoother import VioSmoother
     from frontend.datasets.device import load_device
 
     calls = {"n": 0}
@@ -224,7 +227,7 @@ def test_new_segment_starts_from_the_last_healthy_calibration(
         return "injected" if calls["n"] == 4 else real_check(self, signals)
 
     snapshots: list = []
-    real_estimate = VioSmoother.calibration_estimate
+    real_estimate = Refinement.estimate
 
     def estimate(self):
         out = real_estimate(self)
@@ -232,22 +235,21 @@ def test_new_segment_starts_from_the_last_healthy_calibration(
         return out
 
     carried: list = []
-    real_carry = VioSmoother.carry_calibration
+    real_carry = Refinement.carry
 
     def carry(self, E, K):
         carried.append(E.matrix().copy())
         real_carry(self, E, K)
 
     monkeypatch.setattr(est_mod.HealthMonitor, "check", check)
-    monkeypatch.setattr(VioSmoother, "calibration_estimate", estimate)
-    monkeypatch.setattr(VioSmoother, "carry_calibration", carry)
+    monkeypatch.setattr(Refinement, "estimate", estimate)
+    monkeypatch.setattr(Refinement, "carry", carry)
     seq = load_sequence(sim_stereo_seq)
     conf = load_pipeline_config([], ["calibration.refine=extrinsics"])
     res = run(conf, seq, load_device(sim_stereo_seq / "device.yaml"))
     assert len(res.segments) >= 2 and res.segments[0].end_reason == "injected"
-    failed_smoother, last_healthy = snapshots[2]  # the third check passed
+    failed_refinement, last_healthy = snapshots[2]  # the third check passed
     assert carried and np.array_equal(carried[0], last_healthy)
     # the failing keyframe moved the estimate on (so the test can tell them apart)
-    assert failed_smoother.refinement is not None
-    final = failed_smoother.refinement.E.matrix()
+    final = failed_refinement.E.matrix()
     assert not np.array_equal(final, last_healthy)

@@ -30,9 +30,29 @@ def _seen(cams, T: np.ndarray, points: np.ndarray) -> KeyframeObservations:
     return KeyframeObservations(np.arange(len(points)), xy[0], xy[1])
 
 
-def _window(conf: VisionConfig, poses: list[np.ndarray]) -> Landmarks:
-    cams = _rig()
-    return Landmarks(conf, cams, poses.__getitem__, lambda k: 0.1 * k)
+class _Window:
+    """Landmarks with a window of keyframe poses (10 Hz keyframes): `observe` takes
+    the landmarks' arguments without the window view."""
+
+    def __init__(self, conf: VisionConfig, poses: list[np.ndarray]):
+        self.marks = Landmarks(conf, _rig())
+        self.poses = poses
+
+    def time(self, k: int) -> float:
+        return 0.1 * k
+
+    def image_pose(self, k: int) -> np.ndarray:
+        return self.poses[k]
+
+    def observe(self, *args):
+        return self.marks.observe(*args, self)
+
+    def __getattr__(self, name):
+        return getattr(self.marks, name)
+
+
+def _window(conf: VisionConfig, poses: list[np.ndarray]) -> _Window:
+    return _Window(conf, poses)
 
 
 def test_stereo_landmark_waits_for_its_second_keyframe(rng):

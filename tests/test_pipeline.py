@@ -83,8 +83,8 @@ def test_marginalized_factors_slots_are_reused(sim_stereo_seq, monkeypatch):
     sizes = []
     update = VioSmoother._update
 
-    def recorded(self, graph, values, stamps):
-        ok = update(self, graph, values, stamps)
+    def recorded(self, delta):
+        ok = update(self, delta)
         factors = self.smoother.getFactors()
         sizes.append((factors.size(), factors.nrFactors()))
         return ok
@@ -126,8 +126,8 @@ def test_marginal_prior_holds_only_tracked_landmarks(
         gone.update(L(j) for tid, j in self.active.items() if tid not in seen)
         return counts
 
-    def updated(self, graph, values, stamps):
-        ok = update(self, graph, values, stamps)
+    def updated(self, delta):
+        ok = update(self, delta)
         held = self.smoother.getFactors()
         keys = set()
         for i in range(held.size()):
@@ -168,8 +168,8 @@ def test_window_holds_at_most_its_keyframes(sim_stereo_seq, monkeypatch):
     poses: list[int] = []
     update = VioSmoother._update
 
-    def counted(self, graph, values, stamps):
-        ok = update(self, graph, values, stamps)
+    def counted(self, delta):
+        ok = update(self, delta)
         keys = self.smoother.calculateEstimate().keys()
         poses.append(sum(gtsam.Symbol(k).chr() == ord("x") for k in keys))
         return ok

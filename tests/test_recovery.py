@@ -165,11 +165,11 @@ def test_failed_cholesky_is_solved_again_without_a_reset(mono_seq, monkeypatch):
     real_update = VioSmoother._update
     calls = {"n": 0}
 
-    def update(self, graph, values, stamps):
+    def update(self, delta):
         calls["n"] += 1
         if calls["n"] == 18:  # mid-run, the window full
             self.smoother = _FailingOnce(self.smoother)
-        return real_update(self, graph, values, stamps)
+        return real_update(self, delta)
 
     monkeypatch.setattr(VioSmoother, "_update", update)
     _, m = _run(mono_seq, "parallel_frontend=false")

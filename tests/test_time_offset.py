@@ -284,28 +284,40 @@ def test_frames_stay_in_camera_order_when_the_td_estimate_jumps():
     stamps = 100.0 + np.concatenate([[0.0], np.cumsum(steps)])
     cal = SimpleNamespace(model=None)
     timing = CameraTiming(TimingConfig(), cal, stamps)  # type: ignore[arg-type]
+    offset = timing.offset
     estimates = [-0.042, 0.02, -0.03, 0.05]  # each held for 7 keyframes
     placed, tds, used = [], [], []
     for i, t in enumerate(stamps):
         frame = timing.apply(_frame(i, t))
         placed.append(frame.timestamp)
-        used.append(timing.placed_with(frame))
+        used.append(offset.placed_with(frame.index))
         if i % 3 == 2:
-            before = timing.td
-            timing.follow(estimates[i // 21])
-            tds.append(timing.td)
+            before = offset.td
+            offset.follow(estimates[i // 21])
+            tds.append(offset.td)
             j = min(i + 1, 83)  # after the last frame: the interval before it
-            assert abs(timing.td - before) < 0.5 * (stamps[j] - stamps[j - 1])
+            assert abs(offset.td - before) < 0.5 * (stamps[j] - stamps[j - 1])
     assert np.all(np.diff(placed) > 0.5 * steps)
     np.testing.assert_allclose(np.array(placed) - stamps, used, atol=1e-9)
     assert all(used[i] == used[i - 1] for i in range(1, len(used)) if i % 3 != 0)
     for j, target in enumerate(estimates):  # each reached within its 7 keyframes
         assert tds[7 * j + 6] == pytest.approx(target, abs=1e-12)
-    steady = CameraTiming(TimingConfig(), cal, stamps)  # type: ignore[arg-type]
+    steady = CameraTiming(TimingConfig(), cal, stamps).offset  # type: ignore[arg-type]
     steady.place(0)
     for td in (0.001, -0.004, 0.003):
         steady.follow(td)
         assert steady.td == td
+
+
+def test_a_set_zero_td_overrides_the_sequences():
+    """`timing.td_s` unset takes the sequence's offset; set to 0 it stays 0 (before,
+    0 meant "not set", so a stated offset could not be overridden with 0)."""
+    from frontend.clock import prior_td
+
+    assert prior_td(None, -0.012) == -0.012
+    assert prior_td(0.0, -0.012) == 0.0
+    assert prior_td(None, None) == 0.0
+    assert prior_td(0.003, -0.012) == 0.003
 
 
 def test_a_run_survives_td_jumps_of_the_smoother(tiny_seq, monkeypatch):
@@ -313,7 +325,7 @@ def test_a_run_survives_td_jumps_of_the_smoother(tiny_seq, monkeypatch):
     jumps by 100 ms between keyframes: the run completes and its trajectory is in
     time order (before the fix: "trajectory timestamps not increasing")."""
     from backend.config import load_pipeline_config
-    from backend.vio import smoother as smoother_module
+    from backend.vio import td_state as td_module
     from backend.vio.pipeline import run
     from frontend.datasets import load_sequence
     from frontend.datasets.device import load_device
@@ -321,7 +333,7 @@ def test_a_run_survives_td_jumps_of_the_smoother(tiny_seq, monkeypatch):
     def jumping(values, k):
         return 0.05 if k % 2 else -0.05
 
-    monkeypatch.setattr(smoother_module.time_offset, "td_of", jumping)
+    monkeypatch.setattr(td_module.time_offset, "td_of", jumping)
     seq = load_sequence(tiny_seq)
     conf = load_pipeline_config(
         [], ["timing.estimate_td=on", "parallel_frontend=false"]
@@ -345,13 +357,13 @@ def test_poses_go_back_to_their_image_stamps_after_a_waiting_start(
     1 ms of its image (before the fix a 1 s phone start-up lost 26 of 599 poses)."""
     from backend.baselines.colmap_export import matched_frames
     from backend.config import load_pipeline_config
-    from backend.vio import smoother as smoother_module
+    from backend.vio import td_state as td_module
     from backend.vio.pipeline import run
     from frontend.datasets import load_sequence
     from frontend.datasets.device import load_device
 
     monkeypatch.setattr(
-        smoother_module.time_offset, "td_of", lambda values, k: 0.05 * (-1) ** k
+        td_module.time_offset, "td_of", lambda values, k: 0.05 * (-1) ** k
     )
     seq = load_sequence(tiny_seq)
     conf = load_pipeline_config(

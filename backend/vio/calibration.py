@@ -37,13 +37,14 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import C, E, K, L
+from gtsam.symbol_shorthand import C, E, K, L, X
 
 from frontend.config import StrEnum
 from frontend.types import CameraCalibration
 
 from .covariance import pose_covariance
-from .factors import calibration
+from .factors import calibration, to_pose3
+from .window import Contributor, GraphDelta, KeyframeContext, WindowView
 
 camera_key = C
 EXTRINSICS = E(0)
@@ -116,8 +117,9 @@ def rig_factor(k: int, x_key: int) -> gtsam.CustomFactor:
     )
 
 
-class Refinement:
-    """The calibration variables of one smoother, their priors and factors."""
+class Refinement(Contributor):
+    """The calibration variables of one window, their priors and factors; the
+    projection factors of cam0 (and cam1) act on its camera poses C(k)."""
 
     def __init__(self, conf: CalibrationConfig, cameras: tuple[CameraCalibration, ...]):
         self.conf = conf
@@ -133,8 +135,8 @@ class Refinement:
             else None
         )
         self.K1 = calibration(cameras[1]) if len(cameras) > 1 else None
-        # cameras past cam1 have no factors here; they keep their written extrinsics
-        self.others = [np.asarray(c.body_from_cam, float) for c in cameras[2:]]
+        self.written = [np.asarray(c.body_from_cam, float) for c in cameras]
+        self.estimated = False  # E holds an estimate (read, or carried over)
         self.marginals: dict[int, np.ndarray] = {}
 
     def prior_sigmas(self) -> tuple[np.ndarray, np.ndarray]:
@@ -155,47 +157,69 @@ class Refinement:
         )
         return e, k
 
-    def start(
-        self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps, t: float
-    ) -> None:
+    def carry(self, E: gtsam.Pose3, K: gtsam.Cal3_S2) -> None:
+        """Start the variables at earlier estimates (the priors stay at the written
+        values)."""
+        self.E, self.K, self.estimated = E, K, True
+
+    def estimate(self) -> tuple[gtsam.Pose3, gtsam.Cal3_S2]:
+        """cam0's body_from_cam and pinhole as last estimated."""
+        return self.E, self.K
+
+    # --- the window's hooks (window.Contributor) -----------------------------------
+
+    def begin(self, t: float, delta: GraphDelta) -> None:
         """A (new) window's calibration variables: priors at the written values, the
         variables at the latest estimates."""
         e_sigma, k_sigma = self.prior_sigmas()
-        graph.add(
+        delta.add(
             gtsam.PriorFactorPose3(
                 EXTRINSICS, self.written_E, gtsam.noiseModel.Diagonal.Sigmas(e_sigma)
             )
         )
-        values.insert(EXTRINSICS, self.E)
-        stamps[EXTRINSICS] = t
+        delta.insert(EXTRINSICS, self.E, t)
         if self.intrinsics:
-            graph.add(
+            delta.add(
                 gtsam.PriorFactorCal3_S2(
                     INTRINSICS,
                     self.written_K,
                     gtsam.noiseModel.Diagonal.Sigmas(k_sigma),
                 )
             )
-            values.insert(INTRINSICS, self.K)
-            stamps[INTRINSICS] = t
+            delta.insert(INTRINSICS, self.K, t)
 
-    def keyframe(
-        self,
-        k: int,
-        x_key: int,
-        world_from_body: np.ndarray,
-        graph: gtsam.NonlinearFactorGraph,
-        values: gtsam.Values,
-        stamps,
-        t: float,
-    ) -> None:
+    def keyframe(self, kf: KeyframeContext, delta: GraphDelta) -> None:
         """Keyframe k's camera pose C(k) and its rig factor; keeps E, K alive."""
-        values.insert(camera_key(k), gtsam.Pose3(world_from_body) * self.E)
-        graph.add(rig_factor(k, x_key))
-        stamps[camera_key(k)] = t
-        stamps[EXTRINSICS] = t
+        k, t = kf.k, kf.t
+        delta.insert(camera_key(k), gtsam.Pose3(kf.world_from_body) * self.E, t)
+        delta.add(rig_factor(k, X(k)))
+        delta.stamps[EXTRINSICS] = t
         if self.intrinsics:
-            stamps[INTRINSICS] = t
+            delta.stamps[INTRINSICS] = t
+
+    def read(self, est: gtsam.Values, k: int = -1) -> None:
+        """Take the latest estimates."""
+        if est.exists(EXTRINSICS):
+            self.E = est.atPose3(EXTRINSICS)
+        if self.intrinsics and est.exists(INTRINSICS):
+            self.K = est.atCal3_S2(INTRINSICS)
+        self.estimated = True
+
+    def batch_initial(self, initial: gtsam.Values, window: WindowView) -> None:
+        for key in initial.keys():  # noqa: SIM118 (gtsam.Values is not iterable)
+            sym = gtsam.Symbol(key)
+            if chr(sym.chr()) == "c":  # at the latest refined extrinsics
+                pose = to_pose3(window.image_pose(sym.index())) * self.E
+                initial.update(key, pose)
+        if initial.exists(EXTRINSICS):
+            initial.update(EXTRINSICS, self.E)
+        if initial.exists(INTRINSICS):
+            initial.update(INTRINSICS, self.K)
+
+    def take_batch(self, result: gtsam.Values) -> None:
+        self.read(result)
+
+    # --- projections (landmarks.CameraProjections) ---------------------------------
 
     def projection(
         self,
@@ -219,19 +243,15 @@ class Refinement:
             pixel, noise, camera_key(k), L(j), self.K1, self.cam0_from_cam1
         )
 
-    def read(self, est: gtsam.Values) -> None:
-        """Take the latest estimates."""
-        if est.exists(EXTRINSICS):
-            self.E = est.atPose3(EXTRINSICS)
-        if self.intrinsics and est.exists(INTRINSICS):
-            self.K = est.atCal3_S2(INTRINSICS)
-
     def body_from_cams(self) -> list[np.ndarray]:
-        """The latest body_from_cam of each camera, (4, 4)."""
+        """The latest body_from_cam of each camera, (4, 4): as written until E holds
+        an estimate; cameras past cam1 keep theirs (they have no factors here)."""
+        if not self.estimated:
+            return self.written
         out = [self.E.matrix()]
         if self.cam0_from_cam1 is not None:
             out.append((self.E * self.cam0_from_cam1).matrix())
-        return out + self.others
+        return out + self.written[2:]
 
     def read_marginals(
         self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values
@@ -244,8 +264,15 @@ class Refinement:
             if values.exists(key):
                 self.marginals[key] = pose_covariance(graph, values, key)
 
-    def summary(self) -> dict:
-        """What was refined, by how much, and whether the data saw it (metrics)."""
+    def summary(
+        self,
+        graph: gtsam.NonlinearFactorGraph | None = None,
+        values: gtsam.Values | None = None,
+    ) -> dict:
+        """What was refined, by how much, and whether the data saw it (metrics); the
+        posterior sigmas from the window's `graph` at `values` (read once)."""
+        if not self.marginals and graph is not None and values is not None:
+            self.read_marginals(graph, values)
         e_sigma, k_sigma = self.prior_sigmas()
         change = gtsam.Pose3.Logmap(self.written_E.between(self.E))
         out: dict = {

@@ -31,6 +31,7 @@ from frontend.types import FrameStatus, Sequence
 
 from ..config import PipelineConfig
 from .alignment import visual_inertial_alignment
+from .assembly import Window, WindowConfig, open_window
 from .factors import to_pose3
 from .health import HealthMonitor
 from .initialization import (
@@ -45,6 +46,7 @@ from .observations import KeyframeObservations
 from .preintegration import integrate, largest_gap_s, preintegrate
 from .smoother import State, VioSmoother
 from .timing import CameraTiming
+from .zupt import is_still
 
 logger = logging.getLogger(__name__)
 
@@ -103,8 +105,8 @@ class Estimator:
     ):
         self.conf, self.seq, self.noise = conf, seq, noise
         self.params, self.lag = params, lag
-        self.smoother: VioSmoother | None = None
-        self.finished: list[VioSmoother] = []  # smoothers of ended segments
+        self.window: Window | None = None  # of the segment tracking now
+        self.finished: list[Window] = []  # windows of ended segments
         self.segments: list[Segment] = []
         self.health: HealthMonitor | None = None
         self.pending: list[FrameResult] = []
@@ -137,12 +139,21 @@ class Estimator:
         self.prev_obs: KeyframeObservations | None = None
         stamps = seq.images[0].timestamps if seq.images else None
         self.timing = CameraTiming(conf.timing, seq.cameras[0], stamps)
-        self.kf_td: list[float] = []
+        self.offset = self.timing.offset  # td: placements and per-keyframe records
         self.use_stereo = (
             len(seq.cameras) > 1
             and conf.vision.use_stereo
             and conf.frontend.stereo.enabled
         )
+
+    @property
+    def smoother(self) -> VioSmoother | None:
+        return self.window.smoother if self.window is not None else None
+
+    @property
+    def kf_td(self) -> list[float]:
+        """The td the frames after each accepted keyframe were placed with, s."""
+        return self.offset.recorded
 
     # --- stream --------------------------------------------------------------------
 
@@ -152,15 +163,15 @@ class Estimator:
         the IMU's prediction, at the time the tracked frames are placed at)."""
         if frame.status == int(FrameStatus.SKIPPED):
             frame = dataclasses.replace(
-                frame, timestamp=frame.timestamp + self.timing.place(frame.index)
+                frame, timestamp=frame.timestamp + self.offset.place(frame.index)
             )
         elif self.timing.active:
             frame = self.timing.apply(frame)
-        if self.smoother is not None:
+        if self.window is not None:
             reason = self._interruption(frame)
             if reason is not None:
                 self._end_segment(reason)
-        if self.smoother is not None:
+        if self.window is not None:
             self._step(frame)
         else:
             self._buffer(frame)
@@ -172,13 +183,13 @@ class Estimator:
     def finish(self) -> None:
         """End of the stream: a start still waiting falls back to the approximate
         one (marked), and the last segment is closed."""
-        if self.smoother is None and self.pending:
+        if self.window is None and self.pending:
             logger.warning(
                 "moving start: the sequence ended before the visual-inertial "
                 "alignment succeeded; approximate start"
             )
             self._begin(self._approximate(), self.pending[-1].timestamp)
-        if self.smoother is not None:
+        if self.window is not None:
             self._close("end_of_sequence")
 
     # --- segments ------------------------------------------------------------------
@@ -206,15 +217,15 @@ class Estimator:
         self.wait_start = None
 
     def _close(self, reason: str) -> None:
-        assert self.smoother is not None
+        assert self.window is not None
         seg = self.segments[-1]
         seg.end_reason = reason
         ours = [
             t for t, i in zip(self.out_t, self.out_segment, strict=True) if i == seg.id
         ]
         seg.end_t = ours[-1] if ours else seg.start_t
-        self.finished.append(self.smoother)
-        self.smoother, self.health, self.last, self.prev_obs = None, None, None, None
+        self.finished.append(self.window)
+        self.window, self.health, self.last, self.prev_obs = None, None, None, None
 
     def _init_config(self) -> InitConfig:
         """A re-initialization never insists on rest (init.mode static)."""
@@ -321,49 +332,51 @@ class Estimator:
                 init.t,
             )
         )
-        self.smoother = VioSmoother(
-            self.conf.smoother,
-            self.conf.vision,
-            self.conf.zupt,
+        c = self.conf
+        self.window = open_window(
+            WindowConfig(
+                smoother=c.smoother,
+                vision=c.vision,
+                zupt=c.zupt,
+                calibration=c.calibration,
+            ),
             self.lag,
             self.params,
             self.seq.imu,
             self.seq.cameras,
             init,
-            (self.timing.td, self.conf.timing.td_sigma_s)
-            if self.timing.estimate
-            else None,
-            self.conf.calibration,
+            self.offset.window_prior() if self.timing.estimate else None,
         )
-        if self.finished and self.healthy_calibration is not None:
+        refined = self.window.calibration
+        if self.finished and self.healthy_calibration is not None and refined:
             # a new segment starts from the calibration of the last healthy
             # keyframe, not from what a failing window did to it
-            self.smoother.carry_calibration(*self.healthy_calibration)
+            refined.carry(*self.healthy_calibration)
         self.health = HealthMonitor(self.conf.recovery, init.t, self.lag)
         pending, self.pending = self.pending, []
         self.last_t = None
         first_out, first_kf = len(self.out_t), len(self.kf_t)
-        smoother = self.smoother
+        window = self.window
         # the buffered frames were placed (t_cam + td) as they came, with one td: it
         # stays until the last of them, so that each keyframe's recorded td is what
         # the frames after it were placed with (the COLMAP export inverts with it)
         self.replaying = True
         try:
             for frame in pending:
-                if self.smoother is None:  # failed again while replaying
+                if self.window is None:  # failed again while replaying
                     self._buffer(frame)
                 else:
                     self._step(frame)
         finally:
             self.replaying = False
-        if self.smoother is smoother:
+        if self.window is window:
             if (
-                self.timing.estimate
+                window.td is not None
                 and len(self.kf_t) > first_kf
                 and self.kf_t[-1] == pending[-1].timestamp
             ):  # the buffer ended with a keyframe: the frames to come follow it
-                self.timing.follow(smoother.td)
-                self.kf_td[-1] = self.timing.td
+                self.offset.follow(window.td.td)
+                self.offset.amend_record()
             self._report_at_ready(first_out, first_kf)
 
     def _report_at_ready(self, first_out: int, first_kf: int) -> None:
@@ -373,7 +386,7 @@ class Estimator:
         moment the window holds all of them (the first keyframes of a fresh window
         rest on the IMU alone until landmarks are placed). Their covariances are
         read again at that moment, to go with those states."""
-        assert self.smoother is not None
+        assert self.window is not None
         last: tuple[float, State] | None = None
         j = first_kf
         for i in range(first_out, len(self.out_t)):
@@ -395,37 +408,48 @@ class Estimator:
     # --- tracking ------------------------------------------------------------------
 
     def _step(self, frame: FrameResult) -> None:
-        assert self.smoother is not None and self.health is not None
+        assert self.window is not None and self.health is not None
+        window, smoother = self.window, self.window.smoother
         t, seg = frame.timestamp, len(self.segments) - 1
         if frame.keyframe:
             obs = KeyframeObservations(frame.ids, frame.xy, frame.xy_right)
             still = (
                 self.prev_obs is not None
                 and self.last is not None
-                and _is_still(self.conf, self.seq, self.prev_obs, obs, self.last[0], t)
+                and is_still(
+                    self.conf.zupt,
+                    self.seq.cameras[0],
+                    self.seq.imu,
+                    self.prev_obs,
+                    obs,
+                    self.last[0],
+                    t,
+                )
             )
-            td_placed = self.timing.placed_with(frame)
-            k = self.smoother.add_keyframe(t, obs, still, td_placed)
-            state = self.smoother.state(k)
-            assert self.smoother.signals is not None
-            reason = self.health.check(self.smoother.signals)
+            td_placed = self.offset.placed_with(frame.index)
+            if window.td is not None:
+                window.td.placed_with(td_placed)
+            k = smoother.add_keyframe(t, obs, still)
+            state = smoother.state(k)
+            reason = self.health.check(window.signals(k))
             if reason is not None:  # the failing keyframe stays out of the outputs
                 self.last_t = t
                 self._end_segment(reason)
                 self._buffer(frame)
                 return
             self.healthy = state
-            self.healthy_calibration = self.smoother.calibration_estimate()
+            if window.calibration is not None:
+                self.healthy_calibration = window.calibration.estimate()
             self.last, self.prev_obs = (t, state), obs
-            if self.timing.estimate and not self.replaying:
-                self.timing.follow(self.smoother.td)
-            self.kf_td.append(self.timing.td)  # placing the frames after it
+            if window.td is not None and not self.replaying:
+                self.offset.follow(window.td.td)
+            self.offset.record()  # the td of the frames after it
             self.kf_t.append(t)
             self.kf_states.append(state)
             self.kf_segment.append(seg)
-            self.kf_refs.append((self.smoother, k))
+            self.kf_refs.append((smoother, k))
             if self.conf.smoother.covariance:
-                self.kf_cov.append(self.smoother.covariance(k))
+                self.kf_cov.append(smoother.covariance(k))
         else:  # between keyframes: IMU prediction from the newest keyframe (causal)
             if self.last is None:
                 self.frame_log.append((t, -1, self._status()))
@@ -455,28 +479,3 @@ class Estimator:
         self._prediction = (last, t, pim)
         nav = pim.predict(gtsam.NavState(to_pose3(T), v), bias)
         return nav.pose().matrix(), nav.velocity(), bias
-
-
-def _is_still(
-    conf: PipelineConfig,
-    seq: Sequence,
-    prev: KeyframeObservations,
-    now: KeyframeObservations,
-    t0: float,
-    t1: float,
-) -> bool:
-    if not conf.zupt.enabled:
-        return False
-    _, a, b = np.intersect1d(prev.ids, now.ids, return_indices=True)
-    if len(a) < 10:
-        return False
-    flow = (
-        np.median(np.linalg.norm(prev.xy[a] - now.xy[b], axis=1))
-        * seq.cameras[0].model.K[0, 0]
-    )
-    window = seq.imu.slice(t0, t1)
-    return bool(
-        flow < conf.zupt.max_flow_px
-        and len(window) > 2
-        and window.gyro.std(0).max() < conf.zupt.max_gyro_std
-    )

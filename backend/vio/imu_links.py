@@ -31,6 +31,14 @@ class ImuFactorType(StrEnum):
     IMU = "imu"
 
 
+Wrap = Callable[[gtsam.NonlinearFactor, int, int], gtsam.NonlinearFactor]
+"""Applied to each IMU factor joining keyframes (i, j)."""
+
+
+def unwrapped(factor: gtsam.NonlinearFactor, i: int, j: int) -> gtsam.NonlinearFactor:
+    return factor
+
+
 class ImuLink(ABC):
     """Joins keyframe k-1 to k; see the module docstring."""
 
@@ -39,9 +47,6 @@ class ImuLink(ABC):
     def __init__(self, random_walk: np.ndarray):
         self.random_walk = random_walk  # (6,) accel then gyro, per sqrt(s)
         self.bias_of: dict[int, int] = {}  # keyframe -> index of its bias key
-        # applied to each IMU factor of keyframes (i, j), e.g. for td as a state
-        self.wrap: Callable[[gtsam.NonlinearFactor, int, int], gtsam.NonlinearFactor]
-        self.wrap = lambda factor, i, j: factor
 
     def start(self, k: int) -> None:
         """Keyframe k opens a window (its bias key B(k) gets a prior elsewhere)."""
@@ -63,9 +68,11 @@ class ImuLink(ABC):
         graph: gtsam.NonlinearFactorGraph,
         values: gtsam.Values,
         stamps: dict[int, float],
+        wrap: Wrap = unwrapped,
     ) -> None:
         """Factors from k-1 to k at time t; `t_of_key` is the time of the keyframe
-        whose bias key k-1 uses; `bias` is k-1's estimate (the new key's guess)."""
+        whose bias key k-1 uses; `bias` is k-1's estimate (the new key's guess);
+        `wrap` is applied to the IMU factor (e.g. for td as a state)."""
 
 
 class CombinedRandomWalk(ImuLink):
@@ -73,19 +80,23 @@ class CombinedRandomWalk(ImuLink):
 
     combined = True
 
-    def link(self, k, t, t_of_key, pim, bias, graph, values, stamps) -> None:
+    def link(
+        self, k, t, t_of_key, pim, bias, graph, values, stamps, wrap=unwrapped
+    ) -> None:
         self._new_key(k, t, bias, values, stamps)
-        graph.add(self.wrap(factors.combined_imu_factor(k - 1, k, pim), k - 1, k))
+        graph.add(wrap(factors.combined_imu_factor(k - 1, k, pim), k - 1, k))
 
 
 class RandomWalkBetween(ImuLink):
     """One bias per keyframe; ImuFactor on k-1's bias and a between-factor with the
     random walk accumulated since that bias key's time."""
 
-    def link(self, k, t, t_of_key, pim, bias, graph, values, stamps) -> None:
+    def link(
+        self, k, t, t_of_key, pim, bias, graph, values, stamps, wrap=unwrapped
+    ) -> None:
         prev = self.bias_of[k - 1]
         self._new_key(k, t, bias, values, stamps)
-        graph.add(self.wrap(factors.imu_factor(k - 1, k, prev, pim), k - 1, k))
+        graph.add(wrap(factors.imu_factor(k - 1, k, prev, pim), k - 1, k))
         span = t - t_of_key
         graph.add(factors.bias_between(prev, k, self.random_walk * np.sqrt(span)))
 
@@ -98,14 +109,16 @@ class ConstantPerSegment(RandomWalkBetween):
         super().__init__(random_walk)
         self.segment_s = segment_s
 
-    def link(self, k, t, t_of_key, pim, bias, graph, values, stamps) -> None:
+    def link(
+        self, k, t, t_of_key, pim, bias, graph, values, stamps, wrap=unwrapped
+    ) -> None:
         prev = self.bias_of[k - 1]
         if t - t_of_key < self.segment_s:  # same segment: share B(prev)
             self.bias_of[k] = prev
             stamps[B(prev)] = t  # still in use: not marginalized yet
-            graph.add(self.wrap(factors.imu_factor(k - 1, k, prev, pim), k - 1, k))
+            graph.add(wrap(factors.imu_factor(k - 1, k, prev, pim), k - 1, k))
             return
-        super().link(k, t, t_of_key, pim, bias, graph, values, stamps)
+        super().link(k, t, t_of_key, pim, bias, graph, values, stamps, wrap)
 
 
 def imu_link(

@@ -14,7 +14,6 @@ window are dropped, so memory stays flat with sequence length.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import gtsam
@@ -25,9 +24,10 @@ from frontend.tracking.stereo import StereoRig, triangulate
 from frontend.types import CameraCalibration
 
 from . import factors
-from .calibration import Refinement
-from .factors import RobustLoss, to_pose3
+from .factors import RobustLoss
 from .observations import KeyframeObservations
+from .projections import CameraProjections, WrittenCameras
+from .window import Contributor, GraphDelta, KeyframeContext, WindowView
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -87,33 +87,24 @@ class VisionCounts:
     factors: int = 0  # projection factors added
 
 
-class Landmarks:
-    """Landmarks and their factors for one window (see the module docstring).
-
-    `pose_of(k)` gives keyframe k's current world_from_body estimate and `time_of(k)`
-    its time; both belong to the smoother that owns this object.
-    """
+class Landmarks(Contributor):
+    """Landmarks and their factors for one window (see the module docstring); the
+    window's keyframe poses and times come from the `WindowView` of each keyframe."""
 
     def __init__(
         self,
         conf: VisionConfig,
         cameras: tuple[CameraCalibration, ...],
-        pose_of: Callable[[int], np.ndarray],
-        time_of: Callable[[int], float],
-        refinement: Refinement | None = None,
+        projections: CameraProjections | None = None,
     ):
-        """refinement: cam0's calibration is refined online (`calibration.py`):
-        its factors act on the camera poses C(k) instead of X(k)."""
+        """projections: where the projection factors act (default: on X(k) through
+        the written calibration; `calibration.Refinement` when it is refined)."""
         self.conf, self.cams = conf, cameras
-        self.refinement = refinement
-        # (4, 4) body_from_cam of each camera for gating and triangulation: the
-        # written one, or the latest refined one (the smoother sets it)
-        self.body_from_cam_matrix = [
-            np.asarray(c.body_from_cam, float) for c in cameras
-        ]
-        self.pose_of, self.time_of = pose_of, time_of
-        self.K = [factors.calibration(c) for c in cameras]
-        self.body_from_cam = [to_pose3(c.body_from_cam) for c in cameras]
+        self.projections = projections or WrittenCameras(cameras)
+        # (4, 4) body_from_cam of each camera for gating and triangulation, as of
+        # the start of each keyframe (the written or the latest refined ones)
+        self.body_from_cam_matrix = self.projections.body_from_cams()
+        self.window: WindowView | None = None  # of the keyframe being added
         self.rig = (
             StereoRig.from_calibrations(cameras[0], cameras[1])
             if len(cameras) > 1 and conf.use_stereo
@@ -134,6 +125,44 @@ class Landmarks:
         self._views: dict[int, np.ndarray] = {}  # keyframe -> cam0_from_world
         self.num_created = 0
         self.num_factors = 0
+        self.counts = VisionCounts()  # of the last keyframe
+
+    # --- the window's hooks (window.Contributor) -----------------------------------
+
+    def keyframe(self, kf: KeyframeContext, delta: GraphDelta) -> None:
+        if kf.obs is None:  # a window reset: no observations
+            return
+        self.counts = self.observe(
+            kf.k,
+            kf.t,
+            kf.world_from_body,
+            kf.obs,
+            kf.oldest_t,
+            kf.gate_px,
+            delta.graph,
+            delta.values,
+            delta.stamps,
+            kf.window,
+        )
+
+    def restarted(self) -> None:
+        self.clear()
+
+    def read(self, est: gtsam.Values, k: int) -> None:
+        self.refresh(est)
+
+    def batch_initial(self, initial: gtsam.Values, window: WindowView) -> None:
+        for j, point in self.points.items():
+            if initial.exists(L(j)):
+                initial.update(L(j), point)
+
+    def pose_of(self, k: int) -> np.ndarray:
+        assert self.window is not None
+        return self.window.image_pose(k)
+
+    def time_of(self, k: int) -> float:
+        assert self.window is not None
+        return self.window.time(k)
 
     def clear(self) -> None:
         """Forget the window's landmarks (the smoother restarted); points stay."""
@@ -236,14 +265,7 @@ class Landmarks:
         if cam == 1:
             self.right_views[j] = self.right_views.get(j, 0) + 1
         self.first_keyframe[j] = min(k, self.first_keyframe.get(j, k))
-        if self.refinement is not None:
-            graph.add(self.refinement.projection(k, j, cam, pixel, self.noise))
-        else:
-            graph.add(
-                factors.projection_factor(
-                    k, j, pixel, self.noise, self.K[cam], self.body_from_cam[cam]
-                )
-            )
+        graph.add(self.projections.projection(k, j, cam, pixel, self.noise))
         self.num_factors += 1
         counts.factors += 1
 
@@ -306,12 +328,15 @@ class Landmarks:
         graph: gtsam.NonlinearFactorGraph,
         values: gtsam.Values,
         stamps: dict[int, float],
+        window: WindowView,
     ) -> VisionCounts:
         """Add keyframe k's observations (predicted pose T_pred): factors for known
         landmarks that pass the gate, new landmarks where they can be placed.
         Keyframes before `oldest_t` may leave the window with this update."""
         counts = VisionCounts()
         self._views = {}
+        self.window = window
+        self.body_from_cam_matrix = self.projections.body_from_cams()
         stale = [
             tid for tid, b in self.mono.items() if self.time_of(b[-1][0]) < oldest_t
         ]

@@ -24,16 +24,17 @@ from frontend.tracking.worker import frontend_process
 from frontend.types import FrameStatus, Sequence, Trajectory
 
 from ..config import PipelineConfig
+from .assembly import Window
 from .estimator import Estimator, Segment
 from .noise_model import preintegration_params
-from .smoother import SmootherMode, SmootherStats, VioSmoother
+from .smoother import SmootherMode, SmootherStats
 
 __all__ = ["RunResult", "run"]
 
 logger = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RunResult:
     trajectory: Trajectory  # causal estimate at every processed frame
     keyframes: Trajectory  # causal keyframe states with velocity and biases
@@ -165,13 +166,13 @@ def _frames(
             proc.terminate()
 
 
-def _merged_stats(smoothers: list[VioSmoother]) -> SmootherStats:
+def _merged_stats(windows: list[Window]) -> SmootherStats:
     out = SmootherStats()
-    for sm in smoothers:
-        st = sm.stats
+    for w in windows:
+        st = w.smoother.stats
         out.num_keyframes += st.num_keyframes
-        out.num_landmarks += st.num_landmarks
-        out.num_vision_factors += st.num_vision_factors
+        out.num_landmarks += w.landmarks.num_created
+        out.num_vision_factors += w.landmarks.num_factors
         out.recoveries.update(st.recoveries)
         out.zupt_keyframes += st.zupt_keyframes
         out.update_ms.extend(st.update_ms)
@@ -223,8 +224,8 @@ def run(
     est.finish()
     backend_s += time.perf_counter() - tick
     assert fstats is not None
-    smoothers, kf_t = est.finished, est.kf_t
-    if not smoothers or len(kf_t) < 2:
+    windows, kf_t = est.finished, est.kf_t
+    if not windows or len(kf_t) < 2:
         from frontend.errors import InputError
 
         raise InputError(
@@ -236,12 +237,13 @@ def run(
     calibration = (
         None
         if conf.smoother.mode is SmootherMode.BATCH
-        else smoothers[-1].calibration_summary()
+        else windows[-1].calibration_summary()
     )
     batch = None
     if conf.smoother.mode is SmootherMode.BATCH or conf.smoother.also_batch:
         batch_t, batch_states, batch_segment = [], [], []
-        for i, sm in enumerate(smoothers):
+        for i, window in enumerate(windows):
+            sm = window.smoother
             solution = sm.batch_solution()
             accepted = {k for s, k in est.kf_refs if s is sm}
             for k in sorted(set(solution) & accepted):
@@ -255,7 +257,7 @@ def run(
     if conf.smoother.mode is SmootherMode.BATCH and batch is not None:
         trajectory = batch  # offline: the smoothed keyframe trajectory is the product
         trajectory_segment = np.asarray(batch_segment, dtype=int)
-    points = [p for sm in smoothers for p in sm.landmarks.points.values()]
+    points = [p for w in windows for p in w.landmarks.points.values()]
     landmarks = np.array(points) if points else np.empty((0, 3))
     total = time.perf_counter() - start
     assert first_ok is not None and last_ok is not None
@@ -279,24 +281,28 @@ def run(
     # each smoother's keyframes as they left its window, in the order of est.kf_t
     smoothed = [sm.state(k) for sm, k in est.kf_refs]
     return RunResult(
-        trajectory,
-        _stack(kf_t, est.kf_states),
-        _stack(kf_t, smoothed),
-        batch,
-        landmarks,
-        tracks_dir,
-        fstats,
-        _merged_stats(smoothers),
-        est.segments[0].init_method,
-        float(lag),
-        timings,
-        est.segments,
-        trajectory_segment,
-        np.asarray(est.kf_segment, dtype=int),
-        sorted(est.frame_log),
-        np.asarray(est.kf_td),
-        np.array(est.kf_cov) if conf.smoother.covariance else None,
-        est.timing.estimate,
-        est.timing.readout,
-        calibration if calibration is not None else smoothers[-1].calibration_summary(),
+        trajectory=trajectory,
+        keyframes=_stack(kf_t, est.kf_states),
+        smoothed=_stack(kf_t, smoothed),
+        batch=batch,
+        landmarks=landmarks,
+        tracks_dir=tracks_dir,
+        frontend=fstats,
+        smoother=_merged_stats(windows),
+        init_method=est.segments[0].init_method,
+        lag_s=float(lag),
+        timings_s=timings,
+        segments=est.segments,
+        trajectory_segment=trajectory_segment,
+        keyframe_segment=np.asarray(est.kf_segment, dtype=int),
+        frame_log=sorted(est.frame_log),
+        keyframe_td=np.asarray(est.kf_td),
+        keyframe_covariance=np.array(est.kf_cov) if conf.smoother.covariance else None,
+        td_estimated=est.timing.estimate,
+        readout_s=est.timing.readout,
+        calibration=(
+            calibration
+            if calibration is not None
+            else windows[-1].calibration_summary()
+        ),
     )

@@ -11,9 +11,9 @@ velocity over the readout, first-order velocities from the previous frame.
 
 Online td (`timing.estimate_td`): td is a state of the smoother, each keyframe's
 vision pose tied to its IMU pose by the body's motion over the offset
-(`time_offset.py`); frames are placed with the latest estimate (within
-`td_max_offset_s` of the prior, and moved by under half a frame interval per
-keyframe: `CameraTiming`).
+(`td_state.py`, `time_offset.py`); frames are placed with the latest estimate by
+the rules of `frontend.clock` (within `td_max_offset_s` of the prior, moved by under
+half a frame interval per keyframe).
 
 Tried and dropped (issue #14, docs/results.md): PnP rotations of every tracked frame
 against the gyro over shifted intervals (sigma ~2 ms over 5 s: a mono window's PnP
@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from frontend.clock import TimeOffset
 from frontend.config import StrEnum
 from frontend.tracking.tracker import FrameResult
 from frontend.types import CameraCalibration
@@ -49,9 +50,10 @@ class TdEstimation(StrEnum):
 
 @dataclass(frozen=True, kw_only=True)
 class TimingConfig:
-    td_s: float = 0.0
+    td_s: float | None = None
     """Prior camera-IMU clock offset, t_imu = t_cam + td (Kalibr's
-    `timeshift_cam_imu`), seconds."""
+    `timeshift_cam_imu`), seconds; None: the sequence's, else 0
+    (`frontend.clock.prior_td`)."""
     readout_s: float | None = None
     """Rolling-shutter readout time of cam0, first row to last, seconds (0: global
     shutter; None: the sequence's `rolling_shutter_readout_s`, else 0)."""
@@ -68,20 +70,8 @@ class TimingConfig:
 
 
 class CameraTiming:
-    """Shifts frame times by td (the config's, or the smoother's estimate with
-    estimate_td) and corrects rolling shutter.
-
-    The placed times stay in the cameras' order. The estimate can jump while a
-    hand-held start settles (measured: by 42 ms at one keyframe on a phone sequence
-    with TUM-VI room4's motion, 30 Hz), and a frame placed with it would land before
-    the frame ahead of it. So at each keyframe td moves by less than half the
-    interval to the next frame (`follow`): the next frame lands at least half an
-    interval after the last one, and every frame up to the next keyframe is placed
-    with that one td, which the keyframe's row of the run records (states.csv: the
-    COLMAP export takes poses back to the camera clock with it). The smoother's td
-    state is not held back: each keyframe's vision pose is tied to its IMU pose over
-    the difference between the state and the td the frame was placed with
-    (`time_offset.py`), so the placement catches up within a few keyframes."""
+    """Places frames in the IMU clock (`frontend.clock.TimeOffset`) and corrects
+    their rolling shutter."""
 
     def __init__(
         self,
@@ -90,57 +80,32 @@ class CameraTiming:
         frame_times: np.ndarray | None = None,
     ):
         """frame_times: cam0's stamps, indexed like the frames' `index` (they bound
-        td's step)."""
+        td's step). `conf.td_s` must be resolved (`stages.resolve_timing`); None
+        reads as 0."""
         self.conf, self.cam = conf, cam
         self.readout = conf.readout_s or 0.0
-        self.estimate = conf.estimate_td is TdEstimation.ON
-        self.td = conf.td_s
-        self.frame_times = np.asarray(frame_times if frame_times is not None else [])
+        self.offset = TimeOffset(
+            conf.td_s or 0.0,
+            conf.td_sigma_s,
+            conf.estimate_td is TdEstimation.ON,
+            conf.td_max_offset_s,
+            frame_times,
+        )
         self.prev: tuple[float, np.ndarray, np.ndarray] | None = None
         self.velocity: dict[int, np.ndarray] = {}
-        self.placed: dict[int, float] = {}  # frame index -> td it was placed with
-        self.last_index: int | None = None  # of the last frame placed
+
+    @property
+    def estimate(self) -> bool:
+        return self.offset.estimate
 
     @property
     def active(self) -> bool:
-        return self.readout > 0 or self.td != 0 or self.estimate
-
-    def max_step_s(self) -> float:
-        """How far td may move now: just under half the interval from the last
-        frame placed to the next one (after the last frame: to the one before; no
-        limit without stamps)."""
-        i, times = self.last_index, self.frame_times
-        if i is None or len(times) < 2 or i >= len(times):
-            return np.inf
-        j = i + 1 if i + 1 < len(times) else i
-        return 0.499 * float(times[j] - times[j - 1])
-
-    def follow(self, td: float) -> None:
-        """The smoother's estimate, for the frames to come: within
-        `td_max_offset_s` of the prior, and at most `max_step_s` from the last."""
-        span = self.conf.td_max_offset_s
-        target = float(np.clip(td, self.conf.td_s - span, self.conf.td_s + span))
-        step = self.max_step_s()
-        self.td = float(np.clip(target, self.td - step, self.td + step))
-
-    def placed_with(self, frame: FrameResult) -> float:
-        """The td `apply` placed this frame with (and forget older frames')."""
-        td = self.placed.pop(frame.index, self.td)
-        for index in [i for i in self.placed if i < frame.index]:
-            del self.placed[index]
-        return td
-
-    def place(self, index: int) -> float:
-        """The td frame `index` is placed with (all frames pass here in order)."""
-        self.last_index = index
-        return self.td
+        return self.readout > 0 or self.offset.td != 0 or self.estimate
 
     def apply(self, frame: FrameResult) -> FrameResult:
         """The frame at IMU time t + td, its observations rolling-shutter corrected."""
         t = frame.timestamp
-        td = self.place(frame.index)
-        if self.estimate:
-            self.placed[frame.index] = td
+        td = self.offset.place(frame.index)
         vel = np.zeros_like(frame.xy)
         if self.prev is not None and len(frame.ids):
             t0, ids0, xy0 = self.prev
