@@ -24,7 +24,8 @@ FORKS_FRONTEND = ("run", "compare", "experiment")
 before the command modules are even imported, so that its own imports (OpenCV,
 scipy, the frontend; ~0.5 s) run beside this process's instead of ahead of the
 first frame (which came 0.49-0.57 s into a run when the server started from the
-command; docs/results.md, "Speed, session 16")."""
+command; timed to the first frame, docs/results.md, "Speed", and
+docs/log/2026-12-24-speed-sessions-7-21.md)."""
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -60,7 +60,8 @@ class PipelineConfig:
     frontend alone 12-18 % faster for the same tracks and 0-8 % more CPU; 2 pays
     where a core is free beside the smoother's. On two cores it does not: with
     the smoother's keyframe updates on the other core it read -5 to +19 % end to end,
-    and the update p50 rose 1-3 ms (docs/results.md, "Speed, session 20")."""
+    and the update p50 rose 1-3 ms (scripts/bench_speed.py, paired; docs/results.md,
+    "Speed", "More cores")."""
 
 
 def load_pipeline_config(

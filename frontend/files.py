@@ -34,7 +34,8 @@ def npz_file(path: Path) -> Iterator[zipfile.ZipFile]:
     """A `.npz` written atomically (np.load reads it; entries by `npz_array`).
     Deflated at zlib's fastest level: np.savez_compressed's default level took 0.24 s
     for a 30 s tablet track table at the end of every run, level 1 takes 0.08 s for
-    4 % more bytes (docs/results.md, "Speed, session 16")."""
+    4 % more bytes (timed in a run's write,
+    docs/log/2026-12-24-speed-sessions-7-21.md)."""
     with (
         replaced(path, ".tmp.npz") as tmp,
         zipfile.ZipFile(

@@ -145,7 +145,7 @@ OPENCV_POOL_ENV = {
 threads sleep between jobs instead of spinning. With spinning, a second OpenCV thread
 in the frontend burnt ~50 % more CPU, which the smoother beside it lacks; without it,
 the frontend alone is 12-18 % faster for 0-8 % more CPU, with the same tracks
-(docs/results.md, "Speed, session 20"). OpenCV reads these once, as cv2 loads: only
+(docs/results.md, "Speed", "More cores"). OpenCV reads these once, as cv2 loads: only
 a fresh interpreter (the fork server, a spawned child) sees them. A value the user
 set is kept."""
 

@@ -8,8 +8,9 @@ the share of tracks and of observations more than 2 px off, median and p99 error
 and the last three over the observations at keyframes only (all the smoother sees).
 
 Far less noisy than the smoother's ATE, which reacts chaotically to which tracks
-survive (docs/results.md, "Speed, session 9"). Add a no-op control variant (e.g.
-`ctl:frontend.klt.epsilon=0.00999`): its distance from the defaults is the noise.
+survive (docs/results.md, "Speed", "How speed changes are judged"). Add a no-op
+control variant (e.g. `ctl:frontend.klt.epsilon=0.00999`): its distance from the
+defaults is the noise.
 
     .venv/bin/python scripts/bench_tracks.py SEQ [SEQ ...] \\
         [--variant base] [--variant bl3:frontend.klt.backward_levels=null]

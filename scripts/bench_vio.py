@@ -14,7 +14,8 @@ suffix (`--against=` : the untagged runs) and their geometric mean with a 90 %
 bootstrap interval over the sequences. Judge a change that alters the tracks by
 that mean, not by single seeds: a round-off change (`--set
 frontend.klt.epsilon=0.00999`) moved single seeds' ATE by -6 to +32 % (docs/results.md,
-"Speed, session 9").
+"Speed", "How speed changes are judged"; the runs are in
+docs/log/2026-12-24-speed-sessions-7-21.md).
 """
 
 from __future__ import annotations

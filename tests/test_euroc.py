@@ -87,7 +87,7 @@ def _png_rows(path):
 
 
 def test_images_are_written_stored_and_unfiltered(tmp_path, rng):
-    """Our writers' PNGs decode without work (docs/results.md, "Speed, session 12"):
+    """Our writers' PNGs decode without work (the decision in NOTES.md, "Frontend"):
     deflate's stored blocks and no row filters, so the raw rows are the pixels."""
     image = rng.integers(0, 256, (48, 64), dtype=np.uint8)
     image[:, :32] = np.arange(32, dtype=np.uint8)  # a ramp: what filters would take

@@ -24,7 +24,8 @@ def write_png(path: Path, image: np.ndarray) -> None:
     """Write one image as PNG, stored (deflate level 0) and unfiltered: decoding a
     752x480 image takes ~0.3 ms, against ~1.9 ms for EuRoC's own stored files with
     per-row Average/Paeth filters and ~3.7 ms at level 1, where the sensor noise
-    defeats deflate anyway (docs/results.md, "Speed, session 12")."""
+    defeats deflate anyway (100 euroc_s0 images through cv2.imencode/imdecode,
+    docs/log/2026-12-24-speed-sessions-7-21.md)."""
     import cv2
 
     params = [

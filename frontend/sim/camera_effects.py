@@ -4,9 +4,9 @@ mean over the exposure), auto exposure (a smooth gain and offset with occasional
 steps), a camera-IMU clock offset on the written stamps, and a written calibration
 perturbed from the one used to render.
 
-Time convention (DESIGN.md, Kalibr's sign): t_imu = t_cam + td. A frame stamped
-t_cam is the mid-exposure of its middle row; row v (of H) is exposed around
-t_cam + td + (v / H - 0.5) * readout_s.
+Time convention (docs/conventions.md, Kalibr's sign): t_imu = t_cam + td. A frame
+stamped t_cam is the mid-exposure of its middle row; row v (of H) is exposed around
+t_cam + td + (v / H - 0.5) * readout_s (always the middle row for now: issue 42).
 """
 
 from __future__ import annotations

@@ -20,8 +20,8 @@ class KltConfig:
     window_px: int = 15
     """Lucas-Kanade window side, pixels. At ~170 points a call costs by the window's
     area more than by the pyramids: 15 px takes ~0.78x of 21 px's time, with tracks
-    as close to the renderer's truth and the same ATE (docs/results.md, "Speed,
-    session 12")."""
+    as close to the renderer's truth and the same ATE (scripts/bench_tracks.py and
+    scripts/bench_vio.py --against; docs/log/2026-12-24-speed-sessions-7-21.md)."""
     levels: int = 3
     """Pyramid levels above the full image."""
     max_iterations: int = 30
@@ -38,9 +38,9 @@ class KltConfig:
     nearby; it costs ~0.9 ms less a tracked frame than 3 levels (the frontend
     0.3-1.2 ms a frame faster in the pipeline, 6-14 % more real time). The ATE over
     the ten bench_vio sequences is 0.955x that of 3 levels (every one within +4 %),
-    and the tracks against the renderer's truth are as good (docs/results.md,
-    "Speed, session 18"). 0 levels moved single seeds' ATE by -44 to +62 %
-    (session 9)."""
+    and the tracks against the renderer's truth are as good (scripts/bench_vio.py
+    --against, scripts/bench_tracks.py; docs/log/2026-12-24-speed-sessions-7-21.md).
+    0 levels moved single seeds' ATE by -44 to +62 % (the same bench_vio check)."""
     prewarp_min_deg: float = 2.0
     """From this rotation about the optical axis between two frames (the gyro's),
     the previous image is warped by the rotation's homography before KLT, degrees

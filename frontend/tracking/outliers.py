@@ -21,8 +21,8 @@ class OutlierConfig:
     one frame's baseline the test is skipped for parallax or rejected by the gyro on
     half the frames, dropped 0-54 tracks per sequence where the keyframe tests drop
     290-1106, and cost ~2 ms a frame; without it the tracks against the renderer's
-    truth and the ATE stay within no-op changes' spread (docs/results.md, "Speed,
-    session 10")."""
+    truth and the ATE stay within no-op changes' spread (scripts/bench_tracks.py,
+    scripts/bench_vio.py --against; docs/log/2026-12-24-speed-sessions-7-21.md)."""
     threshold_px: float = 1.0
     """Epipolar distance threshold, pixels (converted with the focal length)."""
     confidence: float = 0.999

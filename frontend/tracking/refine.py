@@ -354,8 +354,9 @@ def refine(
     `compose_affines` carries along each track). Without it, tracks of a big anchor
     group (> 10) take the affine fitted to their same-anchor neighbours' anchor ->
     current moves, the others their group's homography (the identity below 8
-    points), the frontend's way before session 10: less accurate (docs/results.md,
-    "Speed, session 10").
+    points), the frontend's earlier way: less accurate against the renderer's truth
+    and in ATE (scripts/bench_tracks.py, scripts/bench_vio.py --against;
+    docs/log/2026-12-24-speed-sessions-7-21.md).
     """
     n = len(anchors)
     out, ok = uv_now.copy(), np.zeros(n, bool)

@@ -62,7 +62,8 @@ class SkipConfig:
     would stay below `max_flow_px` over the longer step, and the gyro turns by less
     than `max_rotation_deg` over it. On fast hand-held motion (median residual 5-9
     px a frame, 2.4-3.7 deg) nothing is skipped; a fixed half rate there broke
-    tracking (docs/results.md, "Speed, session 13")."""
+    tracking (phone_room4, TUM-VI room4 motion: ATE 6.35 -> 57.9 cm in 5 segments;
+    docs/log/2026-12-24-speed-sessions-7-21.md)."""
 
     max_in_row: int = 1
     """Frames skipped in a row at most (0: track every frame)."""
@@ -99,8 +100,8 @@ class FrontendConfig:
     limit: the frontend is 7-13 % faster, the tracks as close to the renderer's
     truth. Off by default: over 30 bench_vio sequences its ATE is 1.019x (90 %
     interval 0.985-1.055) with 7 beyond +10 % (a no-op control: 2 of 20), which the
-    issue's per-seed accuracy rule does not allow (docs/results.md, "Speed, session
-    19")."""
+    issue's per-seed accuracy rule does not allow (scripts/bench_vio.py --against;
+    docs/log/2026-12-24-speed-sessions-7-21.md)."""
     use_anchor_refinement: bool = True
     """Re-track each feature from its anchor image to stop frame-to-frame drift."""
     refine_every: int = 2
@@ -112,7 +113,8 @@ class FrontendConfig:
     the renderer's truth. The ATE over 30 bench_vio sequences is 0.989x (0.966-1.012)
     with one beyond +10 % (+13 %), where a round-off control reads 0.998x with two
     beyond (+19 %); over seven phone sequences 1.079x against the control's 1.086x
-    (docs/results.md, "Speed, session 20")."""
+    (scripts/bench_speed.py, bench_vio.py --against, bench_phone.py;
+    docs/log/2026-12-24-speed-sessions-7-21.md)."""
     backward_check: bool = True
     """Track each point back to the previous frame and drop it unless it returns
     within `klt.max_fb_error_px` (the anchor refinement is a second, independent

@@ -3,8 +3,8 @@ queue as they are tracked.
 
 Here rather than beside the smoother's loop in backend/vio/pipeline.py: a spawned
 child imports the module of its target, and this one leaves out GTSAM and the
-backend (the child's first frame ~0.2 s sooner; docs/results.md, "Speed, session
-12")."""
+backend (the child's first frame ~0.2 s sooner, timed from the spawn to the first
+frame in the parent; docs/log/2026-12-24-speed-sessions-7-21.md)."""
 
 from __future__ import annotations
 
