@@ -542,3 +542,42 @@ def test_image_messages_decode(tmp_path):
 def test_import_help(tmp_path):
     code, out, _ = cli(["import", "--help"], tmp_path)
     assert code == 0 and "--cam-topic" in out and "timeshift_cam_imu" in out
+
+
+def test_characterize_writes_the_bags_imu_topic_into_imu_yaml(tmp_path):
+    """`imu characterize BAG --imu-topic /imu/data_raw` writes `rostopic:
+    /imu/data_raw` into the Kalibr `imu.yaml`; a CSV log gets Kalibr's default /imu0.
+
+    Kalibr opens the IMU in the calibration bag by that field (ethz-asl/kalibr,
+    commit 1f60227, aslam_offline_calibration/kalibr/python/
+    kalibr_imu_camera_calibration/IccSensors.py: `initImuBagDataset(
+    parsed.bagfile[0], imuConfig.getRosTopic(), ...)`; kalibr_common/ConfigReader.py
+    `ImuParameters.getRosTopic`). Fails if the file always says /imu0.
+    """
+    import yaml
+
+    rng = np.random.default_rng(5)
+    n = 6000  # 60 s at 100 Hz
+    gyro = rng.normal(0, 0.002, (n, 3))
+    accel = np.array([0.0, 0.0, 9.81]) + rng.normal(0, 0.02, (n, 3))
+    bag = tmp_path / "static"
+    with BagWriter(bag, "sqlite3") as w:
+        for k in range(n):
+            stamp = 10**9 + k * 10**7
+            w.imu("/imu/data_raw", stamp, gyro[k], accel[k])
+            w.imu("/imu/other", stamp, gyro[k], accel[k])
+    out = tmp_path / "noise_bag"
+    argv = ["imu", "characterize", str(bag), "--imu-topic", "/imu/data_raw"]
+    code, _, err = cli([*argv, "--out", str(out)], tmp_path)
+    assert code == 0, err
+    assert yaml.safe_load((out / "imu.yaml").read_text())["rostopic"] == "/imu/data_raw"
+    csv = tmp_path / "static.csv"
+    rows = np.column_stack([np.arange(n) * 0.01, gyro, accel])
+    np.savetxt(csv, rows, delimiter=",", header="t,gx,gy,gz,ax,ay,az", comments="")
+    code, _, err = cli(
+        ["imu", "characterize", str(csv), "--out", str(tmp_path / "noise_csv")],
+        tmp_path,
+    )
+    assert code == 0, err
+    csv_yaml = yaml.safe_load((tmp_path / "noise_csv" / "imu.yaml").read_text())
+    assert csv_yaml["rostopic"] == "/imu0"

@@ -74,6 +74,7 @@ class ImuLog:
         False  # True when the file had none (t = index / rate)
     )
     notes: tuple[str, ...] = field(default=())
+    topic: str | None = None  # the ROS topic the samples came from (bags only)
 
 
 def _sniff(path: Path) -> tuple[LogFormat, list[str]]:
@@ -244,4 +245,6 @@ def _read_bag(path: Path, conf: LogConfig) -> ImuLog:
         samples = ImuSamples(t, samples.gyro, samples.accel)
         notes += (f"timestamps replaced by index / {conf.rate_hz:g} Hz (--rate)",)
     units = "sensor_msgs/Imu: rad/s, m/s^2"
-    return ImuLog(path, samples, LogFormat.BAG, units, repeats, synthesized, notes)
+    return ImuLog(
+        path, samples, LogFormat.BAG, units, repeats, synthesized, notes, topic
+    )

@@ -25,14 +25,18 @@ FIGURES = (
 )
 
 
-def kalibr_yaml(result: NoiseCharacterization) -> str:
+KALIBR_DEFAULT_TOPIC = "/imu0"
+
+
+def kalibr_yaml(result: NoiseCharacterization, topic: str | None = None) -> str:
     """Kalibr `imu.yaml` (scalar values: the RMS over the three axes; a random walk
-    the Allan analysis could not bound stays 0)."""
+    the Allan analysis could not bound stays 0). `rostopic` is the topic the log was
+    read from (a bag's), else /imu0: Kalibr finds the IMU in its bag by it."""
     model = result.noise_model("kalibr")
     noise = continuous_noise(model, require_walk=False)
     return (
         "# Kalibr IMU noise (RMS over axes), written by mobivio imu characterize\n"
-        + yaml.safe_dump(kalibr_imu_yaml(noise))
+        + yaml.safe_dump(kalibr_imu_yaml(noise, topic or KALIBR_DEFAULT_TOPIC))
     )
 
 
@@ -319,7 +323,7 @@ def write_outputs(
         header=f"Written by mobivio imu characterize from {log.path.name}\n"
         "Per-sample sigmas are white noise with bias drift removed; covariances full.",
     )
-    write_text_atomic(out_dir / "imu.yaml", kalibr_yaml(result))
+    write_text_atomic(out_dir / "imu.yaml", kalibr_yaml(result, log.topic))
     write_text_atomic(
         out_dir / "characterization.json",
         json.dumps(summary_numbers(log, result), indent=1),
