@@ -226,3 +226,66 @@ def test_cli_writes_and_refuses_to_overwrite(tmp_path):
     assert code == 2 and "--overwrite" in err
     code, _, err = cli([*argv, "--overwrite", "--inflate", "0"], tmp_path)
     assert code == 2 and "--inflate" in err
+
+
+# ethz-asl/kalibr (commit 1f60227)
+# aslam_offline_calibration/kalibr/python/kalibr_calibrate_imu_camera, its usage
+# text: "example imu.yaml: (ADIS16448)" -- Kalibr's own example, key for key
+KALIBR_EXAMPLE_IMU_YAML = (
+    "accelerometer_noise_density: 0.006\n"
+    "accelerometer_random_walk: 0.0002\n"
+    "gyroscope_noise_density: 0.0004\n"
+    "gyroscope_random_walk: 4.0e-06\n"
+    "update_rate: 200.0\n"
+)
+
+
+def test_export_noise_takes_a_kalibr_imu_yaml(tmp_path):
+    """`export-noise imu.yaml` with Kalibr's own example imu.yaml (usage text of
+    ethz-asl/kalibr kalibr_calibrate_imu_camera; the keys are read by
+    kalibr_common/ConfigReader.py `ImuParameters`) gives ORB-SLAM3 and Basalt its
+    continuous values unchanged, and the same from Kalibr's nested `imu0:` output
+    form. Fails while export-noise reads only mobivio's device files ("unknown key
+    accelerometer_noise_density")."""
+    flat = tmp_path / "imu.yaml"
+    flat.write_text(KALIBR_EXAMPLE_IMU_YAML)
+    nested = tmp_path / "imu-camchain-imucam.yaml"
+    nested.write_text(
+        "imu0:\n"
+        + "".join(f"  {line}\n" for line in KALIBR_EXAMPLE_IMU_YAML.splitlines())
+        + "  rostopic: /imu0\n"
+    )
+    expected = {
+        "IMU.NoiseAcc": 0.006,
+        "IMU.AccWalk": 0.0002,
+        "IMU.NoiseGyro": 0.0004,
+        "IMU.GyroWalk": 4.0e-06,
+        "IMU.Frequency": 200.0,
+    }
+    for source in (flat, nested):
+        out = tmp_path / f"orb_{source.stem}.yaml"
+        argv = ["export-noise", str(source), str(out), "--format", "orbslam3"]
+        code, _, err = cli(argv, tmp_path)
+        assert code == 0, err
+        fs = opencv_read(out.read_text(), tmp_path)
+        for key, value in expected.items():
+            assert fs.getNode(key).real() == pytest.approx(value, rel=1e-9), key
+    out = tmp_path / "basalt.json"
+    code, _, err = cli(
+        ["export-noise", str(flat), str(out), "--format", "basalt"], tmp_path
+    )
+    assert code == 0, err
+    basalt = json.loads(out.read_text())["value0"]
+    np.testing.assert_allclose(basalt["accel_noise_std"], [0.006] * 3, rtol=1e-12)
+    np.testing.assert_allclose(basalt["gyro_bias_std"], [4.0e-06] * 3, rtol=1e-12)
+    # a Kalibr file without its rate, and a file that is neither: one line, exit 2
+    broken = tmp_path / "broken.yaml"
+    broken.write_text(KALIBR_EXAMPLE_IMU_YAML.replace("update_rate: 200.0\n", ""))
+    other = tmp_path / "other.yaml"
+    other.write_text("cam0: {}\n")
+    for path, words in ((broken, "update_rate"), (other, "Kalibr imu.yaml")):
+        argv = ["export-noise", str(path), str(tmp_path / "x.yaml"), "--format", "vins"]
+        code, _, err = cli(argv, tmp_path)
+        assert code == 2
+        assert len(err.strip().splitlines()) == 1, err
+        assert str(path) in err and words in err, err

@@ -59,10 +59,14 @@ def add_export_noise(sub: argparse._SubParsersAction) -> None:
         help="a device file's IMU noise for Kalibr, OpenVINS, VINS-Fusion, ORB-SLAM3,"
         " Basalt",
         description="Converts the per-sample sigmas and random walks of a device"
-        " file into each tool's units and discretization (table: docs/exports.md).",
+        " file (or the continuous values of a Kalibr imu.yaml / ASL sensor.yaml) into"
+        " each tool's units and discretization (table: docs/exports.md).",
     )
     p.add_argument(
-        "device", metavar="DEVICE", help="device file or name in configs/devices"
+        "device",
+        metavar="DEVICE",
+        help="device file or name in configs/devices, a Kalibr imu.yaml, or an ASL"
+        " imu0/sensor.yaml",
     )
     p.add_argument("out", type=Path, metavar="OUT", help="file to write")
     p.add_argument("--format", required=True, choices=NOISE_FORMATS)
@@ -169,13 +173,13 @@ def _write_colmap(out: Path, run, seq, with_points: bool) -> dict[str, int]:
 
 def run_export_noise(args: argparse.Namespace) -> int:
     from frontend.datasets.atomic import write_text_atomic
-    from frontend.datasets.device import load_device
+    from frontend.datasets.noise_file import load_noise_file
     from frontend.imu_noise.export_vio import NoiseFormat, export_noise, with_rate
 
     from ..resources import device_path
 
     path = device_path(args.device)
-    noise = with_rate(load_device(path), args.rate)
+    noise = with_rate(load_noise_file(path), args.rate)
     text = export_noise(noise, NoiseFormat(args.format), args.inflate, str(path))
     write_text_atomic(claim_file(args.out, args.overwrite, [args.device]), text)
     print(f"wrote {args.out}: {args.format} IMU noise of {noise.name}")

@@ -274,23 +274,32 @@ def read_imu_noise(root: Path) -> ImuNoiseModel | None:
     if not path.is_file():
         return tumvi.dso_noise(root)
     data = read_sensor_yaml(path)
-    keys = (
-        "rate_hz",
-        "accelerometer_noise_density",
-        "gyroscope_noise_density",
-        "accelerometer_random_walk",
-        "gyroscope_random_walk",
-    )
-    missing = [k for k in keys if k not in data]
-    if len(missing) == len(keys):
+    if not any(k in data for k in SENSOR_NOISE_KEYS):
         return tumvi.dso_noise(root)  # None: a device file must name the noise
+    return sensor_yaml_noise(path, data, f"{root.name} imu0")
+
+
+SENSOR_NOISE_KEYS = (
+    "rate_hz",
+    "accelerometer_noise_density",
+    "gyroscope_noise_density",
+    "accelerometer_random_walk",
+    "gyroscope_random_walk",
+)
+
+
+def sensor_yaml_noise(path: Path, data: dict, name: str) -> ImuNoiseModel:
+    """The noise of an ASL `imu0/sensor.yaml` mapping (Kalibr's four continuous
+    values with `rate_hz`); InputError naming the missing or bad key."""
+    keys = SENSOR_NOISE_KEYS
+    missing = [k for k in keys if k not in data]
     if missing:
         raise InputError(
             f"{path}: missing {missing[0]} (the other noise values are given); add"
             " it, or pass --set noise.device=NAME"
         )
     try:
-        return noise_from_densities(f"{root.name} imu0", data["rate_hz"], data)
+        return noise_from_densities(name, data["rate_hz"], data)
     except (TypeError, ValueError) as exc:  # a non-numeric or out-of-range value
         key = next((k for k in keys if not _positive(data[k])), "a noise value")
         raise InputError(
