@@ -145,12 +145,12 @@ def test_every_value_is_an_opencv_real(fmt, device, tmp_path):
 def test_orbslam3_and_basalt_discretize_back_to_the_per_sample_sigmas():
     """Both multiply the density by sqrt(rate) themselves (ORB-SLAM3 Tracking.cc
     `Ng*sf`, Basalt `dicrete_time_*_noise_std`): that must give the device's
-    per-sample sigma (RMS over axes for ORB-SLAM3, per axis for Basalt)."""
+    per-sample sigma (the largest axis for ORB-SLAM3, per axis for Basalt)."""
     noise = load_device(TABLET)
     orb = yaml.safe_load(export_noise(noise, NoiseFormat.ORBSLAM3).split("\n", 1)[1])
     root_f = np.sqrt(orb["IMU.Frequency"])
-    rms = np.sqrt(np.mean(noise.accel_sigma**2))
-    assert orb["IMU.NoiseAcc"] * root_f == pytest.approx(rms, rel=1e-8)
+    largest = noise.accel_sigma.max()  # 0.0311 m/s^2, the tablet's y axis
+    assert orb["IMU.NoiseAcc"] * root_f == pytest.approx(largest, rel=1e-8)
     assert orb["IMU.AccWalk"] == pytest.approx(1.0e-3)  # continuous, unchanged
     basalt = json.loads(export_noise(noise, NoiseFormat.BASALT))["value0"]
     assert set(basalt) == BASALT_KEYS
@@ -289,3 +289,43 @@ def test_export_noise_takes_a_kalibr_imu_yaml(tmp_path):
         assert code == 2
         assert len(err.strip().splitlines()) == 1, err
         assert str(path) in err and words in err, err
+
+
+def test_characterize_keeps_per_axis_noise_and_kalibr_gets_the_largest(tmp_path):
+    """A log whose accelerometer axes differ (0.01, 0.02, 0.04 m/s^2): device.yaml
+    keeps the three values and `run` reads them from it (`noise.device`); the Kalibr
+    imu.yaml, which holds one value per sensor (ethz-asl/kalibr
+    kalibr_common/ConfigReader.py `ImuParameters.getAccelerometerStatistics`: one
+    scalar density for all axes), gets the largest axis and a comment saying so.
+    Fails while imu.yaml gets the RMS over the axes without saying it."""
+    from backend.stages import pipeline_config, resolve_noise
+
+    rng = np.random.default_rng(8)
+    n, rate = 30000, 100.0
+    accel_sigma = np.array([0.01, 0.02, 0.04])
+    gyro = rng.normal(0, 0.002, (n, 3))
+    accel = np.array([0.0, 0.0, 9.81]) + rng.normal(0, 1, (n, 3)) * accel_sigma
+    csv = tmp_path / "static.csv"
+    rows = np.column_stack([np.arange(n) / rate, gyro, accel])
+    np.savetxt(csv, rows, delimiter=",", header="t,gx,gy,gz,ax,ay,az", comments="")
+    out = tmp_path / "noise"
+    code, _, err = cli(["imu", "characterize", str(csv), "--out", str(out)], tmp_path)
+    assert code == 0, err
+    device = load_device(out / "device.yaml")
+    np.testing.assert_allclose(device.accel_sigma, accel_sigma, rtol=0.03)
+    conf = pipeline_config(overrides=[f"noise.device={out / 'device.yaml'}"])
+    used = resolve_noise(conf, None)  # type: ignore[arg-type]  # seq not needed
+    np.testing.assert_array_equal(used.accel_sigma, device.accel_sigma)
+    text = (out / "imu.yaml").read_text()
+    kalibr = yaml.safe_load(text)
+    assert kalibr["accelerometer_noise_density"] == pytest.approx(
+        device.accel_sigma.max() / np.sqrt(device.rate_hz), rel=1e-9
+    )
+    assert kalibr["gyroscope_noise_density"] == pytest.approx(
+        device.gyro_sigma.max() / np.sqrt(device.rate_hz), rel=1e-9
+    )
+    comments = "\n".join(line for line in text.splitlines() if line.startswith("#"))
+    assert "largest of the three axes" in comments and "device.yaml" in comments
+    # and export-noise of the device file says the same in its one-value formats
+    for fmt in (NoiseFormat.KALIBR, NoiseFormat.ORBSLAM3, NoiseFormat.VINS):
+        assert "largest of the three axes" in export_noise(device, fmt)

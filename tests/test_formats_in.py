@@ -103,8 +103,8 @@ def test_bags_import_and_run_to_the_asl_trajectory(tiny_seq, tmp_path, monkeypat
     imu_noise, _ = read_kalibr_imu(imu_yaml)
     np.testing.assert_allclose(got.noise.accel_sigma, imu_noise.accel_sigma)
     # one noise model for all three: imu.yaml holds Kalibr's scalar densities (the
-    # RMS of the tablet's per-axis ones) and no turn-on bias, which alone moved the
-    # ATE by 1.2 % here; what is compared is the import
+    # largest of the tablet's per-axis ones; the RMS before) and no turn-on bias,
+    # which alone moved the ATE by 1.2 % here (RMS); what is compared is the import
     device = f"noise.device={tiny_seq / 'device.yaml'}"
     device_sets = (device, "parallel_frontend=false")
     base = run_ate(tiny_seq, tmp_path / "run_asl", *device_sets)["ate"]["rmse_m"]

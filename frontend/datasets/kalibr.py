@@ -316,16 +316,18 @@ def camchain_text(
 
 
 def kalibr_imu_text(noise: ImuNoiseModel, topic: str = "/imu0") -> str:
-    """A flat Kalibr `imu.yaml` (scalar densities: the RMS over the axes)."""
+    """A flat Kalibr `imu.yaml`: one value per sensor, the largest axis
+    (conservative; Kalibr's format has no per-axis values), said in a comment."""
 
-    def rms(v: np.ndarray) -> float:
-        return float(np.sqrt(np.mean(np.asarray(v) ** 2)))
+    def largest(v: np.ndarray) -> float:
+        return float(np.max(np.asarray(v)))
 
     return (
-        f"accelerometer_noise_density: {rms(noise.accel_density):.9e}\n"
-        f"accelerometer_random_walk: {rms(noise.accel_random_walk):.9e}\n"
-        f"gyroscope_noise_density: {rms(noise.gyro_density):.9e}\n"
-        f"gyroscope_random_walk: {rms(noise.gyro_random_walk):.9e}\n"
+        "# One value per sensor (Kalibr takes no per-axis values): the largest axis\n"
+        f"accelerometer_noise_density: {largest(noise.accel_density):.9e}\n"
+        f"accelerometer_random_walk: {largest(noise.accel_random_walk):.9e}\n"
+        f"gyroscope_noise_density: {largest(noise.gyro_density):.9e}\n"
+        f"gyroscope_random_walk: {largest(noise.gyro_random_walk):.9e}\n"
         f"rostopic: {topic}\n"
         f"update_rate: {noise.rate_hz:.9e}\n"
     )

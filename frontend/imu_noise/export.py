@@ -14,7 +14,7 @@ from ..datasets.atomic import write_text_atomic
 from ..datasets.device import save_device
 from ..datasets.imu_log import ImuLog
 from .characterize import AXES, NoiseCharacterization, white_noise_views
-from .export_vio import continuous_noise, kalibr_imu_yaml
+from .export_vio import continuous_noise, kalibr_imu_yaml, one_value_note
 
 FIGURES = (
     ("bias_blocks.png", "Bias over time (means of consecutive blocks)"),
@@ -29,14 +29,20 @@ KALIBR_DEFAULT_TOPIC = "/imu0"
 
 
 def kalibr_yaml(result: NoiseCharacterization, topic: str | None = None) -> str:
-    """Kalibr `imu.yaml` (scalar values: the RMS over the three axes; a random walk
-    the Allan analysis could not bound stays 0). `rostopic` is the topic the log was
-    read from (a bag's), else /imu0: Kalibr finds the IMU in its bag by it."""
+    """Kalibr `imu.yaml` (one value per sensor: the largest axis, said in a comment;
+    device.yaml keeps the per-axis values; a random walk the Allan analysis could
+    not bound stays 0). `rostopic` is the topic the log was read from (a bag's),
+    else /imu0: Kalibr finds the IMU in its bag by it."""
     model = result.noise_model("kalibr")
     noise = continuous_noise(model, require_walk=False)
-    return (
-        "# Kalibr IMU noise (RMS over axes), written by mobivio imu characterize\n"
-        + yaml.safe_dump(kalibr_imu_yaml(noise, topic or KALIBR_DEFAULT_TOPIC))
+    lines = [
+        "Kalibr imu.yaml, written by mobivio imu characterize",
+        "Continuous time: noise densities (m/s^2/sqrt(Hz), rad/s/sqrt(Hz)), bias"
+        " random walks (m/s^3/sqrt(Hz), rad/s^2/sqrt(Hz))",
+        *one_value_note(noise, "Kalibr", "device.yaml"),
+    ]
+    return "".join(f"# {line}\n" for line in lines) + yaml.safe_dump(
+        kalibr_imu_yaml(noise, topic or KALIBR_DEFAULT_TOPIC)
     )
 
 

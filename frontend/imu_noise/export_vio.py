@@ -18,8 +18,10 @@ source, see docs/exports.md):
   to the continuous model's; the walk enters with weight dt (variance acc_w^2 dt^2
   per step), so acc_w = sigma_w sqrt(f).
 
-Tools with one number per sensor get the RMS over the three axes (as the Kalibr
-export of `imu characterize`); cross-axis correlations are dropped everywhere.
+Tools with one number per sensor get the largest of the three axes (conservative:
+no axis is modelled less noisy than measured; the Kalibr export of `imu characterize`
+too); Basalt and mobivio's device file keep the per-axis values; cross-axis
+correlations are dropped everywhere.
 """
 
 from __future__ import annotations
@@ -67,8 +69,22 @@ class ContinuousNoise:
     gyro_random_walk: np.ndarray  # (3,) rad/s^2/sqrt(Hz)
 
     def scalar(self, name: str) -> float:
-        """RMS over the axes, for tools that take one number per sensor."""
-        return float(np.sqrt(np.mean(np.square(getattr(self, name)))))
+        """The largest axis, for tools that take one number per sensor (conservative:
+        no axis gets less noise than measured)."""
+        return float(np.max(getattr(self, name)))
+
+    @property
+    def anisotropic(self) -> bool:
+        """True when a sensor's axes differ (a one-number export then loses them)."""
+        return any(
+            not np.allclose(v, v[0], rtol=1e-12, atol=0)
+            for v in (
+                self.accel_density,
+                self.gyro_density,
+                self.accel_random_walk,
+                self.gyro_random_walk,
+            )
+        )
 
 
 def continuous_noise(
@@ -104,10 +120,13 @@ def continuous_noise(
     )
 
 
-def _header(noise: ImuNoiseModel, what: str, prefix: str = "# ") -> str:
+def _header(
+    noise: ImuNoiseModel, what: str, extra: list[str] | None = None, prefix: str = "# "
+) -> str:
     lines = [
         f"{what} for {noise.name}, written by mobivio export-noise",
         f"from per-sample sigmas at {noise.rate_hz:g} Hz; see docs/exports.md",
+        *(extra or []),
     ]
     if noise.gravity_removed:
         lines.append(
@@ -117,8 +136,28 @@ def _header(noise: ImuNoiseModel, what: str, prefix: str = "# ") -> str:
     return "".join(prefix + line + "\n" for line in lines)
 
 
+def one_value_note(c: ContinuousNoise, tool: str, per_axis_in: str) -> list[str]:
+    """Comment lines of a one-number-per-sensor export: which number (the largest
+    axis) and, when the axes differ, their values and where they are kept."""
+    lines = [
+        f"One value per sensor ({tool} takes no per-axis values): the largest of the"
+        " three axes,",
+        f"conservative; the per-axis values are kept in {per_axis_in}.",
+    ]
+    if c.anisotropic:
+        for name, key in (
+            ("accelerometer_noise_density", "accel_density"),
+            ("gyroscope_noise_density", "gyro_density"),
+            ("accelerometer_random_walk", "accel_random_walk"),
+            ("gyroscope_random_walk", "gyro_random_walk"),
+        ):
+            values = ", ".join(f"{x:.4g}" for x in getattr(c, key))
+            lines.append(f"  per axis x, y, z: {name} [{values}]")
+    return lines
+
+
 def kalibr_imu_yaml(c: ContinuousNoise, topic: str = "/imu0") -> dict:
-    """Kalibr `imu.yaml` mapping (continuous-time, RMS over axes)."""
+    """Kalibr `imu.yaml` mapping (continuous-time, the largest axis)."""
     return {
         "accelerometer_noise_density": c.scalar("accel_density"),
         "accelerometer_random_walk": c.scalar("accel_random_walk"),
@@ -248,26 +287,31 @@ def export_noise(
     keys to paste into the tool's settings for VINS-Fusion and ORB-SLAM3)."""
     c = continuous_noise(noise, inflate, where)
     note = f" (inflated x{inflate:g})" if inflate != 1.0 else ""
+    kept = f"the device file ({where})"
     if fmt is NoiseFormat.KALIBR:
-        return _header(noise, "Kalibr imu.yaml" + note) + yaml.safe_dump(
+        one = one_value_note(c, "Kalibr", kept)
+        return _header(noise, "Kalibr imu.yaml" + note, one) + yaml.safe_dump(
             kalibr_imu_yaml(c), sort_keys=False
         )
     if fmt is NoiseFormat.OPENVINS:
+        one = one_value_note(c, "OpenVINS", kept)
         return (
             OPENCV_HEADER
-            + _header(noise, "OpenVINS kalibr_imu_chain.yaml" + note)
+            + _header(noise, "OpenVINS kalibr_imu_chain.yaml" + note, one)
             + _nested_yaml(openvins_imu_chain(c))
         )
     if fmt is NoiseFormat.VINS:
+        one = one_value_note(c, "VINS-Fusion", kept)
         return (
             OPENCV_HEADER
-            + _header(noise, "VINS-Fusion IMU keys (discrete, see docs)" + note)
+            + _header(noise, "VINS-Fusion IMU keys (discrete, see docs)" + note, one)
             + _keys_yaml(vins_fusion_keys(c))
         )
     if fmt is NoiseFormat.ORBSLAM3:
+        one = one_value_note(c, "ORB-SLAM3", kept)
         return (
             OPENCV_HEADER
-            + _header(noise, "ORB-SLAM3 IMU settings (continuous)" + note)
+            + _header(noise, "ORB-SLAM3 IMU settings (continuous)" + note, one)
             + _keys_yaml(orbslam3_keys(c))
         )
     assert fmt is NoiseFormat.BASALT
