@@ -85,13 +85,70 @@ def test_tum_and_kitti_are_read_by_evo(runs, tmp_path):
     assert_same_poses(
         file_interface.read_tum_trajectory_file(str(tmp_path / "t.txt")), traj
     )
+
+
+def test_kitti_is_cam0_from_the_first_frame_with_ground_truth(runs, tiny_seq, tmp_path):
+    """`--format kitti` writes KITTI odometry's convention: each line the 3x4 pose
+    of cam0 in the first frame's cam0 (the first line the identity, as in evo's
+    KITTI example MichaelGrupp/evo test/data/KITTI_00_gt.txt, in ../shared/data), and
+    OUT_gt.txt, the ground truth the same way on the same frames. evo's own reader
+    (evo/tools/file_interface.py `read_kitti_poses_file`) reads both, and evo's APE
+    (evo/main_ape.py `ape`, SE(3) alignment: `evo_ape kitti OUT_gt.txt OUT -a`) on
+    them equals the run's camera ATE (cam0 poses against the ground truth
+    interpolated at the run's frames). Rotation noise is added so that the lever arm
+    separates camera from body ATE. Fails while the export wrote body poses in the
+    VIO world (first pose not the identity) and no ground truth."""
+    import shutil
+
+    from evo.core.metrics import PoseRelation
+    from evo.main_ape import ape
+    from scipy.spatial.transform import Rotation
+
+    from backend.evaluation.metrics import Alignment, ate, interpolate
+    from frontend.datasets import load_sequence
+    from frontend.datasets.tum import format_tum, read_tum
+    from frontend.types import Trajectory
+
+    example = file_interface.read_kitti_poses_file(
+        str(shared("trajectories/evo/KITTI_00_gt.txt"))
+    )
+    np.testing.assert_allclose(example.poses_se3[0], np.eye(4), atol=1e-6)
+    (run0, _), _ = runs
+    run = tmp_path / "run"
+    shutil.copytree(run0, run)
+    body = read_tum(run / "trajectory.txt")
+    T = body.world_from_body.copy()
+    tilt = Rotation.from_rotvec(np.random.default_rng(7).normal(0, 0.02, (len(T), 3)))
+    T[:, :3, :3] = T[:, :3, :3] @ tilt.as_matrix()
+    body = Trajectory(body.timestamps, T)
+    (run / "trajectory.txt").write_text(format_tum(body))
     out = tmp_path / "poses.txt"
-    code, _, err = export([str(run), str(out), "--format", "kitti"], tmp_path)
+    code, stdout, err = export([str(run), str(out), "--format", "kitti"], tmp_path)
     assert code == 0, err
-    kitti = file_interface.read_kitti_poses_file(str(out))
-    np.testing.assert_allclose(kitti.poses_se3, traj.world_from_body, atol=1e-12)
+    assert "poses_gt.txt" in stdout
+    est = file_interface.read_kitti_poses_file(str(out))
+    ref = file_interface.read_kitti_poses_file(str(tmp_path / "poses_gt.txt"))
     times = np.loadtxt(tmp_path / "poses_times.txt")
-    np.testing.assert_allclose(times, traj.timestamps, atol=1e-8)
+    assert est.num_poses == ref.num_poses == len(times) > 10
+    np.testing.assert_allclose(est.poses_se3[0], np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(ref.poses_se3[0], np.eye(4), atol=1e-12)
+    got = ape(ref, est, PoseRelation.translation_part, align=True).stats["rmse"]
+    seq = load_sequence(tiny_seq)
+    assert seq.ground_truth is not None
+    body_from_cam = seq.cameras[0].body_from_cam
+    gt = seq.ground_truth
+    # the body ground truth interpolated at the run's frames (the run's ATE pairs),
+    # then cam0; interpolating the camera trajectory instead differs by the
+    # interpolation of the 5.8 cm lever arm: 1.0e-6 relative here (3.7 nm)
+    at = interpolate(gt, body.timestamps)
+    gt_cam = Trajectory(at.timestamps, at.world_from_body @ body_from_cam)
+    est_cam = Trajectory(body.timestamps, body.world_from_body @ body_from_cam)
+    camera_ate = ate(gt_cam, est_cam, Alignment.SE3)
+    assert camera_ate.num_pairs == est.num_poses
+    assert got == pytest.approx(camera_ate.trans_stats["rmse"], rel=1e-9)
+    body_ate = ate(gt, body, Alignment.SE3, interpolate_reference=True)
+    assert abs(body_ate.trans_stats["rmse"] - got) > 1e-4  # the lever arm shows
+    np.testing.assert_allclose(times, camera_ate.timestamps, atol=1e-8)
 
 
 def test_rpg_folder_matches_rpg_example_layout(runs, tiny_seq, tmp_path):

@@ -18,8 +18,11 @@ def add_export(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "export",
         help="a run's trajectory as TUM/EuRoC/KITTI, an rpg folder, a COLMAP model",
-        description="tum, euroc (CSV with ns stamps, evo's `euroc` reader), kitti"
-        " (3x4 poses + OUT_times.txt): OUT is a file of body poses. rpg: OUT is an"
+        description="tum, euroc (CSV with ns stamps, evo's `euroc` reader): OUT is a"
+        " file of body poses. kitti: OUT is a file of cam0 poses relative to the"
+        " first frame (3x4 rows), with OUT_times.txt and, when the sequence has"
+        " ground truth, OUT_gt.txt on the same frames (evo_ape kitti OUT_gt.txt"
+        " OUT). rpg: OUT is an"
         " rpg_trajectory_evaluation result folder (stamped_groundtruth.txt,"
         " stamped_traj_estimate[i].txt, eval_cfg.yaml); several RUN_DIRs of one"
         " sequence become trials 0..N-1. colmap: OUT is a COLMAP text model of the"
@@ -37,8 +40,8 @@ def add_export(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--sequence",
         type=Path,
-        help="the run's sequence (rpg ground truth, COLMAP cameras) [from"
-        " metrics.json]",
+        help="the run's sequence (rpg and kitti ground truth, kitti and COLMAP"
+        " cameras) [from metrics.json]",
     )
     p.add_argument(
         "--align",
@@ -120,12 +123,33 @@ def run_export(args: argparse.Namespace) -> int:
     elif args.format == "euroc":
         write_text_atomic(out, exports.euroc_csv(traj))
     else:
-        times = claim_file(
-            exports.kitti_times_path(out), args.overwrite, [*run_dirs, args.sequence]
-        )
-        write_text_atomic(out, exports.kitti_text(traj))
-        write_text_atomic(times, exports.kitti_times(traj))
+        return _write_kitti(out, runs[0], args, [*run_dirs, args.sequence])
     print(f"wrote {out}: {len(traj)} poses ({args.format})")
+    return 0
+
+
+def _write_kitti(out: Path, run, args: argparse.Namespace, inputs: list) -> int:
+    from frontend.datasets.atomic import write_text_atomic
+
+    from ..evaluation import exports
+
+    seq = exports.run_sequence_of(run, args.sequence)
+    kitti = exports.kitti_export(run.trajectory, seq)
+    times = claim_file(exports.kitti_times_path(out), args.overwrite, inputs)
+    gt_path = exports.kitti_gt_path(out)
+    if kitti.ground_truth is not None:
+        claim_file(gt_path, args.overwrite, inputs)
+    write_text_atomic(out, exports.kitti_text(kitti.poses))
+    write_text_atomic(times, exports.kitti_times(kitti.times))
+    text = f"wrote {out}: {len(kitti.times)} cam0 poses (kitti, first at identity)"
+    if kitti.ground_truth is not None:
+        write_text_atomic(gt_path, exports.kitti_text(kitti.ground_truth))
+        text += f", {gt_path.name}: ground truth on the same frames"
+        if kitti.num_dropped:
+            text += f" ({kitti.num_dropped} frames without ground truth left out)"
+    else:
+        text += f"; no ground truth file: {kitti.note}"
+    print(text + f", {times.name}")
     return 0
 
 

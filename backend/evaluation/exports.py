@@ -1,7 +1,8 @@
 """A run folder's trajectory in the formats evaluation tools read: TUM, EuRoC CSV
 (evo), KITTI, and an rpg_trajectory_evaluation result folder with trials.
 
-Poses are those of the run's trajectory file (body = IMU in world), unchanged; the
+Poses are those of the run's trajectory file (body = IMU in world), unchanged, except
+KITTI's (cam0 relative to the first frame, with the ground truth the same way); the
 COLMAP export (camera poses) is `backend/baselines/colmap_export.py`.
 """
 
@@ -193,21 +194,83 @@ def euroc_csv(traj: Trajectory) -> str:
     return header + "\n" + "\n".join(rows) + "\n"
 
 
-def kitti_text(traj: Trajectory) -> str:
-    """KITTI poses: the top 3x4 of world_from_body per line, row-major, no header."""
-    rows = traj.world_from_body[:, :3, :].reshape(len(traj), 12)
+def kitti_text(poses: np.ndarray) -> str:
+    """KITTI poses: the top 3x4 of each (4, 4) pose per line, row-major, no header."""
+    rows = np.asarray(poses)[:, :3, :].reshape(len(poses), 12)
     return "\n".join(" ".join(f"{x:.17g}" for x in r) for r in rows) + "\n"
 
 
-def kitti_times(traj: Trajectory) -> str:
+@dataclass(frozen=True)
+class KittiExport:
+    """A run in KITTI odometry's convention: each line the pose of cam0 in the frame
+    of cam0 at the first exported frame (so the first is the identity), and the
+    ground truth the same way on the same frames."""
+
+    times: np.ndarray  # (N,) the frames' times, s
+    poses: np.ndarray  # (N, 4, 4) cam0(first frame) from cam0(frame)
+    ground_truth: np.ndarray | None  # (N, 4, 4) the same from the ground truth
+    num_dropped: int  # frames of the run outside the ground truth (left out)
+    note: str  # why there is no ground truth file, if there is none
+
+
+def kitti_export(traj: Trajectory, sequence: Sequence) -> KittiExport:
+    """The run's body poses as KITTI cam0 poses (world_from_body @ body_from_cam0,
+    relative to the first frame) and, when the sequence has full-pose ground truth,
+    that ground truth interpolated at the run's frames (as the run's ATE pairs
+    them) in the same convention; frames without ground truth (outside its span, in
+    a gap) are left out of both, so line i of one file is line i of the other."""
+    from frontend.geometry import inverse
+
+    from .metrics import interpolate
+
+    if not sequence.cameras:
+        raise InputError(
+            f"{sequence.root}: the sequence has no camera; KITTI poses are cam0's"
+        )
+    body_from_cam = sequence.cameras[0].body_from_cam
+    gt, note = sequence.ground_truth, ""
+    est, gt_poses = traj, None
+    if gt is None:
+        note = "the sequence has no ground truth"
+    elif gt.position_only:
+        note = "the sequence's ground truth is positions only (KITTI needs poses)"
+    else:
+        at = interpolate(gt, traj.timestamps)
+        if len(at) < 2:
+            raise InputError(
+                f"{sequence.root}: the ground truth ({gt.timestamps[0]:.3f} to"
+                f" {gt.timestamps[-1]:.3f} s) covers {len(at)} of the run's frames"
+                f" ({traj.timestamps[0]:.3f} to {traj.timestamps[-1]:.3f} s); is"
+                " --sequence the run's sequence?"
+            )
+        est = traj.subset(np.isin(traj.timestamps, at.timestamps))
+        cams = at.world_from_body @ body_from_cam
+        gt_poses = inverse(cams[0]) @ cams
+    cams = est.world_from_body @ body_from_cam
+    return KittiExport(
+        est.timestamps.copy(),
+        inverse(cams[0]) @ cams,
+        gt_poses,
+        len(traj) - len(est),
+        note,
+    )
+
+
+def kitti_times(times: np.ndarray) -> str:
     """KITTI's times.txt beside the poses: one time per line, seconds."""
-    return "\n".join(f"{t:.9f}" for t in traj.timestamps) + "\n"
+    return "\n".join(f"{t:.9f}" for t in np.asarray(times)) + "\n"
 
 
 def kitti_times_path(poses_path: Path) -> Path:
     """`poses.txt` -> `poses_times.txt` (evo's test data names them so)."""
     poses_path = Path(poses_path)
     return poses_path.with_name(poses_path.stem + "_times.txt")
+
+
+def kitti_gt_path(poses_path: Path) -> Path:
+    """`poses.txt` -> `poses_gt.txt` (evo's test data: KITTI_00_gt.txt)."""
+    poses_path = Path(poses_path)
+    return poses_path.with_name(poses_path.stem + "_gt.txt")
 
 
 @dataclass(frozen=True)
