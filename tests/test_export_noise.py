@@ -25,7 +25,7 @@ from frontend.imu_noise.export_vio import (
     vins_fusion_keys,
 )
 
-from .conftest import DEVICES, cli
+from .conftest import DEVICES, cli, shared
 
 EUROC = DEVICES / "euroc_adis16448.yaml"  # EuRoC's published Kalibr values
 TABLET = DEVICES / "asus_tf201.yaml"  # per-sample sigmas at 48.53 Hz
@@ -329,3 +329,74 @@ def test_characterize_keeps_per_axis_noise_and_kalibr_gets_the_largest(tmp_path)
     # and export-noise of the device file says the same in its one-value formats
     for fmt in (NoiseFormat.KALIBR, NoiseFormat.ORBSLAM3, NoiseFormat.VINS):
         assert "largest of the three axes" in export_noise(device, fmt)
+
+
+# HKUST-Aerial-Robotics/VINS-Fusion config/euroc/euroc_mono_imu_config.yaml (commit
+# be55a93, unchanged since 1c29490): its IMU values for EuRoC's ADIS16448. The same
+# four numbers are in its a3_ptgrey, kitti_odom, kitti_raw, mynteye (mono),
+# realsense_d435i and vi_car configs: a generic preset, not derived from one IMU.
+VINS_EUROC_VALUES = {"acc_n": 0.1, "gyr_n": 0.01, "acc_w": 0.001, "gyr_w": 0.0001}
+EUROC_SENSOR_YAML = "euroc/V1_01_micro/mav0/imu0/sensor.yaml"
+
+
+def test_vins_conventions_against_vins_own_euroc_file(tmp_path):
+    """EuRoC's own imu0/sensor.yaml (ADIS16448) exported with `--convention
+    continuous` gives Kalibr's values unchanged (rel 1e-9); VINS-Fusion's EuRoC file
+    (config/euroc/euroc_mono_imu_config.yaml) is NOT reproduced by it nor by the
+    integration convention: no conversion reproduces it. Its values are EuRoC's
+    continuous ones x 50 (acc_n), 58.9 (gyr_n), 1/3 (acc_w), 5.16 (gyr_w) -- the
+    white-noise pair shares one factor to 15 %, the walk pair differs 15x, so no
+    single inflation either -- and x 2.50, 2.95, 1/42.4, 1/2.74 of the integration
+    convention's. Asserted to 0.1 %: what differs is VINS's own tuning. Fails while
+    export-noise has no --convention (and refuses sensor.yaml)."""
+    sensor = shared(EUROC_SENSOR_YAML)
+    got = {}
+    for conv in ("continuous", "integration"):
+        out = tmp_path / f"vins_{conv}.yaml"
+        argv = ["export-noise", str(sensor), str(out), "--format", "vins"]
+        code, _, err = cli([*argv, "--convention", conv], tmp_path)
+        assert code == 0, err
+        text = out.read_text()
+        assert f"Convention '{conv}'" in text
+        fs = opencv_read(text, tmp_path)
+        got[conv] = {k: fs.getNode(k).real() for k in VINS_KEYS}
+    euroc = {"acc_n": 2.0e-3, "gyr_n": 1.6968e-04, "acc_w": 3.0e-3, "gyr_w": 1.9393e-05}
+    for key, value in euroc.items():  # sensor.yaml's numbers, as Kalibr states them
+        assert got["continuous"][key] == pytest.approx(value, rel=1e-9), key
+    tuned_over_continuous = {
+        "acc_n": 50.0,
+        "gyr_n": 58.93,
+        "acc_w": 1 / 3,
+        "gyr_w": 5.156,
+    }
+    tuned_over_integration = {
+        "acc_n": 2.500,
+        "gyr_n": 2.946,
+        "acc_w": 1 / 42.43,
+        "gyr_w": 1 / 2.742,
+    }
+    for key, vins in VINS_EUROC_VALUES.items():
+        ratio = vins / got["continuous"][key]
+        assert ratio == pytest.approx(tuned_over_continuous[key], rel=1e-3), key
+        ratio = vins / got["integration"][key]
+        assert ratio == pytest.approx(tuned_over_integration[key], rel=1e-3), key
+
+
+def test_every_export_states_its_convention(tmp_path):
+    """Each file written says which convention its numbers follow (a comment; the
+    Basalt JSON, which has none, a `mobivio_note` beside `value0`, the member
+    Basalt's cereal loader reads). Fails while only the VINS file said
+    "discrete"."""
+    noise = load_device(EUROC)
+    for fmt in NoiseFormat:
+        text = export_noise(noise, fmt)
+        if fmt is NoiseFormat.BASALT:
+            data = json.loads(text)
+            assert list(data)[0] == "value0"
+            text = "\n".join(data["mobivio_note"])
+            assert "hand-tuned EuRoC preset" in text
+        assert "Convention" in text, fmt
+    with pytest.raises(InputError, match="only --format vins"):
+        from frontend.imu_noise.export_vio import VinsConvention
+
+        export_noise(noise, NoiseFormat.KALIBR, convention=VinsConvention.CONTINUOUS)

@@ -81,6 +81,14 @@ def add_export_noise(sub: argparse._SubParsersAction) -> None:
         help="multiply every sigma (white noise and random walk) by K [1]",
     )
     p.add_argument(
+        "--convention",
+        choices=("integration", "continuous"),
+        help="vins only: integration = discrete values for VINS-Fusion's midpoint"
+        " propagation (sqrt(2) sigma_d, sigma_w sqrt(f)); continuous = Kalibr's"
+        " values as is [integration]. Neither is VINS-Fusion's hand-tuned preset"
+        " (docs/exports.md)",
+    )
+    p.add_argument(
         "--rate",
         type=float,
         metavar="HZ",
@@ -198,13 +206,19 @@ def _write_colmap(out: Path, run, seq, with_points: bool) -> dict[str, int]:
 def run_export_noise(args: argparse.Namespace) -> int:
     from frontend.datasets.atomic import write_text_atomic
     from frontend.datasets.noise_file import load_noise_file
-    from frontend.imu_noise.export_vio import NoiseFormat, export_noise, with_rate
+    from frontend.imu_noise.export_vio import (
+        NoiseFormat,
+        VinsConvention,
+        export_noise,
+        with_rate,
+    )
 
     from ..resources import device_path
 
     path = device_path(args.device)
     noise = with_rate(load_noise_file(path), args.rate)
-    text = export_noise(noise, NoiseFormat(args.format), args.inflate, str(path))
+    conv = VinsConvention(args.convention) if args.convention else None
+    text = export_noise(noise, NoiseFormat(args.format), args.inflate, str(path), conv)
     write_text_atomic(claim_file(args.out, args.overwrite, [args.device]), text)
     print(f"wrote {args.out}: {args.format} IMU noise of {noise.name}")
     return 0

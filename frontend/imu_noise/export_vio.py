@@ -46,6 +46,62 @@ class NoiseFormat(StrEnum):
     BASALT = "basalt"
 
 
+class VinsConvention(StrEnum):
+    """How the VINS-Fusion keys are made from the continuous values."""
+
+    INTEGRATION = "integration"
+    """Discrete values that make VINS-Fusion's midpoint propagation reproduce the
+    continuous model's covariance: acc_n = sqrt(2) sigma_d, acc_w = sigma_w sqrt(f)."""
+    CONTINUOUS = "continuous"
+    """Kalibr's continuous values as they are: acc_n = sigma_c, acc_w = sigma_w."""
+
+
+# What each file says about its numbers (its comment header; docs/exports.md)
+CONVENTION_LINES = {
+    NoiseFormat.KALIBR: [
+        "Convention: continuous time (Kalibr's IMU noise model): noise density ="
+        " per-sample sigma / sqrt(rate), random walk as is"
+    ],
+    NoiseFormat.OPENVINS: [
+        "Convention: continuous time (Kalibr's keys): noise density = per-sample"
+        " sigma / sqrt(rate), random walk as is; OpenVINS discretizes them itself"
+    ],
+    NoiseFormat.ORBSLAM3: [
+        "Convention: continuous time: IMU.Noise* = noise density, IMU.*Walk = random"
+        " walk; ORB-SLAM3 multiplies the noise by sqrt(IMU.Frequency) and divides"
+        " the walk by it itself (Tracking.cc)"
+    ],
+}
+VINS_CONVENTION_LINES = {
+    VinsConvention.INTEGRATION: [
+        "Convention 'integration': discrete values for VINS-Fusion's midpoint"
+        " propagation (integration_base.h),",
+        "acc_n = sqrt(2) x per-sample sigma, acc_w = random walk x sqrt(rate): its"
+        " covariance is then the continuous model's.",
+        "Not VINS-Fusion's presets: its EuRoC file (0.1, 0.01, 0.001, 0.0001, the"
+        " same numbers in its configs for other IMUs)",
+        "is hand-tuned (2.5-2.9x these white noises, 1/42 and 1/2.7 these walks"
+        " for EuRoC). --convention continuous: Kalibr's values.",
+    ],
+    VinsConvention.CONTINUOUS: [
+        "Convention 'continuous': Kalibr's continuous values as is, acc_n = noise"
+        " density, acc_w = random walk.",
+        "VINS-Fusion uses them per integration step: its covariance is then"
+        " sqrt(2 rate) (white noise) and sqrt(rate) (walk)",
+        "times smaller in sigma than the model's. Not VINS-Fusion's EuRoC preset"
+        " either: that is EuRoC's values x 50, 59, 1/3, 5.2.",
+    ],
+}
+BASALT_NOTE_KEY = "mobivio_note"  # JSON has no comments; Basalt reads value0 only
+BASALT_CONVENTION_LINES = [
+    "Convention: continuous time, per axis: accel_noise_std, gyro_noise_std = noise"
+    " density (Basalt multiplies by sqrt(imu_update_rate)); accel_bias_std,"
+    " gyro_bias_std = random walk",
+    "Not Basalt's hand-tuned EuRoC preset (data/euroc_ds_calib.json: accel noise 8x,"
+    " gyro noise 1.66x, accel walk 1/3, gyro walk 5.2x EuRoC's datasheet values)",
+]
+
+
 DEFAULT_FILE_NAMES = {
     NoiseFormat.KALIBR: "imu.yaml",
     NoiseFormat.OPENVINS: "kalibr_imu_chain.yaml",
@@ -185,9 +241,18 @@ def openvins_imu_chain(c: ContinuousNoise, topic: str = "/imu0") -> dict:
     return {"imu0": imu0}
 
 
-def vins_fusion_keys(c: ContinuousNoise) -> dict[str, tuple[float, str]]:
-    """VINS-Fusion's discrete values and their units (the sqrt(2): module
-    docstring)."""
+def vins_fusion_keys(
+    c: ContinuousNoise, convention: VinsConvention = VinsConvention.INTEGRATION
+) -> dict[str, tuple[float, str]]:
+    """VINS-Fusion's values and their units: discrete for its integration (the
+    sqrt(2): module docstring), or Kalibr's continuous values as is."""
+    if convention is VinsConvention.CONTINUOUS:
+        return {
+            "acc_n": (c.scalar("accel_density"), "m/s^2/sqrt(Hz), noise density"),
+            "gyr_n": (c.scalar("gyro_density"), "rad/s/sqrt(Hz), noise density"),
+            "acc_w": (c.scalar("accel_random_walk"), "m/s^3/sqrt(Hz), random walk"),
+            "gyr_w": (c.scalar("gyro_random_walk"), "rad/s^2/sqrt(Hz), random walk"),
+        }
     root_f = np.sqrt(c.rate_hz)
     return {
         "acc_n": (
@@ -282,40 +347,52 @@ def export_noise(
     fmt: NoiseFormat,
     inflate: float = 1.0,
     where: str = "device",
+    convention: VinsConvention | None = None,
 ) -> str:
     """The text of one export (a whole file for Kalibr, OpenVINS and Basalt; the
-    keys to paste into the tool's settings for VINS-Fusion and ORB-SLAM3)."""
+    keys to paste into the tool's settings for VINS-Fusion and ORB-SLAM3), with the
+    convention its numbers follow stated in it. `convention` is VINS-Fusion's only
+    (default integration); InputError for another format."""
+    if convention is not None and fmt is not NoiseFormat.VINS:
+        raise InputError(
+            f"--convention {convention.value}: only --format vins has a choice of"
+            f" convention ({fmt.value}'s is fixed: docs/exports.md)"
+        )
     c = continuous_noise(noise, inflate, where)
     note = f" (inflated x{inflate:g})" if inflate != 1.0 else ""
     kept = f"the device file ({where})"
     if fmt is NoiseFormat.KALIBR:
-        one = one_value_note(c, "Kalibr", kept)
-        return _header(noise, "Kalibr imu.yaml" + note, one) + yaml.safe_dump(
+        lines = CONVENTION_LINES[fmt] + one_value_note(c, "Kalibr", kept)
+        return _header(noise, "Kalibr imu.yaml" + note, lines) + yaml.safe_dump(
             kalibr_imu_yaml(c), sort_keys=False
         )
     if fmt is NoiseFormat.OPENVINS:
-        one = one_value_note(c, "OpenVINS", kept)
+        lines = CONVENTION_LINES[fmt] + one_value_note(c, "OpenVINS", kept)
         return (
             OPENCV_HEADER
-            + _header(noise, "OpenVINS kalibr_imu_chain.yaml" + note, one)
+            + _header(noise, "OpenVINS kalibr_imu_chain.yaml" + note, lines)
             + _nested_yaml(openvins_imu_chain(c))
         )
     if fmt is NoiseFormat.VINS:
-        one = one_value_note(c, "VINS-Fusion", kept)
+        conv = convention or VinsConvention.INTEGRATION
+        lines = VINS_CONVENTION_LINES[conv] + one_value_note(c, "VINS-Fusion", kept)
         return (
             OPENCV_HEADER
-            + _header(noise, "VINS-Fusion IMU keys (discrete, see docs)" + note, one)
-            + _keys_yaml(vins_fusion_keys(c))
+            + _header(noise, f"VINS-Fusion IMU keys ({conv.value})" + note, lines)
+            + _keys_yaml(vins_fusion_keys(c, conv))
         )
     if fmt is NoiseFormat.ORBSLAM3:
-        one = one_value_note(c, "ORB-SLAM3", kept)
+        lines = CONVENTION_LINES[fmt] + one_value_note(c, "ORB-SLAM3", kept)
         return (
             OPENCV_HEADER
-            + _header(noise, "ORB-SLAM3 IMU settings (continuous)" + note, one)
+            + _header(noise, "ORB-SLAM3 IMU settings (continuous)" + note, lines)
             + _keys_yaml(orbslam3_keys(c))
         )
     assert fmt is NoiseFormat.BASALT
-    return json.dumps(basalt_calibration(c), indent=4) + "\n"
+    head = _header(noise, "Basalt calibration (IMU part)" + note, prefix="")
+    data = basalt_calibration(c)
+    data[BASALT_NOTE_KEY] = head.splitlines() + BASALT_CONVENTION_LINES
+    return json.dumps(data, indent=4) + "\n"
 
 
 def with_rate(noise: ImuNoiseModel, rate_hz: float | None) -> ImuNoiseModel:
