@@ -25,7 +25,7 @@ from frontend.imu_noise.export_vio import (
     vins_fusion_keys,
 )
 
-from .conftest import DEVICES, cli
+from .conftest import DEVICES, cli, shared
 
 EUROC = DEVICES / "euroc_adis16448.yaml"  # EuRoC's published Kalibr values
 TABLET = DEVICES / "asus_tf201.yaml"  # per-sample sigmas at 48.53 Hz
@@ -145,12 +145,12 @@ def test_every_value_is_an_opencv_real(fmt, device, tmp_path):
 def test_orbslam3_and_basalt_discretize_back_to_the_per_sample_sigmas():
     """Both multiply the density by sqrt(rate) themselves (ORB-SLAM3 Tracking.cc
     `Ng*sf`, Basalt `dicrete_time_*_noise_std`): that must give the device's
-    per-sample sigma (RMS over axes for ORB-SLAM3, per axis for Basalt)."""
+    per-sample sigma (the largest axis for ORB-SLAM3, per axis for Basalt)."""
     noise = load_device(TABLET)
     orb = yaml.safe_load(export_noise(noise, NoiseFormat.ORBSLAM3).split("\n", 1)[1])
     root_f = np.sqrt(orb["IMU.Frequency"])
-    rms = np.sqrt(np.mean(noise.accel_sigma**2))
-    assert orb["IMU.NoiseAcc"] * root_f == pytest.approx(rms, rel=1e-8)
+    largest = noise.accel_sigma.max()  # 0.0311 m/s^2, the tablet's y axis
+    assert orb["IMU.NoiseAcc"] * root_f == pytest.approx(largest, rel=1e-8)
     assert orb["IMU.AccWalk"] == pytest.approx(1.0e-3)  # continuous, unchanged
     basalt = json.loads(export_noise(noise, NoiseFormat.BASALT))["value0"]
     assert set(basalt) == BASALT_KEYS
@@ -226,3 +226,177 @@ def test_cli_writes_and_refuses_to_overwrite(tmp_path):
     assert code == 2 and "--overwrite" in err
     code, _, err = cli([*argv, "--overwrite", "--inflate", "0"], tmp_path)
     assert code == 2 and "--inflate" in err
+
+
+# ethz-asl/kalibr (commit 1f60227)
+# aslam_offline_calibration/kalibr/python/kalibr_calibrate_imu_camera, its usage
+# text: "example imu.yaml: (ADIS16448)" -- Kalibr's own example, key for key
+KALIBR_EXAMPLE_IMU_YAML = (
+    "accelerometer_noise_density: 0.006\n"
+    "accelerometer_random_walk: 0.0002\n"
+    "gyroscope_noise_density: 0.0004\n"
+    "gyroscope_random_walk: 4.0e-06\n"
+    "update_rate: 200.0\n"
+)
+
+
+def test_export_noise_takes_a_kalibr_imu_yaml(tmp_path):
+    """`export-noise imu.yaml` with Kalibr's own example imu.yaml (usage text of
+    ethz-asl/kalibr kalibr_calibrate_imu_camera; the keys are read by
+    kalibr_common/ConfigReader.py `ImuParameters`) gives ORB-SLAM3 and Basalt its
+    continuous values unchanged, and the same from Kalibr's nested `imu0:` output
+    form. Fails while export-noise reads only mobivio's device files ("unknown key
+    accelerometer_noise_density")."""
+    flat = tmp_path / "imu.yaml"
+    flat.write_text(KALIBR_EXAMPLE_IMU_YAML)
+    nested = tmp_path / "imu-camchain-imucam.yaml"
+    nested.write_text(
+        "imu0:\n"
+        + "".join(f"  {line}\n" for line in KALIBR_EXAMPLE_IMU_YAML.splitlines())
+        + "  rostopic: /imu0\n"
+    )
+    expected = {
+        "IMU.NoiseAcc": 0.006,
+        "IMU.AccWalk": 0.0002,
+        "IMU.NoiseGyro": 0.0004,
+        "IMU.GyroWalk": 4.0e-06,
+        "IMU.Frequency": 200.0,
+    }
+    for source in (flat, nested):
+        out = tmp_path / f"orb_{source.stem}.yaml"
+        argv = ["export-noise", str(source), str(out), "--format", "orbslam3"]
+        code, _, err = cli(argv, tmp_path)
+        assert code == 0, err
+        fs = opencv_read(out.read_text(), tmp_path)
+        for key, value in expected.items():
+            assert fs.getNode(key).real() == pytest.approx(value, rel=1e-9), key
+    out = tmp_path / "basalt.json"
+    code, _, err = cli(
+        ["export-noise", str(flat), str(out), "--format", "basalt"], tmp_path
+    )
+    assert code == 0, err
+    basalt = json.loads(out.read_text())["value0"]
+    np.testing.assert_allclose(basalt["accel_noise_std"], [0.006] * 3, rtol=1e-12)
+    np.testing.assert_allclose(basalt["gyro_bias_std"], [4.0e-06] * 3, rtol=1e-12)
+    # a Kalibr file without its rate, and a file that is neither: one line, exit 2
+    broken = tmp_path / "broken.yaml"
+    broken.write_text(KALIBR_EXAMPLE_IMU_YAML.replace("update_rate: 200.0\n", ""))
+    other = tmp_path / "other.yaml"
+    other.write_text("cam0: {}\n")
+    for path, words in ((broken, "update_rate"), (other, "Kalibr imu.yaml")):
+        argv = ["export-noise", str(path), str(tmp_path / "x.yaml"), "--format", "vins"]
+        code, _, err = cli(argv, tmp_path)
+        assert code == 2
+        assert len(err.strip().splitlines()) == 1, err
+        assert str(path) in err and words in err, err
+
+
+def test_characterize_keeps_per_axis_noise_and_kalibr_gets_the_largest(tmp_path):
+    """A log whose accelerometer axes differ (0.01, 0.02, 0.04 m/s^2): device.yaml
+    keeps the three values and `run` reads them from it (`noise.device`); the Kalibr
+    imu.yaml, which holds one value per sensor (ethz-asl/kalibr
+    kalibr_common/ConfigReader.py `ImuParameters.getAccelerometerStatistics`: one
+    scalar density for all axes), gets the largest axis and a comment saying so.
+    Fails while imu.yaml gets the RMS over the axes without saying it."""
+    from backend.stages import pipeline_config, resolve_noise
+
+    rng = np.random.default_rng(8)
+    n, rate = 30000, 100.0
+    accel_sigma = np.array([0.01, 0.02, 0.04])
+    gyro = rng.normal(0, 0.002, (n, 3))
+    accel = np.array([0.0, 0.0, 9.81]) + rng.normal(0, 1, (n, 3)) * accel_sigma
+    csv = tmp_path / "static.csv"
+    rows = np.column_stack([np.arange(n) / rate, gyro, accel])
+    np.savetxt(csv, rows, delimiter=",", header="t,gx,gy,gz,ax,ay,az", comments="")
+    out = tmp_path / "noise"
+    code, _, err = cli(["imu", "characterize", str(csv), "--out", str(out)], tmp_path)
+    assert code == 0, err
+    device = load_device(out / "device.yaml")
+    np.testing.assert_allclose(device.accel_sigma, accel_sigma, rtol=0.03)
+    conf = pipeline_config(overrides=[f"noise.device={out / 'device.yaml'}"])
+    used = resolve_noise(conf, None)  # type: ignore[arg-type]  # seq not needed
+    np.testing.assert_array_equal(used.accel_sigma, device.accel_sigma)
+    text = (out / "imu.yaml").read_text()
+    kalibr = yaml.safe_load(text)
+    assert kalibr["accelerometer_noise_density"] == pytest.approx(
+        device.accel_sigma.max() / np.sqrt(device.rate_hz), rel=1e-9
+    )
+    assert kalibr["gyroscope_noise_density"] == pytest.approx(
+        device.gyro_sigma.max() / np.sqrt(device.rate_hz), rel=1e-9
+    )
+    comments = "\n".join(line for line in text.splitlines() if line.startswith("#"))
+    assert "largest of the three axes" in comments and "device.yaml" in comments
+    # and export-noise of the device file says the same in its one-value formats
+    for fmt in (NoiseFormat.KALIBR, NoiseFormat.ORBSLAM3, NoiseFormat.VINS):
+        assert "largest of the three axes" in export_noise(device, fmt)
+
+
+# HKUST-Aerial-Robotics/VINS-Fusion config/euroc/euroc_mono_imu_config.yaml (commit
+# be55a93, unchanged since 1c29490): its IMU values for EuRoC's ADIS16448. The same
+# four numbers are in its a3_ptgrey, kitti_odom, kitti_raw, mynteye (mono),
+# realsense_d435i and vi_car configs: a generic preset, not derived from one IMU.
+VINS_EUROC_VALUES = {"acc_n": 0.1, "gyr_n": 0.01, "acc_w": 0.001, "gyr_w": 0.0001}
+EUROC_SENSOR_YAML = "euroc/V1_01_micro/mav0/imu0/sensor.yaml"
+
+
+def test_vins_conventions_against_vins_own_euroc_file(tmp_path):
+    """EuRoC's own imu0/sensor.yaml (ADIS16448) exported with `--convention
+    continuous` gives Kalibr's values unchanged (rel 1e-9); VINS-Fusion's EuRoC file
+    (config/euroc/euroc_mono_imu_config.yaml) is NOT reproduced by it nor by the
+    integration convention: no conversion reproduces it. Its values are EuRoC's
+    continuous ones x 50 (acc_n), 58.9 (gyr_n), 1/3 (acc_w), 5.16 (gyr_w) -- the
+    white-noise pair shares one factor to 15 %, the walk pair differs 15x, so no
+    single inflation either -- and x 2.50, 2.95, 1/42.4, 1/2.74 of the integration
+    convention's. Asserted to 0.1 %: what differs is VINS's own tuning. Fails while
+    export-noise has no --convention (and refuses sensor.yaml)."""
+    sensor = shared(EUROC_SENSOR_YAML)
+    got = {}
+    for conv in ("continuous", "integration"):
+        out = tmp_path / f"vins_{conv}.yaml"
+        argv = ["export-noise", str(sensor), str(out), "--format", "vins"]
+        code, _, err = cli([*argv, "--convention", conv], tmp_path)
+        assert code == 0, err
+        text = out.read_text()
+        assert f"Convention '{conv}'" in text
+        fs = opencv_read(text, tmp_path)
+        got[conv] = {k: fs.getNode(k).real() for k in VINS_KEYS}
+    euroc = {"acc_n": 2.0e-3, "gyr_n": 1.6968e-04, "acc_w": 3.0e-3, "gyr_w": 1.9393e-05}
+    for key, value in euroc.items():  # sensor.yaml's numbers, as Kalibr states them
+        assert got["continuous"][key] == pytest.approx(value, rel=1e-9), key
+    tuned_over_continuous = {
+        "acc_n": 50.0,
+        "gyr_n": 58.93,
+        "acc_w": 1 / 3,
+        "gyr_w": 5.156,
+    }
+    tuned_over_integration = {
+        "acc_n": 2.500,
+        "gyr_n": 2.946,
+        "acc_w": 1 / 42.43,
+        "gyr_w": 1 / 2.742,
+    }
+    for key, vins in VINS_EUROC_VALUES.items():
+        ratio = vins / got["continuous"][key]
+        assert ratio == pytest.approx(tuned_over_continuous[key], rel=1e-3), key
+        ratio = vins / got["integration"][key]
+        assert ratio == pytest.approx(tuned_over_integration[key], rel=1e-3), key
+
+
+def test_every_export_states_its_convention(tmp_path):
+    """Each file written says which convention its numbers follow (a comment; the
+    Basalt JSON, which has none, a `mobivio_note` beside `value0`, the member
+    Basalt's cereal loader reads). Fails while only the VINS file said
+    "discrete"."""
+    noise = load_device(EUROC)
+    for fmt in NoiseFormat:
+        text = export_noise(noise, fmt)
+        if fmt is NoiseFormat.BASALT:
+            data = json.loads(text)
+            assert list(data)[0] == "value0"
+            text = "\n".join(data["mobivio_note"])
+            assert "hand-tuned EuRoC preset" in text
+        assert "Convention" in text, fmt
+    with pytest.raises(InputError, match="only --format vins"):
+        from frontend.imu_noise.export_vio import VinsConvention
+
+        export_noise(noise, NoiseFormat.KALIBR, convention=VinsConvention.CONTINUOUS)

@@ -18,8 +18,11 @@ def add_export(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "export",
         help="a run's trajectory as TUM/EuRoC/KITTI, an rpg folder, a COLMAP model",
-        description="tum, euroc (CSV with ns stamps, evo's `euroc` reader), kitti"
-        " (3x4 poses + OUT_times.txt): OUT is a file of body poses. rpg: OUT is an"
+        description="tum, euroc (CSV with ns stamps, evo's `euroc` reader): OUT is a"
+        " file of body poses. kitti: OUT is a file of cam0 poses relative to the"
+        " first frame (3x4 rows), with OUT_times.txt and, when the sequence has"
+        " ground truth, OUT_gt.txt on the same frames (evo_ape kitti OUT_gt.txt"
+        " OUT). rpg: OUT is an"
         " rpg_trajectory_evaluation result folder (stamped_groundtruth.txt,"
         " stamped_traj_estimate[i].txt, eval_cfg.yaml); several RUN_DIRs of one"
         " sequence become trials 0..N-1. colmap: OUT is a COLMAP text model of the"
@@ -37,8 +40,8 @@ def add_export(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--sequence",
         type=Path,
-        help="the run's sequence (rpg ground truth, COLMAP cameras) [from"
-        " metrics.json]",
+        help="the run's sequence (rpg and kitti ground truth, kitti and COLMAP"
+        " cameras) [from metrics.json]",
     )
     p.add_argument(
         "--align",
@@ -59,10 +62,14 @@ def add_export_noise(sub: argparse._SubParsersAction) -> None:
         help="a device file's IMU noise for Kalibr, OpenVINS, VINS-Fusion, ORB-SLAM3,"
         " Basalt",
         description="Converts the per-sample sigmas and random walks of a device"
-        " file into each tool's units and discretization (table: docs/exports.md).",
+        " file (or the continuous values of a Kalibr imu.yaml / ASL sensor.yaml) into"
+        " each tool's units and discretization (table: docs/exports.md).",
     )
     p.add_argument(
-        "device", metavar="DEVICE", help="device file or name in configs/devices"
+        "device",
+        metavar="DEVICE",
+        help="device file or name in configs/devices, a Kalibr imu.yaml, or an ASL"
+        " imu0/sensor.yaml",
     )
     p.add_argument("out", type=Path, metavar="OUT", help="file to write")
     p.add_argument("--format", required=True, choices=NOISE_FORMATS)
@@ -72,6 +79,14 @@ def add_export_noise(sub: argparse._SubParsersAction) -> None:
         default=1.0,
         metavar="K",
         help="multiply every sigma (white noise and random walk) by K [1]",
+    )
+    p.add_argument(
+        "--convention",
+        choices=("integration", "continuous"),
+        help="vins only: integration = discrete values for VINS-Fusion's midpoint"
+        " propagation (sqrt(2) sigma_d, sigma_w sqrt(f)); continuous = Kalibr's"
+        " values as is [integration]. Neither is VINS-Fusion's hand-tuned preset"
+        " (docs/exports.md)",
     )
     p.add_argument(
         "--rate",
@@ -116,12 +131,33 @@ def run_export(args: argparse.Namespace) -> int:
     elif args.format == "euroc":
         write_text_atomic(out, exports.euroc_csv(traj))
     else:
-        times = claim_file(
-            exports.kitti_times_path(out), args.overwrite, [*run_dirs, args.sequence]
-        )
-        write_text_atomic(out, exports.kitti_text(traj))
-        write_text_atomic(times, exports.kitti_times(traj))
+        return _write_kitti(out, runs[0], args, [*run_dirs, args.sequence])
     print(f"wrote {out}: {len(traj)} poses ({args.format})")
+    return 0
+
+
+def _write_kitti(out: Path, run, args: argparse.Namespace, inputs: list) -> int:
+    from frontend.datasets.atomic import write_text_atomic
+
+    from ..evaluation import exports
+
+    seq = exports.run_sequence_of(run, args.sequence)
+    kitti = exports.kitti_export(run.trajectory, seq)
+    times = claim_file(exports.kitti_times_path(out), args.overwrite, inputs)
+    gt_path = exports.kitti_gt_path(out)
+    if kitti.ground_truth is not None:
+        claim_file(gt_path, args.overwrite, inputs)
+    write_text_atomic(out, exports.kitti_text(kitti.poses))
+    write_text_atomic(times, exports.kitti_times(kitti.times))
+    text = f"wrote {out}: {len(kitti.times)} cam0 poses (kitti, first at identity)"
+    if kitti.ground_truth is not None:
+        write_text_atomic(gt_path, exports.kitti_text(kitti.ground_truth))
+        text += f", {gt_path.name}: ground truth on the same frames"
+        if kitti.num_dropped:
+            text += f" ({kitti.num_dropped} frames without ground truth left out)"
+    else:
+        text += f"; no ground truth file: {kitti.note}"
+    print(text + f", {times.name}")
     return 0
 
 
@@ -169,14 +205,20 @@ def _write_colmap(out: Path, run, seq, with_points: bool) -> dict[str, int]:
 
 def run_export_noise(args: argparse.Namespace) -> int:
     from frontend.datasets.atomic import write_text_atomic
-    from frontend.datasets.device import load_device
-    from frontend.imu_noise.export_vio import NoiseFormat, export_noise, with_rate
+    from frontend.datasets.noise_file import load_noise_file
+    from frontend.imu_noise.export_vio import (
+        NoiseFormat,
+        VinsConvention,
+        export_noise,
+        with_rate,
+    )
 
     from ..resources import device_path
 
     path = device_path(args.device)
-    noise = with_rate(load_device(path), args.rate)
-    text = export_noise(noise, NoiseFormat(args.format), args.inflate, str(path))
+    noise = with_rate(load_noise_file(path), args.rate)
+    conv = VinsConvention(args.convention) if args.convention else None
+    text = export_noise(noise, NoiseFormat(args.format), args.inflate, str(path), conv)
     write_text_atomic(claim_file(args.out, args.overwrite, [args.device]), text)
     print(f"wrote {args.out}: {args.format} IMU noise of {noise.name}")
     return 0
