@@ -63,19 +63,20 @@ class VisionConfig:
     """A stereo landmark's cam1 factors stop after this many (0: one at every
     keyframe with a stereo match). Each cam1 factor costs the smoother as much as a
     cam0 one, but they pay: on the five euroc bench sequences 1 made the ATE 1.32x
-    worse and 2 1.20x (docs/results.md, "Speed, session 12")."""
+    worse and 2 1.20x (scripts/bench_vio.py --against,
+    docs/log/2026-12-24-speed-sessions-7-21.md)."""
     max_new_landmarks: int = 60
     """At most this many landmarks are created per keyframe, mono or stereo (bounds
     the update cost: on fast hand-held motion, where tracks live a few frames, 1000
     made the smoother 1.8x slower for 4 % less ATE; on slower motion fewer are new
-    anyway; docs/results.md, issue #17)."""
+    anyway; docs/log/2026-12-24-speed-sessions-7-21.md)."""
     marginalize_ended: bool = True
     """A landmark whose track has ended (its keyframe brought no observation of
     it) leaves the window with the oldest keyframe that saw it, not with the newest:
     its factors enter the marginal prior as ties among those keyframes' poses, and
     the prior holds only landmarks still tracked. Nothing can observe it again, so
     only relinearization is lost; an update's cost is mostly the prior's landmarks
-    (docs/results.md, "Speed, session 14")."""
+    (scripts/bench_backend.py, docs/log/2026-12-24-speed-sessions-7-21.md)."""
 
 
 @dataclass

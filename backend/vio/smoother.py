@@ -70,7 +70,8 @@ class SmootherConfig:
     the presets' motion 3 s hold 11-13 keyframes and this never binds; on fast
     hand-held motion keyframes come 7-11 a second, and 27-32 of them made each
     update slower for no accuracy (TUM-VI room1/room2 and EuRoC V1_02 motion:
-    the same ATE; docs/results.md, "Speed, session 14")."""
+    the same ATE; scripts/bench_backend.py,
+    docs/log/2026-12-24-speed-sessions-7-21.md)."""
     bias_model: BiasModel = BiasModel.RANDOM_WALK
     """random_walk: one bias per keyframe, random walk between consecutive ones;
     constant: one bias shared by every keyframe of a segment (`bias_segment_s`), so it
@@ -88,7 +89,7 @@ class SmootherConfig:
     """iSAM2 checks for relinearization every this many updates."""
     extra_iterations: int = 0
     """Additional iSAM2 updates per keyframe (1 cost a second update for the same
-    ATE on the bench sequences, docs/results.md)."""
+    ATE on the bench sequences, docs/log/2026-12-24-speed-sessions-7-21.md)."""
     max_imu_gap_s: float = 0.25
     """Longest IMU gap bridged (by interpolation, with `gap_variance_factor`); a
     longer one ends the segment and the run re-initializes after it, seconds."""
@@ -226,9 +227,10 @@ class VioSmoother:
     def _update(self, delta: GraphDelta) -> bool:
         """One update of the window. When iSAM2's Cholesky fails ("indeterminant
         linear system": it loses a pivot eliminating the keys that leave the window
-        first, on a well-posed problem; measured on euroc_s3, docs/results.md), the
-        window is solved again from scratch with QR, and the next update goes back
-        to Cholesky the same way; only if QR fails too is the window reset."""
+        first, on a well-posed problem; measured on euroc_s3,
+        docs/log/2026-12-24-speed-sessions-7-21.md), the window is solved again
+        from scratch with QR, and the next update goes back to Cholesky the same
+        way; only if QR fails too is the window reset."""
         start = time.perf_counter()
         rescue = not self._resolved  # the failed smoother will hold the update
         try:

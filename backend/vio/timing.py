@@ -15,11 +15,11 @@ vision pose tied to its IMU pose by the body's motion over the offset
 the rules of `frontend.clock` (within `td_max_offset_s` of the prior, moved by under
 half a frame interval per keyframe).
 
-Tried and dropped (issue #14, docs/results.md): PnP rotations of every tracked frame
-against the gyro over shifted intervals (sigma ~2 ms over 5 s: a mono window's PnP
-rotations carry ~3 mrad of error per pair); the reprojection residuals of the
-smoothed pose against image velocities (the smoother pulls the poses onto the image
-times, so the residuals do not show the offset); frame-to-frame rotations from
+Tried and dropped (docs/log/2026-12-24-results-history.md): PnP rotations of every
+tracked frame against the gyro over shifted intervals (sigma ~2 ms over 5 s: a mono
+window's PnP rotations carry ~3 mrad of error per pair); the reprojection residuals
+of the smoothed pose against image velocities (the smoother pulls the poses onto the
+image times, so the residuals do not show the offset); frame-to-frame rotations from
 two-view geometry (they absorb the translation flow of hand-held motion).
 """
 
@@ -62,7 +62,8 @@ class TimingConfig:
     prior td_s: on or off (true / false). On by default with any rig, as OpenVINS
     does on EuRoC: phones and tablets do not share a clock between camera and IMU,
     and a stereo rig's stamps can be late too; on a hardware-synchronized rig it
-    stays near 0 and costs the smoother 10-50 % per update (docs/results.md)."""
+    stays near 0 and costs the smoother 10-60 % per update (docs/results.md,
+    "Phone-grade cameras")."""
     td_sigma_s: float = 0.02
     """Standard deviation of the td prior, s."""
     td_max_offset_s: float = 0.1
