@@ -25,8 +25,10 @@ def add_consistency(imu_sub: argparse._SubParsersAction) -> None:
         help="NEES of preintegration windows vs the noise model (needs ground truth)",
         description="Preintegrates windows of a sequence from its ground-truth states"
         " with the ground-truth biases and compares the error with the preintegration"
-        " covariance (NEES, chi^2 at 99.73 %%): consistency.json, report.md,"
-        " figures/consistency.png.",
+        " covariance (NEES, chi^2 at 99.73 %). Per window length the mean NEES is"
+        " consistent inside the 99.73 % band of the mean of its independent"
+        " (non-overlapping) windows, overconfident above, underconfident below:"
+        " consistency.json, report.md, figures/consistency.png.",
     )
     c.add_argument("sequence", type=Path, metavar="SEQUENCE", help="EuRoC ASL folder")
     c.add_argument(
@@ -127,16 +129,21 @@ def run_consistency(args: argparse.Namespace) -> int:
         "inflation": conf.noise.inflation,
         "spacing_s": c.spacing_s,
         "substeps": c.substeps,
+        "window_starts_s": [float(t) for t in starts],
         "config": to_dict(conf),
     }
     numbers = consistency_numbers(windows, c, recommended, meta)
     with atomic_dir(out_dir) as tmp:
         write_consistency(tmp, windows, numbers)
-    first = numbers["windows"][0]
+    verdicts = ", ".join(
+        f"{w['window_s']:g} s {w['mean_nees_position']:.3g}"
+        f" [{w['band_9973_mean_nees_position'][0]:.3g},"
+        f" {w['band_9973_mean_nees_position'][1]:.3g}] {w['verdict_position']}"
+        for w in numbers["windows"]
+    )
     print(
         f"wrote {out_dir}: {len(starts)} windows per length; mean position NEES"
-        f" {first['mean_nees_position']:.3g} at {first['window_s']:g} s (3 if"
-        f" consistent); recommended inflation {recommended:.3g}"
+        f" [99.73 % band] {verdicts}; recommended inflation {recommended:.3g}"
         f" ({time.perf_counter() - start:.1f} s)"
     )
     return 0

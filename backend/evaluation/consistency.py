@@ -22,8 +22,12 @@ the tilt times the gravity part of dP, plus the cross term) and the biases (thro
 the bias Jacobian of GTSAM's own first-order bias correction).
 
 NEES = r^T C^-1 r, chi^2 with 3 (position, rotation) or 6 (pose) degrees of freedom
-when the model is right. `rest_noise_model` measures white noise the reference study's
-way on a recording's first seconds at rest (rotor vibration the datasheet ignores).
+when the model is right. The verdict is two-sided, on the mean NEES of each window
+length (`mean_nees_band`, `verdict`): inside the 99.73 % band of the mean of n_eff
+independent windows (`independent_windows`) it is consistent, above it the model is
+overconfident (its sigmas too small), below it underconfident. `rest_noise_model`
+measures white noise the reference study's way on a recording's first seconds at
+rest (rotor vibration the datasheet ignores).
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from dataclasses import dataclass, replace
 
 import gtsam
 import numpy as np
+from scipy.stats import chi2
 
 from frontend.errors import InputError
 from frontend.geometry import log_so3, skew
@@ -46,7 +51,9 @@ from ..vio.preintegration import preintegrate
 
 COVERAGE = 0.9973
 """Two-sided 3-sigma probability: a window is inside when its NEES is below the
-chi^2 quantile at this probability."""
+chi^2 quantile at this probability; the band on a mean NEES holds this much of it."""
+
+VERDICTS = ("consistent", "overconfident", "underconfident")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -65,7 +72,8 @@ class ConsistencyConfig:
     substeps: int = 4
     """Preintegration steps per IMU interval (linear interpolation between them)."""
     short_window_s: float = 1.0
-    """`recommended_inflation` makes windows up to this length consistent, s."""
+    """`recommended_inflation` centres the mean NEES of windows up to this length on
+    chi^2's mean, s."""
     gt_position_sigma_m: float = 2.5e-4
     """Ground-truth position error (each end), m."""
     gt_velocity_sigma_m_s: float = 2e-3
@@ -100,6 +108,11 @@ class WindowNees:
     cov_imu: np.ndarray  # (W, 6, 6) IMU white noise, mapped to the error
     cov_gt: np.ndarray  # (W, 6, 6) ground-truth errors, mapped to the error
 
+    @property
+    def n_eff(self) -> int:
+        """Independent windows among these (`independent_windows`)."""
+        return independent_windows(self.starts, self.length_s)
+
     def nees(self, inflation: float = 1.0, use_gt: bool = True) -> np.ndarray:
         """(W, 3) NEES of [position, rotation, pose], with the IMU covariance scaled
         by inflation^2 (a factor on every IMU standard deviation)."""
@@ -110,6 +123,55 @@ class WindowNees:
             out[w, 1] = r[:3] @ np.linalg.solve(c[:3, :3], r[:3])
             out[w, 2] = r @ np.linalg.solve(c, r)
         return out
+
+
+def independent_windows(starts: np.ndarray, length_s: float) -> int:
+    """Effective number of independent windows of `length_s` started at `starts`:
+    the largest set of windows that do not overlap (greedy from the first start,
+    optimal for equal lengths).
+
+    Why this and not an effective sample size from the autocorrelation of the
+    per-window NEES: under the hypothesis tested (the noise model is right, white
+    noise, ground-truth biases) windows that do not overlap integrate disjoint noise,
+    so their NEES are independent by construction, whereas overlapping ones share
+    noise (2 s and 5 s windows started every 1.5 s or 0.25 s share up to 95 % of it).
+    Two windows sharing a fraction f of their noise have NEES correlated by about
+    f^2, so the NEES of all n windows, each correlated with its m - 1 overlapping
+    neighbours on either side, have a mean whose variance is at most that of
+    n / m ~ n_eff independent ones: the band from n_eff is conservative (never
+    narrower than the truth), and exact when the windows do not overlap (simulated
+    in tests/test_consistency.py: 2 s windows every 0.25 s over 100 s, 393 windows,
+    n_eff = 50, while the mean's variance is that of ~108 independent ones). An
+    autocorrelation estimate from 20-90 windows is itself noisy (it can exceed n or
+    collapse on one outlier) and measures the correlation of the model under test,
+    not of the hypothesis the band is for."""
+    n = 0
+    end = -np.inf
+    for t0 in np.sort(np.asarray(starts, float)):
+        if t0 >= end - 1e-9:
+            n += 1
+            end = t0 + length_s
+    return n
+
+
+def mean_nees_band(
+    dof: int, n_eff: int, coverage: float = COVERAGE
+) -> tuple[float, float]:
+    """Central `coverage` interval of the mean NEES of `n_eff` independent windows
+    when the model is right: n_eff * mean ~ chi^2(n_eff * dof)."""
+    lo, hi = chi2.ppf([(1 - coverage) / 2, (1 + coverage) / 2], n_eff * dof) / n_eff
+    return float(lo), float(hi)
+
+
+def verdict(mean: float, band: tuple[float, float]) -> str:
+    """The verdict: "consistent" when `mean` is inside `band` (both sides),
+    "overconfident" above it (errors larger than the covariance says),
+    "underconfident" below it."""
+    if mean > band[1]:
+        return "overconfident"
+    if mean < band[0]:
+        return "underconfident"
+    return "consistent"
 
 
 def right_jacobian_so3(theta: np.ndarray) -> np.ndarray:
@@ -246,21 +308,29 @@ def window_nees(
 def recommended_inflation(
     windows: list[WindowNees], max_length_s: float, inflation: float = 1.0
 ) -> float:
-    """Smallest inflation (a factor on every IMU sigma, absolute: it includes the
-    `inflation` the windows were computed with) for which the mean position and
-    rotation NEES of every window up to `max_length_s` is at most 3."""
+    """Inflation (a factor on every IMU sigma, absolute: it includes the `inflation`
+    the windows were computed with) that brings the mean position and rotation NEES
+    of the windows up to `max_length_s` to chi^2's mean, 3, from both sides: the
+    factor k for which the largest of these means is 3 r and the smallest 3 / r
+    (max * min = 9, the spread centred on 3 in ratio), so no window is pushed far
+    from consistency to cure another. With one window length and one block it makes
+    that mean exactly 3. Below 1 when the model is underconfident (its sigmas too
+    large)."""
     short = [w for w in windows if w.length_s <= max_length_s + 1e-9] or windows[:1]
 
-    def worst(k: float) -> float:
-        return max(float(w.nees(k)[:, :2].mean(0).max()) for w in short)
+    def off(k: float) -> float:
+        means = np.concatenate([w.nees(k)[:, :2].mean(0) for w in short])
+        return float(np.log(means.max() / 3.0) + np.log(means.min() / 3.0))
 
     lo, hi = 1e-3, 1e3
-    if worst(lo) <= 3.0:
+    if off(lo) <= 0.0:
         return lo * inflation
-    for _ in range(60):  # NEES falls monotonically with k: bisect in log k
+    if off(hi) >= 0.0:
+        return hi * inflation
+    for _ in range(60):  # every NEES falls monotonically with k: bisect in log k
         mid = np.sqrt(lo * hi)
-        lo, hi = (lo, mid) if worst(mid) <= 3.0 else (mid, hi)
-    return float(hi * inflation)
+        lo, hi = (lo, mid) if off(mid) <= 0.0 else (mid, hi)
+    return float(np.sqrt(lo * hi) * inflation)
 
 
 def rest_noise_model(

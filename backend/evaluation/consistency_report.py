@@ -9,14 +9,28 @@ from typing import Any
 import numpy as np
 from scipy.stats import chi2
 
-from .consistency import COVERAGE, ConsistencyConfig, WindowNees
+from .consistency import (
+    COVERAGE,
+    ConsistencyConfig,
+    WindowNees,
+    mean_nees_band,
+    verdict,
+)
 
 DOF = {"position": 3, "rotation": 3, "pose": 6}
 
 
 def window_summary(w: WindowNees, inflation: float = 1.0) -> dict[str, Any]:
-    """One consistency.json entry: mean NEES and chi^2 coverage of one length."""
-    out: dict[str, Any] = {"window_s": w.length_s, "n": len(w.error)}
+    """One consistency.json entry: mean NEES, its two-sided band and verdict (for
+    n_eff independent windows, ground-truth error included) and the chi^2 coverage
+    of one length."""
+    n_eff = w.n_eff
+    out: dict[str, Any] = {"window_s": w.length_s, "n": len(w.error), "n_eff": n_eff}
+    nees = w.nees(inflation)
+    for c, (name, dof) in enumerate(DOF.items()):
+        band = mean_nees_band(dof, n_eff)
+        out[f"band_9973_mean_nees_{name}"] = list(band)
+        out[f"verdict_{name}"] = verdict(float(nees[:, c].mean()), band)
     for tag, use_gt in (("", True), ("_imu_only", False)):
         nees = w.nees(inflation, use_gt)
         for c, (name, dof) in enumerate(DOF.items()):
@@ -45,9 +59,16 @@ def consistency_numbers(
         **meta,
         "recommended_inflation": recommended,
         "recommended_inflation_rule": (
-            "smallest factor on every IMU sigma for which the mean position and"
-            f" rotation NEES of every window up to {conf.short_window_s:g} s is <= 3"
-            " (ground-truth error included)"
+            "factor on every IMU sigma that centres the mean position and rotation"
+            f" NEES of the windows up to {conf.short_window_s:g} s on 3 (largest"
+            " 3 r, smallest 3 / r; ground-truth error included); below 1 when the"
+            " model is underconfident"
+        ),
+        "verdict_rule": (
+            "per window length and block: consistent when the mean NEES is inside"
+            " the central 99.73 % chi^2 band of the mean of n_eff independent"
+            " windows (n_eff * mean ~ chi^2(n_eff * dof); n_eff = the most windows"
+            " that do not overlap), overconfident above it, underconfident below"
         ),
         "ground_truth_error": {
             "position_sigma_m": conf.gt_position_sigma_m,
@@ -74,10 +95,14 @@ def write_figure(windows: list[WindowNees], title: str, path: Path) -> None:
         ax.axhspan(
             lo, hi, color="tab:green", alpha=0.12, label="χ² 99.73 % (one window)"
         )
-        n = len(windows[0].error)
-        mlo, mhi = chi2.ppf([(1 - COVERAGE) / 2, (1 + COVERAGE) / 2], n * dof) / n
-        ax.axhspan(
-            mlo, mhi, color="tab:green", alpha=0.35, label=f"χ² 99.73 % (mean of {n})"
+        bands = np.array([mean_nees_band(dof, w.n_eff) for w in windows])
+        ax.fill_between(
+            lengths,
+            bands[:, 0],
+            bands[:, 1],
+            color="tab:green",
+            alpha=0.35,
+            label="χ² 99.73 % (mean of n_eff independent windows)",
         )
         ax.axhline(dof, color="tab:green", lw=1)
         for tag, use_gt, colour in (
@@ -120,8 +145,10 @@ def report_markdown(numbers: dict[str, Any]) -> str:
         " ground-truth state with the ground-truth biases; GTSAM preintegration,"
         f" {numbers['substeps']} sub-steps per IMU interval.",
         "- NEES = squared Mahalanobis error against the preintegration covariance;"
-        " consistent: mean 3 (position, rotation) or 6 (pose), 99.73 % of windows"
-        " below the chi^2 99.73 % quantile.",
+        " chi^2 mean 3 (position, rotation) or 6 (pose) when the model is right."
+        f" Verdict ({numbers['verdict_rule']}): overconfident = sigmas too small,"
+        " underconfident = too large. Windows that overlap are not independent:"
+        " n_eff < n for windows longer than the spacing.",
         "- Ground-truth error added to the covariance: position"
         f" {g['position_sigma_m']:g} m, velocity {g['velocity_sigma_m_s']:g} m/s,"
         f" attitude {g['attitude_sigma_rad']:g} rad, biases"
@@ -130,16 +157,24 @@ def report_markdown(numbers: dict[str, Any]) -> str:
         f"- **Recommended inflation: {numbers['recommended_inflation']:.3g}**"
         f" ({numbers['recommended_inflation_rule']}).",
         "",
-        "| window (s) | n | mean NEES position | rotation | pose (6) |"
+        "| window (s) | n | n_eff | mean NEES position [band] | rotation [band] |"
+        " pose (6) [band] |"
         " inside 99.73 % position | rotation | IMU only: mean NEES position |"
         " rotation |"
         " median error position (m) | rotation (rad) |",
-        "| --- " * 11 + "|",
+        "| --- " * 12 + "|",
     ]
+
+    def cell(w: dict[str, Any], name: str) -> str:
+        lo, hi = w[f"band_9973_mean_nees_{name}"]
+        return (
+            f"{w[f'mean_nees_{name}']:.3g} [{lo:.3g}, {hi:.3g}] {w[f'verdict_{name}']}"
+        )
+
     for w in numbers["windows"]:
         lines.append(
-            f"| {w['window_s']:g} | {w['n']} | {w['mean_nees_position']:.3g} |"
-            f" {w['mean_nees_rotation']:.3g} | {w['mean_nees_pose']:.3g} |"
+            f"| {w['window_s']:g} | {w['n']} | {w['n_eff']} |"
+            f" {cell(w, 'position')} | {cell(w, 'rotation')} | {cell(w, 'pose')} |"
             f" {100 * w['coverage_9973_position']:.0f} % |"
             f" {100 * w['coverage_9973_rotation']:.0f} % |"
             f" {w['mean_nees_position_imu_only']:.3g} |"
