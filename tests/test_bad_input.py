@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from .conftest import SHARED_DATA, cli
+from .conftest import cli, shared
 
 BOMB = "\n".join(
     ["a0: &a0 {x: 1, y: 2}"]
@@ -157,9 +157,7 @@ def eval_case(id_: str, expect: str | None, fn=None, *extra: str) -> Case:
 def log_case(id_: str, content: bytes | None, expect: str, *extra: str) -> Case:
     def build(src: Path, d: Path) -> list[str]:
         if content is None:
-            log = SHARED_DATA / STATIC_LOG
-            if not log.exists():
-                pytest.skip(f"real data not available: {log}")
+            log = shared(STATIC_LOG)  # skips, or fails under CI=true
         else:
             log = d / "log.csv.gz"
             log.write_bytes(content)

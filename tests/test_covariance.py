@@ -8,6 +8,7 @@ import json
 
 import gtsam
 import numpy as np
+import pytest
 from gtsam.symbol_shorthand import X
 
 from backend.config import load_pipeline_config
@@ -83,7 +84,8 @@ def test_indeterminate_gives_nan():
 def test_run_writes_the_smoothers_marginals(tiny_seq, tmp_path, monkeypatch):
     """Every covariance the run reads equals iSAM2's own `marginalCovariance` of the
     same key (a different elimination); the run folder holds one finite, positive
-    definite row per states.csv row, and metrics.json the median position sigma."""
+    definite row per states.csv row, and metrics.json the median position sigma
+    (against the marginals, two-sided near the measured 5.58 mm)."""
     checked = []
     read = VioSmoother.covariance
 
@@ -120,5 +122,15 @@ def test_run_writes_the_smoothers_marginals(tiny_seq, tmp_path, monkeypatch):
     metrics = json.loads((out / "metrics.json").read_text())
     stats = metrics["pose_covariance"]
     assert stats["num_indeterminate"] == 0
-    assert 0 < stats["position_sigma_m_p50"] < 1.0
+    # the median over keyframes of sqrt(trace) of the position block, recomputed
+    # from iSAM2's own marginals (checked above): measured 5.58 mm over 7 keyframes
+    sigma = np.sqrt(np.trace(cov[:, 3:, 3:], axis1=1, axis2=2))
+    assert stats["position_sigma_m_p50"] == pytest.approx(np.median(sigma), rel=1e-6)
+    # the first keyframe holds the start's 1 mm per-axis position prior: sqrt(3) mm
+    # (measured 1.7321 mm); later ones are less certain (the position is not seen)
+    assert sigma[0] == pytest.approx(np.sqrt(3) * 1e-3, rel=1e-3)
+    assert (sigma[1:] > sigma[0]).all()
+    # both ways near the measured 5.58 mm: a per-axis sigma (3.2 mm) or a variance
+    # (3e-5) instead of sqrt(trace) fails, so does a covariance 2x off in sigma
+    assert 4.5e-3 < stats["position_sigma_m_p50"] < 7.0e-3
     assert metrics["timing"]["covariance_ms_p50"] > 0

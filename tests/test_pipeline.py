@@ -263,7 +263,8 @@ def test_alignment_recovers_gravity_velocity_scale(sim_stereo_seq):
 
 def test_wrong_noise_model_shows(sim_stereo_seq):
     """10x too small noise makes the IMU overconfident: the estimate gets worse
-    (measured 1.27x the ATE with the device's turn-on bias priors; 4.7x before)."""
+    (measured 1.45x the ATE, 1.91 vs 1.31 mm, on 644a4a8; 1.27x when the device's
+    turn-on bias priors came in, 4.7x before)."""
     seq = load_sequence(sim_stereo_seq)
     noise = load_device(sim_stereo_seq / "device.yaml")
     errs = {}
@@ -280,7 +281,10 @@ def test_wrong_noise_model_shows(sim_stereo_seq):
         errs[inflation] = ate(
             seq.ground_truth, res.trajectory, interpolate_reference=True
         ).trans_stats["rmse"]
-    assert errs[0.1] > 1.1 * errs[1.0]
+    # measured 1.91 / 1.31 mm = 1.45x (the same in two runs: the run is
+    # deterministic); 1.35 lets the effect (+45 %) shrink by at most a quarter,
+    # 1.1 let it shrink to a fifth
+    assert errs[0.1] > 1.35 * errs[1.0]
 
 
 def test_run_cli_writes_run_folder(sim_stereo_seq, tmp_path):

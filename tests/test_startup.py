@@ -55,9 +55,11 @@ def _noise_free_imu(motion, rate_hz: float, tablet_noise):
 
 def test_alignment_lever_arm_0_3_m(tablet_noise):
     """A 0.3 m camera lever arm (helmet, pole rig): exact camera structure at scale
-    0.37 with a noise-free 200 Hz IMU gives scale within 0.5 % and tilt within 0.05
-    deg. With the lever-arm term's sign flipped (the shipped bug) the same input gives
-    ~16 % scale error and ~0.5 deg tilt: this test fails on it."""
+    0.37 with a noise-free 200 Hz IMU gives scale within 0.07 % and tilt within
+    0.017 deg (3x the measured 0.024 % and 0.0055 deg; the input is noise-free, so
+    these are the discretisation's error and do not vary between runs). With the
+    lever-arm term's sign flipped (the shipped bug) the same input gives ~16 % scale
+    error and ~0.5 deg tilt: this test fails on it."""
     motion, _ = _motion(rotate_first=False)
     lever = np.array([0.20, -0.15, 0.16])  # |lever| = 0.30 m
     body_from_cam = TABLET_CAM.copy()
@@ -73,11 +75,12 @@ def test_alignment_lever_arm_0_3_m(tablet_noise):
     params = preintegration_params(NoiseConfig(), tablet_noise)
     res = align(AlignmentConfig(), structure, body_from_cam, imu, params, substeps=4)
     assert res is not None
-    assert abs(res.scale / true_scale - 1) < 0.005
+    assert abs(res.scale / true_scale - 1) < 7e-4  # measured 2.4e-4
     T0 = motion.trajectory(times[:1]).world_from_body[0]
     up_est = res.world_from_body[:3, :3].T @ [0, 0, 1]
     up_true = T0[:3, :3].T @ [0, 0, 1]
-    assert np.degrees(np.arccos(np.clip(up_est @ up_true, -1, 1))) < 0.05
+    tilt = np.degrees(np.arccos(np.clip(up_est @ up_true, -1, 1)))
+    assert tilt < 0.017  # measured 0.0055 deg
 
 
 def _observations(world_from_cam: np.ndarray, rng) -> list[KeyframeObservations]:
