@@ -98,13 +98,15 @@ def test_substeps_reduce_first_order_error_on_handheld_motion(tablet_noise):
 
 
 def test_noise_model_consistency_on_real_data():
-    """EuRoC V1_01 in flight, ground-truth biases, 25 windows of 0.5 s: the noise
-    measured on the vehicle at rest (rotors on, configs/devices/euroc_mav_rotors.yaml)
-    is about consistent (mean position NEES measured 4.1, bound 12), the datasheet is
-    overconfident (measured 36, bound 12), so is the rotors model / 10 (33; the
+    """EuRoC V1_01 in flight, ground-truth biases, 25 disjoint windows of 0.5 s: the
+    noise measured on the vehicle at rest (rotors on, configs/devices/
+    euroc_mav_rotors.yaml) is consistent in position from both sides (mean NEES
+    measured 4.14, inside the 99.73 % band of the mean of 25 independent chi^2(3),
+    [1.74, 4.68]; its rotation, 1.01, is underconfident), the datasheet is
+    overconfident (measured 36.5, bound 12), so is the rotors model / 10 (33.0; the
     ground-truth error caps it); the rest model of `rest_noise_model` is far above
-    the datasheet. Fails if the vibration is lost from the measured model (NEES 36)
-    or the datasheet were consistent."""
+    the datasheet. Fails if the vibration is lost from the measured model (NEES 36),
+    if it were 2x too large in sigma (NEES ~1) or the datasheet were consistent."""
     from backend.evaluation.consistency import (
         ConsistencyConfig,
         rest_noise_model,
@@ -127,12 +129,17 @@ def test_noise_model_consistency_on_real_data():
     starts = np.linspace(gt.timestamps[0] + 8, gt.timestamps[-1] - 6, 25)
     starts = gt.timestamps[np.searchsorted(gt.timestamps, starts)]
 
+    assert np.diff(starts).min() > 0.5  # disjoint: independent windows
+
     def mean_nees(model, inflation):
         params = preintegration_params(NoiseConfig(inflation=inflation), model)
         w = window_nees(ConsistencyConfig(), params, seq, 0.5, starts)
         return w.nees()[:, 0].mean()
 
-    assert 1.0 < mean_nees(rotors, 1.0) < 12.0
+    from scipy.stats import chi2
+
+    lo, hi = chi2.ppf([0.00135, 0.99865], 3 * 25) / 25  # [1.74, 4.68]
+    assert lo < mean_nees(rotors, 1.0) < hi  # measured 4.14
     assert mean_nees(datasheet, 1.0) > 12.0
     assert mean_nees(rotors, 0.1) > 11.0
 
