@@ -5,8 +5,10 @@ Left: the position error itself (median, 10-90 %). Middle and right: the mean NE
 position and rotation (`backend/evaluation/consistency.py`, ground-truth error
 included) for the ADIS16448 datasheet densities, the same x 10, and the noise
 measured on the vehicle at rest with its rotors running
-(`configs/devices/euroc_mav_rotors.yaml`), with the chi^2 99.73 % band of a mean
-over the windows. Prints the table docs/results.md quotes.
+(`configs/devices/euroc_mav_rotors.yaml`), with the chi^2 99.73 % band of the mean
+of each length's independent (non-overlapping) windows, n_eff: inside it a model is
+consistent, above overconfident, below underconfident. Prints the table
+docs/results.md quotes.
 
     .venv/bin/python scripts/fig_preintegration_windows.py [--sequence DIR] [--out PNG]
 """
@@ -21,11 +23,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy.stats import chi2  # noqa: E402
 
 from backend.evaluation.consistency import (  # noqa: E402
-    COVERAGE,
     ConsistencyConfig,
+    mean_nees_band,
     window_nees,
     window_starts,
 )
@@ -62,7 +63,9 @@ def main() -> None:
         device = load_device(device_path(name))
         params = preintegration_params(NoiseConfig(inflation=inflation), device)
         windows = [window_nees(conf, params, seq, L, starts) for L in WINDOWS_S]
-        if m == 0:  # the errors do not depend on the noise model
+        if m == 0:  # the errors and the bands do not depend on the noise model
+            n_eff = [w.n_eff for w in windows]
+            bands = np.array([mean_nees_band(3, k) for k in n_eff])
             err = [np.linalg.norm(w.error[:, 3:], axis=1) for w in windows]
             axs[0].plot(WINDOWS_S, [np.median(e) for e in err], "ko-", label="median")
             axs[0].fill_between(
@@ -83,14 +86,26 @@ def main() -> None:
                 WINDOWS_S, means[:, c], "o", color=colour, ls=style, label=label
             )
     n = len(starts)
-    lo, hi = chi2.ppf([(1 - COVERAGE) / 2, (1 + COVERAGE) / 2], 3 * n) / n
+    print(
+        "n_eff "
+        + ", ".join(map(str, n_eff))
+        + "; band "
+        + ", ".join(f"[{a:.3g}, {b:.3g}]" for a, b in bands)
+    )
     for ax, what in zip(
         axs,
         ("position error (m)", "mean NEES, position", "mean NEES, rotation"),
         strict=True,
     ):
         if ax is not axs[0]:
-            ax.axhspan(lo, hi, color="tab:green", alpha=0.3, label="χ²(3) 99.73 % band")
+            ax.fill_between(
+                WINDOWS_S,
+                bands[:, 0],
+                bands[:, 1],
+                color="tab:green",
+                alpha=0.3,
+                label="χ²(3) 99.73 % band of the mean (n_eff independent windows)",
+            )
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xticks(WINDOWS_S, [f"{w:g}" for w in WINDOWS_S])
