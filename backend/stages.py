@@ -80,6 +80,11 @@ def resolve_timing(conf: PipelineConfig, seq: Sequence) -> PipelineConfig:
                 "%s: camera-IMU offset td = %.6f s (from the sequence)", seq.root, td
             )
         timing = dataclasses.replace(timing, td_s=td)
+    shutter = seq.cameras[0].shutter if seq.cameras else None
+    if shutter is not None and timing.rolling_shutter_stamp is None:
+        timing = dataclasses.replace(timing, rolling_shutter_stamp=shutter.stamp)
+    if shutter is not None and shutter.exposure_s and timing.exposure_s is None:
+        timing = dataclasses.replace(timing, exposure_s=shutter.exposure_s)
     if seq.readout_s and timing.readout_s is None:
         logger.info(
             "%s: rolling-shutter readout %.4f s (from the sequence)",

@@ -16,9 +16,23 @@ with now, the one each frame was placed with, and the one recorded at each accep
 keyframe (the run's `states.csv` column, which the COLMAP export inverts). The
 smoother's td *state* (one variable per keyframe, `backend/vio/td_state.py`) is
 what it follows.
+
+Rolling shutter (`RollingShutter`, per camera): a stamp names either the start of
+exposure of the first row (`first_row`, Android's SENSOR_TIMESTAMP) or the
+mid-exposure of the middle row (`middle_row`); row v of H (the sensor row, i.e. the
+distorted pixel's) is exposed, mid-exposure, at
+
+    t_cam + td + (v / H) * readout + exposure / 2     (first_row)
+    t_cam + td + (v / H - 0.5) * readout              (middle_row)
+
+in the IMU clock. ASL `sensor.yaml` states it as `rolling_shutter_readout_s`,
+`rolling_shutter_stamp` and `exposure_s`.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 
@@ -124,3 +138,99 @@ class TimeOffset:
     def amend_record(self) -> None:
         """The last keyframe's record, after a `follow` that placed nothing yet."""
         self.recorded[-1] = self.td
+
+
+class ShutterStamp(str, Enum):
+    """Which instant of a rolling-shutter frame its stamp names."""
+
+    FIRST_ROW = "first_row"
+    """The start of exposure of the first row (Android's SENSOR_TIMESTAMP; Kalibr's
+    rolling-shutter model, t + row * line_delay)."""
+    MIDDLE_ROW = "middle_row"
+    """The mid-exposure of the middle row (the default where a source states a
+    readout but no stamp: what mobivio's simulator wrote before it had a choice)."""
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class RollingShutter:
+    """A camera's rolling shutter: when each sensor row was exposed."""
+
+    readout_s: float  # first row to last, seconds (0: a global shutter)
+    stamp: ShutterStamp = ShutterStamp.MIDDLE_ROW
+    exposure_s: float = 0.0
+    """Exposure time, seconds: with a first-row stamp (the start of exposure) each
+    row's mid-exposure is half of it later; 0 when unknown (then half the exposure
+    ends up in td)."""
+
+    def __post_init__(self) -> None:
+        for name in ("readout_s", "exposure_s"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and 0.0 <= value < 1.0):
+                raise InputError(
+                    f"rolling shutter {name} must be in seconds (0 to 1), got {value!r}"
+                )
+
+    @property
+    def is_global(self) -> bool:
+        """Every row's mid-exposure is the stamp's instant."""
+        first = self.stamp is ShutterStamp.FIRST_ROW
+        return self.readout_s == 0 and (not first or self.exposure_s == 0)
+
+    def row_offset_s(self, row: np.ndarray, height: int) -> np.ndarray:
+        """Seconds from the stamp to the mid-exposure of sensor row(s) `row` (the
+        distorted pixel's row, 0 at the top) of an image `height` rows high."""
+        frac = np.asarray(row, float) / height
+        if self.stamp is ShutterStamp.FIRST_ROW:
+            return self.readout_s * frac + 0.5 * self.exposure_s
+        return self.readout_s * (frac - 0.5)
+
+
+def shutter_from_fields(
+    readout: object, stamp: object, exposure: object, where: str
+) -> RollingShutter | None:
+    """A rolling shutter from a calibration file's fields (None: no readout
+    stated); a bad value is a one-line error naming `where`."""
+    if readout is None:
+        if stamp is not None or exposure is not None:
+            raise InputError(
+                f"{where}: rolling_shutter_stamp/exposure_s without"
+                " rolling_shutter_readout_s; state the readout time in seconds"
+            )
+        return None
+    try:
+        kind = ShutterStamp(stamp) if stamp is not None else ShutterStamp.MIDDLE_ROW
+    except ValueError:
+        raise InputError(
+            f"{where}: rolling_shutter_stamp must be first_row or middle_row,"
+            f" got {stamp!r}"
+        ) from None
+    values = []
+    for name, value in (
+        ("rolling_shutter_readout_s", readout),
+        ("exposure_s", exposure),
+    ):
+        if value is None:
+            values.append(0.0)
+            continue
+        number = _seconds(value)
+        if number is None or not 0.0 <= number < 1.0:
+            raise InputError(
+                f"{where}: {name} must be a time in seconds (0 to 1), got {value!r}"
+            )
+        values.append(float(number))
+    return RollingShutter(values[0], kind, values[1])
+
+
+def _seconds(value: object) -> float | None:
+    """A YAML scalar as a float (PyYAML reads `5e-05` as a string), or None."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, (int, float, str)):
+        try:
+            return float(value)
+        except ValueError:
+            return None
+    return None

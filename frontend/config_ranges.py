@@ -86,6 +86,7 @@ RANGES: dict[str, Range] = {
     "SmootherConfig.gap_gate_factor": Range(1.0, 1e6),
     "TimingConfig.td_s": between(-1, 1),
     "TimingConfig.readout_s": nonneg(1),
+    "TimingConfig.exposure_s": nonneg(1),
     "TimingConfig.td_sigma_s": pos(1),
     "CalibrationConfig.rotation_sigma_deg": pos(30),
     "CalibrationConfig.translation_sigma_m": pos(1),

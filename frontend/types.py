@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .clock import RollingShutter
 from .errors import InputError
 from .files import npz_array, npz_file
 from .noise import ImuNoiseModel
@@ -178,6 +179,7 @@ class CameraCalibration:
     model: CameraModel
     body_from_cam: np.ndarray  # (4, 4) float64, EuRoC T_BS
     rate_hz: float
+    shutter: RollingShutter | None = None  # as the source states it; None: none
 
     def __post_init__(self) -> None:
         _check_shape(f"{self.name} body_from_cam", self.body_from_cam, (4, 4))
@@ -309,7 +311,7 @@ class Sequence:
     readout_s: float | None = None
     """Rolling-shutter readout time of cam0 the source states (first row to last,
     seconds; `rolling_shutter_readout_s` in its sensor.yaml); None when it states
-    none."""
+    none. Each camera's full statement is its `CameraCalibration.shutter`."""
 
     def __post_init__(self) -> None:
         if len(self.cameras) != len(self.images):

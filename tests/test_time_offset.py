@@ -282,8 +282,8 @@ def test_frames_stay_in_camera_order_when_the_td_estimate_jumps():
     steps = rng.uniform(0.025, 0.04, 83)
     steps[17] = 0.001  # frame 18 is stamped 1 ms after keyframe 17
     stamps = 100.0 + np.concatenate([[0.0], np.cumsum(steps)])
-    cal = SimpleNamespace(model=None)
-    timing = CameraTiming(TimingConfig(), cal, stamps)  # type: ignore[arg-type]
+    cal = SimpleNamespace(model=None, body_from_cam=np.eye(4), shutter=None)
+    timing = CameraTiming(TimingConfig(), (cal,), stamps)  # type: ignore[arg-type]
     offset = timing.offset
     estimates = [-0.042, 0.02, -0.03, 0.05]  # each held for 7 keyframes
     placed, tds, used = [], [], []
@@ -302,7 +302,7 @@ def test_frames_stay_in_camera_order_when_the_td_estimate_jumps():
     assert all(used[i] == used[i - 1] for i in range(1, len(used)) if i % 3 != 0)
     for j, target in enumerate(estimates):  # each reached within its 7 keyframes
         assert tds[7 * j + 6] == pytest.approx(target, abs=1e-12)
-    steady = CameraTiming(TimingConfig(), cal, stamps).offset  # type: ignore[arg-type]
+    steady = CameraTiming(TimingConfig(), (cal,), stamps).offset  # type: ignore[arg-type]
     steady.place(0)
     for td in (0.001, -0.004, 0.003):
         steady.follow(td)

@@ -138,7 +138,7 @@ class Estimator:
         self.last_t: float | None = None  # newest frame fed to the smoother
         self.prev_obs: KeyframeObservations | None = None
         stamps = seq.images[0].timestamps if seq.images else None
-        self.timing = CameraTiming(conf.timing, seq.cameras[0], stamps)
+        self.timing = CameraTiming(conf.timing, seq.cameras, stamps, seq.imu)
         self.offset = self.timing.offset  # td: placements and per-keyframe records
         self.use_stereo = (
             len(seq.cameras) > 1

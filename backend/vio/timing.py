@@ -3,11 +3,9 @@
 A frame stamped t_cam is placed at t_cam + td in the IMU clock (Kalibr's sign:
 t_imu = t_cam + td); td comes from the config (e.g. Kalibr's `timeshift_cam_imu`).
 
-Rolling shutter: a feature at row v (of H) was exposed readout * (v / H - 0.5) after
-the stamp (stamp = mid-exposure of the middle row); over so short a time it moves at
-its image velocity u (from the previous frame), so its position at the stamp is
-xy - u * readout * (v / H - 0.5) (VINS-Mono's model). Approximations: constant image
-velocity over the readout, first-order velocities from the previous frame.
+Rolling shutter: each camera's observations are moved to the stamp's instant
+(`rolling_shutter.py`), by the row times of `frontend.clock.RollingShutter` (first-row
+or middle-row stamps, stated per camera).
 
 Online td (`timing.estimate_td`): td is a state of the smoother, each keyframe's
 vision pose tied to its IMU pose by the body's motion over the offset
@@ -29,10 +27,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from frontend.clock import TimeOffset
+from frontend.clock import RollingShutter, ShutterStamp, TimeOffset
 from frontend.config import StrEnum
 from frontend.tracking.tracker import FrameResult
-from frontend.types import CameraCalibration
+from frontend.types import CameraCalibration, ImuSamples
+
+from .rolling_shutter import ShutterCorrection
 
 
 class TdEstimation(StrEnum):
@@ -56,7 +56,15 @@ class TimingConfig:
     (`frontend.clock.prior_td`)."""
     readout_s: float | None = None
     """Rolling-shutter readout time of cam0, first row to last, seconds (0: global
-    shutter; None: the sequence's `rolling_shutter_readout_s`, else 0)."""
+    shutter; None: the sequence's `rolling_shutter_readout_s`, else 0). Other
+    cameras keep the readout their calibration states, else this one."""
+    rolling_shutter_stamp: ShutterStamp | None = None
+    """What cam0's stamps name: first_row (start of exposure of the first row, as
+    Android stamps) or middle_row (mid-exposure of the middle row); None: the
+    sequence's `rolling_shutter_stamp`, else middle_row (`frontend.clock`)."""
+    exposure_s: float | None = None
+    """cam0's exposure time, seconds (with first-row stamps a row's mid-exposure is
+    half of it after its start); None: the sequence's `exposure_s`, else 0."""
     estimate_td: TdEstimation = TdEstimation.ON
     """Estimate td online as a state of the smoother (`time_offset.py`) from the
     prior td_s: on or off (true / false). On by default with any rig, as OpenVINS
@@ -72,19 +80,19 @@ class TimingConfig:
 
 class CameraTiming:
     """Places frames in the IMU clock (`frontend.clock.TimeOffset`) and corrects
-    their rolling shutter."""
+    their rolling shutter (`rolling_shutter.py`), camera by camera."""
 
     def __init__(
         self,
         conf: TimingConfig,
-        cam: CameraCalibration,
+        cameras: tuple[CameraCalibration, ...],
         frame_times: np.ndarray | None = None,
+        imu: ImuSamples | None = None,
     ):
         """frame_times: cam0's stamps, indexed like the frames' `index` (they bound
-        td's step). `conf.td_s` must be resolved (`stages.resolve_timing`); None
-        reads as 0."""
-        self.conf, self.cam = conf, cam
-        self.readout = conf.readout_s or 0.0
+        td's step); imu: the gyro predicts the motion of newborn tracks. `conf`
+        must be resolved (`stages.resolve_timing`): None reads as unstated."""
+        self.conf = conf
         self.offset = TimeOffset(
             conf.td_s or 0.0,
             conf.td_sigma_s,
@@ -92,8 +100,23 @@ class CameraTiming:
             conf.td_max_offset_s,
             frame_times,
         )
-        self.prev: tuple[float, np.ndarray, np.ndarray] | None = None
-        self.velocity: dict[int, np.ndarray] = {}
+        self.shutters = [self.shutter_of(i, cam) for i, cam in enumerate(cameras)]
+        self.readout = self.shutters[0].readout_s if self.shutters else 0.0
+        self.corrections = [
+            ShutterCorrection(cam, shutter, imu)
+            for cam, shutter in zip(cameras, self.shutters, strict=True)
+        ]
+
+    def shutter_of(self, i: int, cam: CameraCalibration) -> RollingShutter:
+        """cam0's shutter is the config's (resolved from the sequence's); another
+        camera keeps the one its calibration states, else cam0's."""
+        c = self.conf
+        first = RollingShutter(
+            c.readout_s or 0.0,
+            c.rolling_shutter_stamp or ShutterStamp.MIDDLE_ROW,
+            c.exposure_s or 0.0,
+        )
+        return first if i == 0 or cam.shutter is None else cam.shutter
 
     @property
     def estimate(self) -> bool:
@@ -101,32 +124,17 @@ class CameraTiming:
 
     @property
     def active(self) -> bool:
-        return self.readout > 0 or self.offset.td != 0 or self.estimate
+        rolling = any(not s.is_global for s in self.shutters)
+        return rolling or self.offset.td != 0 or self.estimate
 
     def apply(self, frame: FrameResult) -> FrameResult:
         """The frame at IMU time t + td, its observations rolling-shutter corrected."""
-        t = frame.timestamp
         td = self.offset.place(frame.index)
-        vel = np.zeros_like(frame.xy)
-        if self.prev is not None and len(frame.ids):
-            t0, ids0, xy0 = self.prev
-            _, a, b = np.intersect1d(ids0, frame.ids, return_indices=True)
-            if t > t0:
-                vel[b] = (frame.xy[b] - xy0[a]) / (t - t0)
-        self.prev = (t, frame.ids, frame.xy)
-        self.velocity = dict(zip(frame.ids.tolist(), vel, strict=True))
-        xy = frame.xy
-        if self.readout > 0 and len(xy):
-            K = self.cam.model.K
-            row = xy[:, 1] * K[1, 1] + K[1, 2]
-            dt = self.readout * (row / self.cam.model.height - 0.5)
-            xy = xy - vel * dt[:, None]
+        stamp, t = frame.timestamp, frame.timestamp + td
+        xy = self.corrections[0].apply(stamp, t, frame.ids, frame.xy)
+        xy_right = frame.xy_right
+        if len(self.corrections) > 1 and len(xy_right):
+            xy_right = self.corrections[1].apply(stamp, t, frame.ids, xy_right)
         return FrameResult(
-            frame.index,
-            t + td,
-            frame.status,
-            frame.keyframe,
-            frame.ids,
-            xy,
-            frame.xy_right,
+            frame.index, t, frame.status, frame.keyframe, frame.ids, xy, xy_right
         )

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..clock import check_td, shutter_from_fields
 from ..errors import InputError, MissingInputError
 from ..geometry import inverse, make_pose
 from ..noise import ImuNoiseModel
@@ -124,7 +125,13 @@ def read_camera_calibration(path: Path, name: str) -> CameraCalibration:
         rate = float(data.get("rate_hz", 0.0))
     except (TypeError, ValueError) as exc:
         raise InputError(f"{path}: {exc}") from None
-    return CameraCalibration(name, cam, _matrix4(path, data["T_BS"]), rate)
+    shutter = shutter_from_fields(
+        data.get("rolling_shutter_readout_s"),
+        data.get("rolling_shutter_stamp"),
+        data.get("exposure_s"),
+        str(path),
+    )
+    return CameraCalibration(name, cam, _matrix4(path, data["T_BS"]), rate, shutter)
 
 
 def read_imu(path: Path) -> ImuSamples:
@@ -387,21 +394,13 @@ def _cameras(
         shift = sensor.get("timeshift_cam_imu")
         if shift is not None:
             value = as_number(shift)
-            if value is None or not abs(value) < 1.0:
-                raise InputError(
-                    f"{path}: timeshift_cam_imu must be a clock offset in seconds"
-                    f" below 1, got {shift!r}"
-                )
-            td_s = value
-        readout = sensor.get("rolling_shutter_readout_s")
-        if readout is not None:
-            value = as_number(readout)
-            if value is None or not 0.0 <= value < 1.0:
-                raise InputError(
-                    f"{path}: rolling_shutter_readout_s must be the readout time"
-                    f" in seconds (0 to 1, first row to last), got {readout!r}"
-                )
-            readout_s = value
+            td_s = check_td(
+                value if value is not None else float("nan"),
+                str(path),
+                "timeshift_cam_imu",
+            )
+        if cameras[0].shutter is not None:
+            readout_s = cameras[0].shutter.readout_s
     return cameras, td_s, readout_s
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..clock import RollingShutter
 from ..geometry import quat_wxyz_from_matrix
 from ..types import CameraCalibration, ImuSamples, Trajectory
 
@@ -90,7 +91,8 @@ def write_camera_yaml(
 ) -> None:
     """Write `camN/sensor.yaml` in the EuRoC/Kalibr layout (with the OpenCV header);
     `td_s` (t_imu = t_cam + td) is kept as Kalibr's `timeshift_cam_imu`, a rolling
-    shutter's readout time as `rolling_shutter_readout_s`."""
+    shutter (`cam.shutter`, or `readout_s` with a middle-row stamp) as
+    `rolling_shutter_readout_s`, `rolling_shutter_stamp` and `exposure_s`."""
     m = cam.model
     text = (
         "%YAML:1.0\n"
@@ -107,8 +109,14 @@ def write_camera_yaml(
     )
     if td_s is not None:
         text += f"timeshift_cam_imu: {td_s:.17g}  # s, t_imu = t_cam + td\n"
-    if readout_s:
-        text += f"rolling_shutter_readout_s: {readout_s:.9g}  # first row to last\n"
+    shutter = cam.shutter or (RollingShutter(readout_s) if readout_s else None)
+    if shutter is not None and shutter.readout_s > 0:
+        text += (
+            f"rolling_shutter_readout_s: {shutter.readout_s:.9g}  # first row to last\n"
+            f"rolling_shutter_stamp: {shutter.stamp}  # what the stamp names\n"
+        )
+        if shutter.exposure_s > 0:
+            text += f"exposure_s: {shutter.exposure_s:.9g}\n"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text, encoding="utf-8")
 

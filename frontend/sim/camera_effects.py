@@ -4,9 +4,11 @@ mean over the exposure), auto exposure (a smooth gain and offset with occasional
 steps), a camera-IMU clock offset on the written stamps, and a written calibration
 perturbed from the one used to render.
 
-Time convention (docs/conventions.md, Kalibr's sign): t_imu = t_cam + td. A frame
-stamped t_cam is the mid-exposure of its middle row; row v (of H) is exposed around
-t_cam + td + (v / H - 0.5) * readout_s (always the middle row for now: issue 42).
+Time convention (docs/conventions.md, `frontend.clock`; Kalibr's sign): t_imu =
+t_cam + td. A frame's stamp names the mid-exposure of its middle row (`stamp:
+middle_row`) or, as Android stamps, the start of exposure of its first row
+(`first_row`); row v (of H) is exposed, mid-exposure, at t_cam + td +
+`RollingShutter.row_offset_s(v)`.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..clock import RollingShutter, ShutterStamp
 from ..geometry import exp_so3, make_pose
 from ..types import CameraCalibration, CameraModel
 
@@ -40,6 +43,9 @@ class AutoExposureConfig:
 class CameraEffectsConfig:
     readout_s: float = 0.0
     """Rolling-shutter readout time, first row to last, seconds (0: global)."""
+    stamp: ShutterStamp = ShutterStamp.MIDDLE_ROW
+    """What a frame's stamp names: first_row (the start of exposure of the first
+    row, as Android stamps) or middle_row (the mid-exposure of the middle row)."""
     exposure_s: float = 0.0
     """Exposure time, seconds; > 0 renders motion blur."""
     blur_samples: int = 5
@@ -60,15 +66,20 @@ class CameraEffectsConfig:
     def enabled(self) -> bool:
         return self != CameraEffectsConfig()
 
+    def shutter(self) -> RollingShutter:
+        """The shutter as a camera would state it."""
+        return RollingShutter(self.readout_s, self.stamp, self.exposure_s)
+
 
 def exposure_times(
     t_frame: float, height: int, conf: CameraEffectsConfig
 ) -> np.ndarray:
-    """(S, H) true (IMU-clock) times of each blur sample and image row."""
+    """(S, H) true (IMU-clock) times of each blur sample and image row; t_frame is
+    the stamp's instant in the IMU clock (stamp + td)."""
     n = conf.blur_samples if conf.exposure_s > 0 else 1
-    sub = (np.arange(n) + 0.5) / n - 0.5
-    rows = np.arange(height) / height - 0.5
-    return t_frame + conf.exposure_s * sub[:, None] + conf.readout_s * rows[None, :]
+    sub = (np.arange(n) + 0.5) / n - 0.5  # over the exposure, about its middle
+    mid = conf.shutter().row_offset_s(np.arange(height), height)
+    return t_frame + conf.exposure_s * sub[:, None] + mid[None, :]
 
 
 def photometric(

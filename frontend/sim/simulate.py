@@ -357,11 +357,13 @@ def write_sequence(
                 "accelerometer_random_walk": rms(model.accel_random_walk),
             },
         )
-        readout = conf.camera.effects.readout_s  # a phone states it (Android's
-        # SENSOR_ROLLING_SHUTTER_SKEW); the clock offset it does not know
+        # a phone states its shutter (Android's SENSOR_ROLLING_SHUTTER_SKEW, the
+        # stamp convention, SENSOR_EXPOSURE_TIME); the clock offset it does not know
+        effects = conf.camera.effects
+        shutter = effects.shutter() if effects.readout_s > 0 else None
         for cam in sim.written_cameras:  # what a user would have: perturbed
             euroc.write_camera_yaml(
-                asl / cam.name / "sensor.yaml", cam, readout_s=readout or None
+                asl / cam.name / "sensor.yaml", replace(cam, shutter=shutter)
             )
         if conf.camera.effects.auto_exposure.enabled:
             rows = [
