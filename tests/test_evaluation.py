@@ -248,3 +248,35 @@ def test_landmarks_ply_reads_back_in_open3d_bit_for_bit(tmp_path):
     assert len(o3d.io.read_point_cloud(tmp_path / "empty.ply").points) == 0
     assert b"\nelement vertex 0\n" in (tmp_path / "empty.ply").read_bytes()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.ply", "landmarks.ply"]
+
+
+def test_eval_interpolate_gt_reproduces_the_run_ate(tiny_seq, tmp_path):
+    """`mobivio eval SEQ RUN/trajectory.txt --interpolate-gt` gives the run's own
+    metrics.json ATE: the run interpolates the ground truth at the estimate times
+    (`run_io.compute_metrics`), and so must the flag from the command line, where
+    the estimate is an evo `PoseTrajectory3D` (evo's `read_tum_trajectory_file`).
+
+    Fails without the interpolation of evo trajectories: eval then associates by
+    nearest stamp against the 48.53 Hz truth (fewer pairs, another RMSE).
+    """
+    out = tmp_path / "run"
+    result = run_cli("run", str(tiny_seq), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    saved = json.loads((out / "metrics.json").read_text())["ate"]
+    for gt, est in [
+        (tiny_seq, out / "trajectory.txt"),  # the documented form
+        (tiny_seq, out),  # a run folder: its trajectory.txt
+    ]:
+        js = tmp_path / "eval.json"
+        result = run_cli(
+            "eval", str(gt), str(est), "--interpolate-gt", "--json", str(js)
+        )
+        assert result.returncode == 0, result.stderr
+        ours = json.loads(js.read_text())
+        assert ours["num_pairs"] == saved["num_pairs"]
+        assert ours["ate_translation_m"]["rmse"] == pytest.approx(
+            saved["rmse_m"], rel=1e-9, abs=1e-12
+        )
+        assert ours["ate_rotation_deg"]["rmse"] == pytest.approx(
+            saved["rot_rmse_deg"], rel=1e-6
+        )

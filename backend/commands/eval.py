@@ -8,7 +8,7 @@ from pathlib import Path
 from frontend.errors import InputError
 
 from ..evaluation.metrics import Alignment, ate, rpe
-from ..evaluation.trajectory_io import load_for_evaluation
+from ..evaluation.trajectory_io import load_for_evaluation, load_trajectory
 from .common import claim_file
 
 DELTAS_M = (1.0, 2.0, 5.0, 10.0)
@@ -49,7 +49,8 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--interpolate-gt",
         action="store_true",
-        help="interpolate GT at the estimate's times instead of nearest stamps",
+        help="interpolate GT at the estimate's times instead of nearest stamps"
+        " (what a run's metrics.json does)",
     )
     p.add_argument("--json", type=Path, help="also write the numbers to this JSON file")
     p.set_defaults(func=run_eval)
@@ -71,7 +72,10 @@ def run_eval(args: argparse.Namespace) -> int:
     _check_numbers(args)
     if args.json is not None:  # an earlier result may be replaced, an input not
         claim_file(args.json, True, [args.gt, args.est])
-    gt, est = load_for_evaluation(args.gt), load_for_evaluation(args.est)
+    # interpolating needs increasing stamps: the ground truth then goes through our
+    # reader (a sequence's keeps its prism point, as in the run's own metrics)
+    load_gt = load_trajectory if args.interpolate_gt else load_for_evaluation
+    gt, est = load_gt(args.gt), load_for_evaluation(args.est)
     align = Alignment(args.align)
     a = ate(gt, est, align, args.max_diff, args.interpolate_gt)
     rpe_m = {

@@ -96,6 +96,40 @@ def interpolate(traj: Trajectory, t: np.ndarray) -> Trajectory:
 AnyTrajectory: TypeAlias = Trajectory | PoseTrajectory3D | PosePath3D
 
 
+def _as_trajectory(traj: AnyTrajectory, what: str, need: str) -> Trajectory:
+    """Our `Trajectory` of an evo trajectory (strictly increasing stamps needed);
+    `need` says what for, in the error."""
+    if isinstance(traj, Trajectory):
+        return traj
+    t = getattr(traj, "timestamps", None)
+    if t is None:
+        raise InputError(f"{what} has no time stamps (a KITTI path): {need} needs them")
+    t = np.asarray(t, float)
+    if len(t) < 2 or not np.all(np.diff(t) > 0):
+        raise InputError(
+            f"{what}: its time stamps repeat or go back; {need} needs them"
+            " strictly increasing"
+        )
+    from frontend.geometry import make_pose
+
+    T = np.asarray(traj.poses_se3)
+    return Trajectory(t.copy(), make_pose(T[:, :3, :3], T[:, :3, 3]))
+
+
+def reference_at_estimate(ref: AnyTrajectory, est: AnyTrajectory) -> Trajectory:
+    """The reference interpolated at the estimate's stamps, whether each is our
+    `Trajectory` or an evo trajectory (what `mobivio eval` reads files into), so
+    the command line evaluates as a run does (`run_io.compute_metrics`)."""
+    t = getattr(est, "timestamps", None)
+    if t is None:
+        raise InputError(
+            "the estimate has no time stamps (a KITTI path): the ground truth"
+            " cannot be interpolated at it; leave out --interpolate-gt"
+        )
+    need = "interpolating the ground truth (--interpolate-gt)"
+    return interpolate(_as_trajectory(ref, "the reference", need), np.asarray(t, float))
+
+
 def _as_evo(traj: AnyTrajectory) -> PosePath3D:
     return to_evo(traj) if isinstance(traj, Trajectory) else traj
 
@@ -144,18 +178,14 @@ def ate(
     times: nearest-stamp association against a 48.53 Hz ground truth would otherwise
     add up to 10 ms of motion (centimetres on hand-held motion) to the error.
     """
-    if (
-        interpolate_reference
-        and isinstance(ref, Trajectory)
-        and isinstance(est, Trajectory)
-    ):
-        ref = interpolate(ref, est.timestamps)
+    if interpolate_reference:
+        ref = reference_at_estimate(ref, est)
     point = getattr(ref, "point_in_body", None)  # evo paths have none
     position_only = point is not None
     if point is not None:  # the estimate's prism vs it: translation only
-        if not isinstance(est, Trajectory):
-            raise InputError("a position-only reference needs a Trajectory estimate")
-        est = _point_trajectory(est, point)
+        est = _point_trajectory(
+            _as_trajectory(est, "the estimate", "a position-only reference"), point
+        )
     r, e = associate(ref, est, max_diff_s)
     e = copy.deepcopy(e)
     scale, T = 1.0, np.eye(4)
@@ -224,12 +254,8 @@ def rpe(
 ) -> dict[str, float] | None:
     """Relative pose error (translation, m) over segments of `delta_m` metres of
     path."""
-    if (
-        interpolate_reference
-        and isinstance(ref, Trajectory)
-        and isinstance(est, Trajectory)
-    ):
-        ref = interpolate(ref, est.timestamps)
+    if interpolate_reference:
+        ref = reference_at_estimate(ref, est)
     r, e = associate(ref, est, max_diff_s)
     metric = metrics.RPE(
         metrics.PoseRelation.translation_part,
