@@ -280,3 +280,67 @@ def test_eval_interpolate_gt_reproduces_the_run_ate(tiny_seq, tmp_path):
         assert ours["ate_rotation_deg"]["rmse"] == pytest.approx(
             saved["rot_rmse_deg"], rel=1e-6
         )
+
+
+@pytest.mark.parametrize(
+    "source",
+    [
+        "euroc/V1_02_imu_gt/mav0/state_groundtruth_estimate0/data.csv",  # ETH header
+        "euroc/V1_01_micro/mav0/state_groundtruth_estimate0/data.csv",  # vicon2gt's
+    ],
+)
+def test_euroc_content_named_txt_evaluates(source, tmp_path):
+    """EuRoC CSV is told by its content, not by a `.csv` suffix: a real EuRoC ground
+    truth copied to `gt.txt` (what `export --format euroc OUT.txt` writes too)
+    evaluates as the `.csv` does. evo reads EuRoC with `read_euroc_csv_trajectory`
+    (evo 1.38 `evo/tools/file_interface.py`: comma-delimited, `#` comments, at least
+    8 entries per row, first the stamp in ns) and TUM with
+    `read_tum_trajectory_file` (space-delimited): so a comma-separated file with 8+
+    columns and integer-ns stamps is EuRoC.
+
+    Fails by suffix sniffing: "line 2 has 1 columns, expected 8" (read as TUM).
+    """
+    csv = shared(source)
+    txt = tmp_path / "gt.txt"
+    txt.write_bytes(csv.read_bytes())
+    as_csv = load_trajectory(csv)
+    as_txt = load_trajectory(txt)
+    np.testing.assert_array_equal(as_txt.timestamps, as_csv.timestamps)
+    np.testing.assert_array_equal(as_txt.positions_xyz, as_csv.positions_xyz)
+    js = tmp_path / "e.json"
+    result = run_cli("eval", str(txt), str(csv), "--json", str(js))
+    assert result.returncode == 0, result.stderr
+    assert json.loads(js.read_text())["ate_translation_m"]["rmse"] < 1e-12
+
+
+def test_export_euroc_to_txt_evaluates(tiny_seq, tmp_path):
+    """`mobivio export RUN OUT.txt --format euroc` then `mobivio eval SEQ OUT.txt`:
+    the same ATE as the run's TUM trajectory.txt (the EuRoC file's ns stamps round
+    the times to 1 ns, far inside the 10 ms association)."""
+    from tests.synthetic_run import write_run
+
+    run = tmp_path / "run"
+    write_run(tiny_seq, run)
+    out = tmp_path / "exported.txt"
+    result = run_cli("export", str(run), str(out), "--format", "euroc")
+    assert result.returncode == 0, result.stderr
+    assert out.read_text().startswith("#timestamp")
+    numbers = []
+    for est in (out, run / "trajectory.txt"):
+        js = tmp_path / f"{est.stem}.json"
+        result = run_cli("eval", str(tiny_seq), str(est), "--json", str(js))
+        assert result.returncode == 0, result.stderr
+        numbers.append(json.loads(js.read_text())["ate_translation_m"]["rmse"])
+    assert numbers[0] == pytest.approx(numbers[1], rel=1e-6)
+
+
+def test_comma_separated_seconds_are_not_taken_for_euroc(tmp_path):
+    """A comma-separated file with stamps in seconds is neither EuRoC (ns) nor TUM
+    (space-separated): one line saying so, not a misread."""
+    from backend.evaluation.trajectory_io import load_trajectory as ours
+    from frontend.errors import InputError
+
+    path = tmp_path / "est.txt"
+    path.write_text("1.5,0,0,0,0,0,0,1\n1.6,0,0,0,0,0,0,1\n")
+    with pytest.raises(InputError, match="comma-separated with 8 columns"):
+        ours(path)

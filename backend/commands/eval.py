@@ -18,7 +18,7 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval",
         help="ATE / RPE of an estimate against ground truth (evo)",
-        description="Inputs: TUM or KITTI files, EuRoC ground-truth CSV, sequence"
+        description="Inputs: TUM or KITTI files, EuRoC CSV (told by content), sequence"
         " folders, "
         "run folders (trajectory.txt) and SfM folders (camera_trajectory.txt)."
         " Numbers are "

@@ -54,17 +54,58 @@ def load_for_evaluation(path: Path):  # -> PoseTrajectory3D | PosePath3D
     if not path.is_file():
         raise MissingInputError(f"{path}: trajectory file not found")
     load_trajectory(path)  # validates the file with line-numbered errors
-    if path.suffix == ".csv":
+    kind = file_format(path)
+    if kind == "euroc":
         return file_interface.read_euroc_csv_trajectory(str(path))
-    with open(path, encoding="utf-8") as f:
-        line = next((ln for ln in f if ln.strip() and not ln.startswith("#")), "")
-    if len(line.split()) == 12:
+    if kind == "kitti":
         return file_interface.read_kitti_poses_file(str(path))
     return file_interface.read_tum_trajectory_file(str(path))
 
 
+def file_format(path: Path) -> str:
+    """ "euroc", "kitti" or "tum", told by the content (a EuRoC CSV exported to
+    `X.txt` is still EuRoC), as evo's readers parse them: EuRoC is comma-delimited
+    with at least 8 fields, the first an integer stamp in ns (or a `.csv` file, or
+    EuRoC's `#timestamp` / `#time(ns)` header); TUM has 8 and KITTI 12
+    space-separated numbers."""
+    path = Path(path)
+    with open(path, encoding="utf-8", errors="replace") as f:
+        head = ""
+        line = ""
+        for ln in f:
+            if not ln.strip():
+                continue
+            if ln.startswith("#"):
+                head = head or ln
+                continue
+            line = ln
+            break
+    fields = [x.strip() for x in line.split(",")]
+    euroc_header = head.lower().replace(" ", "").startswith(("#timestamp", "#time("))
+    if path.suffix.lower() == ".csv" or (
+        len(fields) > 1 and (euroc_header or (len(fields) >= 8 and fields[0].isdigit()))
+    ):
+        return "euroc"
+    num_cols = len(line.replace(",", " ").split())
+    if num_cols == 12:
+        return "kitti"
+    if num_cols == 8 and len(fields) == 1:
+        return "tum"
+    if len(fields) > 1:
+        raise InputError(
+            f"{path}: comma-separated with {len(fields)} columns but not EuRoC CSV"
+            " (at least 8 columns, the first the stamp in integer ns); TUM and"
+            " KITTI are space-separated"
+        )
+    raise InputError(
+        f"{path}: {num_cols} columns; expected TUM (8), KITTI (12) or EuRoC CSV"
+        " (comma-separated, ns stamps, 8 or more columns)"
+    )
+
+
 def load_trajectory(path: Path) -> Trajectory:
-    """Any supported trajectory source; the format is told by name and column count."""
+    """Any supported trajectory source; a file's format is told by its content
+    (`file_format`)."""
     path = Path(path)
     if path.is_dir():
         if is_sequence(path):
@@ -78,15 +119,9 @@ def load_trajectory(path: Path) -> Trajectory:
         raise MissingInputError(f"{path}: no {' or '.join(RUN_FILES)} in this folder")
     if not path.is_file():
         raise MissingInputError(f"{path}: trajectory file not found")
-    if path.suffix == ".csv":
+    kind = file_format(path)
+    if kind == "euroc":
         return read_ground_truth(path)
-    with open(path, encoding="utf-8") as f:
-        line = next((ln for ln in f if ln.strip() and not ln.startswith("#")), "")
-    num_cols = len(line.replace(",", " ").split())
-    if num_cols == 12:
+    if kind == "kitti":
         return read_kitti(path)
-    if num_cols == 8:
-        return read_tum(path)
-    raise InputError(
-        f"{path}: {num_cols} columns; expected TUM (8), KITTI (12) or a EuRoC .csv"
-    )
+    return read_tum(path)
