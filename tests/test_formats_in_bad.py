@@ -40,8 +40,10 @@ def bag(
     imu_topics: tuple[str, ...] = ("/imu0",),
     encoding: str | None = None,
     backwards: bool = False,
+    pose_topics: tuple[str, ...] = (),
 ) -> Path:
-    """1 s of IMU at 200 Hz and 64x48 images at 20 Hz."""
+    """1 s of IMU at 200 Hz and 64x48 images at 20 Hz (and poses at 100 Hz on
+    `pose_topics`, geometry_msgs/PoseStamped)."""
     path = d / ("rec.bag" if storage == "ros1" else "rec")
     rng = np.random.default_rng(0)
     with BagWriter(path, storage) as w:
@@ -53,6 +55,9 @@ def bag(
             if i % 10 == 0:
                 image = (rng.random((48, 64)) * 255).astype(np.uint8)
                 w.image("/cam0/image_raw", ns, image)
+            if i % 2 == 0:
+                for topic in pose_topics:
+                    w.pose(topic, ns, np.array([0.01 * i, 0, 0]), np.r_[1.0, 0, 0, 0])
     if encoding is not None:  # rewrite with another encoding name
         path.unlink()
         with BagWriter(path, storage) as w:
@@ -162,6 +167,13 @@ CASES: dict[str, tuple[Callable[[Path], list[str]], str]] = {
     "bag-two-imu-topics": (
         imports(imu_topics=("/imu0", "/imu1")),
         "2 sensor_msgs/Imu topics (/imu0, /imu1); choose one with --imu-topic",
+    ),
+    # README: "when that is ambiguous the error lists the candidates for ...
+    # --gt-topic" (it was a warning, exit 0 and no ground truth)
+    "bag-two-pose-topics": (
+        imports(pose_topics=("/vicon/pose", "/groundtruth/pose")),
+        "2 ground-truth pose topics (/groundtruth/pose, /vicon/pose); choose one"
+        " with --gt-topic",
     ),
     "bag-imu-topic-unknown": (
         imports(extra=["--imu-topic", "/nope"]),
@@ -273,3 +285,20 @@ def test_bad_field_input(name: str, tmp_path: Path, monkeypatch) -> None:
     assert len(errors) == 1 and err.strip().splitlines()[-1] == errors[0], err
     assert expect in errors[0], errors[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_two_pose_topics_import_with_gt_topic(tmp_path: Path) -> None:
+    """The fix the error names works: `--gt-topic` picks one of the two pose topics
+    (bag written by rosbags through `BagWriter`, geometry_msgs/PoseStamped)."""
+    src = bag(tmp_path, pose_topics=("/vicon/pose", "/groundtruth/pose"))
+    argv = [
+        "import",
+        str(src),
+        str(tmp_path / "out"),
+        "--calib",
+        str(camchain(tmp_path)),
+    ]
+    code, _, err = cli([*argv, "--gt-topic", "/vicon/pose"], tmp_path)
+    assert code == 0, err
+    gt = tmp_path / "out" / "mav0" / "state_groundtruth_estimate0" / "data.csv"
+    assert len(gt.read_text().splitlines()) == 1 + 100

@@ -153,14 +153,12 @@ def _gt_topic(root: Path, types: dict, wanted: str | None) -> str | None:
     if wanted:
         return _check_topic(root, types, wanted, POSES, "--gt-topic")
     found = [t for t, (m, _) in sorted(types.items()) if m in POSES]
-    if len(found) > 1:
-        logger.warning(
-            "%s: %d pose topics (%s); none imported as ground truth without --gt-topic",
-            root,
-            len(found),
-            ", ".join(found),
+    if len(found) > 1:  # which one is the truth is the user's to say
+        raise InputError(
+            f"{root}: {len(found)} ground-truth pose topics ({', '.join(found)});"
+            " choose one with --gt-topic"
         )
-    return found[0] if len(found) == 1 else None
+    return found[0] if found else None
 
 
 def import_bag(source: Path, dest_root: Path, conf: BagImportConfig) -> BagImport:
