@@ -79,7 +79,7 @@ def _run(cli: list[str], seq: Path, out: Path, sets: list[str]) -> dict:
 
 def _row(name: str, rig: str, m: dict, gt: dict | None) -> dict:
     segs = m["ate_segments"]
-    worst = max((s.get("rmse_percent_of_path", 0.0) for s in segs), default=0.0)
+    worst = max((s.get("rmse_percent_of_path") or 0.0 for s in segs), default=0.0)
     return {
         "name": name,
         "rig": rig,

@@ -105,7 +105,7 @@ def test_black_frames_and_wrong_velocity_start_a_new_segment(mono_seq, tmp_path)
 
     res_off, m_off = _run(seq, "recovery.enabled=false")
     assert m_off["num_segments"] == 1
-    worst = max(s.get("rmse_m", 0.0) for s in m["ate_segments"])
+    worst = max(s.get("rmse_m") or 0.0 for s in m["ate_segments"])
     assert m_off["ate"]["rmse_m"] > 10 * worst
 
 

@@ -65,6 +65,8 @@ def run_compare(args: argparse.Namespace) -> int:
         report_dir = out / "report"
         ate = run.metrics.get("ate")
         ate_text = f"ATE {ate['rmse_m'] * 100:.2f} cm" if ate else "no ground truth"
+        if ate and ate["rmse_m"] is None:
+            ate_text = f"ATE undefined ({ate['undefined_reason']})"
         print(f"wrote {out / 'run'}: {ate_text}")
         info = sfm.info
         print(

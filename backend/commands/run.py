@@ -94,7 +94,9 @@ def run_run(args: argparse.Namespace) -> int:
         run.write(out)
         metrics = run.metrics
         ate_text = ""
-        if "ate" in metrics:
+        if "ate" in metrics and metrics["ate"]["rmse_m"] is None:
+            ate_text = f", ATE undefined ({metrics['ate']['undefined_reason']})"
+        elif "ate" in metrics:
             a = metrics["ate"]
             ate_text = (
                 f", ATE {a['rmse_m'] * 100:.2f} cm "

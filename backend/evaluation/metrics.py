@@ -19,6 +19,16 @@ from frontend.geometry import log_so3, quat_wxyz_from_matrix
 from frontend.types import Trajectory
 
 
+class UndefinedMetric(InputError):
+    """The metric cannot be computed from these trajectories (one of them does not
+    move, too few poses pair up): `reason` says why, without the command-line fix
+    that the message adds. A run reports it as a null metric with that reason."""
+
+    def __init__(self, reason: str, fix: str = ""):
+        super().__init__(f"{reason}; {fix}" if fix else reason)
+        self.reason = reason
+
+
 class Alignment(StrEnum):
     SE3 = "se3"
     SIM3 = "sim3"
@@ -53,6 +63,15 @@ def _posyaw_align(ref: PoseTrajectory3D, est: PoseTrajectory3D) -> np.ndarray:
     p_ref, p_est = ref.positions_xyz, est.positions_xyz
     mu_r, mu_e = p_ref.mean(0), p_est.mean(0)
     a, b = (p_est - mu_e)[:, :2], (p_ref - mu_r)[:, :2]
+    # evo's Umeyama rule (rank of the cross-covariance, here 2-D: >= 1 singular
+    # value above eps): with no horizontal motion the yaw is noise
+    d = np.linalg.svd(b.T @ a / len(a), compute_uv=False)
+    if np.count_nonzero(d > np.finfo(d.dtype).eps) < 1:
+        raise UndefinedMetric(
+            "posyaw alignment is degenerate: the reference or the estimate does not"
+            " move horizontally (static)",
+            "use --align none",
+        )
     yaw = np.arctan2(
         np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]),
         np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]),
@@ -147,19 +166,24 @@ def associate(
                 f" {e.num_poses})"
             )
         return r, e
+    if r.num_poses == 0 or e.num_poses == 0:
+        which = "reference" if r.num_poses == 0 else "estimate"
+        raise UndefinedMetric(
+            f"no poses to compare: the {which} has none (over the estimate's span)"
+        )
     try:
         r, e = sync.associate_trajectories(r, e, max_diff=max_diff_s)
     except sync.SyncException:
-        raise InputError(
+        raise UndefinedMetric(
             f"no time stamps match within {max_diff_s:g} s (reference"
             f" {r.timestamps[0]:.3f} to {r.timestamps[-1]:.3f} s, estimate"
-            f" {e.timestamps[0]:.3f} to {e.timestamps[-1]:.3f} s): both must use"
-            " the same clock, in seconds"
+            f" {e.timestamps[0]:.3f} to {e.timestamps[-1]:.3f} s)",
+            "both must use the same clock, in seconds",
         ) from None
     if r.num_poses < 3:
-        raise InputError(
-            f"only {r.num_poses} poses associated within {max_diff_s} s: check the"
-            " time stamps"
+        raise UndefinedMetric(
+            f"only {r.num_poses} poses associated within {max_diff_s:g} s (3 needed)",
+            "check the time stamps",
         )
     return r, e
 
@@ -195,9 +219,10 @@ def ate(
                 r, correct_scale=alignment is Alignment.SIM3
             )
         except GeometryException:
-            raise InputError(
+            raise UndefinedMetric(
                 f"{alignment.value} alignment is degenerate: the reference or the"
-                " estimate does not move (static); use --align none"
+                " estimate does not move (static)",
+                "use --align none",
             ) from None
         T[:3, :3], T[:3, 3] = rot, trans_vec
     elif alignment is Alignment.POSYAW:

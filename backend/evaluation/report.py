@@ -15,7 +15,7 @@ from frontend.datasets.atomic import write_text_atomic  # noqa: E402
 from frontend.types import Sequence  # noqa: E402
 
 from ..vio.pipeline import RunResult  # noqa: E402
-from .metrics import Alignment, ate  # noqa: E402
+from .metrics import Alignment, UndefinedMetric, ate  # noqa: E402
 
 
 def _tracked(metrics: dict) -> str:
@@ -194,14 +194,26 @@ def _segment_lines(metrics: dict[str, Any]) -> list[str]:
     ]
     for g in segs:
         e = by_id.get(g["id"], {})
-        ate_m = f"{e['rmse_m']:.4f}" if "rmse_m" in e else "-"
-        pct = f"{e['rmse_percent_of_path']:.3f}" if "rmse_m" in e else "-"
+        ate_m = _num(e.get("rmse_m"), ".4f", "undefined" if e else "-")
+        pct = _num(e.get("rmse_percent_of_path"), ".3f", "-")
         lines.append(
             f"| {g['id']} | {g['init_method']} | {g['start_t'] - t0:.2f}"
             f" | {g['end_t'] - t0:.2f}"
             f" | {g['latency_s']:.2f} | {g['end_reason']} | {ate_m} | {pct} |"
         )
+    undefined = [
+        f"segment {e['id']}: {e['undefined_reason']}"
+        for e in metrics.get("ate_segments", [])
+        if e.get("undefined_reason")
+    ]
+    if undefined:
+        lines += ["", "ATE undefined for " + "; ".join(undefined) + "."]
     return lines + [""]
+
+
+def _num(value: float | None, fmt: str, missing: str = "undefined") -> str:
+    """A metric's number, or `missing` when it is null (see `undefined_reason`)."""
+    return missing if value is None else format(value, fmt)
 
 
 def write_report(
@@ -212,10 +224,16 @@ def write_report(
     gt = seq.ground_truth
     est = result.trajectory.positions
     gt_xyz = None
+    error_figure = False
     if gt is not None:
-        a = ate(gt, result.trajectory, Alignment.SE3, interpolate_reference=True)
-        est, gt_xyz = a.est_aligned.positions_xyz, a.ref.positions_xyz
-        _error_figure(figs / "error.png", a.timestamps, a.errors_m)
+        try:
+            a = ate(gt, result.trajectory, Alignment.SE3, interpolate_reference=True)
+        except UndefinedMetric:  # metrics.json says why; the estimate is shown
+            pass
+        else:
+            est, gt_xyz = a.est_aligned.positions_xyz, a.ref.positions_xyz
+            _error_figure(figs / "error.png", a.timestamps, a.errors_m)
+            error_figure = True
     series = [] if gt_xyz is None else [("ground truth", gt_xyz, GT_STYLE)]
     series.append(
         ("VIO (SE(3)-aligned)" if gt_xyz is not None else "VIO", est, VIO_STYLE)
@@ -256,13 +274,18 @@ def write_report(
             "| ATE RMSE (m) | % of path | mean (m) | max (m) | rotation RMSE (deg) |"
             " path (m) |",
             "| --- | --- | --- | --- | --- | --- |",
-            f"| {m['rmse_m']:.4f} | {m['rmse_percent_of_path']:.3f} |"
-            f" {m['mean_m']:.4f} |"
-            f" {m['max_m']:.4f} |"
-            f" {m['rot_rmse_deg']:.3f} | {m['path_length_m']:.2f} |",
+            f"| {_num(m['rmse_m'], '.4f')} | {_num(m['rmse_percent_of_path'], '.3f')} |"
+            f" {_num(m['mean_m'], '.4f')} |"
+            f" {_num(m['max_m'], '.4f')} |"
+            f" {_num(m['rot_rmse_deg'], '.3f')} | {m['path_length_m']:.2f} |",
             "",
         ]
-        if "ate_posyaw" in metrics:
+        if m.get("undefined_reason"):
+            lines += [f"ATE undefined: {m['undefined_reason']}.", ""]
+        if "ate_posyaw" in metrics and metrics["ate_posyaw"]["rmse_m"] is None:
+            reason = metrics["ate_posyaw"]["undefined_reason"]
+            lines += [f"4-DoF (position + yaw) alignment: undefined ({reason}).", ""]
+        elif "ate_posyaw" in metrics:
             p = metrics["ate_posyaw"]
             lines += [
                 "4-DoF (position + yaw) alignment, the VIO convention:"
@@ -285,7 +308,8 @@ def write_report(
                 "| --- | --- | --- |",
             ]
             lines += [
-                f"| {labels[k]} | {v['rmse_m']:.4f} | {v['rot_rmse_deg']:.3f} |"
+                f"| {labels[k]} | {_num(v['rmse_m'], '.4f')} |"
+                f" {_num(v['rot_rmse_deg'], '.3f')} |"
                 for k, v in kf.items()
             ] + [""]
         rows = [(k, v) for k, v in metrics["rpe"].items() if v is not None]
@@ -295,7 +319,7 @@ def write_report(
                 f"| {k} | {v['rmse']:.4f} | {v['mean']:.4f} |" for k, v in rows
             ] + [""]
     lines += ["## Figures", "", "![trajectory](figures/trajectory.png)", ""]
-    if gt is not None:
+    if error_figure:
         lines += ["![error over time](figures/error.png)", ""]
     lines += ["![bias estimates](figures/biases.png)", ""]
     write_text_atomic(out_dir / "report.md", "\n".join(lines) + "\n")

@@ -27,7 +27,7 @@ from ..config import PipelineConfig
 from ..vio.covariance import world_blocks
 from ..vio.pipeline import RunResult
 from .exports import COVARIANCE_FILE
-from .metrics import Alignment, ate, rpe
+from .metrics import Alignment, AteResult, UndefinedMetric, ate, rpe
 
 RPE_DELTAS_M = (1.0, 2.0, 5.0, 10.0)
 
@@ -185,67 +185,126 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
         metrics["timing"]["covariance_ms_p50"] = float(np.median(s.covariance_ms))
     gt = seq.ground_truth
     if gt is not None:
-        a = ate(gt, result.trajectory, Alignment.SE3, interpolate_reference=True)
-        gt_span = gt.positions[
-            (gt.timestamps >= result.trajectory.timestamps[0])
-            & (gt.timestamps <= result.trajectory.timestamps[-1])
-        ]
-        path = float(np.linalg.norm(np.diff(gt_span, axis=0), axis=1).sum())
-        metrics["ate"] = {
-            "alignment": "se3",
-            "reference": "ground truth interpolated at estimate times",
-            "rmse_m": a.trans_stats["rmse"],
-            "mean_m": a.trans_stats["mean"],
-            "median_m": a.trans_stats["median"],
-            "max_m": a.trans_stats["max"],
-            "rot_rmse_deg": a.rot_stats["rmse"],
-            "num_pairs": a.num_pairs,
-            "path_length_m": path,
-            "rmse_percent_of_path": 100 * a.trans_stats["rmse"] / max(path, 1e-9),
-        }
-        metrics["ate_segments"] = _segment_ates(gt, result)
-        # VIO convention (rpg_trajectory_evaluation): gravity makes roll and pitch
-        # observable, so 4-DoF (position + yaw) alignment beside SE(3)
-        posyaw = ate(
-            gt, result.trajectory, Alignment.POSYAW, interpolate_reference=True
+        metrics.update(accuracy_metrics(gt, result))
+    return metrics
+
+
+def _ate_or_reason(
+    gt: Trajectory, traj: Trajectory, alignment: Alignment = Alignment.SE3
+) -> AteResult | str:
+    """The ATE of `traj` against the interpolated truth, or why it is undefined (a
+    static or too-short stretch: the alignment has nothing to fix it)."""
+    try:
+        return ate(gt, traj, alignment, interpolate_reference=True)
+    except UndefinedMetric as exc:
+        return exc.reason
+
+
+def accuracy_metrics(gt: Trajectory, result: RunResult) -> dict[str, Any]:
+    """ATE (SE(3) and 4-DoF), per segment and per keyframe estimate, and RPE. A
+    metric that cannot be computed is null, with `undefined_reason`: the run and
+    its other numbers are kept."""
+    traj = result.trajectory
+    gt_span = gt.positions[
+        (gt.timestamps >= traj.timestamps[0]) & (gt.timestamps <= traj.timestamps[-1])
+    ]
+    path = float(np.linalg.norm(np.diff(gt_span, axis=0), axis=1).sum())
+    out: dict[str, Any] = {}
+    a = _ate_or_reason(gt, traj)
+    if isinstance(a, str):
+        reason, stats, rot, pairs = a, {}, None, 0
+    else:
+        reason, stats, rot, pairs = (
+            None,
+            a.trans_stats,
+            a.rot_stats["rmse"],
+            a.num_pairs,
         )
-        metrics["ate_posyaw"] = {
+    rmse = stats.get("rmse")
+    out["ate"] = {
+        "alignment": "se3",
+        "reference": "ground truth interpolated at estimate times",
+        "rmse_m": rmse,
+        "mean_m": stats.get("mean"),
+        "median_m": stats.get("median"),
+        "max_m": stats.get("max"),
+        "rot_rmse_deg": rot,
+        "num_pairs": pairs,
+        "path_length_m": path,
+        "rmse_percent_of_path": None if rmse is None else 100 * rmse / max(path, 1e-9),
+    }
+    if reason is not None:
+        out["ate"]["undefined_reason"] = reason
+    out["ate_segments"] = _segment_ates(gt, result)
+    # VIO convention (rpg_trajectory_evaluation): gravity makes roll and pitch
+    # observable, so 4-DoF (position + yaw) alignment beside SE(3)
+    posyaw = _ate_or_reason(gt, traj, Alignment.POSYAW)
+    if isinstance(posyaw, str):
+        out["ate_posyaw"] = {
+            "alignment": "posyaw",
+            **dict.fromkeys(
+                ("rmse_m", "max_m", "rot_rmse_deg", "rmse_percent_of_path"), None
+            ),
+            "undefined_reason": posyaw,
+        }
+    else:
+        out["ate_posyaw"] = {
             "alignment": "posyaw",
             "rmse_m": posyaw.trans_stats["rmse"],
             "max_m": posyaw.trans_stats["max"],
             "rot_rmse_deg": posyaw.rot_stats["rmse"],
             "rmse_percent_of_path": 100 * posyaw.trans_stats["rmse"] / max(path, 1e-9),
         }
-        metrics["rpe"] = {
-            f"{d:g}m": rpe(gt, result.trajectory, d, interpolate_reference=True)
-            for d in RPE_DELTAS_M
-        }
-        # keyframe states three ways, on the same keyframes and tracks: as first
-        # estimated (causal), as they left the fixed-lag window, and batch smoothing
-        keyframe_ate = {
-            "causal": result.keyframes,
-            "fixed_lag": result.smoothed,
-            "batch": result.batch,
-        }
-        metrics["ate_keyframes"] = {
-            name: _ate_summary(gt, traj)
-            for name, traj in keyframe_ate.items()
-            if traj is not None
-        }
-    return metrics
+    out["rpe"] = {f"{d:g}m": _rpe_or_none(gt, traj, d) for d in RPE_DELTAS_M}
+    # keyframe states three ways, on the same keyframes and tracks: as first
+    # estimated (causal), as they left the fixed-lag window, and batch smoothing
+    keyframe_ate = {
+        "causal": result.keyframes,
+        "fixed_lag": result.smoothed,
+        "batch": result.batch,
+    }
+    out["ate_keyframes"] = {
+        name: _ate_summary(gt, kf)
+        for name, kf in keyframe_ate.items()
+        if kf is not None
+    }
+    return out
+
+
+def _rpe_or_none(gt: Trajectory, traj: Trajectory, delta_m: float) -> Any:
+    """RPE statistics, None when undefined (path shorter than delta, too few
+    poses)."""
+    try:
+        return rpe(gt, traj, delta_m, interpolate_reference=True)
+    except UndefinedMetric:
+        return None
 
 
 def _segment_ates(gt: Trajectory, result: RunResult) -> list[dict[str, Any]]:
     """SE(3) ATE of each segment aligned on its own (a re-initialized segment has
-    its own position and yaw gauge)."""
+    its own position and yaw gauge); null with the reason when it cannot be
+    computed (fewer than 3 poses, a static segment)."""
     out = []
     for seg in result.segments:
         rows = np.flatnonzero(result.trajectory_segment == seg.id)
         entry: dict[str, Any] = {"id": seg.id, "num_poses": int(len(rows))}
+        a: AteResult | str = (
+            f"{len(rows)} tracking poses: at least 3 needed for an SE(3) alignment"
+        )
+        path = None
         if len(rows) >= 3:
             part = result.trajectory.subset(rows)
-            a = ate(gt, part, Alignment.SE3, interpolate_reference=True)
+            a = _ate_or_reason(gt, part)
             path = gt.between(part.timestamps[0], part.timestamps[-1]).path_length_m
+        if isinstance(a, str):
+            entry.update(
+                rmse_m=None,
+                path_length_m=path,
+                rmse_percent_of_path=None,
+                undefined_reason=a,
+            )
+        else:
+            assert path is not None
             entry.update(
                 rmse_m=a.trans_stats["rmse"],
                 path_length_m=path,
@@ -255,8 +314,15 @@ def _segment_ates(gt: Trajectory, result: RunResult) -> list[dict[str, Any]]:
     return out
 
 
-def _ate_summary(gt: Trajectory, traj: Trajectory) -> dict[str, float]:
-    a = ate(gt, traj, Alignment.SE3, interpolate_reference=True)
+def _ate_summary(gt: Trajectory, traj: Trajectory) -> dict[str, Any]:
+    a = _ate_or_reason(gt, traj)
+    if isinstance(a, str):
+        return {
+            "rmse_m": None,
+            "rot_rmse_deg": None,
+            "num_pairs": 0,
+            "undefined_reason": a,
+        }
     return {
         "rmse_m": a.trans_stats["rmse"],
         "rot_rmse_deg": a.rot_stats["rmse"],

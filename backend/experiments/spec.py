@@ -242,6 +242,7 @@ METRIC_KEYS: dict[str, set[str] | None] = {
         "num_pairs",
         "path_length_m",
         "rmse_percent_of_path",
+        "undefined_reason",  # only when the numbers are null (static, too short)
     },
     "ate_posyaw": {
         "alignment",
@@ -249,6 +250,7 @@ METRIC_KEYS: dict[str, set[str] | None] = {
         "max_m",
         "rot_rmse_deg",
         "rmse_percent_of_path",
+        "undefined_reason",
     },
     "rpe": None,
     "ate_keyframes": None,
