@@ -63,6 +63,21 @@ def resolve_noise(conf: PipelineConfig, seq: Sequence) -> ImuNoiseModel:
     return seq.noise
 
 
+def check_runnable(seq: Sequence) -> None:
+    """What the VIO needs beyond a readable sequence: a camera with images (checked
+    before the estimator, which takes cam0 for granted)."""
+    if not seq.cameras:
+        raise InputError(
+            f"{seq.root}: no cam0 (an IMU-only sequence): the VIO needs a camera;"
+            " import the bag with --calib CAMCHAIN_YAML and without --imu-only, or"
+            " use `mobivio imu characterize` / `imu consistency` for the IMU alone"
+        )
+    if len(seq.images[0].timestamps) == 0:
+        raise InputError(
+            f"{seq.root}: cam0 has no images: the VIO needs a camera's images"
+        )
+
+
 def resolve_timing(conf: PipelineConfig, seq: Sequence) -> PipelineConfig:
     """The camera-IMU offset prior: `timing.td_s` when set (non-zero), else the one
     the sequence states (Kalibr's `timeshift_cam_imu`, same sign: t_imu = t_cam +
@@ -208,6 +223,7 @@ def run_sequence(
     from .vio.pipeline import run
 
     seq = as_sequence(sequence)
+    check_runnable(seq)
     conf = resolve_timing(pipeline_config(config, overrides), seq)
     result = run(conf, seq, resolve_noise(conf, seq), work_dir=work_dir)
     return Run(conf, seq, result, compute_metrics(result, seq))

@@ -122,3 +122,48 @@ def test_lost_static_start_keeps_the_run(tmp_path):
         else:
             assert seg["rmse_m"] < 0.01, seg  # measured 1.8 mm
     assert m["ate"]["rmse_m"] < 0.01  # measured 1.7 mm
+
+
+@pytest.mark.parametrize("via", ["run", "experiment"])
+def test_imu_only_sequence_is_refused_in_one_line(via, tmp_path):
+    """A sequence with IMU and ground truth but no cam0 (what `mobivio import
+    --imu-only` writes): `mobivio run` says in one line that the VIO needs a camera
+    (exit 2), before the estimator starts, and writes nothing. The bag is written by
+    the project's own `BagWriter` (rosbags).
+
+    Fails before: `IndexError: tuple index out of range` (estimator.py,
+    `seq.cameras[0]`), a traceback.
+    """
+    from .test_formats_in_bad import bag
+
+    src = bag(tmp_path, pose_topics=("/groundtruth/pose",))
+    seq = tmp_path / "imu_only"
+    code, _, err = cli(["import", str(src), str(seq), "--imu-only"], tmp_path)
+    assert code == 0, err
+    assert not (seq / "mav0" / "cam0").exists()
+    out = tmp_path / "out"
+    if via == "run":
+        argv = ["run", str(seq), "--out", str(out), "--set", "noise.device=asus_tf201"]
+    else:
+        exp = tmp_path / "exp.yaml"
+        exp.write_text(
+            f"name: x\nsequences:\n  - path: {seq}\n"
+            "base: {noise: {device: asus_tf201}}\nmetrics: [ate.rmse_m]\n"
+        )
+        argv = ["experiment", str(exp), "--out", str(out)]
+    result = run_cli(*argv)
+    assert "Traceback" not in result.stderr, result.stderr
+    errors = [ln for ln in result.stderr.splitlines() if ": error: " in ln]
+    if via == "run":
+        assert result.returncode == 2, result.stderr
+        assert len(errors) == 1, result.stderr
+        assert str(seq) in errors[0] and "needs a camera" in errors[0], errors[0]
+        assert not out.exists()
+    else:  # the experiment records the failed run with the same one line
+        assert result.returncode == 1, result.stderr
+        assert "needs a camera" in result.stderr, result.stderr
+        assert '"error": "InputError' in _errors(out)
+
+
+def _errors(out: Path) -> str:
+    return "".join(p.read_text() for p in out.glob("**/error.json"))

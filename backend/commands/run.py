@@ -65,7 +65,7 @@ def run_run(args: argparse.Namespace) -> int:
     from frontend.datasets import load_sequence
     from frontend.errors import InputError
 
-    from ..stages import pipeline_config, resolve_noise, run_sequence
+    from ..stages import check_runnable, pipeline_config, resolve_noise, run_sequence
 
     if args.view:  # fail before the runs when the extra is missing
         from ..viewer import import_rerun
@@ -87,6 +87,7 @@ def run_run(args: argparse.Namespace) -> int:
     seqs = []  # every sequence is loaded and checked before the first run starts
     for seq_dir in args.sequences:
         seq = load_sequence(seq_dir)
+        check_runnable(seq)
         resolve_noise(conf, seq)
         seqs.append(seq)
     for seq, out, claim in zip(seqs, outs, claims, strict=True):
