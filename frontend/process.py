@@ -23,11 +23,14 @@ import logging
 import multiprocessing
 import os
 import queue as queue_module
+import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator, MutableMapping
+from pathlib import Path
 from typing import Any
 
 logger = logging.getLogger(__name__)
@@ -112,13 +115,78 @@ PRELOAD = ["frontend.tracking.worker", "scipy.spatial"]
 """What the fork server imports once, so that its children start with it."""
 
 
+OWNER_FILE = "mobivio-owner"
+"""In a `pymp-*` folder: the pid (and Linux start time) of the mobivio process that
+made it."""
+
+_swept = False
+
+
+def _start_time(pid: int) -> str:
+    """The process's start time (Linux /proc, clock ticks since boot), "" elsewhere:
+    with the pid it names one process even when pids are reused."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return ""
+
+
+def _exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's: alive
+        return True
+    return True
+
+
+def mark_temp_dir() -> None:
+    """Make this process's multiprocessing folder (`pymp-*` in the temporary folder:
+    the fork server's socket) now, marked with its owner. A process killed with -9
+    cannot remove it (multiprocessing does at a normal exit); the next mobivio start
+    removes marked folders whose owner is gone (`sweep_stale_temp_dirs`)."""
+    from multiprocessing import util
+
+    marker = Path(util.get_temp_dir()) / OWNER_FILE
+    if not marker.exists():
+        with contextlib.suppress(OSError):
+            marker.write_text(f"{os.getpid()} {_start_time(os.getpid())}\n")
+
+
+def sweep_stale_temp_dirs() -> int:
+    """Remove the `pymp-*` folders of mobivio processes that are gone (marked by
+    `mark_temp_dir`; unmarked ones, other programs', are never touched); returns how
+    many."""
+    removed = 0
+    for marker in Path(tempfile.gettempdir()).glob(f"pymp-*/{OWNER_FILE}"):
+        try:
+            pid_text, _, start = marker.read_text().strip().partition(" ")
+            pid = int(pid_text)
+        except (OSError, ValueError):
+            continue
+        if pid == os.getpid() or (_exists(pid) and _start_time(pid) == start):
+            continue
+        shutil.rmtree(marker.parent, ignore_errors=True)
+        removed += 1
+    if removed:
+        logger.debug("removed %d multiprocessing folders of killed runs", removed)
+    return removed
+
+
 def child_context() -> Any:
     """The start method for mobivio's helper processes: a fork server where there is
     one (POSIX), else spawn. A spawned child imports numpy, OpenCV, scipy and the
     frontend before its first frame (~0.6 s); the fork server imports them once, in
     a process of its own, and forks each child from that clean, single-threaded
     state (a child forked from the caller would inherit GTSAM's and OpenCV's
-    threads)."""
+    threads). The first call of a process sweeps the multiprocessing folders that
+    killed mobivio processes left, and marks this one's."""
+    global _swept
+    if not _swept:
+        _swept = True
+        sweep_stale_temp_dirs()
+        mark_temp_dir()
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
     ctx = multiprocessing.get_context("forkserver")

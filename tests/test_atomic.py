@@ -248,3 +248,39 @@ def test_killed_experiment_resumes_without_loss(tiny_seq: Path, tmp_path: Path):
     assert done[0].stat().st_mtime_ns == finished
     assert len(list(runs.glob("*/result.json"))) == 2
     assert [p.name for p in runs.iterdir() if p.name.startswith(".")] == []
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc")
+def test_killed_run_leaves_no_multiprocessing_folder(tiny_seq: Path, tmp_path: Path):
+    """kill -9 of `run` skips multiprocessing's own clean-up of its `pymp-*` folder
+    (the fork server's socket; CPython `multiprocessing/util.py` `get_temp_dir`
+    removes it only at a normal exit). mobivio marks its own and the next start
+    removes those whose owner is gone: after the kill and a rerun, the TMPDIR the
+    run was given holds no pymp-* (a folder of another, living program is kept).
+
+    Fails before: the killed run's pymp-* stays in TMPDIR for ever.
+    """
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    (tmp / "pymp-other").mkdir()  # not mobivio's: never touched
+    env = {**os.environ, "TMPDIR": str(tmp)}
+    out = tmp_path / "work" / "run"
+    argv = [sys.executable, "-m", "backend.cli", "run", str(tiny_seq), "--out"]
+    proc = subprocess.Popen(
+        [*argv, str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    kids = _wait_for_frontend(proc, out)
+    assert [p.name for p in tmp.glob("pymp-*") if p.name != "pymp-other"]
+    proc.kill()
+    proc.wait(timeout=30)
+    t_end = time.monotonic() + 5
+    while any(_alive(k) for k in kids) and time.monotonic() < t_end:
+        time.sleep(0.1)
+    left = sorted(p.name for p in tmp.glob("pymp-*"))
+    assert len(left) == 2, left  # the killed run's, and the other program's
+    rerun = subprocess.run(
+        [*argv, str(out)], cwd=ROOT, env=env, capture_output=True, text=True
+    )
+    assert rerun.returncode == 0, rerun.stderr
+    assert sorted(p.name for p in tmp.glob("pymp-*")) == ["pymp-other"]
