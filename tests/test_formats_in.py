@@ -542,3 +542,55 @@ def test_image_messages_decode(tmp_path):
 def test_import_help(tmp_path):
     code, out, _ = cli(["import", "--help"], tmp_path)
     assert code == 0 and "--cam-topic" in out and "timeshift_cam_imu" in out
+
+
+def _split_ros1(full: Path, parts: list[Path], split_ns: int) -> None:
+    """Copy the messages of `full` into two bags, those logged before `split_ns` in
+    the first (what `rosbag record --split` leaves: one recording, several files)."""
+    from rosbags.rosbag1 import Reader, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    with Reader(full) as r, Writer(parts[0]) as w0, Writer(parts[1]) as w1:
+        conns: dict[tuple[int, str], object] = {}
+        for conn, t, raw in r.messages():
+            w = w0 if t < split_ns else w1
+            key = (id(w), conn.topic)
+            if key not in conns:
+                conns[key] = w.add_connection(conn.topic, conn.msgtype, typestore=ts)
+            w.write(conns[key], t, raw)
+
+
+@pytest.mark.parametrize("form", ["files", "folder"])
+def test_recording_split_over_bags_imports_as_one(form, tiny_seq, tmp_path):
+    """A recording split over two ROS 1 bags (`rosbag record --split`: NAME_0.bag,
+    NAME_1.bag), given as `mobivio import a.bag b.bag OUT` or as their folder,
+    imports to the same ASL folder as the unsplit bag: rosbags' `AnyReader` takes
+    several ROS 1 bags and merges their messages by time (rosbags 0.11
+    `rosbags/highlevel/anyreader.py`, `heapq.merge` over the readers).
+
+    Fails before: `import` takes one SOURCE ("unrecognized arguments"; a folder of
+    bags is "not a ROS bag").
+    """
+    seq = load_sequence(tiny_seq)
+    full = tmp_path / "full.bag"
+    write_sequence_bag(seq, full, "ros1")
+    split = tmp_path / "split"
+    split.mkdir()
+    parts = [split / "rec_0.bag", split / "rec_1.bag"]
+    mid_ns = int(round(float(np.median(seq.imu.timestamps)) * 1e9))
+    _split_ros1(full, parts, mid_ns)
+    camchain, imu_yaml = kalibr_files(tiny_seq, tmp_path)
+    calib = ["--calib", str(camchain), "--imu-calib", str(imu_yaml)]
+    one, two = tmp_path / "one", tmp_path / "two"
+    code, _, err = cli(["import", str(full), str(one), *calib], tmp_path)
+    assert code == 0, err
+    sources = [str(p) for p in parts] if form == "files" else [str(split)]
+    code, out, err = cli(["import", *sources, str(two), *calib], tmp_path)
+    assert code == 0, err
+    files = sorted(p.relative_to(one) for p in one.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(two) for p in two.rglob("*") if p.is_file())
+    for name in files:
+        assert (one / name).read_bytes() == (two / name).read_bytes(), name
+    n_imu = len((two / "mav0" / "imu0" / "data.csv").read_text().splitlines()) - 1
+    assert n_imu == len(seq.imu.timestamps)

@@ -175,6 +175,26 @@ CASES: dict[str, tuple[Callable[[Path], list[str]], str]] = {
         "2 ground-truth pose topics (/groundtruth/pose, /vicon/pose); choose one"
         " with --gt-topic",
     ),
+    "bags-ros1-and-ros2": (
+        lambda d: [
+            "import",
+            str(bag(d)),
+            str(bag(d, storage="mcap")),
+            str(d / "out"),
+            "--calib",
+            str(camchain(d)),
+        ],
+        "ROS 1 and ROS 2 bags mixed",
+    ),
+    "bags-and-a-csv": (
+        lambda d: [
+            "import",
+            str(bag(d)),
+            str(_write(d / "x.csv", "1,2\n")),
+            str(d / "out"),
+        ],
+        "x.csv: not a ROS bag; several sources are the bags of one recording",
+    ),
     "bag-imu-topic-unknown": (
         imports(extra=["--imu-topic", "/nope"]),
         "no topic /nope; --imu-topic must name one of: /imu0",

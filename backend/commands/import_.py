@@ -19,7 +19,14 @@ def add_import(sub: argparse._SubParsersAction) -> None:
         " are the messages' header stamps; Kalibr's timeshift_cam_imu is kept as the"
         " time-offset prior (t_imu = t_cam + td).",
     )
-    p.add_argument("source", type=Path, metavar="SOURCE", help="bag or recording")
+    p.add_argument(
+        "source",
+        type=Path,
+        nargs="+",
+        metavar="SOURCE",
+        help="bag or recording; several bags (or a folder of bags) of one recording"
+        " are merged in time order",
+    )
     p.add_argument("out_dir", type=Path, metavar="OUT_DIR", help="folder to write")
     p.add_argument(
         "--calib",
@@ -52,23 +59,34 @@ def run_import(args: argparse.Namespace) -> int:
     from frontend.datasets.atomic import atomic_dir
     from frontend.datasets.bag_import import BagImportConfig, import_bag
     from frontend.datasets.phone import import_phone, phone_layout
-    from frontend.datasets.rosbag import is_bag
+    from frontend.datasets.rosbag import bags_in_folder, is_bag
     from frontend.errors import InputError, MissingInputError
 
-    src = args.source
-    if not src.exists():
-        raise MissingInputError(f"{src}: not found")
-    bag = is_bag(src)
-    if not bag and phone_layout(src) is None:
-        raise MissingInputError(
-            f"{src}: not a ROS bag (.bag, or a folder with metadata.yaml) nor a phone"
-            " recording (OpenCamera Sensors *_gyro.csv + *_accel.csv, or imu.csv +"
-            " frames.csv)"
-        )
+    for path in args.source:
+        if not path.exists():
+            raise MissingInputError(f"{path}: not found")
+    src = args.source[0]
+    bags = [p for p in args.source if is_bag(p)]
+    if len(args.source) > 1:
+        if len(bags) < len(args.source):
+            other = next(p for p in args.source if not is_bag(p))
+            raise InputError(
+                f"{other}: not a ROS bag; several sources are the bags of one"
+                " recording (a phone recording is imported alone)"
+            )
+    elif not bags and phone_layout(src) is None:
+        bags = bags_in_folder(src)  # a recording split over several bags
+        if not bags:
+            raise MissingInputError(
+                f"{src}: not a ROS bag (.bag, or a folder with metadata.yaml), a"
+                " folder of bags, nor a phone recording (OpenCamera Sensors"
+                " *_gyro.csv + *_accel.csv, or imu.csv + frames.csv)"
+            )
+    bag = bool(bags)
     if not bag and (args.imu_topic or args.cam_topic or args.gt_topic):
         raise InputError(f"{src}: --imu-topic, --cam-topic, --gt-topic: bags only")
     check_output_dir(
-        args.out_dir, args.overwrite, [args.source, args.calib, args.imu_calib]
+        args.out_dir, args.overwrite, [*args.source, args.calib, args.imu_calib]
     )
     with atomic_dir(args.out_dir) as tmp:
         if bag:
@@ -80,7 +98,7 @@ def run_import(args: argparse.Namespace) -> int:
                 gt_topic=args.gt_topic,
                 imu_only=args.imu_only,
             )
-            bag_result = import_bag(src, tmp, conf)
+            bag_result = import_bag(bags, tmp, conf)
             stats = bag_result.stats
             topics = [bag_result.topics.imu, *bag_result.topics.cameras]
         else:

@@ -11,6 +11,7 @@ truth the one pose topic; otherwise options choose (`--imu-topic`, `--cam-topic`
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence as Seq
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +27,7 @@ from .rosbag import (
     IMU,
     POSES,
     bag_root,
+    bags_label,
     image_array,
     imu_values,
     messages,
@@ -161,18 +163,23 @@ def _gt_topic(root: Path, types: dict, wanted: str | None) -> str | None:
     return found[0] if found else None
 
 
-def import_bag(source: Path, dest_root: Path, conf: BagImportConfig) -> BagImport:
-    """Write the bag at `source` as an ASL folder into `dest_root` (an empty folder:
-    the caller makes it atomic)."""
+def import_bag(
+    source: Path | Seq[Path], dest_root: Path, conf: BagImportConfig
+) -> BagImport:
+    """Write the bag at `source` (or several bags of one recording, merged in time)
+    as an ASL folder into `dest_root` (an empty folder: the caller makes it
+    atomic)."""
     from tqdm import tqdm
 
-    root = bag_root(source) or Path(source)
+    sources = [source] if isinstance(source, (str, Path)) else list(source)
+    roots = [bag_root(s) or Path(s) for s in sources]
+    root = bags_label(roots)  # names the bag(s) in errors
     chain = read_camchain(conf.calib_path) if conf.calib_path else None
     noise, yaml_topic = (None, "")
     if conf.imu_calib_path:
         noise, yaml_topic = read_kalibr_imu(conf.imu_calib_path)
     unstamped = 0
-    with open_bag(root) as reader:
+    with open_bag(roots) as reader:
         types = topic_types(reader)
         topics = BagTopics(
             _imu_topic(root, types, conf.imu_topic, yaml_topic),

@@ -15,6 +15,7 @@ import contextlib
 import heapq
 import itertools
 from collections.abc import Iterator
+from collections.abc import Sequence as Seq
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -72,12 +73,62 @@ def is_bag(path: Path) -> bool:
     return bag_root(Path(path)) is not None
 
 
+def bags_in_folder(folder: Path) -> list[Path]:
+    """The bags directly inside `folder` (a recording split over several: `rosbag
+    record --split`'s `NAME_0.bag`, `NAME_1.bag`, ..., or ROS 2 bag folders), by
+    name; [] when it holds none or is itself a bag."""
+    folder = Path(folder)
+    if not folder.is_dir() or bag_root(folder) is not None:
+        return []
+    return sorted(
+        p
+        for p in folder.iterdir()
+        if (p.is_file() and p.suffix == ".bag") or (p / "metadata.yaml").is_file()
+    )
+
+
+def bags_label(paths: Seq[Path]) -> Path:
+    """How errors name one bag, or several read as one recording."""
+    if len(paths) == 1:
+        return Path(paths[0])
+    return Path(f"{paths[0]} (+{len(paths) - 1} more bags)")
+
+
 @contextlib.contextmanager
-def open_bag(path: Path) -> Iterator[Any]:
-    """An opened `rosbags` AnyReader; InputError for an unreadable bag."""
+def open_bag(path: Path | Seq[Path]) -> Iterator[Any]:
+    """An opened `rosbags` AnyReader; InputError for an unreadable bag. Several
+    bags (all ROS 1 or all ROS 2) are read as one recording: rosbags merges their
+    topics and their messages in time order."""
+    paths = [Path(path)] if isinstance(path, (str, Path)) else [Path(p) for p in path]
+    roots = [_checked_root(p) for p in paths]
+    if len({r.suffix == ".bag" for r in roots}) > 1:
+        raise InputError(
+            f"{bags_label(roots)}: ROS 1 and ROS 2 bags mixed; one recording's bags"
+            " are all of one kind (convert with `rosbags-convert`)"
+        )
+    if len({r.resolve() for r in roots}) < len(roots):
+        raise InputError(f"{bags_label(roots)}: a bag is named twice")
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
+    label = bags_label(roots)
+    errors: tuple[type[BaseException], ...] = (*_read_errors(), OSError)
+    try:
+        reader = AnyReader(roots, default_typestore=get_typestore(Stores.LATEST))
+        reader.open()
+    except errors as exc:
+        raise InputError(
+            f"{label}: not a readable ROS bag ({_short(exc)}); re-copy it, or reindex"
+            " it (rosbag reindex / ros2 bag reindex)"
+        ) from None
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def _checked_root(path: Path) -> Path:
+    """The bag at `path`, checked as far as can be before rosbags opens it."""
     root = bag_root(path)
     if root is None:
         raise MissingInputError(
@@ -96,19 +147,7 @@ def open_bag(path: Path) -> Iterator[Any]:
         from ..safe_yaml import read_yaml_file
 
         read_yaml_file(root / "metadata.yaml")
-    errors: tuple[type[BaseException], ...] = (*_read_errors(), OSError)
-    try:
-        reader = AnyReader([root], default_typestore=get_typestore(Stores.LATEST))
-        reader.open()
-    except errors as exc:
-        raise InputError(
-            f"{root}: not a readable ROS bag ({_short(exc)}); re-copy it, or reindex"
-            " it (rosbag reindex / ros2 bag reindex)"
-        ) from None
-    try:
-        yield reader
-    finally:
-        reader.close()
+    return root
 
 
 def _short(exc: BaseException) -> str:
