@@ -19,6 +19,16 @@ from frontend.geometry import log_so3, quat_wxyz_from_matrix
 from frontend.types import Trajectory
 
 
+class UndefinedMetric(InputError):
+    """The metric cannot be computed from these trajectories (one of them does not
+    move, too few poses pair up): `reason` says why, without the command-line fix
+    that the message adds. A run reports it as a null metric with that reason."""
+
+    def __init__(self, reason: str, fix: str = ""):
+        super().__init__(f"{reason}; {fix}" if fix else reason)
+        self.reason = reason
+
+
 class Alignment(StrEnum):
     SE3 = "se3"
     SIM3 = "sim3"
@@ -53,6 +63,15 @@ def _posyaw_align(ref: PoseTrajectory3D, est: PoseTrajectory3D) -> np.ndarray:
     p_ref, p_est = ref.positions_xyz, est.positions_xyz
     mu_r, mu_e = p_ref.mean(0), p_est.mean(0)
     a, b = (p_est - mu_e)[:, :2], (p_ref - mu_r)[:, :2]
+    # evo's Umeyama rule (rank of the cross-covariance, here 2-D: >= 1 singular
+    # value above eps): with no horizontal motion the yaw is noise
+    d = np.linalg.svd(b.T @ a / len(a), compute_uv=False)
+    if np.count_nonzero(d > np.finfo(d.dtype).eps) < 1:
+        raise UndefinedMetric(
+            "posyaw alignment is degenerate: the reference or the estimate does not"
+            " move horizontally (static)",
+            "use --align none",
+        )
     yaw = np.arctan2(
         np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]),
         np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]),
@@ -96,6 +115,40 @@ def interpolate(traj: Trajectory, t: np.ndarray) -> Trajectory:
 AnyTrajectory: TypeAlias = Trajectory | PoseTrajectory3D | PosePath3D
 
 
+def _as_trajectory(traj: AnyTrajectory, what: str, need: str) -> Trajectory:
+    """Our `Trajectory` of an evo trajectory (strictly increasing stamps needed);
+    `need` says what for, in the error."""
+    if isinstance(traj, Trajectory):
+        return traj
+    t = getattr(traj, "timestamps", None)
+    if t is None:
+        raise InputError(f"{what} has no time stamps (a KITTI path): {need} needs them")
+    t = np.asarray(t, float)
+    if len(t) < 2 or not np.all(np.diff(t) > 0):
+        raise InputError(
+            f"{what}: its time stamps repeat or go back; {need} needs them"
+            " strictly increasing"
+        )
+    from frontend.geometry import make_pose
+
+    T = np.asarray(traj.poses_se3)
+    return Trajectory(t.copy(), make_pose(T[:, :3, :3], T[:, :3, 3]))
+
+
+def reference_at_estimate(ref: AnyTrajectory, est: AnyTrajectory) -> Trajectory:
+    """The reference interpolated at the estimate's stamps, whether each is our
+    `Trajectory` or an evo trajectory (what `mobivio eval` reads files into), so
+    the command line evaluates as a run does (`run_io.compute_metrics`)."""
+    t = getattr(est, "timestamps", None)
+    if t is None:
+        raise InputError(
+            "the estimate has no time stamps (a KITTI path): the ground truth"
+            " cannot be interpolated at it; leave out --interpolate-gt"
+        )
+    need = "interpolating the ground truth (--interpolate-gt)"
+    return interpolate(_as_trajectory(ref, "the reference", need), np.asarray(t, float))
+
+
 def _as_evo(traj: AnyTrajectory) -> PosePath3D:
     return to_evo(traj) if isinstance(traj, Trajectory) else traj
 
@@ -113,19 +166,24 @@ def associate(
                 f" {e.num_poses})"
             )
         return r, e
+    if r.num_poses == 0 or e.num_poses == 0:
+        which = "reference" if r.num_poses == 0 else "estimate"
+        raise UndefinedMetric(
+            f"no poses to compare: the {which} has none (over the estimate's span)"
+        )
     try:
         r, e = sync.associate_trajectories(r, e, max_diff=max_diff_s)
     except sync.SyncException:
-        raise InputError(
+        raise UndefinedMetric(
             f"no time stamps match within {max_diff_s:g} s (reference"
             f" {r.timestamps[0]:.3f} to {r.timestamps[-1]:.3f} s, estimate"
-            f" {e.timestamps[0]:.3f} to {e.timestamps[-1]:.3f} s): both must use"
-            " the same clock, in seconds"
+            f" {e.timestamps[0]:.3f} to {e.timestamps[-1]:.3f} s)",
+            "both must use the same clock, in seconds",
         ) from None
     if r.num_poses < 3:
-        raise InputError(
-            f"only {r.num_poses} poses associated within {max_diff_s} s: check the"
-            " time stamps"
+        raise UndefinedMetric(
+            f"only {r.num_poses} poses associated within {max_diff_s:g} s (3 needed)",
+            "check the time stamps",
         )
     return r, e
 
@@ -144,18 +202,14 @@ def ate(
     times: nearest-stamp association against a 48.53 Hz ground truth would otherwise
     add up to 10 ms of motion (centimetres on hand-held motion) to the error.
     """
-    if (
-        interpolate_reference
-        and isinstance(ref, Trajectory)
-        and isinstance(est, Trajectory)
-    ):
-        ref = interpolate(ref, est.timestamps)
+    if interpolate_reference:
+        ref = reference_at_estimate(ref, est)
     point = getattr(ref, "point_in_body", None)  # evo paths have none
     position_only = point is not None
     if point is not None:  # the estimate's prism vs it: translation only
-        if not isinstance(est, Trajectory):
-            raise InputError("a position-only reference needs a Trajectory estimate")
-        est = _point_trajectory(est, point)
+        est = _point_trajectory(
+            _as_trajectory(est, "the estimate", "a position-only reference"), point
+        )
     r, e = associate(ref, est, max_diff_s)
     e = copy.deepcopy(e)
     scale, T = 1.0, np.eye(4)
@@ -165,9 +219,10 @@ def ate(
                 r, correct_scale=alignment is Alignment.SIM3
             )
         except GeometryException:
-            raise InputError(
+            raise UndefinedMetric(
                 f"{alignment.value} alignment is degenerate: the reference or the"
-                " estimate does not move (static); use --align none"
+                " estimate does not move (static)",
+                "use --align none",
             ) from None
         T[:3, :3], T[:3, 3] = rot, trans_vec
     elif alignment is Alignment.POSYAW:
@@ -224,12 +279,8 @@ def rpe(
 ) -> dict[str, float] | None:
     """Relative pose error (translation, m) over segments of `delta_m` metres of
     path."""
-    if (
-        interpolate_reference
-        and isinstance(ref, Trajectory)
-        and isinstance(est, Trajectory)
-    ):
-        ref = interpolate(ref, est.timestamps)
+    if interpolate_reference:
+        ref = reference_at_estimate(ref, est)
     r, e = associate(ref, est, max_diff_s)
     metric = metrics.RPE(
         metrics.PoseRelation.translation_part,
