@@ -3,6 +3,8 @@ monitor that ends a segment when tracking fails."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -188,3 +190,47 @@ def test_health_monitor_names_the_failure(signals, reason):
         )
         is None
     )
+
+
+def test_a_still_camera_without_landmarks_is_not_lost():
+    """A mono camera at rest places no landmarks (no parallax) but still tracks its
+    features: that is not a lost track. The same keyframes moving, or resting with
+    nothing tracked (lens covered), still end the segment as vision_lost."""
+    cases = [
+        (dict(still=True, num_tracks=150), None),
+        (dict(still=False, num_tracks=150), "vision_lost"),
+        (dict(still=True, num_tracks=0), "vision_lost"),
+    ]
+    for extra, expected in cases:
+        mon = HealthMonitor(RecoveryConfig(), t_start=0.0, window_s=1.0)
+        found = set()
+        for i in range(20):  # 4 s of keyframes without landmark observations
+            s = dataclasses.replace(_signals(0.2 * i, factors=0, known=0), **extra)
+            found.add(mon.check(s))
+        assert (expected in found) and (expected is not None or found == {None}), (
+            extra,
+            found,
+        )
+
+
+def test_short_window_at_rest_keeps_one_segment(tmp_path):
+    """The tablet's 1 s rest at 15 Hz with a 1 s window: before, the segment ended
+    as vision_lost at 0.94 s (no parallax at rest, no landmarks) and the run
+    re-initialized; now one segment, static start (measured ATE 0.17 cm on seed 0,
+    0.14 % of the 1.2 m path; a constant pose scores > 30 %)."""
+    import json
+
+    from .conftest import run_cli
+
+    seq, out = tmp_path / "tab", tmp_path / "run"
+    res = run_cli(
+        "simulate", str(seq), "--preset", "tablet", "--seed", "0",
+        "--set", "duration_s=4", "--set", "camera.rate_hz=15",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    res = run_cli("run", str(seq), "--out", str(out), "--set", "smoother.lag_s=1")
+    assert res.returncode == 0, res.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["num_segments"] == 1, m["segments"]
+    assert m["segments"][0]["init_method"] == "static"
+    assert m["ate"]["rmse_m"] < 0.005

@@ -44,8 +44,9 @@ class Window:
     td: TdStates | None  # the clock offset's state, when estimated
     calibration: Refinement | None  # cam0's calibration, when refined
 
-    def signals(self, k: int) -> KeyframeSignals:
-        """Keyframe k's signals for the health monitor (after its update)."""
+    def signals(self, k: int, num_tracks: int, still: bool) -> KeyframeSignals:
+        """Keyframe k's signals for the health monitor (after its update), with the
+        number of features tracked into it and whether the device rested."""
         _, v, b = self.smoother.state(k)
         counts = self.landmarks.counts
         return KeyframeSignals(
@@ -57,6 +58,8 @@ class Window:
             counts.rejected,
             counts.factors,
             self.smoother.reset,
+            num_tracks,
+            still,
         )
 
     def calibration_summary(self) -> dict | None:

@@ -431,7 +431,7 @@ class Estimator:
                 window.td.placed_with(td_placed)
             k = smoother.add_keyframe(t, obs, still)
             state = smoother.state(k)
-            reason = self.health.check(window.signals(k))
+            reason = self.health.check(window.signals(k, len(obs.ids), still))
             if reason is not None:  # the failing keyframe stays out of the outputs
                 self.last_t = t
                 self._end_segment(reason)

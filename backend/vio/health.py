@@ -11,7 +11,9 @@ A segment ends (and the run re-initializes, starting a new segment) when:
   the reprojection gate from where the IMU prediction puts them, `max_disagreements`
   keyframes in a row;
 - vision is lost: fewer than `min_tracked_landmarks` landmark observations for
-  `max_vision_gap_s`, once the segment is older than the window;
+  `max_vision_gap_s`, once the segment is older than the window. A keyframe at rest
+  whose features are still tracked counts as seeing: a still camera has no parallax
+  to place landmarks with, which is not a lost track;
 - the smoother's update fails (indeterminate system) `max_resets` times within
   `reset_window_s`.
 """
@@ -62,6 +64,8 @@ class KeyframeSignals:
     num_rejected: int  # of those, outside the reprojection gate of the prediction
     num_vision_factors: int  # landmark observations added at this keyframe
     reset: bool  # the smoother's update failed and the window was reset
+    num_tracks: int = 0  # features the frontend tracked into this keyframe
+    still: bool = False  # the device rested since the last keyframe (zupt.py)
 
 
 class HealthMonitor:
@@ -99,7 +103,8 @@ class HealthMonitor:
         self.disagreements = self.disagreements + 1 if disagree else 0
         if self.disagreements >= c.max_disagreements:
             return "imu_vision_disagreement"
-        if s.num_vision_factors >= c.min_tracked_landmarks:
+        resting = s.still and s.num_tracks >= c.min_tracked_landmarks
+        if s.num_vision_factors >= c.min_tracked_landmarks or resting:
             self.last_vision_t = s.t
         elif (
             s.t - self.t_start > self.window_s
