@@ -95,6 +95,11 @@ class TimeOffset:
         self.last_index: int | None = None  # of the last frame placed
         self.recorded: list[float] = []  # per accepted keyframe, s
 
+    def bounds(self) -> tuple[float, float]:
+        """(center, span): td stays within center +- span, seconds (the frames are
+        placed within it; the smoother's td state is held there too)."""
+        return self.prior_s, self.max_offset_s
+
     def window_prior(self) -> tuple[float, float]:
         """(td, sigma) for a new window's td state: where the frames are placed now."""
         return self.td, self.sigma_s

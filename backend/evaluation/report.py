@@ -30,7 +30,17 @@ def _camera_line(cam: dict) -> str:
         " (estimated)" if cam.get("td_estimated") else " (fixed)"
     )
     readout = cam.get("readout_s") or 0.0
-    shutter = f"rolling, {1e3 * readout:.1f} ms readout" if readout else "global"
+    stamp = str(cam.get("rolling_shutter_stamp", "middle_row")).replace("_", " ")
+    shutter = (
+        f"rolling, {1e3 * readout:.1f} ms readout, {stamp} stamps"
+        if readout
+        else "global"
+    )
+    if cam.get("td_at_bound_keyframes"):
+        td += (
+            f" - **at its bound on {cam['td_at_bound_keyframes']} keyframes**"
+            " (timing.td_max_offset_s from the prior: check timing.td_s)"
+        )
     changes = cam.get("exposure_changes", 0)
     lo, hi = cam.get("exposure_gain_range", (1.0, 1.0))
     exposure = (

@@ -169,6 +169,8 @@ def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
             "td_s": float(result.keyframe_td[-1]) if len(result.keyframe_td) else 0.0,
             "td_estimated": result.td_estimated,
             "readout_s": result.readout_s,
+            "rolling_shutter_stamp": result.shutter_stamp,
+            "td_at_bound_keyframes": result.td_at_bound_keyframes,
             "exposure_changes": f.exposure_changes,
             "exposure_gain_range": list(f.exposure_gain_range),
         },

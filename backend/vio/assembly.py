@@ -78,9 +78,11 @@ def open_window(
     cameras: tuple[CameraCalibration, ...],
     init: InitialState,
     td_prior: tuple[float, float] | None,
+    td_bound: tuple[float, float] | None = None,
 ) -> Window:
     """A new window from `init`; td_prior (td, sigma) in seconds makes the clock
-    offset a state (None: frames stay where they were placed)."""
+    offset a state (None: frames stay where they were placed), td_bound (center,
+    span) its limits."""
     refine = conf.calibration.refine is not CalibrationRefinement.OFF
     calibration = Refinement(conf.calibration, cameras) if refine else None
     landmarks = Landmarks(conf.vision, cameras, calibration)
@@ -90,6 +92,7 @@ def open_window(
             conf.smoother.td_random_walk_s,
             imu,
             np.asarray(params.n_gravity),
+            td_bound,
         )
         if td_prior is not None
         else None

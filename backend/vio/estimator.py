@@ -346,6 +346,7 @@ class Estimator:
             self.seq.cameras,
             init,
             self.offset.window_prior() if self.timing.estimate else None,
+            self.offset.bounds(),
         )
         refined = self.window.calibration
         if self.finished and self.healthy_calibration is not None and refined:

@@ -62,6 +62,8 @@ class RunResult:
     keyframe_covariance: np.ndarray | None = None
     td_estimated: bool = False  # keyframe_td is the smoother's estimate
     readout_s: float = 0.0  # the rolling-shutter readout the run corrected for
+    shutter_stamp: str = "middle_row"  # what cam0's stamps name (frontend.clock)
+    td_at_bound_keyframes: int = 0  # keyframes whose td estimate reached its bound
     # the refined calibration of the last segment (`Refinement.summary`); None: as
     # written
     calibration: dict | None = None
@@ -300,6 +302,8 @@ def run(
         keyframe_covariance=np.array(est.kf_cov) if conf.smoother.covariance else None,
         td_estimated=est.timing.estimate,
         readout_s=est.timing.readout,
+        shutter_stamp=str(est.timing.shutters[0].stamp),
+        td_at_bound_keyframes=sum(w.td.at_bound for w in windows if w.td is not None),
         calibration=(
             calibration
             if calibration is not None

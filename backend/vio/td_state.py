@@ -29,9 +29,13 @@ class TdStates(Contributor):
         random_walk_s: float,
         imu: ImuSamples,
         gravity: np.ndarray,
+        bound: tuple[float, float] | None = None,
     ):
-        """prior: (td, sigma) in seconds; random_walk_s: s per sqrt(s)."""
+        """prior: (td, sigma) in seconds; random_walk_s: s per sqrt(s); bound:
+        (center, span) in seconds, td's limits (`time_offset.td_bound`)."""
         self.prior_sigma_s = prior[1]
+        self.bound = bound
+        self.at_bound = 0  # keyframes whose estimate reached the bound
         self.random_walk_s = random_walk_s
         self.imu, self.gravity = imu, gravity
         self.td = prior[0]  # latest estimate, s
@@ -67,11 +71,17 @@ class TdStates(Contributor):
             dt = kf.t - kf.window.time(k - 1)
             sigma = self.random_walk_s * np.sqrt(dt)
             delta.add(time_offset.td_between(k - 1, k, sigma))
+        if self.bound is not None:
+            delta.add(time_offset.td_bound(k, *self.bound))
         delta.insert(time_offset.td_key(k), time_offset.td_value(self.td), kf.t)
         self.tds[k] = self.td
 
     def read(self, est: gtsam.Values, k: int) -> None:
         self.td = time_offset.td_of(est, k)
+        if self.bound is not None:
+            center, span = self.bound
+            # within the wall's give (a sigma of excess), the estimate is at it
+            self.at_bound += abs(self.td - center) > span - time_offset.BOUND_SIGMA_S
 
     def from_image_state(self, k, world_from_body, velocity, est):
         self.tds[k] = time_offset.td_of(est, k)

@@ -267,3 +267,24 @@ def td_value(td_s: float) -> np.ndarray:
 def td_of(values: gtsam.Values, k: int) -> float:
     """Keyframe k's td in seconds from a solution."""
     return float(values.atVector(td_key(k))[0]) * MS
+
+
+BOUND_SIGMA_S = 1e-4
+"""The td bound's wall: beyond it, this sigma per second of excess (a hard limit
+in effect, still smooth for the solver)."""
+
+
+def td_bound(k: int, center_s: float, span_s: float) -> gtsam.CustomFactor:
+    """Keyframe k's td kept within center +- span (the placement's limits,
+    `frontend.clock`): zero error and Jacobian inside, a steep wall outside, so the
+    shift model (second order in td - td_placed) is never used beyond where frames
+    can be placed."""
+
+    def error(this, values: gtsam.Values, H) -> np.ndarray:
+        x = float(values.atVector(td_key(k))[0]) * MS - center_s
+        excess = abs(x) - span_s
+        if H is not None:
+            H[0] = np.array([[np.sign(x) * MS / BOUND_SIGMA_S if excess > 0 else 0.0]])
+        return np.array([max(excess, 0.0) / BOUND_SIGMA_S])
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(1), [td_key(k)], error)

@@ -15,6 +15,7 @@ camera:
   stereo: false
   effects:
     readout_s: 0.025
+    stamp: first_row  # Android: the start of exposure of the first row
     exposure_s: 0.008
     blur_samples: 4
     td_s: -0.015
