@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from frontend.config import Layer, layered, to_dict
+from frontend.config_ranges import DAY_S, between, nonneg, pos, ranged
 from frontend.tracking.detect import DetectorConfig
 from frontend.tracking.stereo import StereoConfig
 from frontend.tracking.tracker import FrontendConfig
@@ -46,14 +47,14 @@ class PipelineConfig:
     timing: TimingConfig = field(default_factory=TimingConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     """Online refinement of cam0's calibration (off by default)."""
-    start_s: float = 0.0
+    start_s: float = ranged(0.0, nonneg(DAY_S))
     """Skip this many seconds from the first image (e.g. to start while moving)."""
-    max_duration_s: float | None = None
+    max_duration_s: float | None = ranged(None, pos(DAY_S))
     """Process only this many seconds from the start (None: all)."""
     parallel_frontend: bool = True
     """Run the frontend in its own process, streaming frames to the smoother (2
     cores)."""
-    frontend_threads: int = 1
+    frontend_threads: int = ranged(1, between(0, 1024))
     """OpenCV's threads in the frontend's own process (0: OpenCV's default, one per
     core; without `parallel_frontend` OpenCV keeps its default). Its pool sleeps
     between jobs (`frontend.process.OPENCV_POOL_ENV`), so a second thread makes the

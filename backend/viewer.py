@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from frontend.config_ranges import COUNT, between, ranged
 from frontend.errors import InputError
 from frontend.types import Sequence, Tracks, Trajectory
 
@@ -45,9 +46,9 @@ COVARIANCE_ENTITY = f"world/keyframe_covariance_{COVARIANCE_SIGMAS}sigma"
 
 @dataclass(frozen=True)
 class ViewConfig:
-    image_step: int = 1
+    image_step: int = ranged(1, COUNT)
     """Log every n-th frame's image and tracks (the poses are all logged)."""
-    jpeg_quality: int = 80
+    jpeg_quality: int = ranged(80, between(1, 100))
     """JPEG quality of the logged images (raw images make large .rrd files)."""
 
 

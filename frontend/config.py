@@ -12,7 +12,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-from .config_ranges import check_order, check_value
+from .config_ranges import check_order, check_value, limits_of
 from .errors import InputError, MissingInputError
 from .paths import looks_like_path, path_in_file
 from .safe_yaml import parse_yaml, read_yaml_file
@@ -103,12 +103,12 @@ def from_dict(cls: type[C], data: dict[str, Any], where: str = "config") -> C:
             v = merge(to_dict(default), v)  # keys given apply over the field's default
         kwargs[k] = _convert(hints[k], v, f"{where}.{k}")
     for k, v in kwargs.items():
-        check_value(cls.__name__, k, v, f"{where}.{k}")
+        check_value(limits_of(fields[k]), v, f"{where}.{k}")
     try:
         conf = cls(**kwargs)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{where}: {exc}") from None
-    check_order(cls.__name__, {k: getattr(conf, k) for k in fields}, where)
+    check_order(conf, where)
     return conf
 
 

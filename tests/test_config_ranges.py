@@ -1,59 +1,150 @@
-"""Every numeric config field has a range, and values outside it are refused."""
+"""Every numeric config field declares its range, and values outside it are refused."""
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import math
 import typing
+from pathlib import Path
 
 import pytest
 
 from backend.baselines.sfm import SfmConfig
 from backend.config import PipelineConfig
+from backend.evaluation.consistency import ConsistencyRunConfig
+from backend.experiments.spec import ExperimentFile
+from backend.viewer import ViewConfig
+from backend.vio.assembly import WindowConfig
 from frontend.config import from_dict
-from frontend.config_ranges import RANGES
+from frontend.config_ranges import limits_of
+from frontend.datasets.bag_import import BagImportConfig
 from frontend.datasets.imu_log import LogConfig
 from frontend.errors import InputError
 from frontend.imu_noise.characterize import CharacterizeConfig
 from frontend.sim import SimulatorConfig
 
-ROOTS = (PipelineConfig, SfmConfig, SimulatorConfig, CharacterizeConfig, LogConfig)
+ROOTS = (
+    PipelineConfig,
+    SimulatorConfig,
+    ExperimentFile,
+    SfmConfig,
+    CharacterizeConfig,
+    ConsistencyRunConfig,
+    LogConfig,
+    BagImportConfig,
+    ViewConfig,
+    WindowConfig,
+)
+"""Every config class, through the classes nested in these."""
+
+REPO = Path(__file__).resolve().parents[1]
 
 
-def numeric_fields(cls) -> list[tuple[str, object]]:
-    """(Class.field, default) of every int/float (or tuple of them) field, nested."""
-    out = []
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        tp = hints[f.name]
-        args = set(typing.get_args(tp)) | {tp}
-        if any(dataclasses.is_dataclass(a) for a in args):
-            sub = next(a for a in args if dataclasses.is_dataclass(a))
-            out += numeric_fields(sub)
-        elif args & {int, float} or any(
-            typing.get_origin(a) is tuple and set(typing.get_args(a)) & {int, float}
-            for a in args
-        ):
-            default = f.default_factory() if callable(f.default_factory) else f.default
-            out.append((f"{cls.__name__}.{f.name}", default))
+def _members(tp: object) -> set[object]:
+    """`tp` and the types inside it (`X | None`, `tuple[X, ...]`, nested)."""
+    out = {tp}
+    for a in typing.get_args(tp):
+        out |= _members(a)
     return out
 
 
-FIELDS = [x for root in ROOTS for x in numeric_fields(root)]
+def config_classes() -> dict[str, type]:
+    """Name -> class of every dataclass reachable from `ROOTS`."""
+    found: dict[str, type] = {}
+
+    def walk(cls: type) -> None:
+        if found.get(cls.__name__) is cls:
+            return
+        assert cls.__name__ not in found, f"two config classes {cls.__name__}"
+        found[cls.__name__] = cls
+        for tp in typing.get_type_hints(cls).values():
+            for a in _members(tp):
+                if isinstance(a, type) and dataclasses.is_dataclass(a):
+                    walk(a)
+
+    for root in ROOTS:
+        walk(root)
+    return found
+
+
+CLASSES = config_classes()
+
+
+def _is_numeric(tp: object) -> bool:
+    return any(a in (int, float) for a in _members(tp))
+
+
+def numeric_fields() -> list[tuple[str, dataclasses.Field]]:
+    """(Class.field, field) of every int/float (optional, or a tuple of them) field."""
+    out = []
+    for name, cls in CLASSES.items():
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            if _is_numeric(hints[f.name]):
+                out.append((f"{name}.{f.name}", f))
+    return out
+
+
+FIELDS = numeric_fields()
+
+
+def _default(f: dataclasses.Field) -> object:
+    return f.default_factory() if callable(f.default_factory) else f.default
+
+
+def _source_config_names() -> set[str]:
+    """Dataclasses named `*Config` in frontend/ and backend/, and every class the
+    code builds with `from_dict` or `layered`."""
+    names = set()
+    for path in [*REPO.glob("frontend/**/*.py"), *REPO.glob("backend/**/*.py")]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef) and node.name.endswith("Config"):
+                if any("dataclass" in ast.unparse(d) for d in node.decorator_list):
+                    names.add(node.name)
+            elif (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Name)
+                and node.func.id in ("from_dict", "layered")
+                and node.args
+                and isinstance(node.args[0], ast.Name)
+                and node.args[0].id[0].isupper()
+            ):
+                names.add(node.args[0].id)
+    return names
+
+
+def test_every_config_class_is_walked():
+    """A new config class (or a class built from a mapping) not reachable from ROOTS
+    fails here: nest it in a config, or add it to ROOTS."""
+    missing = sorted(_source_config_names() - set(CLASSES))
+    assert not missing, missing
+    assert {"ExperimentFile", "SimulateEntry", "TimingConfig"} <= set(CLASSES)
 
 
 def test_every_numeric_field_has_a_range():
-    """A new numeric field without a range fails here (add it to RANGES)."""
-    missing = sorted({k for k, _ in FIELDS} - set(RANGES))
+    """A new numeric field without a range fails here: declare it with
+    `ranged(default, range)` (frontend/config_ranges.py)."""
+    missing = sorted(key for key, f in FIELDS if limits_of(f) is None)
     assert not missing, missing
-    assert len(FIELDS) > 100
+    assert len(FIELDS) > 190
 
 
-@pytest.mark.parametrize("key,default", FIELDS, ids=[k for k, _ in FIELDS])
-def test_defaults_in_range(key, default):
+@pytest.mark.parametrize("key,f", FIELDS, ids=[k for k, _ in FIELDS])
+def test_defaults_in_range(key, f):
+    limits = limits_of(f)
+    assert limits is not None, key
+    default = _default(f)
     values = default if isinstance(default, tuple) else (default,)
     for v in values:
-        assert v is None or RANGES[key].holds(v), (key, v)
+        assert v is None or limits.range.holds(v), (key, v)
+    if isinstance(default, tuple):
+        assert limits.lengths is None or len(default) in limits.lengths, key
+        assert not limits.increasing or list(default) == sorted(default), key
+    if limits.at_least is not None:
+        cls = CLASSES[key.split(".")[0]]
+        other = {g.name: g for g in dataclasses.fields(cls)}[limits.at_least]
+        assert _default(other) <= default, key
 
 
 @pytest.mark.parametrize(

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from frontend.config import StrEnum
+from frontend.config_ranges import COUNT, SEED, between, pos, ranged
 from frontend.errors import InputError
 from frontend.geometry import inverse, make_pose
 from frontend.types import DistortionModel, Sequence, Trajectory
@@ -25,25 +26,25 @@ class Matching(StrEnum):
 
 @dataclass(frozen=True, kw_only=True)
 class SfmConfig:
-    camera: int = 0
+    camera: int = ranged(0, between(0, 9))
     """Which camera of the sequence to reconstruct (0 = cam0)."""
-    frame_step: int = 1
+    frame_step: int = ranged(1, COUNT)
     """Use every n-th frame."""
-    max_frames: int | None = None
+    max_frames: int | None = ranged(None, between(2, 1_000_000))
     """At most this many frames (after frame_step); None: all."""
-    max_num_features: int = 2048
+    max_num_features: int = ranged(2048, between(1, 100_000))
     """SIFT features per image (COLMAP's default is 8192; time grows with it)."""
-    first_octave: int = 0
+    first_octave: int = ranged(0, between(-1, 8))
     """SIFT first octave (-1 upsamples: more features, slower)."""
     matching: Matching = Matching.SEQUENTIAL
     """sequential (video) or exhaustive (small unordered sets, wide baselines)."""
-    overlap: int = 20
+    overlap: int = ranged(20, COUNT)
     """Sequential matching: each image is matched with this many following images."""
-    abs_pose_min_num_inliers: int = 30
+    abs_pose_min_num_inliers: int = ranged(30, between(3, 1_000_000))
     """Inliers needed to register an image (COLMAP's default 30)."""
-    init_min_num_inliers: int = 100
+    init_min_num_inliers: int = ranged(100, between(3, 1_000_000))
     """Inliers needed by the initial pair (COLMAP's default 100)."""
-    init_min_tri_angle_deg: float = 8.0
+    init_min_tri_angle_deg: float = ranged(8.0, pos(180))
     """Triangulation angle the initial pair needs, degrees (COLMAP's 16 fails on short
     hand-held clips whose matched frames are close together)."""
     loop_detection: bool = False
@@ -53,9 +54,9 @@ class SfmConfig:
     """Bundle adjustment refines the focal length."""
     refine_extra_params: bool = False
     """Bundle adjustment refines the distortion parameters."""
-    num_threads: int = -1
+    num_threads: int = ranged(-1, between(-1, 1024))
     """Threads for COLMAP (-1: all cores)."""
-    seed: int = 0
+    seed: int = ranged(0, SEED)
     """COLMAP's random seed (deterministic mapping)."""
 
 

@@ -39,6 +39,7 @@ import gtsam
 import numpy as np
 from scipy.stats import chi2
 
+from frontend.config_ranges import DAY_S, between, nonneg, pos, ranged
 from frontend.errors import InputError
 from frontend.geometry import log_so3, skew
 from frontend.imu_noise.allan import overlapping_adev
@@ -60,29 +61,31 @@ VERDICTS = ("consistent", "overconfident", "underconfident")
 class ConsistencyConfig:
     """Windows and ground-truth error model of `mobivio imu consistency`."""
 
-    windows_s: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 5.0)
+    windows_s: tuple[float, ...] = ranged(
+        (0.25, 0.5, 1.0, 2.0, 5.0), pos(DAY_S), lengths=tuple(range(1, 65))
+    )
     """Window lengths, seconds."""
-    spacing_s: float = 1.5
+    spacing_s: float = ranged(1.5, pos(DAY_S))
     """Time between window starts (the same starts for every length), seconds."""
-    flight_speed_m_s: float = 0.2
+    flight_speed_m_s: float = ranged(0.2, nonneg(1000))
     """Windows lie between the first and last time the ground-truth speed exceeds
     this (the flight), m/s; 0: the whole ground truth."""
-    margin_s: float = 1.0
+    margin_s: float = ranged(1.0, nonneg(DAY_S))
     """Kept clear of the flight's (or ground truth's) ends, seconds."""
-    substeps: int = 4
+    substeps: int = ranged(4, between(1, 1000))
     """Preintegration steps per IMU interval (linear interpolation between them)."""
-    short_window_s: float = 1.0
+    short_window_s: float = ranged(1.0, pos(DAY_S))
     """`recommended_inflation` centres the mean NEES of windows up to this length on
     chi^2's mean, s."""
-    gt_position_sigma_m: float = 2.5e-4
+    gt_position_sigma_m: float = ranged(2.5e-4, nonneg(1000))
     """Ground-truth position error (each end), m."""
-    gt_velocity_sigma_m_s: float = 2e-3
+    gt_velocity_sigma_m_s: float = ranged(2e-3, nonneg(1000))
     """Ground-truth velocity error at the window start, m/s."""
-    gt_attitude_sigma_rad: float = 2.5e-4
+    gt_attitude_sigma_rad: float = ranged(2.5e-4, nonneg(10))
     """Ground-truth attitude error (each end, per axis), rad."""
-    gt_gyro_bias_sigma_rad_s: float = 0.0
+    gt_gyro_bias_sigma_rad_s: float = ranged(0.0, nonneg(10))
     """Ground-truth gyroscope bias error, rad/s."""
-    gt_accel_bias_sigma_m_s2: float = 0.0
+    gt_accel_bias_sigma_m_s2: float = ranged(0.0, nonneg(100))
     """Ground-truth accelerometer bias error, m/s^2."""
 
 

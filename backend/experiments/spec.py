@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 from frontend.config import dump_yaml, from_dict, layered, load_yaml, merge
+from frontend.config_ranges import SEED, ranged
 from frontend.datasets import is_sequence
 from frontend.errors import InputError
 from frontend.paths import checked_name, looks_like_path, path_in_file
@@ -43,16 +44,14 @@ class SimulateEntry:
 
     preset: str = ""
     """Simulator preset (a name in configs/sim, or a YAML path)."""
-    seed: int = 0
-    """Random seed of the simulation."""
+    seed: int = ranged(0, SEED)
+    """Random seed of the simulation (the simulator's `seed`)."""
     set: dict[str, Any] = field(default_factory=dict)
     """Simulator overrides, dotted keys (e.g. `camera.rate_hz: 15`)."""
 
     def __post_init__(self) -> None:
         if not self.preset:
             raise ValueError("needs a preset (e.g. tablet)")
-        if self.seed < 0:
-            raise ValueError(f"seed {self.seed} must be an integer >= 0")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -30,6 +30,7 @@ import cv2
 import gtsam
 import numpy as np
 
+from frontend.config_ranges import ANGLE, DAY_S, between, nonneg, pos, ranged
 from frontend.geometry import inverse, log_so3, make_pose
 from frontend.types import CameraCalibration, ImuSamples
 
@@ -42,30 +43,30 @@ logger = logging.getLogger(__name__)
 
 @dataclass(frozen=True, kw_only=True)
 class AlignmentConfig:
-    min_window_s: float = 1.0
+    min_window_s: float = ranged(1.0, pos(3600))
     """The aligned keyframes must span at least this, seconds."""
-    max_window_s: float = 3.0
+    max_window_s: float = ranged(3.0, pos(3600), at_least="min_window_s")
     """The keyframe buffer slides: keyframes older than this before the newest are
     dropped (their tracks have left the view), seconds."""
-    give_up_s: float = 10.0
+    give_up_s: float = ranged(10.0, nonneg(DAY_S))
     """No alignment this long after the first keyframe: approximate moving start (a
     last resort, reported as such), seconds."""
-    max_bootstrap_pairs: int = 3
+    max_bootstrap_pairs: int = ranged(3, between(1, 1000))
     """Mono: keyframe pairs (ranked by gyro-compensated parallax) tried for the
     two-view bootstrap at each attempt."""
-    min_keyframes: int = 6
+    min_keyframes: int = ranged(6, between(3, 10_000))
     """Keyframes needed for an alignment."""
-    min_points: int = 25
+    min_points: int = ranged(25, between(3, 1_000_000))
     """Triangulated points a keyframe pose (PnP) and the structure need."""
-    min_parallax_deg: float = 2.0
+    min_parallax_deg: float = ranged(2.0, ANGLE)
     """Mono: median ray angle of the two-view bootstrap, degrees."""
-    max_reprojection_px: float = 2.0
+    max_reprojection_px: float = ranged(2.0, pos())
     """Inlier threshold of the essential matrix, PnP and triangulation, pixels."""
-    max_gravity_error: float = 0.15
+    max_gravity_error: float = ranged(0.15, pos())
     """The unconstrained gravity magnitude must be within this fraction of 9.81."""
-    max_scale_error: float = 0.1
+    max_scale_error: float = ranged(0.1, pos())
     """Stereo: the scale estimated freely must be within this fraction of 1."""
-    accel_bias_sigma: float = 0.2
+    accel_bias_sigma: float = ranged(0.2, pos())
     """Expected accelerometer bias, m/s^2: the prior when it is estimated, else the
     tilt and velocity uncertainty it leaves (an unmodelled bias tilts gravity)."""
     estimate_accel_bias: bool = False

@@ -40,6 +40,7 @@ import numpy as np
 from gtsam.symbol_shorthand import C, E, K, L, X
 
 from frontend.config import StrEnum
+from frontend.config_ranges import pos, ranged
 from frontend.types import CameraCalibration
 
 from .covariance import pose_covariance
@@ -72,13 +73,13 @@ class CalibrationConfig:
     """Refine cam0's calibration online: off, extrinsics (body_from_cam0) or all
     (and cam0's pinhole intrinsics). For a camera without a good calibration; with
     a good one it only adds cost (`backend/vio/calibration.py`)."""
-    rotation_sigma_deg: float = 1.0
+    rotation_sigma_deg: float = ranged(1.0, pos(30))
     """Prior sigma of the written extrinsic rotation, degrees per axis."""
-    translation_sigma_m: float = 0.01
+    translation_sigma_m: float = ranged(0.01, pos(1))
     """Prior sigma of the written extrinsic translation, metres per axis."""
-    focal_sigma: float = 0.01
+    focal_sigma: float = ranged(0.01, pos(0.5))
     """Prior sigma of the written focal lengths, relative (0.01: 1 %)."""
-    principal_point_sigma_px: float = 5.0
+    principal_point_sigma_px: float = ranged(5.0, pos(1000))
     """Prior sigma of the written principal point, pixels."""
 
 

@@ -23,32 +23,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from frontend.config_ranges import UNIT, between, pos, ranged
+
 
 @dataclass(frozen=True, kw_only=True)
 class RecoveryConfig:
     enabled: bool = True
     """Detect failures and re-initialize (a new segment); off: carry on regardless."""
-    max_vision_gap_s: float = 1.0
+    max_vision_gap_s: float = ranged(1.0, pos(3600))
     """Longest time without usable images (or without tracked landmarks) that the
     IMU alone bridges, seconds."""
-    max_speed_m_s: float = 20.0
+    max_speed_m_s: float = ranged(20.0, pos())
     """Speeds above this are a divergence, m/s."""
-    max_accel_bias_m_s2: float = 1.5
+    max_accel_bias_m_s2: float = ranged(1.5, pos())
     """Accelerometer bias estimates above this are a divergence, m/s^2."""
-    max_gyro_bias_rad_s: float = 0.2
+    max_gyro_bias_rad_s: float = ranged(0.2, pos())
     """Gyro bias estimates above this are a divergence, rad/s."""
-    max_rejected_fraction: float = 0.6
+    max_rejected_fraction: float = ranged(0.6, UNIT)
     """IMU-vision disagreement: this fraction of known-landmark observations outside
     the reprojection gate of the IMU prediction..."""
-    min_known_observations: int = 10
+    min_known_observations: int = ranged(10, between(1, 1_000_000))
     """...counted only when at least this many known landmarks are observed..."""
-    max_disagreements: int = 2
+    max_disagreements: int = ranged(2, between(1, 10_000))
     """...this many keyframes in a row."""
-    min_tracked_landmarks: int = 5
+    min_tracked_landmarks: int = ranged(5, between(0, 1_000_000))
     """Fewer landmark observations than this on a keyframe count as no vision."""
-    max_resets: int = 3
+    max_resets: int = ranged(3, between(1, 10_000))
     """Indeterminate-system resets within `reset_window_s` that end a segment."""
-    reset_window_s: float = 5.0
+    reset_window_s: float = ranged(5.0, pos(3600))
     """Window in which resets are counted, seconds."""
 
 

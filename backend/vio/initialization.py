@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from frontend.config import StrEnum
+from frontend.config_ranges import pos, ranged
 from frontend.geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from frontend.noise import ImuNoiseModel
 from frontend.types import ImuSamples, Trajectory
@@ -32,13 +33,13 @@ class InitMode(StrEnum):
 class BiasPriorConfig:
     """Priors on the biases of a segment's first state."""
 
-    accel_sigma_m_s2: float | None = None
+    accel_sigma_m_s2: float | None = ranged(None, pos())
     """Accelerometer bias (not estimated at start), m/s^2; None: the device file's
     `turn_on_bias_sigma` per axis, else 0.2."""
-    gyro_sigma_rad_s: float | None = None
+    gyro_sigma_rad_s: float | None = ranged(None, pos())
     """Gyro bias when it is not estimated (approximate start), rad/s; None: the
     device file's `turn_on_bias_sigma` per axis, else 0.05."""
-    estimated_gyro_sigma_rad_s: float = 0.005
+    estimated_gyro_sigma_rad_s: float = ranged(0.005, pos())
     """Gyro bias estimated at start (mean at rest, or from the visual rotations),
     rad/s."""
 
@@ -74,13 +75,13 @@ class InitConfig:
     (approximate moving start if that fails); visual_inertial: alignment even at rest;
     static: require rest; ground_truth: the first state from the ground truth
     (experiments only)."""
-    window_s: float = 1.0
+    window_s: float = ranged(1.0, pos(3600))
     """IMU window used to detect rest and average gravity and gyro bias, seconds."""
-    max_gyro_std: float = 0.01
+    max_gyro_std: float = ranged(0.01, pos())
     """At rest the std of 0.1 s gyro means is below this, rad/s."""
-    max_accel_std: float = 0.15
+    max_accel_std: float = ranged(0.15, pos())
     """At rest the std of 0.1 s accelerometer means is below this, m/s^2."""
-    block_s: float = 0.1
+    block_s: float = ranged(0.1, pos(3600))
     """Block length whose means are compared: averages out vibration (rotors),
     seconds."""
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)

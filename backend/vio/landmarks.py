@@ -20,6 +20,7 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import L
 
+from frontend.config_ranges import ANGLE, between, pos, ranged
 from frontend.tracking.stereo import StereoRig, triangulate
 from frontend.types import CameraCalibration
 
@@ -32,40 +33,40 @@ from .window import Contributor, GraphDelta, KeyframeContext, WindowView
 
 @dataclass(frozen=True, kw_only=True)
 class VisionConfig:
-    pixel_sigma_px: float = 1.0
+    pixel_sigma_px: float = ranged(1.0, pos(1e3))
     """Measurement noise of an undistorted feature, pixels."""
     robust_loss: RobustLoss = RobustLoss.HUBER
     """Robust loss on reprojection errors."""
-    robust_k: float = 1.345
+    robust_k: float = ranged(1.345, pos())
     """Robust loss parameter, in units of the pixel sigma."""
-    max_reprojection_error_px: float = 5.0
+    max_reprojection_error_px: float = ranged(5.0, pos())
     """Observations of known landmarks further off than this are not added, pixels."""
-    landmark_prior_sigma_m: float = 10.0
+    landmark_prior_sigma_m: float = ranged(10.0, pos())
     """Weak prior on each landmark (keeps iSAM2 determinate), metres."""
-    min_depth_m: float = 0.2
+    min_depth_m: float = ranged(0.2, pos())
     """Landmarks triangulated closer are rejected, metres."""
-    max_depth_m: float = 30.0
+    max_depth_m: float = ranged(30.0, pos(), at_least="min_depth_m")
     """Landmarks triangulated farther are rejected, metres."""
-    min_parallax_deg: float = 2.0
+    min_parallax_deg: float = ranged(2.0, ANGLE)
     """Mono landmarks need this much angle between their first and last rays,
     degrees."""
-    min_mono_observations: int = 3
+    min_mono_observations: int = ranged(3, between(2, 10_000))
     """Keyframes a mono track needs before it becomes a landmark."""
     use_stereo: bool = True
     """Use cam1 observations (triangulation and factors) when present."""
-    stereo_min_keyframes: int = 2
+    stereo_min_keyframes: int = ranged(2, between(1, 2))
     """A stereo track becomes a landmark at its second keyframe (1: at its first).
     One keyframe's stereo pair says nothing about the pose (the rig is rigid) but
     costs the smoother a landmark; on fast hand-held motion most tracks end before
     the next keyframe. The point is triangulated from the first pair at that
     keyframe's current estimate and gated in the new view."""
-    max_right_views: int = 0
+    max_right_views: int = ranged(0, between(0, 1_000_000))
     """A stereo landmark's cam1 factors stop after this many (0: one at every
     keyframe with a stereo match). Each cam1 factor costs the smoother as much as a
     cam0 one, but they pay: on the five euroc bench sequences 1 made the ATE 1.32x
     worse and 2 1.20x (scripts/bench_vio.py --against,
     docs/log/2026-12-24-speed-sessions-7-21.md)."""
-    max_new_landmarks: int = 60
+    max_new_landmarks: int = ranged(60, between(0, 1_000_000))
     """At most this many landmarks are created per keyframe, mono or stereo (bounds
     the update cost: on fast hand-held motion, where tracks live a few frames, 1000
     made the smoother 1.8x slower for 4 % less ATE; on slower motion fewer are new

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
+from frontend.config_ranges import nonneg, pos, ranged
 from frontend.noise import ImuNoiseModel
 
 GRAVITY_M_S2 = 9.81
@@ -23,14 +24,14 @@ class NoiseConfig:
     device: str = ""
     """Device noise file (name in configs/devices or a path); empty: the sequence's
     imu0/sensor.yaml (Kalibr densities)."""
-    inflation: float = 1.0
+    inflation: float = ranged(1.0, pos(1e6))
     """Factor on every IMU standard deviation (white noise and random walk)."""
-    integration_sigma: float = 1e-4
+    integration_sigma: float = ranged(1e-4, nonneg())
     """Position integration noise, m/s^2/sqrt(Hz) (GTSAM's integration covariance)."""
-    min_random_walk_accel: float = 1e-4
+    min_random_walk_accel: float = ranged(1e-4, nonneg())
     """Floor on the accelerometer bias random walk, m/s^3/sqrt(Hz) (keeps B(k)
     observable)."""
-    min_random_walk_gyro: float = 1e-6
+    min_random_walk_gyro: float = ranged(1e-6, nonneg())
     """Floor on the gyroscope bias random walk, rad/s^2/sqrt(Hz)."""
 
 

@@ -26,6 +26,7 @@ import numpy as np
 from gtsam.symbol_shorthand import B, V, X
 
 from frontend.config import StrEnum
+from frontend.config_ranges import COUNT, Range, between, nonneg, pos, ranged
 from frontend.types import ImuSamples
 
 from . import factors
@@ -62,9 +63,9 @@ class SmootherMode(StrEnum):
 class SmootherConfig:
     mode: SmootherMode = SmootherMode.FIXED_LAG
     """fixed_lag (causal, bounded cost) or batch (full smoothing at the end)."""
-    lag_s: float | None = None
+    lag_s: float | None = ranged(None, pos(3600))
     """Window length, seconds; None: the device file's suggested_lag_s, else 3 s."""
-    max_window_keyframes: int = 20
+    max_window_keyframes: int = ranged(20, between(0, 1_000_000))
     """The window also ends at this many keyframes (0: only `lag_s` bounds it; a
     mono landmark needs `min_mono_observations` keyframes in the window). On
     the presets' motion 3 s hold 11-13 keyframes and this never binds; on fast
@@ -79,24 +80,24 @@ class SmootherConfig:
     imu_factor: ImuFactorType = ImuFactorType.COMBINED
     """For random_walk: combined (CombinedImuFactor) or imu (ImuFactor + bias
     between-factor). The constant model always uses ImuFactor on the shared bias."""
-    bias_segment_s: float | None = None
+    bias_segment_s: float | None = ranged(None, pos(3600))
     """Length of a constant-bias segment, seconds; None: the window length."""
-    substeps: int = 4
+    substeps: int = ranged(4, between(1, 100))
     """Integration steps per IMU sample interval (first-order error at low rates)."""
-    relinearize_threshold: float = 0.05
+    relinearize_threshold: float = ranged(0.05, nonneg())
     """iSAM2 relinearization threshold."""
-    relinearize_skip: int = 1
+    relinearize_skip: int = ranged(1, COUNT)
     """iSAM2 checks for relinearization every this many updates."""
-    extra_iterations: int = 0
+    extra_iterations: int = ranged(0, between(0, 100))
     """Additional iSAM2 updates per keyframe (1 cost a second update for the same
     ATE on the bench sequences, docs/log/2026-12-24-speed-sessions-7-21.md)."""
-    max_imu_gap_s: float = 0.25
+    max_imu_gap_s: float = ranged(0.25, pos(3600))
     """Longest IMU gap bridged (by interpolation, with `gap_variance_factor`); a
     longer one ends the segment and the run re-initializes after it, seconds."""
-    gap_variance_factor: float = 100.0
+    gap_variance_factor: float = ranged(100.0, Range(1.0, 1e6))
     """White-noise variance factor of an IMU interval bridged across a gap of more
     than two sample periods (the interpolated samples are a guess)."""
-    gap_gate_factor: float = 10.0
+    gap_gate_factor: float = ranged(10.0, Range(1.0, 1e6))
     """The reprojection gate of the keyframe after a bridged gap, and of the next
     two, is this many times wider (their IMU predictions are poor)."""
     also_batch: bool = False
@@ -106,19 +107,19 @@ class SmootherConfig:
     viewer's ellipsoids; `mobivio run --view` turns it on): the fixed-lag window's
     marginal, in batch mode too (not the batch solve's). Costs 0.5-0.7x of an iSAM2
     update per keyframe (`covariance.py`), hence off by default."""
-    td_random_walk_s: float = 5e-5
+    td_random_walk_s: float = ranged(5e-5, pos(1))
     """With td a state (`timing.estimate_td`): its random walk between keyframes,
     s per sqrt(s) (a clock that drifts by less than ~0.1 ms per second)."""
-    reset_rotation_sigma_rad: float = 0.01
+    reset_rotation_sigma_rad: float = ranged(0.01, pos(10))
     """After an indeterminate update the window restarts from the predicted state
     with these priors: rotation, rad..."""
-    reset_position_sigma_m: float = 0.05
+    reset_position_sigma_m: float = ranged(0.05, pos())
     """...position, m..."""
-    reset_velocity_sigma_m_s: float = 0.2
+    reset_velocity_sigma_m_s: float = ranged(0.2, pos())
     """...velocity, m/s..."""
-    reset_accel_bias_sigma_m_s2: float = 0.1
+    reset_accel_bias_sigma_m_s2: float = ranged(0.1, pos())
     """...accelerometer bias, m/s^2..."""
-    reset_gyro_bias_sigma_rad_s: float = 0.01
+    reset_gyro_bias_sigma_rad_s: float = ranged(0.01, pos())
     """...and gyro bias, rad/s."""
 
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from frontend.clock import TimeOffset
 from frontend.config import StrEnum
+from frontend.config_ranges import between, nonneg, pos, ranged
 from frontend.tracking.tracker import FrameResult
 from frontend.types import CameraCalibration
 
@@ -50,11 +51,11 @@ class TdEstimation(StrEnum):
 
 @dataclass(frozen=True, kw_only=True)
 class TimingConfig:
-    td_s: float | None = None
+    td_s: float | None = ranged(None, between(-1, 1))
     """Prior camera-IMU clock offset, t_imu = t_cam + td (Kalibr's
     `timeshift_cam_imu`), seconds; None: the sequence's, else 0
     (`frontend.clock.prior_td`)."""
-    readout_s: float | None = None
+    readout_s: float | None = ranged(None, nonneg(1))
     """Rolling-shutter readout time of cam0, first row to last, seconds (0: global
     shutter; None: the sequence's `rolling_shutter_readout_s`, else 0)."""
     estimate_td: TdEstimation = TdEstimation.ON
@@ -64,9 +65,9 @@ class TimingConfig:
     and a stereo rig's stamps can be late too; on a hardware-synchronized rig it
     stays near 0 and costs the smoother 10-60 % per update (docs/results.md,
     "Phone-grade cameras")."""
-    td_sigma_s: float = 0.02
+    td_sigma_s: float = ranged(0.02, pos(1))
     """Standard deviation of the td prior, s."""
-    td_max_offset_s: float = 0.1
+    td_max_offset_s: float = ranged(0.1, pos(1))
     """Frames are placed with an estimated td at most this far from td_s, s."""
 
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from frontend.config_ranges import nonneg, pos, ranged
 from frontend.types import CameraCalibration, ImuSamples
 
 from .observations import KeyframeObservations
@@ -20,12 +21,12 @@ from .observations import KeyframeObservations
 class ZuptConfig:
     enabled: bool = True
     """Zero-velocity factors while the device rests."""
-    max_flow_px: float = 0.3
+    max_flow_px: float = ranged(0.3, nonneg())
     """Median feature motion between keyframes below which the camera is still,
     pixels."""
-    max_gyro_std: float = 0.01
+    max_gyro_std: float = ranged(0.01, nonneg())
     """and the gyro std below this, rad/s."""
-    sigma_velocity: float = 0.005
+    sigma_velocity: float = ranged(0.005, pos())
     """Zero-velocity factor sigma, m/s."""
 
 

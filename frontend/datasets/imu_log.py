@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import StrEnum
+from ..config_ranges import pos, ranged
 from ..errors import InputError
 from ..types import ImuSamples
 from .csvio import line_of_data_row, open_text, read_numeric_csv
@@ -47,15 +48,15 @@ class LogConfig:
     format: LogFormat = LogFormat.AUTO
     """File layout: euroc (ns, gyro, accel), csv (header; t in s + 6 columns),
     mpu6050."""
-    rate_hz: float | None = None
+    rate_hz: float | None = ranged(None, pos(1e6))
     """Sample rate for logs without usable timestamps, Hz (overrides the file's)."""
     gyro_unit: GyroUnit = GyroUnit.AUTO
     """Unit of gyro columns in a plain CSV (auto: from the header, else rad/s)."""
     accel_unit: AccelUnit = AccelUnit.AUTO
     """Unit of accel columns in a plain CSV (auto: from the header, else m/s^2)."""
-    accel_lsb_per_g: float = 16384.0
+    accel_lsb_per_g: float = ranged(16384.0, pos())
     """MPU-6050 accelerometer scale, counts per g (±2 g range)."""
-    gyro_lsb_per_dps: float = 131.0
+    gyro_lsb_per_dps: float = ranged(131.0, pos())
     """MPU-6050 gyroscope scale, counts per deg/s (±250 deg/s range)."""
     imu_topic: str | None = None
     """ROS bags: the `sensor_msgs/Imu` topic (None: the bag's only one)."""

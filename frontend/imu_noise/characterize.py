@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config_ranges import DAY_S, SEED, between, nonneg, pos, ranged
 from ..datasets.imu_log import ImuLog
 from ..errors import InputError
 from ..noise import ImuNoiseModel
@@ -33,21 +34,21 @@ GRAVITY = 9.81
 class CharacterizeConfig:
     """Static-log analysis settings."""
 
-    block_size: int = 1000
+    block_size: int = ranged(1000, between(2, 100_000_000))
     """Samples per block for the bias-over-time plot (the study used 1000)."""
-    detrend_window_s: float = 20.0
+    detrend_window_s: float = ranged(20.0, pos(DAY_S))
     """Moving-average window that separates bias drift from white noise, seconds."""
-    welch_segment_s: float = 60.0
+    welch_segment_s: float = ranged(60.0, pos(DAY_S))
     """Welch segment length, seconds."""
-    allan_per_decade: int = 10
+    allan_per_decade: int = ranged(10, between(1, 1000))
     """Averaging times per decade of the Allan curve."""
-    min_duration_s: float = 60.0
+    min_duration_s: float = ranged(60.0, nonneg(DAY_S))
     """Shorter logs are analysed but get no Allan fit (stated in the report)."""
-    agreement_tolerance: float = 0.10
+    agreement_tolerance: float = ranged(0.10, pos())
     """Relative disagreement between white-noise estimates that raises a warning."""
-    num_lags: int = 20
+    num_lags: int = ranged(20, between(1, 10_000))
     """Autocorrelation / Ljung-Box lags."""
-    seed: int = 0
+    seed: int = ranged(0, SEED)
     """Seed of the Shapiro-Wilk subsample."""
 
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..config_ranges import ANGLE, Range, between, nonneg, pos, ranged
 from ..geometry import exp_so3, make_pose
 from ..types import CameraCalibration, CameraModel
 
@@ -24,36 +25,36 @@ from ..types import CameraCalibration, CameraModel
 class AutoExposureConfig:
     enabled: bool = False
     """Vary the image gain and offset over time."""
-    gain_amplitude: float = 0.3
+    gain_amplitude: float = ranged(0.3, Range(0.0, 1.0))
     """Relative amplitude of the smooth gain swing (0.3: gain 0.7-1.3)."""
-    period_s: float = 5.0
+    period_s: float = ranged(5.0, pos(3600))
     """Period of the smooth swing, seconds."""
-    step_rate_hz: float = 0.2
+    step_rate_hz: float = ranged(0.2, nonneg(1000))
     """Mean rate of sudden gain steps (a light switched, a window in view), 1/s."""
-    step_size: float = 0.25
+    step_size: float = ranged(0.25, nonneg(10))
     """Relative size of a step, random sign."""
-    offset_amplitude: float = 6.0
+    offset_amplitude: float = ranged(6.0, nonneg(255))
     """Amplitude of the intensity offset swing, grey levels."""
 
 
 @dataclass(frozen=True, kw_only=True)
 class CameraEffectsConfig:
-    readout_s: float = 0.0
+    readout_s: float = ranged(0.0, nonneg(1))
     """Rolling-shutter readout time, first row to last, seconds (0: global)."""
-    exposure_s: float = 0.0
+    exposure_s: float = ranged(0.0, nonneg(1))
     """Exposure time, seconds; > 0 renders motion blur."""
-    blur_samples: int = 5
+    blur_samples: int = ranged(5, between(1, 100))
     """Renders averaged over the exposure when `exposure_s` > 0."""
-    td_s: float = 0.0
+    td_s: float = ranged(0.0, between(-1, 1))
     """Camera-IMU clock offset (t_imu = t_cam + td): stamps written t_imu - td, so a
     negative td means late image stamps, seconds."""
     auto_exposure: AutoExposureConfig = field(default_factory=AutoExposureConfig)
     """Auto-exposure gain and offset changes."""
-    intrinsics_error: float = 0.0
+    intrinsics_error: float = ranged(0.0, nonneg(1))
     """Relative standard deviation of the written fx, fy, cx, cy (0.004: 0.4 %)."""
-    extrinsics_rotation_error_deg: float = 0.0
+    extrinsics_rotation_error_deg: float = ranged(0.0, ANGLE)
     """Standard deviation of the written body_from_cam rotation error, degrees."""
-    extrinsics_translation_error_m: float = 0.0
+    extrinsics_translation_error_m: float = ranged(0.0, nonneg(10))
     """Standard deviation of the written body_from_cam translation error, metres."""
 
     @property

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config_ranges import between, nonneg, pos, ranged
 from ..geometry import inverse, make_pose, quat_wxyz_from_matrix
 from .motion import SplineMotion
 
@@ -14,31 +15,37 @@ from .motion import SplineMotion
 class HandheldConfig:
     """Sum-of-sinusoids device path looking at a wandering target point."""
 
-    center_m: tuple[float, ...] = (0.0, 0.0, 1.4)
+    center_m: tuple[float, ...] = ranged(
+        (0.0, 0.0, 1.4), between(-1e3, 1e3), lengths=(3,)
+    )
     """Mean device position, metres in the room frame (x, y, z up); (0, 0) = room
     centre."""
-    amplitude_m: tuple[float, ...] = (0.6, 0.4, 0.15)
+    amplitude_m: tuple[float, ...] = ranged((0.6, 0.4, 0.15), nonneg(100), lengths=(3,))
     """Per-axis amplitude of the slow device motion, metres."""
-    target_distance_m: float = 2.2
+    target_distance_m: float = ranged(2.2, pos(1000))
     """Distance from the device to the point it looks at, metres."""
-    target_amplitude_m: tuple[float, ...] = (1.2, 1.2, 0.4)
+    target_amplitude_m: tuple[float, ...] = ranged(
+        (1.2, 1.2, 0.4), nonneg(1000), lengths=(3,)
+    )
     """Per-axis amplitude of the looked-at point's wandering, metres."""
-    frequency_range_hz: tuple[float, ...] = (0.05, 0.35)
+    frequency_range_hz: tuple[float, ...] = ranged(
+        (0.05, 0.35), pos(100), lengths=(2,), increasing=True
+    )
     """Frequencies of the slow motion components, Hz."""
-    num_components: int = 3
+    num_components: int = ranged(3, between(1, 50))
     """Sinusoids per axis."""
-    tremor_amplitude_m: float = 0.002
+    tremor_amplitude_m: float = ranged(0.002, nonneg(1))
     """Hand tremor amplitude, metres (2-6 Hz)."""
-    roll_amplitude_deg: float = 6.0
+    roll_amplitude_deg: float = ranged(6.0, nonneg(90))
     """Roll of the device about its viewing axis, degrees."""
-    static_start_s: float = 1.0
+    static_start_s: float = ranged(1.0, nonneg(3600))
     """The device rests this long before moving (static initialization), seconds."""
-    ramp_s: float = 1.0
+    ramp_s: float = ranged(1.0, nonneg(3600))
     """Smooth ramp from rest to full motion, seconds."""
-    translation_delay_s: float = 0.0
+    translation_delay_s: float = ranged(0.0, nonneg(3600))
     """The position starts its ramp this much after the rotation (a start dominated
     by rotation: the device turns in place first), seconds."""
-    sample_rate_hz: float = 200.0
+    sample_rate_hz: float = ranged(200.0, pos(10_000))
     """Grid on which the motion is sampled before the spline fit, Hz."""
 
 

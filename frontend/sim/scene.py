@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from ..camera import pixel_grid, unproject
+from ..config_ranges import UNIT, between, nonneg, pos, ranged
 from ..types import CameraModel
 
 
@@ -36,15 +37,15 @@ class Face:
 class SceneConfig:
     """The rendered environment."""
 
-    room_size_m: tuple[float, ...] = (6.0, 5.0, 3.0)
+    room_size_m: tuple[float, ...] = ranged((6.0, 5.0, 3.0), pos(1000), lengths=(3,))
     """Room extent along x, y, z in metres (grown to fit a trajectory if needed)."""
-    num_boxes: int = 10
+    num_boxes: int = ranged(10, between(0, 1000))
     """Boxes standing along the walls."""
-    texel_m: float = 0.006
+    texel_m: float = ranged(0.006, pos(1))
     """Texture resolution, metres per texel."""
-    ambient: float = 0.45
+    ambient: float = ranged(0.45, UNIT)
     """Share of light that does not depend on the surface orientation (0..1)."""
-    image_noise_sigma: float = 2.0
+    image_noise_sigma: float = ranged(2.0, nonneg(255))
     """Gaussian sensor noise, grey levels (0..255)."""
 
 

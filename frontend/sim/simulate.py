@@ -12,6 +12,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..config import StrEnum, dump_yaml
+from ..config_ranges import DAY_S, SEED, between, nonneg, pos, ranged
 from ..datasets import euroc
 from ..datasets.atomic import atomic_dir
 from ..datasets.device import save_device
@@ -61,9 +62,9 @@ class MotionConfig:
     trajectory_path: str = ""
     """TUM `.txt` or EuRoC ground-truth `.csv`, for source `file` (relative: to the
     config)."""
-    start_s: float = 0.0
+    start_s: float = ranged(0.0, nonneg(DAY_S))
     """Seconds into the trajectory file where the sequence starts."""
-    smoothing_s: float = 0.1
+    smoothing_s: float = ranged(0.1, nonneg(60))
     """Gaussian smoothing of the file trajectory, seconds (realistic accelerations)."""
     handheld: HandheldConfig = field(default_factory=HandheldConfig)
     """Procedural hand-held motion, for source `handheld`."""
@@ -73,7 +74,7 @@ class MotionConfig:
 class ImuSimConfig:
     device: str = "asus_tf201"
     """Device noise file: a name in configs/devices or a path."""
-    rate_hz: float | None = None
+    rate_hz: float | None = ranged(None, pos(10_000))
     """IMU sample rate, Hz; default: the device's rate."""
     use_noise: bool = True
     """False gives exact (noise- and bias-free) measurements."""
@@ -81,25 +82,29 @@ class ImuSimConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class CameraSimConfig:
-    rate_hz: float = 30.0
+    rate_hz: float = ranged(30.0, pos(1000))
     """Frame rate, Hz."""
-    width: int = 640
+    width: int = ranged(640, between(16, 8192))
     """Image width, pixels."""
-    height: int = 480
+    height: int = ranged(480, between(16, 8192))
     """Image height, pixels."""
-    intrinsics: tuple[float, ...] = (500.0, 500.0, 319.5, 239.5)
+    intrinsics: tuple[float, ...] = ranged(
+        (500.0, 500.0, 319.5, 239.5), between(-1e5, 1e5), lengths=(4,)
+    )
     """fx, fy, cx, cy in pixels."""
-    distortion_coeffs: tuple[float, ...] = (-0.25, 0.07, 2e-4, 2e-5)
+    distortion_coeffs: tuple[float, ...] = ranged(
+        (-0.25, 0.07, 2e-4, 2e-5), between(-10, 10)
+    )
     """Radial-tangential k1, k2, p1, p2."""
-    body_from_cam: tuple[float, ...] = TABLET_BODY_FROM_CAM
+    body_from_cam: tuple[float, ...] = ranged(TABLET_BODY_FROM_CAM, between(-1e3, 1e3))
     """Row-major 4x4 pose of cam0 in the body (IMU) frame, metres."""
     stereo: bool = False
     """Also render cam1."""
-    body_from_cam1: tuple[float, ...] | None = None
+    body_from_cam1: tuple[float, ...] | None = ranged(None, between(-1e3, 1e3))
     """Row-major 4x4 pose of cam1; default: cam0 shifted by `baseline_m` along its x."""
-    baseline_m: float = 0.11
+    baseline_m: float = ranged(0.11, pos(100))
     """Stereo baseline when `body_from_cam1` is not given, metres."""
-    time_offset_s: float = 0.0123
+    time_offset_s: float = ranged(0.0123, between(-1, 1))
     """Time of the first frame after the first IMU sample, seconds."""
     render: bool = True
     """False writes only the image lists and calibration (fast tests)."""
@@ -110,11 +115,11 @@ class CameraSimConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class SimulatorConfig:
-    duration_s: float = 20.0
+    duration_s: float = ranged(20.0, pos(3600))
     """Sequence length, seconds."""
-    seed: int = 0
+    seed: int = ranged(0, SEED)
     """Seed of every random draw (motion, scene, noise)."""
-    start_time_ns: int = 1_700_000_000_000_000_000
+    start_time_ns: int = ranged(1_700_000_000_000_000_000, between(0, 2**62))
     """Absolute time of the first IMU sample, nanoseconds."""
     motion: MotionConfig = field(default_factory=MotionConfig)
     imu: ImuSimConfig = field(default_factory=ImuSimConfig)

@@ -8,24 +8,26 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..config_ranges import UNIT, Range, between, nonneg, ranged
+
 
 @dataclass(frozen=True, kw_only=True)
 class DetectorConfig:
-    max_features: int = 250
+    max_features: int = ranged(250, between(1, 100_000))
     """Target number of tracked features per image."""
-    replenish_ratio: float = 0.9
+    replenish_ratio: float = ranged(0.9, UNIT)
     """Detect new corners when fewer than this fraction of max_features are tracked."""
-    min_distance_px: float = 15.0
+    min_distance_px: float = ranged(15.0, nonneg(1e4))
     """Minimum distance between features, pixels."""
-    quality_level: float = 0.001
+    quality_level: float = ranged(0.001, Range(0.0, 1.0, True))
     """Shi-Tomasi quality relative to the best corner (0..1)."""
-    block_size: int = 5
+    block_size: int = ranged(5, between(1, 99))
     """Shi-Tomasi structure-tensor window, pixels."""
-    grid_rows: int = 6
+    grid_rows: int = ranged(6, between(1, 100))
     """Rows of the bucketing grid."""
-    grid_cols: int = 8
+    grid_cols: int = ranged(8, between(1, 100))
     """Columns of the bucketing grid."""
-    border_px: int = 8
+    border_px: int = ranged(8, between(0, 1000))
     """No detections this close to the image border, pixels."""
 
 

@@ -34,20 +34,22 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..config_ranges import between, nonneg, ranged
+
 
 @dataclass(frozen=True, kw_only=True)
 class ExposureConfig:
     enabled: bool = True
     """Map each image to the reference exposure before tracking."""
-    min_points: int = 15
+    min_points: int = ranged(15, between(3, 100_000))
     """Tracks needed to fit a gain and offset; with fewer the exposure is held."""
-    min_change_grey: float = 2.0
+    min_change_grey: float = ranged(2.0, nonneg(255))
     """Replace the held exposure when the new one moves some intensity of the image's
     range by more than this, grey levels (below it KLT does not notice)."""
-    min_significance: float = 4.0
+    min_significance: float = ranged(4.0, nonneg(1000))
     """... and by more than this many standard deviations of the fit (a fit from
     misplaced or few tracks is too uncertain to act on)."""
-    step_grey: float = 10.0
+    step_grey: float = ranged(10.0, nonneg(255))
     """Before KLT, use the fit at the gyro-predicted positions when it moves some
     intensity by more than this, grey levels (a sudden step)."""
 

@@ -6,16 +6,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config_ranges import UNIT, nonneg, pos, ranged
+
 
 @dataclass(frozen=True, kw_only=True)
 class KeyframeConfig:
-    min_parallax_px: float = 12.0
+    min_parallax_px: float = ranged(12.0, nonneg())
     """Median rotation-compensated displacement since the last keyframe, pixels."""
-    min_tracked_fraction: float = 0.7
+    min_tracked_fraction: float = ranged(0.7, UNIT)
     """New keyframe when fewer of the last keyframe's tracks survive."""
-    max_interval_s: float = 0.3
+    max_interval_s: float = ranged(0.3, pos(3600), at_least="min_interval_s")
     """A keyframe at least this often, seconds."""
-    min_interval_s: float = 0.05
+    min_interval_s: float = ranged(0.05, nonneg(3600))
     """Never two keyframes closer than this, seconds."""
 
 

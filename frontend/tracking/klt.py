@@ -14,23 +14,25 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..config_ranges import ANGLE, WINDOW_PX, between, pos, ranged
+
 
 @dataclass(frozen=True, kw_only=True)
 class KltConfig:
-    window_px: int = 15
+    window_px: int = ranged(15, WINDOW_PX)
     """Lucas-Kanade window side, pixels. At ~170 points a call costs by the window's
     area more than by the pyramids: 15 px takes ~0.78x of 21 px's time, with tracks
     as close to the renderer's truth and the same ATE (scripts/bench_tracks.py and
     scripts/bench_vio.py --against; docs/log/2026-12-24-speed-sessions-7-21.md)."""
-    levels: int = 3
+    levels: int = ranged(3, between(0, 8))
     """Pyramid levels above the full image."""
-    max_iterations: int = 30
+    max_iterations: int = ranged(30, between(1, 1000))
     """Iterations per level."""
-    epsilon: float = 0.01
+    epsilon: float = ranged(0.01, pos())
     """Convergence threshold, pixels."""
-    max_fb_error_px: float = 0.5
+    max_fb_error_px: float = ranged(0.5, pos())
     """Forward-backward round-trip error above which a track is dropped, pixels."""
-    backward_levels: int | None = 1
+    backward_levels: int | None = ranged(1, between(0, 8))
     """Pyramid levels above the full image for the backward pass (None: `levels`).
     It starts where the track began, so after a right forward track it is already
     at the answer, and the kept positions are the forward pass's whatever its
@@ -41,7 +43,7 @@ class KltConfig:
     and the tracks against the renderer's truth are as good (scripts/bench_vio.py
     --against, scripts/bench_tracks.py; docs/log/2026-12-24-speed-sessions-7-21.md).
     0 levels moved single seeds' ATE by -44 to +62 % (the same bench_vio check)."""
-    prewarp_min_deg: float = 2.0
+    prewarp_min_deg: float = ranged(2.0, ANGLE)
     """From this rotation about the optical axis between two frames (the gyro's),
     the previous image is warped by the rotation's homography before KLT, degrees
     (0: never). The presets' motion stays below 1.5 deg per frame; TUM-VI room2's

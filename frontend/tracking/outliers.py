@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..config_ranges import ANGLE, Range, between, nonneg, pos, ranged
 from ..geometry import log_so3
 
 
@@ -23,17 +24,17 @@ class OutlierConfig:
     290-1106, and cost ~2 ms a frame; without it the tracks against the renderer's
     truth and the ATE stay within no-op changes' spread (scripts/bench_tracks.py,
     scripts/bench_vio.py --against; docs/log/2026-12-24-speed-sessions-7-21.md)."""
-    threshold_px: float = 1.0
+    threshold_px: float = ranged(1.0, pos())
     """Epipolar distance threshold, pixels (converted with the focal length)."""
-    confidence: float = 0.999
+    confidence: float = ranged(0.999, Range(0.0, 0.999999, True))
     """RANSAC confidence."""
-    min_parallax_px: float = 1.5
+    min_parallax_px: float = ranged(1.5, nonneg())
     """Below this median rotation-compensated flow the essential matrix is ill-posed:
     skip it."""
-    max_gyro_disagreement_deg: float = 5.0
+    max_gyro_disagreement_deg: float = ranged(5.0, ANGLE)
     """An essential matrix whose rotation differs more from the gyro is rejected
     (flips)."""
-    min_points: int = 12
+    min_points: int = ranged(12, between(5, 100_000))
     """Fewer tracks than this: no geometric check."""
 
 

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 from ..camera import project, undistort_points
+from ..config_ranges import WINDOW_PX, pos, ranged
 from ..geometry import inverse, skew
 from ..types import CameraCalibration
 from .klt import KltConfig, track
@@ -18,17 +19,17 @@ from .klt import KltConfig, track
 class StereoConfig:
     enabled: bool = True
     """Match features into cam1 when the sequence has one."""
-    max_epipolar_error_px: float = 1.0
+    max_epipolar_error_px: float = ranged(1.0, pos())
     """Distance of the right point to the epipolar line of the left one, pixels."""
-    prior_depth_m: float = 3.0
+    prior_depth_m: float = ranged(3.0, pos())
     """Depth assumed for the initial right-image guess, metres."""
-    min_depth_m: float = 0.1
+    min_depth_m: float = ranged(0.1, pos())
     """Matches triangulating closer than this are rejected, metres."""
-    max_depth_m: float = 50.0
+    max_depth_m: float = ranged(50.0, pos(), at_least="min_depth_m")
     """Matches triangulating farther than this are rejected, metres."""
     keyframes_only: bool = False
     """Match only on keyframes (all the smoother uses; saves ~9 ms per other frame)."""
-    refine_window_px: int = 11
+    refine_window_px: int = ranged(11, WINDOW_PX)
     """KLT window of the full-resolution second pass, pixels."""
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..camera import project, undistort_points
+from ..config_ranges import UNIT, between, nonneg, pos, ranged
 from ..errors import InputError
 from ..geometry import log_so3
 from ..types import CameraCalibration, FrameStatus, Sequence, Tracks
@@ -65,13 +66,13 @@ class SkipConfig:
     tracking (phone_room4, TUM-VI room4 motion: ATE 6.35 -> 57.9 cm in 5 segments;
     docs/log/2026-12-24-speed-sessions-7-21.md)."""
 
-    max_in_row: int = 1
+    max_in_row: int = ranged(1, between(0, 100))
     """Frames skipped in a row at most (0: track every frame)."""
-    max_flow_px: float = 5.0
+    max_flow_px: float = ranged(5.0, nonneg())
     """Unpredicted image motion allowed over the step from the last tracked frame,
     pixels (KLT's residual after the prediction; with the gyro's alone 1.4-1.8 px a
     frame median on the presets)."""
-    max_rotation_deg: float = 3.0
+    max_rotation_deg: float = ranged(3.0, nonneg(180))
     """Camera rotation allowed over that step, degrees (from the gyro; without a
     gyro nothing is skipped)."""
 
@@ -104,7 +105,7 @@ class FrontendConfig:
     docs/log/2026-12-24-speed-sessions-7-21.md)."""
     use_anchor_refinement: bool = True
     """Re-track each feature from its anchor image to stop frame-to-frame drift."""
-    refine_every: int = 2
+    refine_every: int = ranged(2, between(0, 1_000_000))
     """Run the anchor refinement every this many tracked frames, and at every keyframe
     whatever the count (0: at keyframes only). Frame-to-frame drift between
     refinements is small and only keyframes reach the smoother. Every 2nd rather than
@@ -119,29 +120,29 @@ class FrontendConfig:
     """Track each point back to the previous frame and drop it unless it returns
     within `klt.max_fb_error_px` (the anchor refinement is a second, independent
     check: it drops tracks that disagree with their birth patch)."""
-    refine_window_px: int = 11
+    refine_window_px: int = ranged(11, between(3, 11))
     """KLT window of the anchor refinement, pixels (small: keeps off occlusion
     edges; at most 11, what the refinement mosaic's 15 px cells hold)."""
-    max_anchor_disagreement_px: float = 1.0
+    max_anchor_disagreement_px: float = ranged(1.0, pos())
     """Drop a track whose anchor refinement moves it more than this, pixels."""
-    keyframe_threshold_px: float = 0.5
+    keyframe_threshold_px: float = ranged(0.5, nonneg())
     """Epipolar threshold of the keyframe checks, pixels (tracks are refined, so
     tight)."""
-    num_check_keyframes: int = 3
+    num_check_keyframes: int = ranged(3, between(0, 100))
     """At a keyframe, tracks are checked against this many recent keyframes'
     positions."""
-    blank_max_std: float = 2.0
+    blank_max_std: float = ranged(2.0, nonneg(255))
     """An image whose intensity std is below this is blank (grey levels)."""
-    saturated_fraction: float = 0.8
+    saturated_fraction: float = ranged(0.8, UNIT)
     """An image with more than this fraction of pixels at 255 is saturated."""
-    max_stereo_dt_s: float = 0.002
+    max_stereo_dt_s: float = ranged(0.002, nonneg(1))
     """Left and right images further apart in time than this are not paired, seconds."""
-    photometric_sigma_px: float = 0.0
+    photometric_sigma_px: float = ranged(0.0, nonneg(1000))
     """Track on locally standardized images (`tracking/photometric.py`): invariant
     to gain and offset changes that vary across the image too (the exposure
     compensation handles one gain and offset per image), at a cost in accuracy on
     steady exposure. Gaussian neighbourhood sigma, pixels (0 = off)."""
-    stereo_clahe_clip_limit: float = 0.0
+    stereo_clahe_clip_limit: float = ranged(0.0, nonneg(1e3))
     """Contrast-limited histogram equalization of both images for stereo matching only
     (0 = off, then the right image's gain and offset are matched to the left's). CLAHE
     finds more matches on real images with very different exposures, but its local,
