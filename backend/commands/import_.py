@@ -1,4 +1,5 @@
-"""`mobivio import SOURCE OUT_DIR`: a ROS bag or a phone recording -> ASL folder."""
+"""`mobivio import SOURCE OUT_DIR`: a ROS bag, a phone recording or a video with an
+embedded IMU (GoPro GPMF; a folder of them) -> ASL folder."""
 
 from __future__ import annotations
 
@@ -11,12 +12,14 @@ from .common import check_output_dir
 def add_import(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "import",
-        help="ROS bag or phone recording (+ Kalibr calibration) -> ASL folder",
+        help="ROS bag, phone recording or GoPro video -> ASL folder",
         description="Write an ASL sequence folder (which every command reads) from a"
         " ROS 1 .bag, a ROS 2 bag folder (sqlite3 or mcap), an OpenCamera Sensors"
-        " export or the generic phone layout (imu.csv + frames.csv + images/ or"
-        " video). Bags are streamed: memory stays flat however large the bag. Times"
-        " are the messages' header stamps; Kalibr's timeshift_cam_imu is kept as the"
+        " export, the generic phone layout (imu.csv + frames.csv + images/ or"
+        " video), or a video with its IMU in the file (GoPro HERO5-HERO7 Black GPMF;"
+        " a folder of such videos gives OUT_DIR/<video stem>/ each). Bags are"
+        " streamed: memory stays flat however large the bag. Times are the"
+        " messages' header stamps; Kalibr's timeshift_cam_imu is kept as the"
         " time-offset prior (t_imu = t_cam + td).",
     )
     p.add_argument("source", type=Path, metavar="SOURCE", help="bag or recording")
@@ -32,6 +35,12 @@ def add_import(sub: argparse._SubParsersAction) -> None:
         type=Path,
         metavar="IMU_YAML",
         help="Kalibr imu.yaml (noise densities, random walks) -> device.yaml",
+    )
+    p.add_argument(
+        "--lens",
+        type=Path,
+        metavar="PROFILE_JSON",
+        help="videos: gyroflow lens profile (else the intrinsics are a guess)",
     )
     p.add_argument("--imu-topic", metavar="T", help="sensor_msgs/Imu topic")
     p.add_argument(
@@ -53,23 +62,37 @@ def run_import(args: argparse.Namespace) -> int:
     from frontend.datasets.bag_import import BagImportConfig, import_bag
     from frontend.datasets.phone import import_phone, phone_layout
     from frontend.datasets.rosbag import is_bag
+    from frontend.datasets.video_imu import is_video, videos_in
     from frontend.errors import InputError, MissingInputError
 
     src = args.source
     if not src.exists():
         raise MissingInputError(f"{src}: not found")
     bag = is_bag(src)
-    if not bag and phone_layout(src) is None:
+    phone = not bag and phone_layout(src) is not None
+    videos = [src] if is_video(src) else [] if bag or phone else videos_in(src)
+    if not (bag or phone or videos):
         raise MissingInputError(
-            f"{src}: not a ROS bag (.bag, or a folder with metadata.yaml) nor a phone"
-            " recording (OpenCamera Sensors *_gyro.csv + *_accel.csv, or imu.csv +"
-            " frames.csv)"
+            f"{src}: not a ROS bag (.bag, or a folder with metadata.yaml), a phone"
+            " recording (OpenCamera Sensors *gyro.csv + *accel.csv, or imu.csv +"
+            " frames.csv), a video (.mp4, .mov, ...) nor a folder of videos"
         )
     if not bag and (args.imu_topic or args.cam_topic or args.gt_topic):
         raise InputError(f"{src}: --imu-topic, --cam-topic, --gt-topic: bags only")
+    if videos and (args.calib or args.imu_calib or args.imu_only):
+        raise InputError(
+            f"{src}: a video's calibration comes from --lens (and the camera's"
+            " documented axes); --calib, --imu-calib and --imu-only are not for videos"
+        )
+    if args.lens and not videos:
+        raise InputError(f"{src}: --lens is for videos with an embedded IMU")
     check_output_dir(
-        args.out_dir, args.overwrite, [args.source, args.calib, args.imu_calib]
+        args.out_dir,
+        args.overwrite,
+        [args.source, args.calib, args.imu_calib, args.lens],
     )
+    if videos:
+        return _import_videos(src, videos, args)
     with atomic_dir(args.out_dir) as tmp:
         if bag:
             conf = BagImportConfig(
@@ -97,4 +120,38 @@ def run_import(args: argparse.Namespace) -> int:
         parts.append(f"{dropped} repeated stamps dropped")
     where = f" ({', '.join(topics)})" if topics else ""
     print(f"wrote {args.out_dir}: {', '.join(parts)}{where}")
+    return 0
+
+
+def _import_videos(src: Path, videos: list[Path], args: argparse.Namespace) -> int:
+    """One video -> OUT_DIR; a folder of videos -> OUT_DIR/<stem>/ each (all or
+    nothing: the first video that fails stops the import and nothing is written)."""
+    from frontend.datasets.atomic import atomic_dir
+    from frontend.datasets.video_imu import import_video
+    from frontend.errors import InputError
+
+    stems = [v.stem for v in videos]
+    if len(set(stems)) != len(stems):
+        raise InputError(f"{src}: two videos share a name stem; rename one")
+    lines = []
+    with atomic_dir(args.out_dir) as tmp:
+        for video in videos:
+            dest = tmp if video == src else tmp / video.stem
+            dest.mkdir(parents=True, exist_ok=True)
+            try:
+                r = import_video(video, dest, args.lens)
+            except InputError as exc:
+                if video == src:
+                    raise
+                raise InputError(f"{exc} (nothing written for {src})") from None
+            s = r.stats
+            where = args.out_dir if video == src else args.out_dir / video.stem
+            lines.append(
+                f"wrote {where}: {r.camera}, IMU {s.imu.count} samples at"
+                f" {s.imu.rate_hz:.2f} Hz, cam0 {s.cameras[0].count} frames at"
+                f" {s.cameras[0].rate_hz:.2f} Hz, calibration: {r.calibration},"
+                f" stabilisation check: {r.stabilisation.text()}"
+            )
+            lines += [f"  WARNING: {w}" for w in r.warnings]
+    print("\n".join(lines))
     return 0

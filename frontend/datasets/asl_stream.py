@@ -154,8 +154,11 @@ class AslStreamWriter:
         noise: ImuNoiseModel | None,
         td_s: float | None,
         calib_where: str = "the calibration",
+        readout_s: float | None = None,
+        camera_extra: dict[str, str] | None = None,
     ) -> AslStats:
-        """Write `camN/sensor.yaml` (measured rates, `timeshift_cam_imu`),
+        """Write `camN/sensor.yaml` (measured rates, `timeshift_cam_imu`; cam0 also
+        `rolling_shutter_readout_s` and `camera_extra` lines when given),
         `imu0/sensor.yaml` and `device.yaml` (when the noise is known)."""
         for i, cam in enumerate(cameras):
             size = self.stats.image_sizes[i]
@@ -168,7 +171,13 @@ class AslStreamWriter:
                 )
             rate = self.stats.cameras[i].rate_hz
             calib = dataclasses.replace(cam, name=f"cam{i}", rate_hz=rate)
-            write_camera_yaml(self.asl / f"cam{i}" / "sensor.yaml", calib, td_s)
+            write_camera_yaml(
+                self.asl / f"cam{i}" / "sensor.yaml",
+                calib,
+                td_s,
+                readout_s if i == 0 else None,
+                camera_extra if i == 0 else None,
+            )
         if noise is not None:  # without, no imu0/sensor.yaml: a rate alone reads
             # as a partial noise statement
             values = {

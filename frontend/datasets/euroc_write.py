@@ -87,10 +87,13 @@ def write_camera_yaml(
     cam: CameraCalibration,
     td_s: float | None = None,
     readout_s: float | None = None,
+    extra: dict[str, str] | None = None,
 ) -> None:
     """Write `camN/sensor.yaml` in the EuRoC/Kalibr layout (with the OpenCV header);
     `td_s` (t_imu = t_cam + td) is kept as Kalibr's `timeshift_cam_imu`, a rolling
-    shutter's readout time as `rolling_shutter_readout_s`."""
+    shutter's readout time as `rolling_shutter_readout_s`; `extra` lines (`key:
+    value`, values already YAML text) are appended (readers ignore keys they do
+    not know)."""
     m = cam.model
     text = (
         "%YAML:1.0\n"
@@ -109,6 +112,8 @@ def write_camera_yaml(
         text += f"timeshift_cam_imu: {td_s:.17g}  # s, t_imu = t_cam + td\n"
     if readout_s:
         text += f"rolling_shutter_readout_s: {readout_s:.9g}  # first row to last\n"
+    for key, value in (extra or {}).items():
+        text += f"{key}: {value}\n"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text, encoding="utf-8")
 
