@@ -88,11 +88,14 @@ def write_camera_yaml(
     cam: CameraCalibration,
     td_s: float | None = None,
     readout_s: float | None = None,
+    extra: dict[str, str] | None = None,
 ) -> None:
     """Write `camN/sensor.yaml` in the EuRoC/Kalibr layout (with the OpenCV header);
     `td_s` (t_imu = t_cam + td) is kept as Kalibr's `timeshift_cam_imu`, a rolling
     shutter (`cam.shutter`, or `readout_s` with a middle-row stamp) as
-    `rolling_shutter_readout_s`, `rolling_shutter_stamp` and `exposure_s`."""
+    `rolling_shutter_readout_s`, `rolling_shutter_stamp` and `exposure_s`; `extra`
+    lines (`key: value`, values already YAML text) are appended (readers ignore keys
+    they do not know)."""
     m = cam.model
     text = (
         "%YAML:1.0\n"
@@ -117,6 +120,8 @@ def write_camera_yaml(
         )
         if shutter.exposure_s > 0:
             text += f"exposure_s: {shutter.exposure_s:.9g}\n"
+    for key, value in (extra or {}).items():
+        text += f"{key}: {value}\n"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text, encoding="utf-8")
 
