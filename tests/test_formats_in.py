@@ -633,3 +633,80 @@ def test_recording_split_over_bags_imports_as_one(form, tiny_seq, tmp_path):
         assert (one / name).read_bytes() == (two / name).read_bytes(), name
     n_imu = len((two / "mav0" / "imu0" / "data.csv").read_text().splitlines()) - 1
     assert n_imu == len(seq.imu.timestamps)
+
+
+@pytest.mark.parametrize("storage", ["ros1", "sqlite3"])
+def test_a_bag_with_camera_info_imports_without_a_camchain(storage, tiny_seq, tmp_path):
+    """A bag as ROS camera drivers write it: `/cam0/camera_info` beside the images
+    (sensor_msgs/msg/CameraInfo.msg: row-major K, plumb_bob D = k1 k2 t1 t2 k3; ROS 1
+    spells them K/D, ROS 2 k/d) and the camera's pose on the IMU in `/tf_static`
+    (REP 105: the transform is the child's pose in the parent). `mobivio import BAG
+    OUT` with no --calib takes the calibration from them: the simulator's own
+    sensor.yaml is the reference (intrinsics, distortion, T_BS with its lever arm).
+
+    Fails before (the bag's images refused: "no camera calibration was given"), and
+    if T_BS were inverted or K transposed."""
+    seq = load_sequence(tiny_seq)
+    bag = tmp_path / ("tiny.bag" if storage == "ros1" else "tiny")
+    write_sequence_bag(seq, bag, storage, camera_info=True)
+    out = tmp_path / "imported"
+    code, stdout, err = cli(["import", str(bag), str(out)], tmp_path)
+    assert code == 0, err
+    got = load_sequence(out)
+    want = seq.cameras[0]
+    assert np.linalg.norm(want.body_from_cam[:3, 3]) > 0.01  # a lever arm to get right
+    cam = got.cameras[0]
+    np.testing.assert_allclose(cam.model.K, want.model.K, rtol=1e-12)
+    assert cam.model.distortion_model == want.model.distortion_model
+    np.testing.assert_allclose(
+        cam.model.distortion_coeffs, want.model.distortion_coeffs, rtol=1e-12
+    )
+    np.testing.assert_allclose(cam.body_from_cam, want.body_from_cam, atol=1e-9)
+    assert len(got.images[0].timestamps) == len(seq.images[0].timestamps)
+
+
+def test_camera_info_extrinsics_follow_the_tf_tree(tmp_path):
+    """The camera and the IMU hang off a common `base_link` in `/tf_static` (as a
+    robot's URDF publishes them): T_BS = inv(base_from_imu) @ base_from_cam, checked
+    against that product computed here. An image topic whose camera frame no static
+    transform reaches gets one line naming the frames (exit 2)."""
+    from frontend.datasets.bag_write import BagWriter
+    from frontend.geometry import exp_so3, make_pose
+    from frontend.types import CameraCalibration, CameraModel
+
+    base_from_imu = make_pose(exp_so3(np.array([0.1, -0.2, 0.3])), [0.05, 0.0, 0.2])
+    base_from_cam = make_pose(exp_so3(np.array([-1.2, 0.1, -1.5])), [0.3, -0.1, 0.1])
+    model = CameraModel.from_intrinsics(64, 48, [50.0, 51.0, 31.5, 23.5])
+    cam = CameraCalibration("cam0_optical", model, np.eye(4), 0.0)
+    image = np.full((48, 64), 100, np.uint8)
+
+    def write(path: Path, tf: list) -> None:
+        with BagWriter(path, "sqlite3") as bag:
+            bag.tf_static(10**9, tf)
+            for k in range(20):
+                ns = 10**9 + k * 10**7
+                bag.imu("/imu", ns, np.zeros(3), np.array([0, 0, 9.81]))
+                if k % 5 == 0:
+                    bag.image("/cam/image_raw", ns, image, frame="cam0_optical")
+                    bag.camera_info("/cam/camera_info", ns, cam)
+
+    tree = [
+        ("base_link", "imu", base_from_imu),
+        ("base_link", "cam0_optical", base_from_cam),
+    ]
+    write(tmp_path / "tree", tree)
+    code, _, err = cli(
+        ["import", str(tmp_path / "tree"), str(tmp_path / "a")], tmp_path
+    )
+    assert code == 0, err
+    got = load_sequence(tmp_path / "a").cameras[0]
+    want = np.linalg.inv(base_from_imu) @ base_from_cam
+    np.testing.assert_allclose(got.body_from_cam, want, atol=1e-9)
+    np.testing.assert_allclose(got.model.K, model.K)
+
+    write(tmp_path / "cut", tree[:1])  # the camera's transform is missing
+    code, _, err = cli(["import", str(tmp_path / "cut"), str(tmp_path / "b")], tmp_path)
+    assert code == 2, err
+    assert "cam0_optical" in err and "imu" in err and "--calib" in err, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert not (tmp_path / "b").exists()

@@ -3,9 +3,10 @@ import` and for `load_sequence(bag)`, which imports once into a cache folder.
 
 Topics are found by type when that is unambiguous: the IMU topic is the one
 `sensor_msgs/Imu` topic (or the `rostopic` of the Kalibr `imu.yaml`), the cameras are
-the camchain's `rostopic`s (or the one image topic of a one-camera camchain), ground
-truth the one pose topic; otherwise options choose (`--imu-topic`, `--cam-topic`,
-`--gt-topic`).
+the camchain's `rostopic`s (or the one image topic of a one-camera camchain; without a
+camchain, the image topics that have a `sensor_msgs/CameraInfo`, calibrated from it
+and `/tf_static`: `camera_info.py`), ground truth the one pose topic; otherwise options
+choose (`--imu-topic`, `--cam-topic`, `--gt-topic`).
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..types import ImuSamples
+from ..types import CameraCalibration, ImuSamples
 from .asl_stream import AslStats, AslStreamWriter
+from .camera_info import CAMERA_INFO, bag_cameras, info_topic_for
 from .kalibr import Camchain, read_camchain, read_kalibr_imu
 from .rosbag import (
     COMPRESSED,
@@ -119,14 +121,24 @@ def _camera_topics(
     images = [t for t, (m, _) in sorted(types.items()) if m in kinds]
     if conf.imu_only:
         return ()
-    if chain is None:
-        if images:
+    if chain is None:  # the bag's own CameraInfo, if it has it
+        wanted = conf.cam_topics or tuple(images)
+        for t in conf.cam_topics:
+            _check_topic(root, types, t, kinds, "--cam-topic")
+        calibrated = tuple(t for t in wanted if _has_info(types, t))
+        if conf.cam_topics and len(calibrated) < len(wanted):
+            t = next(t for t in wanted if t not in calibrated)
+            raise InputError(
+                f"{root}: no {info_topic_for(t)} (sensor_msgs/CameraInfo) for {t};"
+                " pass --calib CAMCHAIN_YAML (Kalibr camchain-imucam.yaml)"
+            )
+        if images and not calibrated:
             raise InputError(
                 f"{root}: the bag has image topics ({', '.join(images)}) but no"
-                " camera calibration was given; pass --calib CAMCHAIN_YAML (Kalibr"
-                " camchain-imucam.yaml), or --imu-only"
+                " camera calibration was given and none has a CameraInfo topic; pass"
+                " --calib CAMCHAIN_YAML (Kalibr camchain-imucam.yaml), or --imu-only"
             )
-        return ()
+        return calibrated
     n = len(chain.cameras)
     if conf.cam_topics:
         if len(conf.cam_topics) != n:
@@ -149,6 +161,10 @@ def _camera_topics(
         f" {chain.path} (their rostopic is missing or not in the bag; image topics:"
         f" {', '.join(images) or 'none'}); pass --cam-topic T for each camera"
     )
+
+
+def _has_info(types: dict, image_topic: str) -> bool:
+    return types.get(info_topic_for(image_topic), ("",))[0] == CAMERA_INFO
 
 
 def _gt_topic(root: Path, types: dict, wanted: str | None) -> str | None:
@@ -186,6 +202,11 @@ def import_bag(
             _camera_topics(root, types, conf, chain),
             _gt_topic(root, types, conf.gt_topic),
         )
+        cameras: tuple[CameraCalibration, ...] = ()
+        if chain and topics.cameras:
+            cameras = chain.cameras
+        elif topics.cameras:  # the bag's CameraInfo, read and checked before writing
+            cameras = bag_cameras(reader, topics.cameras, topics.imu, root)
         cam_of = {t: i for i, t in enumerate(topics.cameras)}
         wanted = [topics.imu, *topics.cameras, *filter(None, [topics.ground_truth])]
         total = sum(types[t][1] for t in wanted)
@@ -201,7 +222,6 @@ def import_bag(
                     writer.image(cam_of[m.topic], m.stamp_ns, image, where)
                 else:
                     writer.pose(m.stamp_ns, *pose_values(m.msg, m.msgtype), where)
-            cameras = chain.cameras if chain and topics.cameras else ()
             td_s = chain.td_s if chain and topics.cameras else None
             where = str(chain.path) if chain else str(root)
             stats = writer.finish(cameras, noise, td_s, where)

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ..types import Sequence
+from ..types import CameraCalibration, DistortionModel, Sequence
 
 STORAGES = ("ros1", "sqlite3", "mcap")
 
@@ -37,6 +37,11 @@ class BagWriter:
 
             plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
             self.writer = Writer2(Path(path), version=9, storage_plugin=plugin)
+        if "tf2_msgs/msg/TFMessage" not in self.ts.types:  # ROS 1 noetic's store
+            from rosbags.typesys import get_types_from_msg
+
+            tf_msg = "geometry_msgs/TransformStamped[] transforms"
+            self.ts.register(get_types_from_msg(tf_msg, "tf2_msgs/msg/TFMessage"))
         self.conns: dict[str, Any] = {}
         self.seq = 0
 
@@ -105,7 +110,12 @@ class BagWriter:
         self._write(topic, msgtype, ns, msg, log_ns)
 
     def image(
-        self, topic: str, ns: int, image: np.ndarray, compressed: bool = False
+        self,
+        topic: str,
+        ns: int,
+        image: np.ndarray,
+        compressed: bool = False,
+        frame: str = "cam",
     ) -> None:
         """A grayscale (uint8: mono8, uint16: mono16) or BGR (bgr8) image."""
         if compressed:
@@ -115,7 +125,7 @@ class BagWriter:
             assert ok
             msgtype = "sensor_msgs/msg/CompressedImage"
             msg = self._type(msgtype)(
-                header=self._header(ns, "cam"), format="png", data=png.ravel()
+                header=self._header(ns, frame), format="png", data=png.ravel()
             )
             self._write(topic, msgtype, ns, msg)
             return
@@ -127,7 +137,7 @@ class BagWriter:
         data = np.ascontiguousarray(image).view(np.uint8).ravel()
         msgtype = "sensor_msgs/msg/Image"
         msg = self._type(msgtype)(
-            header=self._header(ns, "cam"),
+            header=self._header(ns, frame),
             height=h,
             width=w,
             encoding=encoding,
@@ -136,6 +146,57 @@ class BagWriter:
             data=data,
         )
         self._write(topic, msgtype, ns, msg)
+
+    def camera_info(self, topic: str, ns: int, cam: CameraCalibration) -> None:
+        """A `sensor_msgs/CameraInfo` of `cam`'s intrinsics (frame `cam.name`)."""
+        m = cam.model
+        model = {
+            DistortionModel.NONE: "plumb_bob",
+            DistortionModel.RADTAN: "plumb_bob",
+            DistortionModel.EQUIDISTANT: "equidistant",
+        }[m.distortion_model]
+        coeffs = list(m.distortion_coeffs) + ([0.0] if model == "plumb_bob" else [])
+        P = np.hstack([m.K, np.zeros((3, 1))])
+        msgtype = "sensor_msgs/msg/CameraInfo"
+        names = ("D", "K", "R", "P") if self.ros1 else ("d", "k", "r", "p")
+        mats = (np.array(coeffs, float), m.K.ravel(), np.eye(3).ravel(), P.ravel())
+        roi = self._type("sensor_msgs/msg/RegionOfInterest")(
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        )
+        msg = self._type(msgtype)(
+            header=self._header(ns, cam.name),
+            height=m.height,
+            width=m.width,
+            distortion_model=model,
+            **dict(zip(names, mats, strict=True)),
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+        )
+        self._write(topic, msgtype, ns, msg)
+
+    def tf_static(self, ns: int, transforms: list[tuple[str, str, np.ndarray]]) -> None:
+        """One `tf2_msgs/TFMessage` on `/tf_static`: (parent, child, parent_from_child)
+        each."""
+        from ..geometry import quat_wxyz_from_matrix
+
+        stamped = []
+        for parent, child, T in transforms:
+            w, x, y, z = (float(c) for c in quat_wxyz_from_matrix(T[None, :3, :3])[0])
+            stamped.append(
+                self._type("geometry_msgs/msg/TransformStamped")(
+                    header=self._header(ns, parent),
+                    child_frame_id=child,
+                    transform=self._type("geometry_msgs/msg/Transform")(
+                        translation=self._vec(T[:3, 3]),
+                        rotation=self._type("geometry_msgs/msg/Quaternion")(
+                            x=x, y=y, z=z, w=w
+                        ),
+                    ),
+                )
+            )
+        msgtype = "tf2_msgs/msg/TFMessage"
+        self._write("/tf_static", msgtype, ns, self._type(msgtype)(transforms=stamped))
 
     def pose(
         self, topic: str, ns: int, position: np.ndarray, quat_wxyz: np.ndarray
@@ -157,10 +218,17 @@ class BagWriter:
 
 
 def write_sequence_bag(
-    seq: Sequence, path: Path, storage: str, compressed: bool = False
+    seq: Sequence,
+    path: Path,
+    storage: str,
+    compressed: bool = False,
+    camera_info: bool = False,
 ) -> dict[str, str]:
-    """The IMU (`/imu0`), cameras (`/camN/image_raw`) and ground truth
-    (`/groundtruth/pose`) of `seq` as a bag, in time order; returns topic -> role.
+    """The IMU (`/imu0`, frame `imu`), cameras (`/camN/image_raw`, frame `camN`) and
+    ground truth (`/groundtruth/pose`) of `seq` as a bag, in time order; returns
+    topic -> role. With `camera_info`, the calibration as ROS drivers publish it:
+    `/camN/camera_info` beside each image and each camera's pose on the IMU in
+    `/tf_static` (parent `imu`, child `camN`).
     Stamps come from the sequence's float seconds: exact to a few hundred ns at Unix
     epoch times (float64), not to the nanosecond."""
     import cv2
@@ -181,6 +249,9 @@ def write_sequence_bag(
     roles = {"/imu0": "imu"}
     roles.update({f"/cam{c}/image_raw": f"cam{c}" for c in range(len(seq.images))})
     with BagWriter(path, storage) as bag:
+        if camera_info and seq.cameras:
+            tf = [("imu", c.name, c.body_from_cam) for c in seq.cameras]
+            bag.tf_static(events[0][0], tf)
         for stamp, kind, i in events:
             if kind == 0:
                 bag.imu("/imu0", stamp, seq.imu.gyro[i], seq.imu.accel[i])
@@ -189,7 +260,12 @@ def write_sequence_bag(
                 image = cv2.imread(str(stream.paths[i]), cv2.IMREAD_UNCHANGED)
                 if image is None:
                     raise OSError(f"{stream.paths[i]}: cannot read the image")
-                bag.image(f"/cam{kind - 1}/image_raw", stamp, image, compressed)
+                name = f"cam{kind - 1}"
+                bag.image(f"/{name}/image_raw", stamp, image, compressed, name)
+                if camera_info:
+                    cam = seq.cameras[kind - 1]
+                    bag.camera_info(f"/{name}/camera_info", stamp, cam)
+                    roles[f"/{name}/camera_info"] = f"{name} calibration"
             else:
                 assert gt is not None
                 q = quat_wxyz_from_matrix(gt.world_from_body[i, :3, :3][None])[0]
