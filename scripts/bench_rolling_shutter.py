@@ -126,12 +126,12 @@ def main() -> None:
                 m = json.loads((run / "metrics.json").read_text())
                 td, worst = _td_error_ms(run, args.after)
                 worst_all = max(worst_all, worst)
-                ate = m["ate"]["rmse_m"] if m.get("ate") else float("nan")
-                path = m.get("path_length_m") or float("nan")
+                ate = m.get("ate") or {}
+                percent = ate.get("rmse_percent_of_path", float("nan"))
                 print(
                     f"| {motion} | {seed} | {stamp} | {1e3 * readout:.0f} |"
                     f" {m['num_segments']} | {m['segments'][0]['init_method']} |"
-                    f" {td:.2f} | {worst:.2f} | {100 * ate / path:.3f} |"
+                    f" {td:.2f} | {worst:.2f} | {percent:.3f} |"
                 )
     print(f"\nlargest td error after {args.after:g} s: {worst_all:.2f} ms")
 
