@@ -1,10 +1,18 @@
-"""Small SE(3)/SO(3) helpers over stacked arrays; quaternions only at I/O boundaries."""
+"""Small SE(3)/SO(3) helpers over stacked arrays; quaternions only at I/O boundaries;
+the geometry of a calibrated stereo pair (`StereoRig`, `triangulate`)."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from .errors import InputError
+
+if TYPE_CHECKING:
+    from .types import CameraCalibration
 
 
 def _rotation():
@@ -39,8 +47,6 @@ def matrix_from_quat_wxyz(quat_wxyz: np.ndarray) -> np.ndarray:
     norm = np.linalg.norm(q, axis=-1)
     bad = ~np.isfinite(norm) | (norm < 1e-6)
     if np.any(bad):
-        from .errors import InputError
-
         i = int(np.flatnonzero(np.ravel(bad))[0])
         raise InputError(f"quaternion {i} has zero or non-finite norm")
     return _rotation().from_quat(q[..., [1, 2, 3, 0]]).as_matrix()
@@ -114,3 +120,53 @@ def log_so3(R: np.ndarray) -> np.ndarray:
 def skew(w: np.ndarray) -> np.ndarray:
     """(3,) -> (3, 3) cross-product matrix."""
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def gravity_aligned_rotation(mean_specific_force: np.ndarray) -> np.ndarray:
+    """world_from_body rotation with body `f` mapped to world +z (yaw = 0)."""
+    f = mean_specific_force / np.linalg.norm(mean_specific_force)
+    z = np.array([0.0, 0.0, 1.0])
+    v, c = np.cross(f, z), float(f @ z)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx * (1 / (1 + c))
+
+
+# --- stereo pairs -----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StereoRig:
+    """Geometry of a calibrated pair."""
+
+    left: CameraCalibration
+    right: CameraCalibration
+    right_from_left: np.ndarray  # (4, 4)
+    essential: np.ndarray  # (3, 3), x_right^T E x_left = 0 in normalized coordinates
+
+    @classmethod
+    def from_calibrations(
+        cls, left: CameraCalibration, right: CameraCalibration
+    ) -> StereoRig:
+        right_from_left = inverse(right.body_from_cam) @ left.body_from_cam
+        R, t = right_from_left[:3, :3], right_from_left[:3, 3]
+        return cls(left, right, right_from_left, skew(t) @ R)
+
+    @property
+    def baseline_m(self) -> float:
+        return float(np.linalg.norm(self.right_from_left[:3, 3]))
+
+
+def triangulate(
+    rig: StereoRig, xy_left: np.ndarray, xy_right: np.ndarray
+) -> np.ndarray:
+    """(N, 3) points in the left camera frame (linear triangulation)."""
+    import cv2  # this module stays numpy-only at import (see `_rotation`)
+
+    P0 = np.hstack([np.eye(3), np.zeros((3, 1))])
+    P1 = rig.right_from_left[:3, :]
+    X = cv2.triangulatePoints(
+        P0, P1, xy_left.T.astype(np.float64), xy_right.T.astype(np.float64)
+    )
+    return (X[:3] / X[3]).T

@@ -35,8 +35,9 @@ from backend.stages import pipeline_config, resolve_noise, resolve_timing
 from backend.vio.estimator import Estimator
 from backend.vio.noise_model import preintegration_params
 from backend.vio.pipeline import _stack
+from frontend.contracts import FrameResult
 from frontend.datasets import load_sequence
-from frontend.tracking.tracker import FrameResult, run_frontend
+from frontend.tracking.tracker import run_frontend
 from frontend.types import FrameStatus
 
 

@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 
 from frontend.datasets import load_sequence
-from frontend.tracking.stereo import StereoConfig, StereoRig
+from frontend.geometry import StereoRig
+from frontend.tracking.stereo import StereoConfig
 from frontend.tracking.tracker import FrontendConfig, run_frontend
 
 DEFAULT = Path(__file__).resolve().parents[2] / "shared/data/euroc/V1_01_micro"

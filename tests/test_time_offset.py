@@ -260,7 +260,7 @@ def test_offset_imu_factor_answers_each_point_afresh():
 
 
 def _frame(index: int, t: float):
-    from frontend.tracking.tracker import FrameResult
+    from frontend.contracts import FrameResult
 
     e2 = np.empty((0, 2))
     return FrameResult(index, t, 0, False, np.empty(0, np.int64), e2, e2)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from frontend.datasets import load_sequence
+from frontend.geometry import StereoRig
 from frontend.sim.scene import make_texture
 from frontend.tracking.klt import KltConfig, track
 from frontend.tracking.refine import (
@@ -14,7 +15,6 @@ from frontend.tracking.refine import (
     local_affines,
     neighbour_affines,
 )
-from frontend.tracking.stereo import StereoRig
 from frontend.tracking.tracker import FrontendConfig, SkipConfig, run_frontend
 from frontend.types import CameraModel, FrameStatus, Tracks
 

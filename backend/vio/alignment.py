@@ -24,67 +24,20 @@ keyframes arrive, and only falls back to the approximate start after `give_up_s`
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
 
 import cv2
 import gtsam
 import numpy as np
 
-from frontend.config_ranges import ANGLE, DAY_S, between, nonneg, pos, ranged
-from frontend.geometry import inverse, log_so3, make_pose
+from frontend.geometry import gravity_aligned_rotation, inverse, log_so3, make_pose
 from frontend.types import CameraCalibration, ImuSamples
 
+from .alignment_types import AlignmentConfig, AlignmentResult, VisualStructure
 from .observations import Keyframe
 from .preintegration import preintegrate
-from .structure import VisualStructure, visual_structure
+from .structure import visual_structure
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True, kw_only=True)
-class AlignmentConfig:
-    min_window_s: float = ranged(1.0, pos(3600))
-    """The aligned keyframes must span at least this, seconds."""
-    max_window_s: float = ranged(3.0, pos(3600), at_least="min_window_s")
-    """The keyframe buffer slides: keyframes older than this before the newest are
-    dropped (their tracks have left the view), seconds."""
-    give_up_s: float = ranged(10.0, nonneg(DAY_S))
-    """No alignment this long after the first keyframe: approximate moving start (a
-    last resort, reported as such), seconds."""
-    max_bootstrap_pairs: int = ranged(3, between(1, 1000))
-    """Mono: keyframe pairs (ranked by gyro-compensated parallax) tried for the
-    two-view bootstrap at each attempt."""
-    min_keyframes: int = ranged(6, between(3, 10_000))
-    """Keyframes needed for an alignment."""
-    min_points: int = ranged(25, between(3, 1_000_000))
-    """Triangulated points a keyframe pose (PnP) and the structure need."""
-    min_parallax_deg: float = ranged(2.0, ANGLE)
-    """Mono: median ray angle of the two-view bootstrap, degrees."""
-    max_reprojection_px: float = ranged(2.0, pos())
-    """Inlier threshold of the essential matrix, PnP and triangulation, pixels."""
-    max_gravity_error: float = ranged(0.15, pos())
-    """The unconstrained gravity magnitude must be within this fraction of 9.81."""
-    max_scale_error: float = ranged(0.1, pos())
-    """Stereo: the scale estimated freely must be within this fraction of 1."""
-    accel_bias_sigma: float = ranged(0.2, pos())
-    """Expected accelerometer bias, m/s^2: the prior when it is estimated, else the
-    tilt and velocity uncertainty it leaves (an unmodelled bias tilts gravity)."""
-    estimate_accel_bias: bool = False
-    """Estimate the accelerometer bias with gravity (helps stereo after ~3 s of
-    rotation; over 1-2 s of mono it trades with gravity and scale: measured)."""
-
-
-@dataclass(frozen=True)
-class AlignmentResult:
-    world_from_body: np.ndarray  # (4, 4) first keyframe, gravity-aligned, yaw as c0
-    velocity: np.ndarray  # (3,) world frame, first keyframe
-    gyro_bias: np.ndarray  # (3,)
-    accel_bias: np.ndarray  # (3,)
-    scale: float  # metres per visual unit (1 for stereo)
-    velocity_sigma: float  # m/s, from the least-squares covariance
-    tilt_sigma: float  # rad, roll/pitch uncertainty
-    gravity_error: float  # relative |g| error before the sphere refinement
-    structure: VisualStructure
 
 
 GRAVITY = 9.81
@@ -195,8 +148,6 @@ def align(
     substeps: int,
 ) -> AlignmentResult | None:
     """Gravity, velocity, gyro bias and scale from structure and IMU, or None."""
-    from .initialization import gravity_aligned_rotation
-
     bg = estimate_gyro_bias(structure, body_from_cam, imu, params, substeps)
     bias = gtsam.imuBias.ConstantBias(np.zeros(3), bg)
     t = structure.times

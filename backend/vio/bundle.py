@@ -4,7 +4,6 @@ the same factor helpers as the smoother (`factors.py`)."""
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING
 
 import gtsam
 import numpy as np
@@ -14,11 +13,9 @@ from frontend.geometry import inverse
 from frontend.types import CameraCalibration
 
 from . import factors
+from .alignment_types import AlignmentConfig
 from .factors import RobustLoss, to_pose3
-
-if TYPE_CHECKING:
-    from .alignment import AlignmentConfig
-    from .structure import Obs
+from .observations import Obs
 
 logger = logging.getLogger(__name__)
 

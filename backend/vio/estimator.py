@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
+from frontend.contracts import FrameResult
 from frontend.geometry import make_pose
 from frontend.noise import ImuNoiseModel
-from frontend.tracking.tracker import FrameResult
 from frontend.types import FrameStatus, Sequence
 
 from ..config import PipelineConfig

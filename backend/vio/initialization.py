@@ -10,11 +10,16 @@ import numpy as np
 
 from frontend.config import StrEnum
 from frontend.config_ranges import pos, ranged
-from frontend.geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
+from frontend.geometry import (
+    gravity_aligned_rotation,
+    make_pose,
+    matrix_from_quat_wxyz,
+    quat_wxyz_from_matrix,
+)
 from frontend.noise import ImuNoiseModel
 from frontend.types import ImuSamples, Trajectory
 
-from .alignment import AlignmentConfig, AlignmentResult
+from .alignment_types import AlignmentConfig, AlignmentResult
 
 # Yaw is unobservable from gravity: any value will do, and its prior only fixes the
 # gauge. A loose one (1 rad) left iSAM2's Cholesky indeterminate next to the stiff IMU
@@ -118,17 +123,6 @@ def is_static(conf: InitConfig, imu: ImuSamples, t0: float, t1: float) -> bool:
         gyro.std(0).max() < conf.max_gyro_std
         and accel.std(0).max() < conf.max_accel_std
     )
-
-
-def gravity_aligned_rotation(mean_specific_force: np.ndarray) -> np.ndarray:
-    """world_from_body rotation with body `f` mapped to world +z (yaw = 0)."""
-    f = mean_specific_force / np.linalg.norm(mean_specific_force)
-    z = np.array([0.0, 0.0, 1.0])
-    v, c = np.cross(f, z), float(f @ z)
-    if np.linalg.norm(v) < 1e-12:
-        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx * (1 / (1 + c))
 
 
 def pose_covariance(

@@ -21,7 +21,7 @@ import numpy as np
 from gtsam.symbol_shorthand import L
 
 from frontend.config_ranges import ANGLE, between, pos, ranged
-from frontend.tracking.stereo import StereoRig, triangulate
+from frontend.geometry import StereoRig, triangulate
 from frontend.types import CameraCalibration
 
 from . import factors

@@ -17,3 +17,6 @@ class KeyframeObservations:
 
 Keyframe = tuple[float, KeyframeObservations]
 """A keyframe's time (seconds) and observations."""
+
+Obs = dict[int, tuple[np.ndarray, np.ndarray]]
+"""One keyframe: track id -> (xy, xy_right) normalized coordinates."""

@@ -17,9 +17,10 @@ import gtsam
 import numpy as np
 from tqdm import tqdm
 
+from frontend.contracts import FrameResult, FrontendStats
 from frontend.noise import ImuNoiseModel
 from frontend.process import child_context, starting_child
-from frontend.tracking.tracker import FrameResult, FrontendStats, run_frontend
+from frontend.tracking.tracker import run_frontend
 from frontend.tracking.worker import frontend_process
 from frontend.types import FrameStatus, Sequence, Trajectory
 

@@ -16,35 +16,19 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
-from frontend.geometry import exp_so3, inverse, make_pose
-from frontend.tracking.stereo import StereoRig, triangulate
+from frontend.geometry import StereoRig, exp_so3, inverse, make_pose, triangulate
 from frontend.types import CameraCalibration, ImuSamples
 
-from .observations import Keyframe
+from .alignment_types import AlignmentConfig, VisualStructure
+from .bundle import bundle_adjust
+from .observations import Keyframe, Obs
 from .preintegration import interval_samples
 
-if TYPE_CHECKING:
-    from .alignment import AlignmentConfig
-
 logger = logging.getLogger(__name__)
-
-Obs = dict[int, tuple[np.ndarray, np.ndarray]]
-"""One keyframe: track id -> (xy, xy_right) normalized coordinates."""
-
-
-@dataclass(frozen=True)
-class VisualStructure:
-    times: np.ndarray  # (n,) keyframe times, seconds
-    c0_from_cam: np.ndarray  # (n, 4, 4) cam0 poses in the first camera's frame
-    metric: bool  # stereo: metric; mono: up to scale
-    num_points: int
-    rms_px: float  # reprojection RMS after bundle adjustment
 
 
 def _observations(keyframes: list[Keyframe]) -> list[Obs]:
@@ -298,8 +282,6 @@ def visual_structure(
     imu: ImuSamples,
 ) -> VisualStructure | None:
     """Camera poses of (a contiguous run of) the keyframes in c0, or None."""
-    from .bundle import bundle_adjust
-
     obs = _observations(keyframes)
     times = np.array([t for t, _ in keyframes])
     f_px = float(cams[0].model.K[0, 0])

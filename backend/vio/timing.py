@@ -30,7 +30,7 @@ import numpy as np
 from frontend.clock import RollingShutter, ShutterStamp, TimeOffset
 from frontend.config import StrEnum
 from frontend.config_ranges import between, nonneg, pos, ranged
-from frontend.tracking.tracker import FrameResult
+from frontend.contracts import FrameResult
 from frontend.types import CameraCalibration, ImuSamples
 
 from .rolling_shutter import ShutterCorrection

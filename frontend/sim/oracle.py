@@ -18,7 +18,7 @@ from ..datasets.device import load_device
 from ..datasets.euroc import read_ground_truth
 from ..datasets.tum import read_tum
 from ..errors import MissingInputError
-from ..geometry import inverse
+from ..geometry import StereoRig, inverse, triangulate
 from ..types import Tracks
 from .scene import Renderer
 from .simulate import MotionSource, Simulation, SimulatorConfig, scene_faces, simulate
@@ -180,12 +180,10 @@ class StereoAccuracy:
 def stereo_depth_accuracy(
     oracle: SimulationOracle,
     tracks: Tracks,
-    rig,
+    rig: StereoRig,
     band_m: tuple[float, float] = (2.5, 3.5),
 ) -> StereoAccuracy:
     """Depth triangulated at each track's first stereo match vs the rendered truth."""
-    from ..tracking.stereo import triangulate
-
     cams = tracks.cameras()
     assert tracks.xy is not None
     right = np.flatnonzero(cams == 1)

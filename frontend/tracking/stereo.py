@@ -5,13 +5,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-import cv2
 import numpy as np
 
 from ..camera import project, undistort_points
 from ..config_ranges import WINDOW_PX, pos, ranged
-from ..geometry import inverse, skew
-from ..types import CameraCalibration
+from ..geometry import StereoRig, triangulate
 from .klt import KltConfig, track
 
 
@@ -34,28 +32,6 @@ class StereoConfig:
 
 
 @dataclass(frozen=True)
-class StereoRig:
-    """Geometry of a calibrated pair."""
-
-    left: CameraCalibration
-    right: CameraCalibration
-    right_from_left: np.ndarray  # (4, 4)
-    essential: np.ndarray  # (3, 3), x_right^T E x_left = 0 in normalized coordinates
-
-    @classmethod
-    def from_calibrations(
-        cls, left: CameraCalibration, right: CameraCalibration
-    ) -> StereoRig:
-        right_from_left = inverse(right.body_from_cam) @ left.body_from_cam
-        R, t = right_from_left[:3, :3], right_from_left[:3, 3]
-        return cls(left, right, right_from_left, skew(t) @ R)
-
-    @property
-    def baseline_m(self) -> float:
-        return float(np.linalg.norm(self.right_from_left[:3, 3]))
-
-
-@dataclass(frozen=True)
 class StereoMatches:
     ok: np.ndarray  # (N,) bool
     uv_right: np.ndarray  # (N, 2) pixels
@@ -63,18 +39,6 @@ class StereoMatches:
     depth_left_m: (
         np.ndarray
     )  # (N,) depth along the left camera z axis, NaN where not ok
-
-
-def triangulate(
-    rig: StereoRig, xy_left: np.ndarray, xy_right: np.ndarray
-) -> np.ndarray:
-    """(N, 3) points in the left camera frame (linear triangulation)."""
-    P0 = np.hstack([np.eye(3), np.zeros((3, 1))])
-    P1 = rig.right_from_left[:3, :]
-    X = cv2.triangulatePoints(
-        P0, P1, xy_left.T.astype(np.float64), xy_right.T.astype(np.float64)
-    )
-    return (X[:3] / X[3]).T
 
 
 def match(
