@@ -10,25 +10,35 @@ the shipped defaults); `overrides` are `--set`-style `key.sub=value` strings.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import shutil
 import tempfile
+import time
 from collections.abc import Sequence as Seq
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from frontend.clock import prior_td
 from frontend.config import Layer, absolutize, dump_yaml, layered, load_yaml, to_dict
 from frontend.datasets import load_sequence
 from frontend.datasets.atomic import atomic_dir, write_text_atomic
+from frontend.datasets.device import load_device
+from frontend.datasets.euroc import read_ground_truth
+from frontend.datasets.imu_log import LogConfig, read_imu_log
+from frontend.datasets.tum import format_tum, read_tum
 from frontend.errors import InputError
 from frontend.noise import ImuNoiseModel
 from frontend.types import Sequence, Trajectory
 
+from .baselines.sfm import SfmConfig, SfmResult, run_sfm
 from .config import PipelineConfig
 from .resources import CONFIGS_DIR, device_path, pipeline_path, sim_preset_path
+from .vio.pipeline import RunResult, run
 
 logger = logging.getLogger(__name__)
 
@@ -52,8 +62,6 @@ def as_sequence(sequence: Sequence | str | Path) -> Sequence:
 
 def resolve_noise(conf: PipelineConfig, seq: Sequence) -> ImuNoiseModel:
     """The device file named in the config, else the noise the sequence states."""
-    from frontend.datasets.device import load_device
-
     if conf.noise.device:
         return load_device(device_path(conf.noise.device))
     if seq.noise is None:
@@ -85,8 +93,6 @@ def resolve_timing(conf: PipelineConfig, seq: Sequence) -> PipelineConfig:
     td); the rolling-shutter readout: `timing.readout_s` when set (0: global
     shutter), else the sequence's `rolling_shutter_readout_s`. The run's saved
     config holds the values used."""
-    import dataclasses
-
     timing = conf.timing
     if timing.td_s is None:
         td = prior_td(timing.td_s, seq.td_s)
@@ -147,11 +153,6 @@ def simulate_sequence(
     seed: int | None = None,
 ) -> dict[str, Any]:
     """Write a synthetic ASL sequence with ground truth; returns its numbers."""
-    import time
-
-    from frontend.datasets.device import load_device
-    from frontend.datasets.euroc import read_ground_truth
-    from frontend.datasets.tum import read_tum
     from frontend.sim import simulate, write_sequence
     from frontend.sim.simulate import MotionSource
 
@@ -193,7 +194,7 @@ class Run:
 
     config: PipelineConfig
     sequence: Sequence
-    result: Any  # pipeline.RunResult (tracks stay in its temporary folder)
+    result: RunResult  # tracks stay in its temporary folder
     metrics: dict[str, Any]
 
     @property
@@ -228,7 +229,6 @@ def run_sequence(
     """VIO on one sequence: `run_sequence("seq").write("runs/seq")`. Temporaries (the
     track table) go to `work_dir`, else to the system's temporary folder."""
     from .evaluation.run_io import compute_metrics
-    from .vio.pipeline import run
 
     seq = as_sequence(sequence)
     check_runnable(seq)
@@ -244,9 +244,9 @@ def run_sequence(
 class Sfm:
     """The COLMAP baseline on one sequence's images."""
 
-    config: Any  # sfm.SfmConfig
+    config: SfmConfig
     sequence: Sequence
-    result: Any  # sfm.SfmResult, its model in `work_dir`
+    result: SfmResult  # its model in `work_dir`
     work_dir: tempfile.TemporaryDirectory = field(repr=False)
 
     @property
@@ -264,8 +264,6 @@ class Sfm:
 
     def write(self, out_dir: Path) -> Path:
         """sparse/ (COLMAP model), camera_trajectory.txt, points.ply, sfm.json."""
-        from frontend.datasets.tum import format_tum
-
         from .evaluation.run_io import write_ply
 
         with atomic_dir(Path(out_dir)) as tmp:
@@ -280,11 +278,9 @@ class Sfm:
 
 def sfm_config_of(
     config: ConfigSource = None, overrides: Seq[str] = (), set_name: str = "--set"
-) -> Any:  # baselines.sfm.SfmConfig
+) -> SfmConfig:
     """The SfM config: defaults <- `config` <- `overrides` (named `set_name` in
     messages)."""
-    from .baselines.sfm import SfmConfig
-
     return layered(
         SfmConfig, config_layers(config), overrides, where="sfm config",
         set_name=set_name,
@@ -299,8 +295,6 @@ def sfm_sequence(
 ) -> Sfm:
     """SIFT, sequential matching and incremental mapping with pycolmap (database and
     model in `work_dir`, else in the system's temporary folder)."""
-    from .baselines.sfm import run_sfm
-
     conf = sfm_config_of(config, overrides)
     seq = as_sequence(sequence)
     work = tempfile.TemporaryDirectory(prefix="mobivio-sfm-", dir=work_dir)
@@ -372,8 +366,6 @@ class Characterization:
 
     def write(self, out_dir: Path) -> Path:
         """device.yaml, Kalibr imu.yaml, report.md, numbers, figures/."""
-        import numpy as np
-
         from frontend.imu_noise.export import write_outputs
         from frontend.imu_noise.figures import write_figures
 
@@ -395,7 +387,6 @@ def characterize_imu(
     name: str | None = None,
 ) -> Characterization:
     """Read a static IMU log (`LogConfig`: format, units, rate) and analyse it."""
-    from frontend.datasets.imu_log import LogConfig, read_imu_log
     from frontend.imu_noise.characterize import CharacterizeConfig, characterize
 
     conf = layered(

@@ -20,8 +20,10 @@ import numpy as np
 
 from frontend.config_ranges import COUNT, between, ranged
 from frontend.errors import InputError
+from frontend.geometry import inverse, quat_wxyz_from_matrix
 from frontend.types import Sequence, Tracks, Trajectory
 
+from .baselines.colmap_export import matched_frames
 from .evaluation.exports import (
     COVARIANCE_FILE,
     RunFolder,
@@ -30,6 +32,7 @@ from .evaluation.exports import (
     read_states,
     run_sequence_of,
 )
+from .evaluation.metrics import Alignment, ate
 
 logger = logging.getLogger(__name__)
 
@@ -66,10 +69,6 @@ def gt_in_estimate_frame(gt: Trajectory, run: RunFolder) -> np.ndarray:
     frame (the VIO's origin and yaw are its own): the 4-DoF (position + yaw)
     alignment of the estimate onto the ground truth, inverted. Unaligned, with a
     warning, when the two cannot be associated."""
-    from frontend.geometry import inverse
-
-    from .evaluation.metrics import Alignment, ate
-
     t = run.trajectory.timestamps
     part = gt.between(t[0] - 0.5, t[-1] + 0.5)
     try:
@@ -124,8 +123,6 @@ def ellipsoids(covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Half sizes (N, 3), m, and orientations quat_xyzw (N, 4) of the
     COVARIANCE_SIGMAS ellipsoids of (N, 3, 3) position covariances: the axes are the
     eigenvectors, the half sizes COVARIANCE_SIGMAS * sqrt(eigenvalues)."""
-    from frontend.geometry import quat_wxyz_from_matrix
-
     eigval, eigvec = np.linalg.eigh(covariance)
     eigvec[:, :, 2] *= np.sign(np.linalg.det(eigvec))[:, None]  # a rotation
     half_sizes = COVARIANCE_SIGMAS * np.sqrt(np.clip(eigval, 0.0, None))
@@ -204,8 +201,6 @@ def _log_frames(
     tracks: Tracks | None,
     conf: ViewConfig,
 ) -> int:
-    from .baselines.colmap_export import matched_frames
-
     traj = run.trajectory
     t0 = traj.timestamps[0]
     for k in range(len(traj)):

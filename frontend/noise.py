@@ -7,7 +7,7 @@ sample period dt = 1/f). GTSAM's preintegration takes sigma_c^2.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -128,8 +128,6 @@ class ImuNoiseModel:
 
     def at_rate(self, rate_hz: float) -> ImuNoiseModel:
         """The same sensor (same densities) sampled at another rate."""
-        from dataclasses import replace
-
         scale = np.sqrt(rate_hz / self.rate_hz)
         cov_scale = rate_hz / self.rate_hz
         return replace(

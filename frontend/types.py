@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .clock import RollingShutter
-from .errors import InputError
+from .errors import InputError, MissingInputError
 from .files import npz_array, npz_file
 from .noise import ImuNoiseModel
 
@@ -389,8 +389,6 @@ class Tracks:
         """Read a `tracks.npz` written by `save`."""
         path = Path(path)
         if not path.is_file():
-            from .errors import MissingInputError
-
             raise MissingInputError(f"{path}: tracks file not found")
         with np.load(path) as data:
             fields = {k: data[k] for k in data.files}

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from backend.baselines.compare import camera_trajectory
+from backend.baselines.compare_common import camera_trajectory
 from backend.baselines.sfm import Matching, SfmConfig, reconstruct, world_from_cam
 from backend.evaluation.metrics import Alignment, ate
 from frontend.datasets import load_sequence

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -13,76 +12,32 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from frontend.datasets import load_sequence  # noqa: E402
-from frontend.datasets.atomic import write_text_atomic  # noqa: E402
+from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic  # noqa: E402
 from frontend.datasets.tum import read_tum  # noqa: E402
-from frontend.errors import MissingInputError  # noqa: E402
 from frontend.types import Sequence, Trajectory  # noqa: E402
 
 from ..evaluation.metrics import Alignment, AteResult, ate, interpolate, rpe  # noqa: E402
 from ..evaluation.report import GT_STYLE, VIO_STYLE, plot_top_and_side  # noqa: E402
-
-
-def camera_trajectory(traj: Trajectory, body_from_cam: np.ndarray) -> Trajectory:
-    """world_from_cam = world_from_body @ body_from_cam, with the metric lever arm."""
-    return Trajectory(traj.timestamps, traj.world_from_body @ body_from_cam)
-
-
-def _read_json(path: Path) -> dict[str, Any]:
-    if not path.is_file():
-        raise MissingInputError(f"{path}: not found; is this a mobivio run/sfm folder?")
-    return json.loads(path.read_text())
-
-
-def _cloud_stats(vio_points: np.ndarray, colmap_points: np.ndarray) -> dict[str, Any]:
-    """Nearest-neighbour distances VIO -> COLMAP (both in the GT frame), and ICP."""
-    import open3d as o3d
-
-    if len(vio_points) < 3 or len(colmap_points) < 3:
-        return {"num_vio": int(len(vio_points)), "num_colmap": int(len(colmap_points))}
-    a = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(vio_points))
-    b = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(colmap_points))
-    d = np.asarray(a.compute_point_cloud_distance(b))
-    icp = o3d.pipelines.registration.registration_icp(
-        a,
-        b,
-        0.05,
-        np.eye(4),
-        o3d.pipelines.registration.TransformationEstimationPointToPoint(),
-    )
-    return {
-        "num_vio": int(len(vio_points)),
-        "num_colmap": int(len(colmap_points)),
-        "nn_distance_m": {
-            "median": float(np.median(d)),
-            "mean": float(d.mean()),
-            "p90": float(np.percentile(d, 90)),
-        },
-        "icp": {
-            "fitness": float(icp.fitness),
-            "inlier_rmse_m": float(icp.inlier_rmse),
-            "correction_translation_m": float(
-                np.linalg.norm(icp.transformation[:3, 3])
-            ),
-        },
-    }
-
-
-def _transform_points(
-    points: np.ndarray, T: np.ndarray, scale: float = 1.0
-) -> np.ndarray:
-    return (scale * points) @ T[:3, :3].T + T[:3, 3] if len(points) else points
+from . import compare_reference  # noqa: E402
+from .compare_common import (  # noqa: E402
+    camera_trajectory,
+    cloud_stats,
+    read_json,
+    read_point_clouds,
+    scaled,
+    transform_points,
+)
+from .compare_reference import compare_to_colmap  # noqa: E402
 
 
 def compare(
     run_dir: Path, sfm_dir: Path, seq: Sequence | None = None
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Numbers of the comparison plus the arrays the figures need."""
-    run_metrics = _read_json(run_dir / "metrics.json")
-    sfm_info = _read_json(sfm_dir / "sfm.json")
+    run_metrics = read_json(run_dir / "metrics.json")
+    sfm_info = read_json(sfm_dir / "sfm.json")
     seq = seq or load_sequence(Path(run_metrics["sequence_path"]))
     if seq.ground_truth is None:  # COLMAP becomes the reference
-        from .compare_reference import compare_to_colmap
-
         return compare_to_colmap(run_dir, sfm_dir, seq, run_metrics, sfm_info)
     body_from_cam = seq.cameras[sfm_info["camera"]].body_from_cam
     vio_cam = camera_trajectory(read_tum(run_dir / "trajectory.txt"), body_from_cam)
@@ -118,7 +73,7 @@ def compare(
             "rot_rmse_deg": col.rot_stats["rmse"],
             "num_poses": col.num_pairs,
             "sim3_scale": col.scale,
-            "rpe_1m": rpe(gt_for_colmap, _scaled(colmap_cam, col.scale), 1.0),
+            "rpe_1m": rpe(gt_for_colmap, scaled(colmap_cam, col.scale), 1.0),
             "registered": sfm_info["num_registered"],
             "num_images": sfm_info["num_images"],
             "registered_percent": 100
@@ -148,12 +103,6 @@ def compare(
     return numbers, arrays
 
 
-def _scaled(traj: Trajectory, scale: float) -> Trajectory:
-    T = traj.world_from_body.copy()
-    T[:, :3, 3] *= scale
-    return Trajectory(traj.timestamps, T)
-
-
 def _clouds(
     run_dir,
     sfm_dir,
@@ -162,14 +111,11 @@ def _clouds(
     vio_cam: Trajectory,
     colmap_cam: Trajectory,
 ):
-    import open3d as o3d
-
-    vio_pts = np.asarray(o3d.io.read_point_cloud(run_dir / "landmarks.ply").points)
-    col_pts = np.asarray(o3d.io.read_point_cloud(sfm_dir / "points.ply").points)
+    vio_pts, col_pts = read_point_clouds(run_dir, sfm_dir)
     # evo scales first, then rotates and translates: p' = R (s p) + t
-    vio_gt = _transform_points(vio_pts, vio.aligned_from_est, vio.scale)
-    col_gt = _transform_points(col_pts, col.aligned_from_est, col.scale)
-    return _cloud_stats(vio_gt, col_gt), (vio_gt, col_gt)
+    vio_gt = transform_points(vio_pts, vio.aligned_from_est, vio.scale)
+    col_gt = transform_points(col_pts, col.aligned_from_est, col.scale)
+    return cloud_stats(vio_gt, col_gt), (vio_gt, col_gt)
 
 
 def write_figures(out_dir: Path, arrays: dict[str, Any]) -> list[str]:
@@ -320,11 +266,7 @@ def report_markdown(n: dict[str, Any]) -> str:
 def write_comparison(
     out_dir: Path, numbers: dict[str, Any], arrays: dict[str, Any]
 ) -> None:
-    from frontend.datasets.atomic import atomic_dir, json_text
-
     if numbers.get("reference") == "colmap":  # no ground truth
-        from . import compare_reference
-
         compare_reference.write_comparison(out_dir, numbers, arrays)
         return
     with atomic_dir(out_dir) as tmp:

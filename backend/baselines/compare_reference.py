@@ -12,13 +12,25 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+import matplotlib
 
-from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic
-from frontend.datasets.tum import read_tum
-from frontend.types import Sequence
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
-from ..evaluation.metrics import Alignment, ate, rpe
+from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic  # noqa: E402
+from frontend.datasets.tum import read_tum  # noqa: E402
+from frontend.types import Sequence  # noqa: E402
+
+from ..evaluation.metrics import Alignment, ate, rpe  # noqa: E402
+from ..evaluation.report import VIO_STYLE, plot_top_and_side  # noqa: E402
+from .compare_common import (  # noqa: E402
+    camera_trajectory,
+    cloud_stats,
+    read_point_clouds,
+    scaled,
+    transform_points,
+)
 
 REFERENCE_NOTE = (
     "no ground truth: COLMAP's camera trajectory is the reference, mapped into the"
@@ -35,8 +47,6 @@ def compare_to_colmap(
     sfm_info: dict[str, Any],
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Numbers and figure arrays of the comparison without ground truth."""
-    from .compare import _cloud_stats, _scaled, _transform_points, camera_trajectory
-
     body_from_cam = seq.cameras[sfm_info["camera"]].body_from_cam
     vio_cam = camera_trajectory(read_tum(run_dir / "trajectory.txt"), body_from_cam)
     colmap_cam = read_tum(sfm_dir / "camera_trajectory.txt")
@@ -54,7 +64,7 @@ def compare_to_colmap(
             "rot_rmse_deg": a.rot_stats["rmse"],
             "num_poses": a.num_pairs,
             "colmap_scale_m_per_unit": a.scale,
-            "rpe_1m": rpe(vio_cam, _scaled(colmap_cam, a.scale), 1.0),
+            "rpe_1m": rpe(vio_cam, scaled(colmap_cam, a.scale), 1.0),
             "path_length_m": path,
         },
         "vio": {"run_time_s": run_metrics["timing"]["total_s"]},
@@ -68,12 +78,9 @@ def compare_to_colmap(
             "run_time_s": sfm_info["timings_s"]["total_s"],
         },
     }
-    import open3d as o3d
-
-    vio_pts = np.asarray(o3d.io.read_point_cloud(run_dir / "landmarks.ply").points)
-    col_pts = np.asarray(o3d.io.read_point_cloud(sfm_dir / "points.ply").points)
-    col_pts = _transform_points(col_pts, a.aligned_from_est, a.scale)
-    numbers["point_clouds"] = _cloud_stats(vio_pts, col_pts)
+    vio_pts, col_pts = read_point_clouds(run_dir, sfm_dir)
+    col_pts = transform_points(col_pts, a.aligned_from_est, a.scale)
+    numbers["point_clouds"] = cloud_stats(vio_pts, col_pts)
     arrays = {
         "vio": a.ref.positions_xyz,
         "colmap": colmap_in_vio,
@@ -122,10 +129,6 @@ def report_markdown(n: dict[str, Any]) -> str:
 
 
 def write_figures(out_dir: Path, arrays: dict[str, Any]) -> None:
-    import matplotlib.pyplot as plt
-
-    from ..evaluation.report import VIO_STYLE, plot_top_and_side
-
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     plot_top_and_side(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -53,8 +54,6 @@ def add_experiment(sub: argparse._SubParsersAction) -> None:
 
 
 def run_experiment_command(args: argparse.Namespace) -> int:
-    import shutil
-
     from ..experiments.runner import Executor, run_experiment
     from ..experiments.spec import load_experiment
 

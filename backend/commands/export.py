@@ -4,6 +4,7 @@ and `mobivio export-noise DEVICE OUT --format F` (IMU noise for other VIOs)."""
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from frontend.errors import InputError
@@ -173,8 +174,6 @@ def _write_rpg(out: Path, runs: list, seq, align: str) -> None:
 
 
 def _write_colmap(out: Path, run, seq, with_points: bool) -> dict[str, int]:
-    import json
-
     from frontend.datasets.atomic import atomic_dir, write_text_atomic
 
     from ..baselines.colmap_export import build_reconstruction, write_database

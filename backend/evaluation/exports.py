@@ -16,10 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from frontend.datasets import load_sequence
+from frontend.datasets.csvio import read_numeric_csv, rotations_from_rows
 from frontend.datasets.tum import format_tum, read_tum
 from frontend.errors import InputError, MissingInputError
-from frontend.geometry import quat_wxyz_from_matrix
+from frontend.geometry import inverse, make_pose, quat_wxyz_from_matrix
 from frontend.types import Sequence, Trajectory
+
+from .metrics import interpolate
 
 DEFAULT_TRAJECTORY = "trajectory.txt"
 
@@ -70,8 +73,6 @@ class RunFolder:
         """The td each pose at `times` (IMU clock) was placed with: a frame is
         stamped t_cam + td with the td of the last keyframe before it (states.csv's
         td_s, refined online); the final td without states.csv."""
-        from frontend.datasets.csvio import read_numeric_csv
-
         times = np.asarray(times, float)
         try:  # an older run's states.csv has no td_s column
             t_kf, v = read_numeric_csv(
@@ -134,9 +135,6 @@ def run_sequence_of(run: RunFolder, sequence: Path | None = None) -> Sequence:
 
 def read_states(path: Path) -> Trajectory:
     """A run's `states.csv` (keyframe poses with velocity and IMU biases)."""
-    from frontend.datasets.csvio import read_numeric_csv, rotations_from_rows
-    from frontend.geometry import make_pose
-
     t, v = read_numeric_csv(path, STATES_COLUMNS, skip_rows=1)
     R = rotations_from_rows(path, v[:, 3:7])
     return Trajectory(
@@ -148,8 +146,6 @@ def read_covariance(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
     """Keyframe times and (N, 3, 3) position covariances in the world frame, m^2,
     from a run's `keyframe_covariance.csv` (None without one: an older run, or one
     without `smoother.covariance`)."""
-    from frontend.datasets.csvio import read_numeric_csv
-
     path = Path(run_dir) / COVARIANCE_FILE
     if not path.is_file():
         return None
@@ -219,10 +215,6 @@ def kitti_export(traj: Trajectory, sequence: Sequence) -> KittiExport:
     that ground truth interpolated at the run's frames (as the run's ATE pairs
     them) in the same convention; frames without ground truth (outside its span, in
     a gap) are left out of both, so line i of one file is line i of the other."""
-    from frontend.geometry import inverse
-
-    from .metrics import interpolate
-
     if not sequence.cameras:
         raise InputError(
             f"{sequence.root}: the sequence has no camera; KITTI poses are cam0's"

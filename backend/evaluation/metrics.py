@@ -12,10 +12,11 @@ import numpy as np
 from evo.core import filters, metrics, sync
 from evo.core.geometry import GeometryException
 from evo.core.trajectory import PosePath3D, PoseTrajectory3D
+from scipy.spatial.transform import Rotation, Slerp
 
 from frontend.config import StrEnum
 from frontend.errors import InputError
-from frontend.geometry import log_so3, quat_wxyz_from_matrix
+from frontend.geometry import log_so3, make_pose, quat_wxyz_from_matrix
 from frontend.types import Trajectory
 
 
@@ -91,8 +92,6 @@ def interpolate(traj: Trajectory, t: np.ndarray) -> Trajectory:
     not across a gap of the reference (TUM-VI's mocap has the rig leaving the room):
     times whose neighbouring samples are more than max(0.1 s, 5 median intervals)
     apart are left out."""
-    from scipy.spatial.transform import Rotation, Slerp
-
     ts = traj.timestamps
     inside = (t >= ts[0]) & (t <= ts[-1])
     if len(ts) > 2:
@@ -107,8 +106,6 @@ def interpolate(traj: Trajectory, t: np.ndarray) -> Trajectory:
     R = Slerp(traj.timestamps, Rotation.from_matrix(traj.world_from_body[:, :3, :3]))(
         t
     ).as_matrix()
-    from frontend.geometry import make_pose
-
     return Trajectory(t, make_pose(R, p), point_in_body=traj.point_in_body)
 
 
@@ -129,8 +126,6 @@ def _as_trajectory(traj: AnyTrajectory, what: str, need: str) -> Trajectory:
             f"{what}: its time stamps repeat or go back; {need} needs them"
             " strictly increasing"
         )
-    from frontend.geometry import make_pose
-
     T = np.asarray(traj.poses_se3)
     return Trajectory(t.copy(), make_pose(T[:, :3, :3], T[:, :3, 3]))
 
@@ -263,8 +258,6 @@ def rotation_errors_deg(ref: PosePath3D, est: PosePath3D) -> np.ndarray:
 
 def _point_trajectory(traj: Trajectory, point_in_body: np.ndarray) -> Trajectory:
     """The track of a point fixed in the body (identity rotations)."""
-    from frontend.geometry import make_pose
-
     p = traj.positions + traj.world_from_body[:, :3, :3] @ point_in_body
     R = np.broadcast_to(np.eye(3), (len(traj), 3, 3))
     return Trajectory(traj.timestamps, make_pose(R, p), point_in_body=point_in_body)

@@ -23,7 +23,7 @@ from frontend.datasets.tum import format_tum
 from frontend.geometry import quat_wxyz_from_matrix
 from frontend.types import CameraCalibration, Sequence, Trajectory
 
-from ..config import PipelineConfig
+from ..vio.config import PipelineConfig
 from ..vio.covariance import world_blocks
 from ..vio.pipeline import RunResult
 from .exports import COVARIANCE_FILE

@@ -15,6 +15,8 @@ from frontend.errors import InputError, MissingInputError
 from frontend.geometry import make_pose
 from frontend.types import Trajectory
 
+from .metrics import to_evo
+
 RUN_FILES = (
     "trajectory.txt",
     "camera_trajectory.txt",
@@ -48,8 +50,6 @@ def load_for_evaluation(path: Path):  # -> PoseTrajectory3D | PosePath3D
         for name in RUN_FILES:
             if (path / name).is_file():
                 return load_for_evaluation(path / name)
-        from backend.evaluation.metrics import to_evo
-
         return to_evo(load_trajectory(path))
     if not path.is_file():
         raise MissingInputError(f"{path}: trajectory file not found")

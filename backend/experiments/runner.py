@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import hashlib
+import importlib.metadata as md
 import io
 import json
 import logging
@@ -21,17 +23,21 @@ from typing import Any
 
 from tqdm import tqdm
 
-from frontend.config import StrEnum
+from frontend.config import StrEnum, from_dict
+from frontend.datasets import is_sequence
 from frontend.datasets.atomic import (
     claim_output,
     json_text,
     release,
     write_text_atomic,
 )
+from frontend.errors import InputError, MissingInputError
 from frontend.paths import checked_name, inside
-from frontend.process import die_with_parent, warm_up
+from frontend.process import die_with_parent, patched, warm_up
 
-from .spec import Experiment, RunSpec, SequenceSpec
+from ..config import PipelineConfig
+from ..stages import run_and_compare, run_sequence, simulate_sequence
+from .spec import Experiment, RunSpec, SequenceSpec, dotted_to_nested
 
 logger = logging.getLogger(__name__)
 
@@ -47,8 +53,6 @@ class Executor(StrEnum):
 def sequence_dir(data_dir: Path, seq: SequenceSpec) -> Path:
     if seq.path is not None:
         return seq.path
-    import hashlib
-
     name = f"{checked_name(seq.label, 'sequence label')}_"
     name += hashlib.sha1(seq.key().encode()).hexdigest()[:8]
     data_dir.mkdir(parents=True, exist_ok=True)
@@ -57,11 +61,6 @@ def sequence_dir(data_dir: Path, seq: SequenceSpec) -> Path:
 
 def prepare_sequences(exp: Experiment, data_dir: Path) -> dict[str, Path]:
     """Simulate every preset sequence that is not there yet (atomic, resumable)."""
-    from frontend.datasets import is_sequence
-
-    from ..stages import simulate_sequence
-    from .spec import dotted_to_nested
-
     out = {}
     for seq in exp.sequences:
         path = sequence_dir(data_dir, seq)
@@ -89,12 +88,6 @@ def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
     start = time.perf_counter()
     out = Path(run_dir)
     try:
-        from frontend.config import from_dict
-        from frontend.errors import MissingInputError
-
-        from ..config import PipelineConfig
-        from ..stages import run_and_compare, run_sequence
-
         if not Path(seq_dir).exists():
             raise MissingInputError(
                 f"{seq_dir}: not visible on this worker ({platform.node()}); on a Ray"
@@ -161,8 +154,6 @@ def _ray_run(runs: list[tuple[RunSpec, str, str]], address: str | None, jobs: in
     try:
         import ray
     except ImportError:
-        from frontend.errors import InputError
-
         raise InputError(
             "--executor ray needs Ray: pip install 'mobivio[ray]'"
         ) from None
@@ -191,8 +182,6 @@ def _one_math_thread_per_process() -> contextlib.AbstractContextManager[None]:
     """Environment for worker processes: one BLAS/OpenMP thread each (as on Ray), so
     `jobs` runs share the cores without oversubscription and the numbers equal Ray's
     to the last digit (threaded BLAS reorders sums). Values set by the user stay."""
-    from frontend.process import patched
-
     unset = {k: "1" for k in _MATH_THREAD_VARS if k not in os.environ}
     return patched(os.environ, unset)
 
@@ -347,8 +336,6 @@ def write_results(exp: Experiment, out_dir: Path, rows: list[dict[str, Any]]) ->
 
 
 def metadata(exp: Experiment) -> dict[str, Any]:
-    import importlib.metadata as md
-
     versions = {}
     for pkg in (
         "mobivio",

@@ -24,7 +24,9 @@ from frontend.config_ranges import SEED, ranged
 from frontend.datasets import is_sequence
 from frontend.errors import InputError
 from frontend.paths import checked_name, looks_like_path, path_in_file
+from frontend.sim import SimulatorConfig
 
+from ..baselines.sfm import SfmConfig
 from ..config import PipelineConfig
 from ..resources import sim_preset_path
 
@@ -191,8 +193,6 @@ def _sequences(path: Path, items: tuple[SequenceEntry, ...]):
 
 def _check_simulate(path: Path, where: str, sim: SimulateEntry) -> None:
     """The simulator keys of one simulated sequence, before any folder is made."""
-    from frontend.sim import SimulatorConfig
-
     if any(not isinstance(k, str) for k in sim.set):
         raise InputError(f"{path}: {where}.simulate.set keys must be strings")
     from_dict(
@@ -312,8 +312,6 @@ def load_experiment(path: Path, quick: bool = False) -> Experiment:
     if quick and spec.quick:
         spec = from_dict(ExperimentFile, {**data, **spec.quick}, where=str(path))
     sequences = _sequences(path, spec.sequences)
-    from ..baselines.sfm import SfmConfig
-
     from_dict(SfmConfig, spec.sfm_config, where=f"{path}: sfm_config")
     runs = []
     for overrides in _override_sets(spec):

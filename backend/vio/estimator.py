@@ -29,9 +29,9 @@ from frontend.geometry import make_pose
 from frontend.noise import ImuNoiseModel
 from frontend.types import FrameStatus, Sequence
 
-from ..config import PipelineConfig
 from .alignment import visual_inertial_alignment
 from .assembly import Window, WindowConfig, open_window
+from .config import PipelineConfig
 from .factors import to_pose3
 from .health import HealthMonitor
 from .initialization import (

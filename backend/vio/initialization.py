@@ -10,6 +10,7 @@ import numpy as np
 
 from frontend.config import StrEnum
 from frontend.config_ranges import pos, ranged
+from frontend.errors import InputError
 from frontend.geometry import (
     gravity_aligned_rotation,
     make_pose,
@@ -184,8 +185,6 @@ def initialize(
     from `conf.bias_prior`, defaulting to the device's turn-on bias sigmas."""
     if conf.mode is InitMode.GROUND_TRUTH:
         if ground_truth is None:
-            from frontend.errors import InputError
-
             raise InputError(
                 "init.mode is ground_truth but the sequence has no ground truth"
             )
@@ -206,8 +205,6 @@ def initialize(
         window = imu.slice(t, t + conf.window_s)
     static = is_static(conf, imu, window.timestamps[0], window.timestamps[-1])
     if conf.mode is InitMode.STATIC and not static:
-        from frontend.errors import InputError
-
         raise InputError(
             f"init.mode is static but the device moves at t={t:.3f} s; use"
             " init.mode=auto"

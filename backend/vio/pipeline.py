@@ -18,14 +18,15 @@ import numpy as np
 from tqdm import tqdm
 
 from frontend.contracts import FrameResult, FrontendStats
+from frontend.errors import InputError
 from frontend.noise import ImuNoiseModel
 from frontend.process import child_context, starting_child
 from frontend.tracking.tracker import run_frontend
 from frontend.tracking.worker import frontend_process
 from frontend.types import FrameStatus, Sequence, Trajectory
 
-from ..config import PipelineConfig
 from .assembly import Window
+from .config import PipelineConfig
 from .estimator import Estimator, Segment
 from .noise_model import preintegration_params
 from .smoother import SmootherMode, SmootherStats
@@ -90,8 +91,6 @@ def _trim(seq: Sequence, start_s: float, max_duration_s: float | None) -> Sequen
         for keep in [(s.timestamps >= t0) & (s.timestamps <= t1)]
     )
     if len(images[0]) == 0:
-        from frontend.errors import InputError
-
         raise InputError(
             f"{seq.root}: no images after start_s={start_s:g} s; use a smaller start_s"
         )
@@ -229,8 +228,6 @@ def run(
     assert fstats is not None
     windows, kf_t = est.finished, est.kf_t
     if not windows or len(kf_t) < 2:
-        from frontend.errors import InputError
-
         raise InputError(
             f"{seq.root}: fewer than 2 usable keyframes; nothing to estimate"
         )

@@ -22,6 +22,7 @@ from ..errors import InputError
 from ..types import Sequence
 from .atomic import atomic_dir, write_text_atomic
 from .bag_import import BagImportConfig, import_bag
+from .euroc import load_sequence as load_asl
 from .registry import register_reader
 from .rosbag import bag_root, is_bag
 
@@ -67,8 +68,6 @@ def _fingerprint(paths: list[Path]) -> str:
 
 def load_bag_sequence(path: Path) -> Sequence:
     """The bag at `path` as a sequence (imported into the cache on first use)."""
-    from .euroc import load_sequence as load_asl
-
     root = bag_root(path) or Path(path)
     calib = sidecar(root, "camchain-imucam")
     if calib is None:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from ..errors import InputError
 from ..types import ImuSamples
@@ -169,8 +170,6 @@ def import_bag(
     """Write the bag at `source` (or several bags of one recording, merged in time)
     as an ASL folder into `dest_root` (an empty folder: the caller makes it
     atomic)."""
-    from tqdm import tqdm
-
     sources = [source] if isinstance(source, (str, Path)) else list(source)
     roots = [bag_root(s) or Path(s) for s in sources]
     root = bags_label(roots)  # names the bag(s) in errors

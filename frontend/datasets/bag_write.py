@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ..geometry import quat_wxyz_from_matrix
 from ..types import Sequence
 
 STORAGES = ("ros1", "sqlite3", "mcap")
@@ -164,8 +165,6 @@ def write_sequence_bag(
     Stamps come from the sequence's float seconds: exact to a few hundred ns at Unix
     epoch times (float64), not to the nanosecond."""
     import cv2
-
-    from ..geometry import quat_wxyz_from_matrix
 
     def ns(t: np.ndarray) -> np.ndarray:
         return np.round(np.asarray(t) * 1e9).astype(np.int64)

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError, MissingInputError
+from ..geometry import matrix_from_quat_wxyz
 
 
 def open_text(path: Path) -> io.TextIOBase:
@@ -140,8 +141,6 @@ def rotations_from_rows(path: Path, quat_wxyz: np.ndarray) -> np.ndarray:
             f"{path}: line {line}: quaternion {quat_wxyz[bad[0]].tolist()} has zero"
             " norm; fix or remove that row"
         )
-    from ..geometry import matrix_from_quat_wxyz
-
     return matrix_from_quat_wxyz(quat_wxyz)
 
 

@@ -16,7 +16,9 @@ from ..config import StrEnum
 from ..config_ranges import pos, ranged
 from ..errors import InputError
 from ..types import ImuSamples
+from .bag_import import read_bag_imu
 from .csvio import line_of_data_row, open_text, read_numeric_csv
+from .rosbag import is_bag
 
 STANDARD_GRAVITY = 9.80665  # m/s^2 per g (the unit; not the local gravity)
 
@@ -161,8 +163,6 @@ def _finish(
 def read_imu_log(path: Path, conf: LogConfig = LogConfig()) -> ImuLog:
     """Read a static log (plain or .gz) into SI units."""
     path = Path(path)
-    from .rosbag import is_bag
-
     if conf.format is LogFormat.BAG or (conf.format is LogFormat.AUTO and is_bag(path)):
         return _read_bag(path, conf)
     fmt, head = _sniff(path)
@@ -233,8 +233,6 @@ def _read_mpu6050(path: Path, head: list[str], conf: LogConfig) -> ImuLog:
 
 
 def _read_bag(path: Path, conf: LogConfig) -> ImuLog:
-    from .bag_import import read_bag_imu
-
     samples, topic, repeats = read_bag_imu(path, conf.imu_topic)
     notes: tuple[str, ...] = (f"ROS bag topic {topic}, header stamps",)
     if repeats:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from ..errors import InputError, MissingInputError
 from ..paths import checked_name, inside
@@ -306,8 +307,6 @@ def import_phone(
 ) -> PhoneImport:
     """Write a phone recording (see the module doc) as an ASL folder into
     `dest_root` (an empty folder: the caller makes it atomic)."""
-    from tqdm import tqdm
-
     source = Path(source)
     layout = phone_layout(source)
     if layout is None:

@@ -14,6 +14,8 @@ from __future__ import annotations
 import contextlib
 import heapq
 import itertools
+import sqlite3
+import struct
 from collections.abc import Iterator
 from collections.abc import Sequence as Seq
 from dataclasses import dataclass
@@ -23,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError, MissingInputError
+from ..safe_yaml import read_yaml_file
 
 IMU = "sensor_msgs/msg/Imu"
 IMAGE = "sensor_msgs/msg/Image"
@@ -144,8 +147,6 @@ def _checked_root(path: Path) -> Path:
             f"{root}: a ROS 1 bag without the .bag suffix; rename it to {root.name}.bag"
         )
     if root.is_dir():  # rosbags parses it with ruamel: check size and aliases first
-        from ..safe_yaml import read_yaml_file
-
         read_yaml_file(root / "metadata.yaml")
     return root
 
@@ -243,9 +244,6 @@ class BagMessage:
 
 def _read_errors() -> tuple[type[BaseException], ...]:
     """What rosbags and its storage libraries raise on damaged data."""
-    import sqlite3
-    import struct
-
     import apsw  # rosbags' sqlite3 storage
     from rosbags.highlevel import AnyReaderError
     from rosbags.rosbag1 import ReaderError as Reader1Error

@@ -83,6 +83,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from ..errors import InputError, MissingInputError
 from ..types import CameraCalibration, CameraModel, DistortionModel
@@ -578,7 +579,6 @@ def import_video(
     """Write one video with embedded IMU (see the module doc) as an ASL folder into
     `dest_root` (an empty folder: the caller makes it atomic)."""
     import cv2
-    from tqdm import tqdm
 
     source = Path(source)
     where = str(source)

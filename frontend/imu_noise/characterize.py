@@ -4,7 +4,7 @@ more."""
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -265,8 +265,6 @@ def characterize(conf: CharacterizeConfig, log: ImuLog) -> NoiseCharacterization
 
 
 def _replace(result: NoiseCharacterization, **changes) -> NoiseCharacterization:
-    from dataclasses import replace
-
     return replace(result, **changes)
 
 
