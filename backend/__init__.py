@@ -7,9 +7,9 @@ The Python API (imported lazily, so `mobivio --help` stays fast)::
     print(run.metrics["ate"]["rmse_m"])
     run.write("runs/V1_01_easy")
 
-Likewise `simulate_sequence`, `sfm_sequence`, `compare_runs`, `run_and_compare` and
-`characterize_imu` (see `backend.stages`), and `PipelineConfig` (its defaults are the
-CLI's defaults).
+Likewise `simulate_sequence`, `sfm_sequence`, `compare_runs`, `run_and_compare`,
+`characterize_imu`, `track_sequence`, `imu_consistency` and `evaluate_trajectories`
+(see `backend.stages`), and `PipelineConfig` (its defaults are the CLI's defaults).
 """
 
 from __future__ import annotations
@@ -22,29 +22,38 @@ if TYPE_CHECKING:
     from .stages import (
         characterize_imu,
         compare_runs,
+        evaluate_trajectories,
+        imu_consistency,
         run_and_compare,
         run_sequence,
         sfm_sequence,
         simulate_sequence,
+        track_sequence,
     )
 
 _EXPORTS = {
     "PipelineConfig": "config",
     "characterize_imu": "stages",
     "compare_runs": "stages",
+    "evaluate_trajectories": "stages",
+    "imu_consistency": "stages",
     "run_and_compare": "stages",
     "run_sequence": "stages",
     "sfm_sequence": "stages",
     "simulate_sequence": "stages",
+    "track_sequence": "stages",
 }
 __all__ = [
     "PipelineConfig",
     "characterize_imu",
     "compare_runs",
+    "evaluate_trajectories",
+    "imu_consistency",
     "run_and_compare",
     "run_sequence",
     "sfm_sequence",
     "simulate_sequence",
+    "track_sequence",
 ]
 
 

@@ -1,5 +1,6 @@
 """The stages, written once: simulate -> sequence folder, sequence -> run, sequence ->
-SfM, run + SfM -> comparison, IMU log -> noise characterization.
+SfM, run + SfM -> comparison, IMU log -> noise characterization, sequence -> feature
+tracks, sequence -> IMU noise consistency, two trajectories -> ATE/RPE.
 
 Each stage returns a result that holds its numbers and writes its folder with
 `write(out_dir)` (atomically). The CLI commands, the experiment runner and Python users
@@ -19,26 +20,35 @@ import time
 from collections.abc import Sequence as Seq
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+import cv2
 import numpy as np
 
 from frontend.clock import prior_td
 from frontend.config import Layer, absolutize, dump_yaml, layered, load_yaml, to_dict
+from frontend.contracts import FrontendStats
 from frontend.datasets import load_sequence
-from frontend.datasets.atomic import atomic_dir, write_text_atomic
+from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic
 from frontend.datasets.device import load_device
 from frontend.datasets.euroc import read_ground_truth
 from frontend.datasets.imu_log import LogConfig, read_imu_log
 from frontend.datasets.tum import format_tum, read_tum
 from frontend.errors import InputError
 from frontend.noise import ImuNoiseModel
-from frontend.types import Sequence, Trajectory
+from frontend.tracking.overlay import draw_tracks
+from frontend.tracking.tracker import FrontendConfig, run_frontend
+from frontend.types import Sequence, Tracks, Trajectory
 
 from .baselines.sfm import SfmConfig, SfmResult, run_sfm
 from .config import PipelineConfig
 from .resources import CONFIGS_DIR, device_path, pipeline_path, sim_preset_path
+from .vio.noise_model import preintegration_params
 from .vio.pipeline import RunResult, run
+
+if TYPE_CHECKING:  # evo and scipy are imported by the stages that use them
+    from .evaluation.consistency import ConsistencyRunConfig, WindowNees
+    from .evaluation.metrics import Alignment, AteResult
 
 logger = logging.getLogger(__name__)
 
@@ -395,3 +405,189 @@ def characterize_imu(
     log = read_imu_log(Path(log_path), log_config or LogConfig())
     stem = Path(log_path).name.split(".")[0]
     return Characterization(conf, log, characterize(conf, log), name or stem)
+
+
+# --- sequence -> feature tracks (the frontend alone) ---------------------------------
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """The visual frontend alone on one sequence: its tracks and statistics."""
+
+    config: FrontendConfig
+    sequence: Sequence
+    tracks: Tracks
+    stats: FrontendStats
+    elapsed_s: float  # wall time of the frontend
+
+    def write(self, out_dir: Path) -> Path:
+        """tracks.npz, frontend_stats.json, config.yaml, overlay.png (middle frame)."""
+        stats_json = json.dumps(dataclasses.asdict(self.stats), indent=1)
+        with atomic_dir(Path(out_dir)) as tmp:
+            self.tracks.save(tmp / "tracks.npz")
+            write_text_atomic(tmp / "frontend_stats.json", stats_json)
+            write_text_atomic(tmp / "config.yaml", dump_yaml(self.config))
+            status = self.tracks.frame_status
+            ok = [] if status is None else [i for i, s in enumerate(status) if s == 0]
+            if ok:
+                overlay = draw_tracks(self.sequence, self.tracks, ok[len(ok) // 2])
+                cv2.imwrite(str(tmp / "overlay.png"), overlay)
+        return Path(out_dir)
+
+
+def track_sequence(
+    sequence: Sequence | str | Path,
+    config: ConfigSource = None,
+    overrides: Seq[str] = (),
+) -> Tracking:
+    """KLT tracks through cam0 (and stereo matches into cam1) with `FrontendConfig`
+    (the tracker's defaults, not the pipeline's)."""
+    conf = layered(
+        FrontendConfig, config_layers(config), overrides, where="frontend config"
+    )
+    seq = as_sequence(sequence)
+    start = time.perf_counter()
+    tracks, stats = run_frontend(conf, seq)
+    assert tracks is not None  # in memory: no tracks_file given
+    return Tracking(conf, seq, tracks, stats, time.perf_counter() - start)
+
+
+# --- two trajectories -> ATE / RPE ---------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """ATE and RPE of an estimate against a reference, as evo computes them."""
+
+    alignment: Alignment
+    ate: AteResult
+    rpe_m: dict[str, dict[str, float] | None]  # segment length "1m" -> stats or None
+
+    @property
+    def numbers(self) -> dict[str, Any]:
+        """What `mobivio eval --json` writes."""
+        return {
+            "alignment": self.alignment.value,
+            "num_pairs": self.ate.num_pairs,
+            "scale": self.ate.scale,
+            "ate_translation_m": self.ate.trans_stats,
+            "ate_rotation_deg": self.ate.rot_stats,
+            "rpe_translation_m": self.rpe_m,
+        }
+
+    def write_json(self, path: Path) -> Path:
+        write_text_atomic(Path(path), json_text(self.numbers))
+        return Path(path)
+
+
+def evaluate_trajectories(
+    gt_path: Path,
+    est_path: Path,
+    alignment: Alignment | str = "se3",
+    max_diff_s: float = 0.01,
+    interpolate_gt: bool = False,
+    deltas_m: Seq[float] = (1.0, 2.0, 5.0, 10.0),
+) -> Evaluation:
+    """Read both (TUM, KITTI, EuRoC CSV, sequence, run or SfM folder) and compare
+    them; `interpolate_gt` reads the reference with our strict reader and
+    interpolates it at the estimate's stamps."""
+    from .evaluation.metrics import Alignment, ate, rpe
+    from .evaluation.trajectory_io import load_for_evaluation, load_trajectory
+
+    align = Alignment(alignment)
+    # interpolating needs increasing stamps: the ground truth then goes through our
+    # reader (a sequence's keeps its prism point, as in the run's own metrics)
+    load_gt = load_trajectory if interpolate_gt else load_for_evaluation
+    gt, est = load_gt(Path(gt_path)), load_for_evaluation(Path(est_path))
+    a = ate(gt, est, align, max_diff_s, interpolate_gt)
+    rpe_m = {f"{d:g}m": rpe(gt, est, d, max_diff_s, interpolate_gt) for d in deltas_m}
+    return Evaluation(align, a, rpe_m)
+
+
+# --- sequence with ground truth -> IMU noise consistency (NEES) ----------------------
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """NEES of preintegration windows against the noise model."""
+
+    config: ConsistencyRunConfig  # as used: unusable window lengths left out
+    windows: list[WindowNees]  # one per window length
+    starts: np.ndarray  # (K,) window start times, seconds
+    numbers: dict[str, Any]  # consistency.json
+    recommended_inflation: float
+
+    def write(self, out_dir: Path) -> Path:
+        """consistency.json, report.md, figures/consistency.png."""
+        from .evaluation.consistency_report import write_consistency
+
+        with atomic_dir(Path(out_dir)) as tmp:
+            write_consistency(tmp, self.windows, self.numbers)
+        return Path(out_dir)
+
+
+def imu_consistency(
+    sequence: Sequence | str | Path,
+    config: ConfigSource = None,
+    overrides: Seq[str] = (),
+    device: str | None = None,
+    windows_s: tuple[float, ...] | None = None,
+) -> Consistency:
+    """Preintegrate windows of a sequence from its ground-truth states and compare
+    their errors with the preintegration covariance (`ConsistencyRunConfig`;
+    `device` and `windows_s` replace `noise.device` and `consistency.windows_s`)."""
+    from .evaluation.consistency import (
+        ConsistencyRunConfig,
+        recommended_inflation,
+        usable_windows,
+        window_nees,
+        window_starts,
+    )
+    from .evaluation.consistency_report import consistency_numbers
+
+    conf = layered(
+        ConsistencyRunConfig,
+        config_layers(config),
+        overrides,
+        where="consistency config",
+    )
+    if device:
+        conf = dataclasses.replace(
+            conf, noise=dataclasses.replace(conf.noise, device=device)
+        )
+    if windows_s:
+        c = dataclasses.replace(conf.consistency, windows_s=windows_s)
+        conf = dataclasses.replace(conf, consistency=c)
+    seq = as_sequence(sequence)
+    if seq.ground_truth is None:
+        raise InputError(
+            f"{sequence}: the sequence has no ground truth to test against"
+        )
+    noise = resolve_noise(PipelineConfig(noise=conf.noise), seq)
+    params = preintegration_params(conf.noise, noise)
+    c = conf.consistency
+    lengths = usable_windows(seq.ground_truth, c)
+    if lengths != tuple(sorted(c.windows_s)):
+        left = sorted(set(c.windows_s) - set(lengths))
+        logger.warning(
+            "%s: windows of %s s leave fewer than 3 windows in the ground truth;"
+            " left out",
+            sequence,
+            ", ".join(f"{x:g}" for x in left),
+        )
+        c = dataclasses.replace(c, windows_s=lengths)
+        conf = dataclasses.replace(conf, consistency=c)
+    starts = window_starts(seq.ground_truth, c)
+    windows = [window_nees(c, params, seq, L, starts) for L in c.windows_s]
+    recommended = recommended_inflation(windows, c.short_window_s, conf.noise.inflation)
+    meta = {
+        "sequence": seq.name,
+        "device": noise.name,
+        "inflation": conf.noise.inflation,
+        "spacing_s": c.spacing_s,
+        "substeps": c.substeps,
+        "window_starts_s": [float(t) for t in starts],
+        "config": to_dict(conf),
+    }
+    numbers = consistency_numbers(windows, c, recommended, meta)
+    return Consistency(conf, windows, starts, numbers, recommended)

@@ -1,5 +1,6 @@
 """The public Python API: same results as the CLI, usable from any kind of caller."""
 
+import json
 import subprocess
 import sys
 import textwrap
@@ -9,7 +10,7 @@ import pytest
 
 from frontend.datasets.tum import read_tum
 
-from .conftest import ROOT, run_cli
+from .conftest import ROOT, run_cli, shared
 
 SHORT = "max_duration_s=1.5"  # enough to initialize and track; keeps these tests short
 
@@ -73,6 +74,24 @@ def test_callable_from_stdin_and_unguarded_script(sim_stereo_seq, tmp_path, how)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.count("keyframes") == 1  # the script ran once, not twice
     assert int(result.stdout.split()[-1]) >= 2
+
+
+def test_eval_stage_writes_the_cli_json(tmp_path):
+    """`evaluate_trajectories` (the stage `mobivio eval` calls) writes the same
+    bytes as `mobivio eval --json`, and its ATE is evo's: the APE that evo itself
+    saved in 2018 for these files (SE(3) alignment, `orb_ape` stats)."""
+    from backend import evaluate_trajectories
+
+    data = shared("trajectories/evo")
+    gt, est = data / "KITTI_00_gt.txt", data / "KITTI_00_ORB.txt"
+    cli = run_cli("eval", str(gt), str(est), "--json", str(tmp_path / "cli.json"))
+    assert cli.returncode == 0, cli.stderr
+    api = evaluate_trajectories(gt, est).write_json(tmp_path / "api.json")
+    assert api.read_bytes() == (tmp_path / "cli.json").read_bytes()
+    saved = json.loads((data / "res_files" / "orb_ape" / "stats.json").read_text())
+    numbers = json.loads(api.read_text())["ate_translation_m"]
+    assert numbers["rmse"] == pytest.approx(saved["rmse"], rel=1e-6)
+    assert numbers["max"] == pytest.approx(saved["max"], rel=1e-6)
 
 
 def test_config_object_and_file_and_overrides(tmp_path):

@@ -63,8 +63,8 @@ LOCAL_IMPORTS: dict[tuple[str, str], str] = {
     ("backend.stages", "backend.baselines.compare"): (
         "matplotlib and open3d: the compare stage only"
     ),
-    ("backend.stages", "backend.evaluation.run_io"): (
-        "evo and scipy (metrics, the run folder): not for simulate, sfm or imu"
+    ("backend.stages", "backend.evaluation.*"): (
+        "evo and scipy (metrics, consistency): not for simulate, sfm or track"
     ),
     ("backend.stages", "frontend.sim*"): "the simulator's scipy: its stage only",
     ("backend.stages", "frontend.imu_noise.*"): (
@@ -272,3 +272,14 @@ def test_the_graph_reader_sees_hidden_imports(tmp_path, monkeypatch):
     assert edges["frontend.c"] == {"frontend.a"}
     assert find_cycle(edges) == ["frontend.a", "frontend.b", "frontend.c", "frontend.a"]
     assert local == [Local("frontend.a", "frontend.b", 2)]
+
+
+if __name__ == "__main__":  # python tests/test_imports.py [ROOT]: the graph's numbers
+    if len(sys.argv) > 1:
+        ROOT = Path(sys.argv[1]).resolve()
+    graph, local_imports = import_graph()
+    statements = {(imp.module, imp.line) for imp in local_imports}
+    print(f"modules: {len(modules())}")
+    print(f"edges: {sum(len(t) for t in graph.values())}")
+    print(f"function-local import statements: {len(statements)}")
+    print(f"first import circle: {find_cycle(graph)}")

@@ -14,20 +14,32 @@ from frontend.errors import InputError
 def add_config_options(
     parser: argparse.ArgumentParser,
     what: str,
-    example: str,
-    overwrite_help: str = "replace the output folder if it exists",
+    example: str = "",
+    overwrite_help: str | None = "replace the output folder if it exists",
+    *,
+    config_help: str | None = None,
+    set_help: str | None = None,
 ) -> None:
-    """The options every configurable subcommand shares: --config, --set,
-    --overwrite."""
-    parser.add_argument("--config", type=Path, help=f"YAML of {what} keys")
+    """The options every configurable subcommand shares: --config, --set and (unless
+    `overwrite_help` is None, when the command places it itself) --overwrite.
+    `config_help`/`set_help` replace the help built from `what`/`example`."""
     parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help=f"override one key, e.g. --set {example} (repeatable)",
+        "--config", type=Path, help=config_help or f"YAML of {what} keys"
     )
-    parser.add_argument("--overwrite", action="store_true", help=overwrite_help)
+    add_set_option(
+        parser,
+        "--set",
+        set_help or f"override one key, e.g. --set {example} (repeatable)",
+    )
+    if overwrite_help is not None:
+        parser.add_argument("--overwrite", action="store_true", help=overwrite_help)
+
+
+def add_set_option(parser: argparse.ArgumentParser, flag: str, help: str) -> None:
+    """A repeated `KEY=VALUE` override option (`--set`, `--sfm-set`)."""
+    parser.add_argument(
+        flag, action="append", default=[], metavar="KEY=VALUE", help=help
+    )
 
 
 def config_file(args: argparse.Namespace) -> Path | None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import check_output_dir
+from .common import add_config_options, add_set_option, check_output_dir
 
 
 def add_compare(sub: argparse._SubParsersAction) -> None:
@@ -24,21 +24,14 @@ def add_compare(sub: argparse._SubParsersAction) -> None:
         type=Path,
         help="report folder [<RUN_DIR>_vs_sfm or <SEQUENCE>_compare]",
     )
-    p.add_argument("--config", type=Path, help="pipeline YAML when running the VIO")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="pipeline override",
+    add_config_options(
+        p,
+        "PipelineConfig",
+        overwrite_help=None,
+        config_help="pipeline YAML when running the VIO",
+        set_help="pipeline override",
     )
-    p.add_argument(
-        "--sfm-set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="SfmConfig override, e.g. --sfm-set frame_step=2",
-    )
+    add_set_option(p, "--sfm-set", "SfmConfig override, e.g. --sfm-set frame_step=2")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     p.set_defaults(func=run_compare)
 

@@ -7,8 +7,7 @@ from pathlib import Path
 
 from frontend.errors import InputError
 
-from ..evaluation.metrics import Alignment, ate, rpe
-from ..evaluation.trajectory_io import load_for_evaluation, load_trajectory
+from ..evaluation.metrics import Alignment
 from .common import claim_file
 
 DELTAS_M = (1.0, 2.0, 5.0, 10.0)
@@ -69,27 +68,15 @@ def _row(name: str, stats: dict[str, float], keys: tuple[str, ...]) -> str:
 
 
 def run_eval(args: argparse.Namespace) -> int:
+    from ..stages import evaluate_trajectories
+
     _check_numbers(args)
     if args.json is not None:  # an earlier result may be replaced, an input not
         claim_file(args.json, True, [args.gt, args.est])
-    # interpolating needs increasing stamps: the ground truth then goes through our
-    # reader (a sequence's keeps its prism point, as in the run's own metrics)
-    load_gt = load_trajectory if args.interpolate_gt else load_for_evaluation
-    gt, est = load_gt(args.gt), load_for_evaluation(args.est)
-    align = Alignment(args.align)
-    a = ate(gt, est, align, args.max_diff, args.interpolate_gt)
-    rpe_m = {
-        f"{d:g}m": rpe(gt, est, d, args.max_diff, args.interpolate_gt)
-        for d in args.delta
-    }
-    out = {
-        "alignment": align.value,
-        "num_pairs": a.num_pairs,
-        "scale": a.scale,
-        "ate_translation_m": a.trans_stats,
-        "ate_rotation_deg": a.rot_stats,
-        "rpe_translation_m": rpe_m,
-    }
+    evaluation = evaluate_trajectories(
+        args.gt, args.est, args.align, args.max_diff, args.interpolate_gt, args.delta
+    )
+    align, a, rpe_m = evaluation.alignment, evaluation.ate, evaluation.rpe_m
     print(
         f"{args.est} vs {args.gt}: {a.num_pairs} pairs, alignment {align.value}"
         + (f", scale {a.scale:.6f}" if align is Alignment.SIM3 else "")
@@ -108,10 +95,8 @@ def run_eval(args: argparse.Namespace) -> int:
             " the path (set the segment lengths with --delta)"
         )
     if args.json:
-        from frontend.datasets.atomic import json_text, write_text_atomic
-
         try:
-            write_text_atomic(args.json, json_text(out))
+            evaluation.write_json(args.json)
         except OSError as exc:
             raise InputError(
                 f"--json {args.json}: cannot write it ({exc.strerror or exc})"

@@ -6,7 +6,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from .common import check_output_dir
+from .common import add_config_options, check_output_dir
 
 logger = logging.getLogger("mobivio")
 
@@ -28,18 +28,13 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         metavar="SEQUENCE",
         help="sequence folder(s) (EuRoC ASL, TUM-VI) or ROS bag(s) with Kalibr files",
     )
-    p.add_argument(
-        "--config",
-        type=Path,
-        help="pipeline YAML applied over the defaults (PipelineConfig), or a shipped"
-        " one by name: phone (refines a phone's calibration online)",
-    )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override, e.g. --set smoother.lag_s=3 --set noise.device=asus_tf201",
+    add_config_options(
+        p,
+        "PipelineConfig",
+        overwrite_help=None,
+        config_help="pipeline YAML applied over the defaults (PipelineConfig), or a"
+        " shipped one by name: phone (refines a phone's calibration online)",
+        set_help="override, e.g. --set smoother.lag_s=3 --set noise.device=asus_tf201",
     )
     p.add_argument(
         "--out",

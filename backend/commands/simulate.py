@@ -9,7 +9,7 @@ from pathlib import Path
 from frontend.errors import InputError
 
 from ..resources import sim_preset_path, sim_presets
-from .common import check_output_dir
+from .common import add_config_options, check_output_dir
 
 logger = logging.getLogger("mobivio")
 
@@ -30,15 +30,12 @@ def add_simulate(sub: argparse._SubParsersAction) -> None:
         help=f"preset in configs/sim ({', '.join(sim_presets())}) "
         "or a YAML path [tablet]",
     )
-    p.add_argument(
-        "--config", type=Path, help="YAML with SimulatorConfig keys over the preset"
-    )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override one key, e.g. --set duration_s=5 (repeatable)",
+    add_config_options(
+        p,
+        "SimulatorConfig",
+        "duration_s=5",
+        overwrite_help=None,
+        config_help="YAML with SimulatorConfig keys over the preset",
     )
     p.add_argument("--seed", type=int, help="random seed (motion, scene, noise)")
     p.add_argument(
