@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import ast
 import fnmatch
+import importlib
+import inspect
 import sys
 from collections import defaultdict
 from dataclasses import dataclass
@@ -272,6 +274,37 @@ def test_the_graph_reader_sees_hidden_imports(tmp_path, monkeypatch):
     assert edges["frontend.c"] == {"frontend.a"}
     assert find_cycle(edges) == ["frontend.a", "frontend.b", "frontend.c", "frontend.a"]
     assert local == [Local("frontend.a", "frontend.b", 2)]
+
+
+MOVED = (
+    # (old module, name, new module): moved by issue 39, still importable from old
+    ("frontend.tracking.tracker", "FrameResult", "frontend.contracts"),
+    ("frontend.tracking.tracker", "FrontendStats", "frontend.contracts"),
+    ("frontend.tracking.stereo", "StereoRig", "frontend.geometry"),
+    ("frontend.tracking.stereo", "triangulate", "frontend.geometry"),
+    ("backend.vio.initialization", "gravity_aligned_rotation", "frontend.geometry"),
+    ("backend.vio.alignment", "AlignmentConfig", "backend.vio.alignment_types"),
+    ("backend.vio.alignment", "AlignmentResult", "backend.vio.alignment_types"),
+    ("backend.vio.alignment", "VisualStructure", "backend.vio.alignment_types"),
+    ("backend.vio.structure", "VisualStructure", "backend.vio.alignment_types"),
+    ("backend.vio.structure", "Obs", "backend.vio.observations"),
+    (
+        "backend.baselines.compare",
+        "camera_trajectory",
+        "backend.baselines.compare_common",
+    ),
+    ("backend.config", "PipelineConfig", "backend.vio.config"),
+)
+
+
+def test_moved_names_keep_their_old_import_path():
+    """A name moved into the contracts layer is the same object from its old
+    module (users' imports keep working)."""
+    for old, name, new in MOVED:
+        moved = getattr(importlib.import_module(new), name)
+        assert getattr(importlib.import_module(old), name) is moved, (old, name)
+        if inspect.isclass(moved) or inspect.isfunction(moved):  # defined there
+            assert moved.__module__ == new, (new, name)
 
 
 if __name__ == "__main__":  # python tests/test_imports.py [ROOT]: the graph's numbers
