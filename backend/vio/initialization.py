@@ -10,11 +10,17 @@ import numpy as np
 
 from frontend.config import StrEnum
 from frontend.config_ranges import pos, ranged
-from frontend.geometry import make_pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
+from frontend.errors import InputError
+from frontend.geometry import (
+    gravity_aligned_rotation,
+    make_pose,
+    matrix_from_quat_wxyz,
+    quat_wxyz_from_matrix,
+)
 from frontend.noise import ImuNoiseModel
 from frontend.types import ImuSamples, Trajectory
 
-from .alignment import AlignmentConfig, AlignmentResult
+from .alignment_types import AlignmentConfig, AlignmentResult
 
 # Yaw is unobservable from gravity: any value will do, and its prior only fixes the
 # gauge. A loose one (1 rad) left iSAM2's Cholesky indeterminate next to the stiff IMU
@@ -120,17 +126,6 @@ def is_static(conf: InitConfig, imu: ImuSamples, t0: float, t1: float) -> bool:
     )
 
 
-def gravity_aligned_rotation(mean_specific_force: np.ndarray) -> np.ndarray:
-    """world_from_body rotation with body `f` mapped to world +z (yaw = 0)."""
-    f = mean_specific_force / np.linalg.norm(mean_specific_force)
-    z = np.array([0.0, 0.0, 1.0])
-    v, c = np.cross(f, z), float(f @ z)
-    if np.linalg.norm(v) < 1e-12:
-        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx * (1 / (1 + c))
-
-
 def pose_covariance(
     world_from_body: np.ndarray,
     tilt_sigma: float,
@@ -190,8 +185,6 @@ def initialize(
     from `conf.bias_prior`, defaulting to the device's turn-on bias sigmas."""
     if conf.mode is InitMode.GROUND_TRUTH:
         if ground_truth is None:
-            from frontend.errors import InputError
-
             raise InputError(
                 "init.mode is ground_truth but the sequence has no ground truth"
             )
@@ -212,8 +205,6 @@ def initialize(
         window = imu.slice(t, t + conf.window_s)
     static = is_static(conf, imu, window.timestamps[0], window.timestamps[-1])
     if conf.mode is InitMode.STATIC and not static:
-        from frontend.errors import InputError
-
         raise InputError(
             f"init.mode is static but the device moves at t={t:.3f} s; use"
             " init.mode=auto"

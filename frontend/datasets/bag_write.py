@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ..geometry import quat_wxyz_from_matrix
 from ..types import CameraCalibration, DistortionModel, Sequence
 
 STORAGES = ("ros1", "sqlite3", "mcap")
@@ -178,8 +179,6 @@ class BagWriter:
     def tf_static(self, ns: int, transforms: list[tuple[str, str, np.ndarray]]) -> None:
         """One `tf2_msgs/TFMessage` on `/tf_static`: (parent, child, parent_from_child)
         each."""
-        from ..geometry import quat_wxyz_from_matrix
-
         stamped = []
         for parent, child, T in transforms:
             w, x, y, z = (float(c) for c in quat_wxyz_from_matrix(T[None, :3, :3])[0])
@@ -232,8 +231,6 @@ def write_sequence_bag(
     Stamps come from the sequence's float seconds: exact to a few hundred ns at Unix
     epoch times (float64), not to the nanosecond."""
     import cv2
-
-    from ..geometry import quat_wxyz_from_matrix
 
     def ns(t: np.ndarray) -> np.ndarray:
         return np.round(np.asarray(t) * 1e9).astype(np.int64)

@@ -28,6 +28,7 @@ import numpy as np
 from ..errors import InputError
 from ..geometry import make_pose, matrix_from_quat_wxyz
 from ..types import CameraCalibration, CameraModel, DistortionModel
+from .rosbag import messages
 
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 TF = "tf2_msgs/msg/TFMessage"
@@ -137,7 +138,6 @@ def bag_cameras(
 ) -> tuple[CameraCalibration, ...]:
     """cam0, cam1, ... of `image_topics` from their CameraInfo (the first message of
     each) and `/tf_static`, in the frame of `imu_topic`'s messages (the body)."""
-    from .rosbag import messages
 
     def first(topic: str) -> Any:
         for m in messages(reader, [topic], where):
