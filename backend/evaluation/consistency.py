@@ -186,12 +186,11 @@ def right_jacobian_so3(theta: np.ndarray) -> np.ndarray:
     return np.eye(3) - (1 - np.cos(a)) / a**2 * K + (a - np.sin(a)) / a**3 * K @ K
 
 
-def window_starts(gt: Trajectory, conf: ConsistencyConfig) -> np.ndarray:
-    """Window start times over the flight, the same for every length, snapped to
-    ground-truth samples (ends are samples too when the lengths are multiples of the
-    ground truth's period)."""
+def flight_interval(gt: Trajectory, conf: ConsistencyConfig) -> tuple[float, float]:
+    """(first, last) time the ground-truth speed exceeds `conf.flight_speed_m_s` (the
+    whole ground truth when it is 0), seconds; windows keep `conf.margin_s` inside."""
     t = gt.timestamps
-    lo, hi = t[0], t[-1]
+    lo, hi = float(t[0]), float(t[-1])
     if conf.flight_speed_m_s > 0:
         if gt.velocity is None:
             raise InputError(
@@ -204,7 +203,16 @@ def window_starts(gt: Trajectory, conf: ConsistencyConfig) -> np.ndarray:
                 f"ground truth never faster than {conf.flight_speed_m_s} m/s: lower"
                 " consistency.flight_speed_m_s (0: use all of it)"
             )
-        lo, hi = fast[0], fast[-1]
+        lo, hi = float(fast[0]), float(fast[-1])
+    return lo, hi
+
+
+def window_starts(gt: Trajectory, conf: ConsistencyConfig) -> np.ndarray:
+    """Window start times over the flight, the same for every length, snapped to
+    ground-truth samples (ends are samples too when the lengths are multiples of the
+    ground truth's period)."""
+    t = gt.timestamps
+    lo, hi = flight_interval(gt, conf)
     starts = np.arange(
         lo + conf.margin_s, hi - max(conf.windows_s) - conf.margin_s, conf.spacing_s
     )
