@@ -23,7 +23,7 @@ from frontend.clock import prior_td
 from frontend.config import Layer, absolutize, dump_yaml, layered, load_yaml, to_dict
 from frontend.datasets import load_sequence
 from frontend.datasets.atomic import atomic_dir, write_text_atomic
-from frontend.errors import InputError
+from frontend.errors import InputError, MissingInputError
 from frontend.noise import ImuNoiseModel
 from frontend.types import Sequence, Trajectory
 
@@ -404,3 +404,72 @@ def characterize_imu(
     log = read_imu_log(Path(log_path), log_config or LogConfig())
     stem = Path(log_path).name.split(".")[0]
     return Characterization(conf, log, characterize(conf, log), name or stem)
+
+
+# --- moving sequence with a trajectory -> noise characterization ---------------------
+
+
+@dataclass(frozen=True)
+class MotionCharacterizationRun:
+    """Noise from a moving recording (`evaluation.motion_characterize`)."""
+
+    found: Any  # evaluation.motion_characterize.MotionCharacterization
+
+    def write(self, out_dir: Path) -> Path:
+        """device.yaml, device_rest.yaml, imu.yaml, characterization.json, report.md,
+        figures/."""
+        from .evaluation.motion_report import write_motion
+
+        return write_motion(self.found, Path(out_dir))
+
+
+def characterize_sequence(
+    sequence: Sequence | str | Path,
+    config: ConfigSource = None,
+    overrides: Seq[str] = (),
+    device: str | None = None,
+    trajectory_run: str | Path | None = None,
+    reference: str | None = None,
+    name: str | None = None,
+) -> MotionCharacterizationRun:
+    """The IMU noise of a moving sequence along its ground truth, or along a run's
+    own estimate (`trajectory_run`: a run folder's states.csv); `device` is the
+    start of the fit (default the noise the sequence states), `reference` a device
+    file to compare with."""
+    from frontend.datasets.device import load_device
+
+    from .evaluation.exports import read_states
+    from .evaluation.motion_characterize import (
+        MotionCharacterizeConfig,
+        characterize_motion,
+    )
+    from .vio.noise_model import NoiseConfig
+
+    conf = layered(
+        MotionCharacterizeConfig,
+        config_layers(config),
+        overrides,
+        where="characterize (sequence)",
+    )
+    seq = as_sequence(sequence)
+    base = resolve_noise(PipelineConfig(noise=NoiseConfig(device=device or "")), seq)
+    trajectory = None
+    source = "ground truth"
+    if trajectory_run is not None:
+        states = Path(trajectory_run) / "states.csv"
+        if not states.is_file():
+            raise MissingInputError(
+                f"{states}: not found; --trajectory takes a mobivio run folder"
+            )
+        trajectory = read_states(states)
+        source = f"the VIO's estimate ({states})"
+    elif seq.ground_truth is None:
+        raise InputError(
+            f"{seq.root}: no ground truth; pass --trajectory RUN_DIR (a mobivio run"
+            " of this sequence) to use the VIO's own estimate"
+        )
+    ref = load_device(device_path(reference)) if reference else None
+    found = characterize_motion(
+        conf, seq, base, trajectory, source, ref, name or seq.name
+    )
+    return MotionCharacterizationRun(found)

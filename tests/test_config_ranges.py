@@ -13,6 +13,7 @@ import pytest
 from backend.baselines.sfm import SfmConfig
 from backend.config import PipelineConfig
 from backend.evaluation.consistency import ConsistencyRunConfig
+from backend.evaluation.motion_characterize import MotionCharacterizeConfig
 from backend.experiments.spec import ExperimentFile
 from backend.viewer import ViewConfig
 from backend.vio.assembly import WindowConfig
@@ -31,6 +32,7 @@ ROOTS = (
     SfmConfig,
     CharacterizeConfig,
     ConsistencyRunConfig,
+    MotionCharacterizeConfig,
     LogConfig,
     BagImportConfig,
     ViewConfig,

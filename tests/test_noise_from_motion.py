@@ -11,9 +11,9 @@ from backend.evaluation.consistency import ConsistencyConfig, window_nees
 from backend.evaluation.noise_estimation import (
     MotionNoiseConfig,
     component_covariances,
-    estimate_noise_from_motion,
     model_variances,
 )
+from backend.evaluation.noise_from_motion import estimate_noise_from_motion
 from backend.vio.noise_model import NoiseConfig, preintegration_params
 from frontend.geometry import exp_so3, make_pose
 from frontend.noise import ImuNoiseModel

@@ -25,10 +25,16 @@ def add_imu(sub: argparse._SubParsersAction) -> None:
     imu_sub = p.add_subparsers(dest="imu_command", metavar="IMU_COMMAND", required=True)
     c = imu_sub.add_parser(
         "characterize",
-        help="static log -> device YAML, Kalibr imu.yaml, report, figures",
+        help="static log or moving sequence -> device YAML, Kalibr imu.yaml, report,"
+        " figures",
         description="Noise analysis of an IMU at rest: rate and timing, bias blocks, "
         "histograms, Table 1 sigmas (A, Omega), Welch PSD, overlapping Allan deviation "
-        "with N/B/K fits, normality/whiteness tests, quantization.",
+        "with N/B/K fits, normality/whiteness tests, quantization. Given a SEQUENCE "
+        "folder (moving, with ground truth or --trajectory RUN_DIR): per-axis white "
+        "noise and bias random walks from preintegration windows along the trajectory "
+        "with 95 %% intervals, checked by NEES on held-out windows, and the static "
+        "procedure on the rest the recording holds (--set keys: motion.*, static.*, "
+        "rest_*).",
     )
     c.add_argument(
         "log",
@@ -65,6 +71,23 @@ def add_imu(sub: argparse._SubParsersAction) -> None:
     )
     c.add_argument("--imu-topic", metavar="T", help="ROS bags: the IMU topic")
     c.add_argument("--name", help="device name in the YAML [LOG name]")
+    c.add_argument(
+        "--trajectory",
+        type=Path,
+        metavar="RUN_DIR",
+        help="SEQUENCE only: estimate along this run's states.csv (the VIO's own"
+        " estimate) instead of the ground truth",
+    )
+    c.add_argument(
+        "--device",
+        metavar="NAME|FILE",
+        help="SEQUENCE only: start of the fit [the sequence's imu0/sensor.yaml]",
+    )
+    c.add_argument(
+        "--reference",
+        metavar="NAME|FILE",
+        help="SEQUENCE only: a device file to compare the estimate with",
+    )
     add_config_options(c, "CharacterizeConfig", "block_size=500")
     c.set_defaults(func=run_characterize)
     add_consistency(imu_sub)
@@ -73,7 +96,21 @@ def add_imu(sub: argparse._SubParsersAction) -> None:
 def run_characterize(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from frontend.datasets import is_sequence
+
     from ..stages import characterize_imu
+
+    if args.log.is_dir() and is_sequence(args.log):
+        return run_characterize_sequence(args)
+    for flag, value in (
+        ("--trajectory", args.trajectory),
+        ("--device", args.device),
+        ("--reference", args.reference),
+    ):
+        if value is not None:
+            raise InputError(
+                f"{flag}: only for a SEQUENCE folder; {args.log} is a static log"
+            )
 
     for flag, value in (
         ("--rate", args.rate),
@@ -109,6 +146,38 @@ def run_characterize(args: argparse.Namespace) -> int:
             if result.allan_fits
             else ""
         )
+        + f" ({time.perf_counter() - start:.1f} s)"
+    )
+    return 0
+
+
+def run_characterize_sequence(args: argparse.Namespace) -> int:
+    """`imu characterize SEQUENCE`: noise from motion (and the rest it holds)."""
+    import numpy as np
+
+    from ..stages import characterize_sequence
+
+    out_dir = args.out or Path(f"imu_noise_{args.log.resolve().name}")
+    check_output_dir(out_dir, args.overwrite, [args.log, args.config, args.trajectory])
+    start = time.perf_counter()
+    found = characterize_sequence(
+        args.log,
+        args.config,
+        args.set,
+        device=args.device,
+        trajectory_run=args.trajectory,
+        reference=args.reference,
+        name=args.name,
+    )
+    found.write(out_dir)
+    est = found.found.estimate
+    trusted = ", ".join(f"{x:g}" for x in est.trusted_windows_s) or "none"
+    print(
+        f"wrote {out_dir}: white-noise density accel"
+        f" {np.array2string(est.white.density[:3], precision=4)} m/s^2/sqrt(Hz), gyro"
+        f" {np.array2string(est.white.density[3:], precision=4)} rad/s/sqrt(Hz)"
+        f" (95 % CI in report.md); trusted windows {trusted} s"
+        + ("" if found.found.rest is None else "; rest segment analysed")
         + f" ({time.perf_counter() - start:.1f} s)"
     )
     return 0

@@ -87,6 +87,10 @@ class ConsistencyConfig:
     """Ground-truth gyroscope bias error, rad/s."""
     gt_accel_bias_sigma_m_s2: float = ranged(0.0, nonneg(100))
     """Ground-truth accelerometer bias error, m/s^2."""
+    random_walk: bool = False
+    """Add the model's bias random walk inside each window to its covariance (GTSAM's
+    combined preintegration, the bias known at the start); off: white noise only.
+    `imu characterize SEQUENCE` checks its estimate with it on."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -242,6 +246,21 @@ def usable_windows(gt: Trajectory, conf: ConsistencyConfig) -> tuple[float, ...]
     return lengths[:1]
 
 
+def walk_only(
+    params: gtsam.PreintegrationCombinedParams,
+) -> gtsam.PreintegrationCombinedParams:
+    """`params` with the white noise and integration noise zeroed (bias random walks
+    kept)."""
+    out = gtsam.PreintegrationCombinedParams(params.n_gravity)
+    zero = np.zeros((3, 3))
+    out.setAccelerometerCovariance(zero)
+    out.setGyroscopeCovariance(zero)
+    out.setIntegrationCovariance(zero)
+    out.setBiasAccCovariance(params.getBiasAccCovariance())
+    out.setBiasOmegaCovariance(params.getBiasOmegaCovariance())
+    return out
+
+
 def _error(pred: gtsam.NavState, T0: np.ndarray, T1: np.ndarray) -> np.ndarray:
     R_pred = pred.pose().rotation().matrix()
     phi = log_so3(R_pred.T @ T1[:3, :3])
@@ -271,6 +290,11 @@ def _window(
     J = np.eye(6)
     J[:3, :3] = right_jacobian_so3(zeta[:3])
     cov_imu = J @ pim.preintMeasCov()[:6, :6] @ J.T
+    if conf.random_walk:  # the covariance is linear in the components: add the walk
+        walk = preintegrate(
+            walk_only(params), seq.imu, t0, t0 + length_s, bias, 1, combined=True
+        )
+        cov_imu = cov_imu + J @ walk.preintMeasCov()[:6, :6] @ J.T
     # ground truth: attitude at the start moves phi by -dR^T d and e_p by [dP]x d
     G_att = np.vstack([-pim.deltaRij().matrix().T, skew(pim.deltaPij())])
     cov_gt = conf.gt_attitude_sigma_rad**2 * (G_att @ G_att.T)

@@ -19,13 +19,15 @@ sandwich covariance F^-1 J F^-1 (F the Fisher information, J the outer product o
 score summed over independent clusters of windows): robust to heavy tails and to the
 windows of several lengths sharing samples.
 
-Two stages: the white-noise densities from short windows (`white_windows_s`, random
-walks held at the base model's, negligible there), then the random walks from long
-windows (`walk_windows_s`) with the white noise held at stage 1's. The recording's
-flight is cut into blocks of `block_s`, alternately used to estimate and held out:
-the estimated model is checked by the two-sided NEES band of `consistency.py` on the
-held-out windows only (`check`), and the window lengths it passes in both position
-and rotation are the ones it is trusted at.
+Two stages (`noise_from_motion.py` runs the procedure): the white-noise densities
+from short windows (`white_windows_s`) with the random walks held, then the random
+walks from long windows (`walk_windows_s`) with the white noise held, alternated
+until neither moves. The trajectory's error (`TRAJECTORY` components) is held at the
+bounded `ConsistencyConfig.gt_*` sigmas, as `imu consistency` holds it. The
+recording's flight is cut into blocks of `block_s`, alternately used to estimate and
+held out: the estimated model is checked by the two-sided NEES band of
+`consistency.py` on the held-out windows only, and the window lengths it passes in
+both position and rotation are the ones it is trusted at.
 """
 
 from __future__ import annotations
@@ -37,28 +39,26 @@ from dataclasses import dataclass, field, replace
 import gtsam
 import numpy as np
 
-from frontend.errors import InputError
+from frontend.config_ranges import DAY_S, between, pos, ranged
 from frontend.noise import ImuNoiseModel
 from frontend.types import Sequence, Trajectory
 
-from ..vio.noise_model import NoiseConfig, preintegration_params
 from ..vio.preintegration import preintegrate
 from .consistency import (
     ConsistencyConfig,
-    WindowNees,
     _window,
-    flight_interval,
-    mean_nees_band,
     right_jacobian_so3,
-    verdict,
-    window_nees,
 )
 
 logger = logging.getLogger(__name__)
 
 WHITE = ("accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z")
 WALK = ("accel_rw_x", "accel_rw_y", "accel_rw_z", "gyro_rw_x", "gyro_rw_y", "gyro_rw_z")
-COMPONENTS = WHITE + WALK
+TRAJECTORY = ("trajectory_position", "trajectory_velocity", "trajectory_attitude")
+COMPONENTS = WHITE + WALK + TRAJECTORY
+"""The variance components: squared densities (white), squared random walks, and the
+trajectory's own error (squared sigmas: position at each end, m; velocity at the
+start, m/s; attitude at each end, rad), as `consistency._window` models it."""
 Z95 = 1.959963984540054
 
 
@@ -66,23 +66,32 @@ Z95 = 1.959963984540054
 class MotionNoiseConfig:
     """Windows, blocks and fit of `estimate_noise_from_motion`."""
 
-    white_windows_s: tuple[float, ...] = (0.25, 0.5)
+    white_windows_s: tuple[float, ...] = ranged(
+        (0.25, 0.5), pos(DAY_S), lengths=tuple(range(1, 17))
+    )
     """Window lengths the white-noise densities are estimated on, seconds."""
-    walk_windows_s: tuple[float, ...] = (2.0, 5.0)
+    walk_windows_s: tuple[float, ...] = ranged(
+        (2.0, 5.0), pos(DAY_S), lengths=tuple(range(0, 17))
+    )
     """Window lengths the bias random walks are estimated on (white noise fixed);
     empty: the random walks stay the base model's."""
-    check_windows_s: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 5.0)
+    check_windows_s: tuple[float, ...] = ranged(
+        (0.25, 0.5, 1.0, 2.0, 5.0), pos(DAY_S), lengths=tuple(range(1, 65))
+    )
     """Window lengths of the held-out consistency check, seconds."""
-    block_s: float = 10.0
+    block_s: float = ranged(10.0, pos(DAY_S))
     """The flight is cut into blocks of this length, alternately estimated on and held
     out, seconds (at least the longest window)."""
-    spacing_s: float = 1.5
+    spacing_s: float = ranged(1.5, pos(DAY_S))
     """Start spacing of the held-out check windows (as `imu consistency`), seconds."""
-    sensitivity_substeps: int = 1
+    sensitivity_substeps: int = ranged(1, between(1, 1000))
     """Preintegration substeps of the per-component covariances (the covariance of
     white noise does not depend on the hold; the mean uses `consistency.substeps`)."""
-    max_iterations: int = 100
+    max_iterations: int = ranged(100, between(1, 100_000))
     """Fisher-scoring iterations."""
+    alternations: int = ranged(10, between(1, 1000))
+    """At most this many rounds of (white noise with the walks held, walks with the
+    white noise held); stops when no component moves by 0.1 %."""
     consistency: ConsistencyConfig = field(default_factory=ConsistencyConfig)
     """Flight detection, margins, mean substeps and the trajectory's error model."""
 
@@ -96,7 +105,7 @@ class EstimationWindows:
     cluster: np.ndarray  # (W,) int: windows sharing samples share a cluster
     error: np.ndarray  # (W, 6) [phi, e_p]
     cov_gt: np.ndarray  # (W, 6, 6) trajectory error
-    sens: np.ndarray  # (W, 12, 6, 6) covariance per unit of each component
+    sens: np.ndarray  # (W, 15, 6, 6) covariance per unit of each component
 
     def subset(self, keep: np.ndarray) -> EstimationWindows:
         return EstimationWindows(
@@ -127,6 +136,18 @@ class VarianceFit:
         """(K,) sqrt(variance): noise densities / random walks."""
         return np.sqrt(np.maximum(self.variance, 0.0))
 
+    def select(self, names: tuple[str, ...]) -> VarianceFit:
+        """The fit restricted to the components `names` (their marginal
+        covariances)."""
+        idx = np.array([self.names.index(n) for n in names])
+        return dataclasses.replace(
+            self,
+            names=names,
+            variance=self.variance[idx],
+            cov_fisher=self.cov_fisher[np.ix_(idx, idx)],
+            cov_robust=self.cov_robust[np.ix_(idx, idx)],
+        )
+
     def interval(self, robust: bool = True, z: float = Z95) -> np.ndarray:
         """(K, 2) confidence interval of the densities (delta method on log sigma,
         so it stays positive); `z` 1.96 for 95 %."""
@@ -141,41 +162,6 @@ class VarianceFit:
         cov = self.cov_robust if robust else self.cov_fisher
         var = np.maximum(self.variance, 1e-300)
         return 0.5 * np.sqrt(np.maximum(np.diag(cov), 0.0)) / var
-
-
-@dataclass(frozen=True)
-class LengthCheck:
-    """The held-out consistency of one window length under the estimated model."""
-
-    length_s: float
-    num_windows: int
-    n_eff: int
-    mean_nees: tuple[float, float]  # position, rotation
-    band: tuple[float, float]  # 99.73 % band of the mean of n_eff windows, 3 dof
-    verdicts: tuple[str, str]  # position, rotation
-
-    @property
-    def trusted(self) -> bool:
-        return self.verdicts == ("consistent", "consistent")
-
-
-@dataclass(frozen=True)
-class MotionNoiseResult:
-    """What `estimate_noise_from_motion` found."""
-
-    model: ImuNoiseModel
-    base: ImuNoiseModel
-    white: VarianceFit
-    walk: VarianceFit | None
-    per_length: dict[float, VarianceFit]  # white fit on each length alone
-    checks: list[LengthCheck]
-    estimate_blocks: list[tuple[float, float]]
-    check_blocks: list[tuple[float, float]]
-    flight: tuple[float, float]
-
-    @property
-    def trusted_windows_s(self) -> tuple[float, ...]:
-        return tuple(c.length_s for c in self.checks if c.trusted)
 
 
 # --- per-window covariances per unit component ----------------------------------------
@@ -279,28 +265,50 @@ def estimation_windows(
     gt = seq.ground_truth
     assert gt is not None
     c = conf.consistency
+    unit_att = replace(
+        c,
+        gt_position_sigma_m=0.0,
+        gt_velocity_sigma_m_s=0.0,
+        gt_attitude_sigma_rad=1.0,
+        gt_gyro_bias_sigma_rad_s=0.0,
+        gt_accel_bias_sigma_m_s2=0.0,
+    )
+    bias_only = replace(
+        unit_att,
+        gt_attitude_sigma_rad=0.0,
+        gt_gyro_bias_sigma_rad_s=c.gt_gyro_bias_sigma_rad_s,
+        gt_accel_bias_sigma_m_s2=c.gt_accel_bias_sigma_m_s2,
+    )
+    has_bias = c.gt_gyro_bias_sigma_rad_s > 0 or c.gt_accel_bias_sigma_m_s2 > 0
     rows_r, rows_g, rows_s = [], [], []
     for t0, L in zip(starts.tolist(), lengths.tolist(), strict=True):
-        r, _, cov_gt = _window(c, params, seq, t0, L)
+        r, _, att = _window(unit_att, params, seq, t0, L)
         rows_r.append(r)
-        rows_g.append(cov_gt)
-        rows_s.append(
-            component_covariances(
-                seq,
-                params.n_gravity,
-                t0,
-                L,
-                _bias_at(gt, t0),
-                conf.sensitivity_substeps,
-            )
+        # the trajectory's bias error stays a fixed term (`consistency.gt_*_bias`)
+        bias_part = (
+            _window(bias_only, params, seq, t0, L)[2] if has_bias else np.zeros((6, 6))
         )
+        rows_g.append(bias_part)
+        sens = np.zeros((15, 6, 6))
+        sens[:12] = component_covariances(
+            seq,
+            params.n_gravity,
+            t0,
+            L,
+            _bias_at(gt, t0),
+            conf.sensitivity_substeps,
+        )
+        sens[12, 3:, 3:] = 2 * np.eye(3)  # position error at both ends
+        sens[13, 3:, 3:] = L**2 * np.eye(3)  # velocity error at the start
+        sens[14] = att
+        rows_s.append(sens)
     return EstimationWindows(
         np.asarray(lengths, float),
         np.asarray(starts, float),
         np.asarray(cluster, int),
         np.array(rows_r).reshape(-1, 6),
         np.array(rows_g).reshape(-1, 6, 6),
-        np.array(rows_s).reshape(-1, 12, 6, 6),
+        np.array(rows_s).reshape(-1, 15, 6, 6),
     )
 
 
@@ -311,7 +319,7 @@ def fit_variances(
     w: EstimationWindows,
     free: np.ndarray,
     theta0: np.ndarray,
-    max_iterations: int = 100,
+    max_iterations: int = ranged(100, between(1, 100_000)),
     tol: float = 1e-7,
 ) -> VarianceFit:
     """Maximum likelihood of the components `free` (indices into COMPONENTS), the
@@ -394,6 +402,20 @@ def model_variances(noise: ImuNoiseModel) -> np.ndarray:
     )
 
 
+def trajectory_variances(conf: ConsistencyConfig) -> np.ndarray:
+    """(3,) the TRAJECTORY components of the bounded `gt_*` sigmas."""
+    return (
+        np.array(
+            [
+                conf.gt_position_sigma_m,
+                conf.gt_velocity_sigma_m_s,
+                conf.gt_attitude_sigma_rad,
+            ]
+        )
+        ** 2
+    )
+
+
 def model_from_variances(
     base: ImuNoiseModel, theta: np.ndarray, name: str
 ) -> ImuNoiseModel:
@@ -408,152 +430,4 @@ def model_from_variances(
         gyro_random_walk=d[9:12],
         accel_covariance=None,
         gyro_covariance=None,
-    )
-
-
-def blocks_of(
-    flight: tuple[float, float], conf: MotionNoiseConfig
-) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
-    """(estimation blocks, held-out blocks), alternating, inside the flight's
-    margins."""
-    lo = flight[0] + conf.consistency.margin_s
-    hi = flight[1] - conf.consistency.margin_s
-    n = int(np.floor((hi - lo) / conf.block_s))
-    if n < 2:
-        raise InputError(
-            f"the flight ({hi - lo:.1f} s inside its margins) holds fewer than two"
-            f" blocks of {conf.block_s:g} s: lower noise_estimation.block_s"
-        )
-    edges = lo + conf.block_s * np.arange(n + 1)
-    blocks = [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
-    return blocks[0::2], blocks[1::2]
-
-
-def held_out_check(
-    seq: Sequence,
-    conf: MotionNoiseConfig,
-    model: ImuNoiseModel,
-    blocks: list[tuple[float, float]],
-    noise_conf: NoiseConfig | None = None,
-) -> tuple[list[LengthCheck], list[WindowNees]]:
-    """Two-sided NEES verdicts (`consistency.py`) of `model` on windows inside
-    `blocks` only, starts every `spacing_s`."""
-    gt = seq.ground_truth
-    assert gt is not None
-    params = preintegration_params(noise_conf or NoiseConfig(), model)
-    checks, windows = [], []
-    for L in sorted(conf.check_windows_s):
-        starts = sorted(
-            {
-                _snap(gt.timestamps, s)
-                for lo, hi in blocks
-                for s in np.arange(lo, hi - L + 1e-9, conf.spacing_s)
-            }
-        )
-        starts = [
-            s
-            for s in starts
-            if any(lo <= s and s + L <= hi + 1e-6 for lo, hi in blocks)
-        ]
-        if len(starts) < 3:
-            logger.warning("held-out check: fewer than 3 windows of %g s; left out", L)
-            continue
-        wn = window_nees(conf.consistency, params, seq, L, np.array(starts))
-        means = wn.nees()[:, :2].mean(0)
-        band = mean_nees_band(3, wn.n_eff)
-        checks.append(
-            LengthCheck(
-                L,
-                len(starts),
-                wn.n_eff,
-                (float(means[0]), float(means[1])),
-                band,
-                (verdict(float(means[0]), band), verdict(float(means[1]), band)),
-            )
-        )
-        windows.append(wn)
-    return checks, windows
-
-
-def estimate_noise_from_motion(
-    seq: Sequence,
-    base: ImuNoiseModel,
-    conf: MotionNoiseConfig | None = None,
-    trajectory: Trajectory | None = None,
-    name: str = "",
-) -> MotionNoiseResult:
-    """Per-axis white-noise densities and bias random walks of `seq`'s IMU from the
-    windows along `trajectory` (default the sequence's ground truth; it needs
-    velocities and biases), with 95 % intervals and the held-out check. `base`
-    supplies the rate, the turn-on biases, the start of the fit and the random walks
-    when `walk_windows_s` is empty."""
-    conf = conf or MotionNoiseConfig()
-    if trajectory is not None:
-        seq = dataclasses.replace(seq, ground_truth=trajectory)
-    gt = seq.ground_truth
-    if gt is None or gt.position_only or gt.velocity is None:
-        raise InputError(
-            f"{seq.root}: noise from motion needs a trajectory with full poses and"
-            " velocities (ground truth, or an estimate)"
-        )
-    if gt.gyro_bias is None or gt.accel_bias is None:
-        logger.warning(
-            "%s: the trajectory has no IMU biases; windows use zero biases", seq.root
-        )
-    longest = max((*conf.white_windows_s, *conf.walk_windows_s))
-    if conf.block_s + 1e-9 < longest:
-        raise InputError(
-            f"noise_estimation.block_s {conf.block_s:g} s is shorter than the longest"
-            f" estimation window ({longest:g} s)"
-        )
-    rate = seq.imu.rate_hz
-    base = base.at_rate(rate) if abs(base.rate_hz - rate) > 1e-6 * rate else base
-    flight = flight_interval(gt, conf.consistency)
-    est_blocks, check_blocks = blocks_of(flight, conf)
-    params = preintegration_params(NoiseConfig(), base)
-    theta0 = model_variances(base)
-    theta0[6:] = np.maximum(theta0[6:], 1e-14)
-
-    starts, lens, clus = tiled_windows(
-        est_blocks, tuple(sorted(conf.white_windows_s)), gt.timestamps
-    )
-    ws = estimation_windows(seq, conf, params, starts, lens, clus)
-    white_idx = np.arange(6)
-    white = fit_variances(ws, white_idx, theta0, conf.max_iterations)
-    per_length = {
-        float(L): fit_variances(
-            ws.subset(ws.length_s == L), white_idx, theta0, conf.max_iterations
-        )
-        for L in sorted(set(lens.tolist()))
-    }
-    theta = theta0.copy()
-    theta[:6] = white.variance
-    walk = None
-    if conf.walk_windows_s:
-        s2, l2, c2 = tiled_windows(
-            est_blocks, tuple(sorted(conf.walk_windows_s)), gt.timestamps
-        )
-        if len(s2) >= 3:
-            wl = estimation_windows(seq, conf, params, s2, l2, c2)
-            walk = fit_variances(wl, np.arange(6, 12), theta, conf.max_iterations)
-            theta[6:] = walk.variance
-        else:
-            logger.warning("too few random-walk windows; random walks from the base")
-            theta[6:] = model_variances(base)[6:]
-    else:
-        theta[6:] = model_variances(base)[6:]
-    model = model_from_variances(
-        base, theta, name or f"estimated from motion ({seq.name})"
-    )
-    checks, _ = held_out_check(seq, conf, model, check_blocks)
-    return MotionNoiseResult(
-        model,
-        base,
-        white,
-        walk,
-        per_length,
-        checks,
-        est_blocks,
-        check_blocks,
-        flight,
     )
