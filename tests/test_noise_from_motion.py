@@ -117,6 +117,24 @@ def test_component_covariances_add_up_to_gtsam():
         np.testing.assert_allclose(np.diag(summed), np.diag(wn.cov_imu[k]), rtol=0.01)
 
 
+def test_consistency_random_walk_adds_the_walk_components():
+    """`consistency.random_walk` (the held-out check's covariance): the window
+    covariance is the sum of all 12 components, walks included, within 1 %
+    (over 5 s the walk of TRUTH is 5.6-31x the white noise's variance, measured:
+    a covariance without it fails)."""
+    seq = simulated(TRUTH, 8.0, seed=3)
+    conf = dataclasses.replace(NO_GT_ERROR, substeps=4, random_walk=True)
+    params = preintegration_params(NoiseConfig(integration_sigma=0.0), TRUTH)
+    wn = window_nees(conf, params, seq, 5.0, np.array([1.0]))
+    S = component_covariances(
+        seq, params.n_gravity, 1.0, 5.0, gtsam.imuBias.ConstantBias()
+    )
+    full = np.einsum("k,kij->ij", model_variances(TRUTH), S[:12])
+    white = np.einsum("k,kij->ij", model_variances(TRUTH)[:6], S[:6])
+    np.testing.assert_allclose(np.diag(wn.cov_imu[0]), np.diag(full), rtol=0.01)
+    assert np.all(np.diag(full) > 3 * np.diag(white))
+
+
 @pytest.fixture(scope="module")
 def white_fit():
     seq = simulated(WHITE, 121.0, seed=1)
