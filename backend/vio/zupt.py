@@ -1,8 +1,12 @@
 """Zero-velocity updates: when a keyframe interval counts as rest, and its config.
 
 Rest between two keyframes = the tracked features barely moved (median flow in
-pixels) and the gyro was quiet (per-axis std of the samples between them). The
-smoother then ties the two keyframes' poses and velocities (`factors.zero_motion`).
+pixels) and the gyro was quiet: the per-axis std of the samples between them, or of
+their means over `block_s` blocks (the study's static statistics on a vibrating
+device: EuRoC's rotors at rest give a sample std of 0.012-0.078 rad/s but block
+means within 0.0063 rad/s, while its slowest flight, hover included, keeps block
+means above 0.021 rad/s; tests/test_zupt.py). The smoother then ties the two
+keyframes' poses and velocities (`factors.zero_motion`).
 """
 
 from __future__ import annotations
@@ -25,7 +29,11 @@ class ZuptConfig:
     """Median feature motion between keyframes below which the camera is still,
     pixels."""
     max_gyro_std: float = ranged(0.01, nonneg())
-    """and the gyro std below this, rad/s."""
+    """and the gyro std (of the samples, or of their block means) below this,
+    rad/s."""
+    block_s: float = ranged(0.1, pos(3600))
+    """Block length whose gyro means are compared (vibration averages out), s;
+    used when the keyframe interval holds at least 4 blocks."""
     sigma_velocity: float = ranged(0.005, pos())
     """Zero-velocity factor sigma, m/s."""
 
@@ -46,9 +54,21 @@ def is_still(
     if len(a) < 10:
         return False
     flow = np.median(np.linalg.norm(prev.xy[a] - now.xy[b], axis=1)) * cam.model.K[0, 0]
+    return bool(flow < conf.max_flow_px and gyro_at_rest(conf, imu, t0, t1))
+
+
+def gyro_at_rest(conf: ZuptConfig, imu: ImuSamples, t0: float, t1: float) -> bool:
+    """The gyro between t0 and t1 is quiet: its samples' per-axis std, or (with at
+    least 4 blocks) the std of its `block_s` means, below `max_gyro_std`."""
     window = imu.slice(t0, t1)
-    return bool(
-        flow < conf.max_flow_px
-        and len(window) > 2
-        and window.gyro.std(0).max() < conf.max_gyro_std
-    )
+    if len(window) <= 2:
+        return False
+    if window.gyro.std(0).max() < conf.max_gyro_std:
+        return True
+    per_block = max(1, int(round(conf.block_s * window.rate_hz)))
+    num_blocks = len(window) // per_block
+    if num_blocks < 4:
+        return False
+    n = num_blocks * per_block
+    means = window.gyro[:n].reshape(num_blocks, per_block, 3).mean(1)
+    return bool(means.std(0).max() < conf.max_gyro_std)

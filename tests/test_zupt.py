@@ -1,0 +1,55 @@
+"""Vibration is not motion (issue 41, item 3): the zero-velocity test's gyro
+criterion on the recorded EuRoC IMU, at rest with the rotors on and in flight."""
+
+import numpy as np
+import pytest
+
+from backend.vio.initialization import InitConfig, is_static
+from backend.vio.zupt import ZuptConfig, gyro_at_rest
+from frontend.datasets import load_sequence
+from frontend.types import ImuSamples
+
+from .conftest import shared
+
+
+@pytest.fixture(scope="module")
+def v1_01():
+    return load_sequence(shared("euroc/V1_01_micro"))
+
+
+def test_rotor_vibration_at_rest_is_rest(v1_01):
+    """V1_01 before take-off (0.5-4.5 s, 1 s windows): sample std 0.012-0.078 rad/s
+    (above 0.01: the old sample-only test said 'moving' in all 7), block means at
+    most 0.0063 rad/s (measured)."""
+    imu, t0 = v1_01.imu, v1_01.imu.timestamps[0]
+    conf = ZuptConfig()
+    starts = np.arange(0.5, 4.0, 0.5)
+    raw = [imu.slice(t0 + a, t0 + a + 1).gyro.std(0).max() for a in starts]
+    assert min(raw) > conf.max_gyro_std  # the vibration is really there
+    assert all(gyro_at_rest(conf, imu, t0 + a, t0 + a + 1) for a in starts)
+    # the same verdict as the static start's (initialization.is_static)
+    assert all(is_static(InitConfig(), imu, t0 + a, t0 + a + 1) for a in starts)
+
+
+def test_flight_and_hover_are_not_rest(v1_01):
+    """Every 1 s window of V1_01's flight (5.5-140 s, 269 windows, slow passages and
+    hover included): block-mean std at least 0.021 rad/s (measured), not rest."""
+    imu, t0 = v1_01.imu, v1_01.imu.timestamps[0]
+    conf = ZuptConfig()
+    flying = [
+        gyro_at_rest(conf, imu, t0 + a, t0 + a + 1) for a in np.arange(5.5, 140, 0.5)
+    ]
+    assert len(flying) == 269 and not any(flying)
+
+
+def test_slow_rotation_under_vibration_is_not_rest():
+    """Simulated: vibration (0.05 rad/s at 18 Hz, EuRoC's level) at rest is rest; the
+    same plus a slow 0.05 rad/s sway at 1 Hz (hover attitude corrections) is not."""
+    rate = 200.0
+    t = np.arange(0, 1.0, 1 / rate)
+    vib = 0.05 * np.sqrt(2) * np.sin(2 * np.pi * 18 * t)[:, None] * np.ones(3)
+    sway = 0.05 * np.sqrt(2) * np.sin(2 * np.pi * 1.0 * t)[:, None] * np.ones(3)
+    accel = np.tile([0.0, 0.0, 9.81], (len(t), 1))
+    conf = ZuptConfig()
+    assert gyro_at_rest(conf, ImuSamples(t, vib, accel), 0.0, 1.0)
+    assert not gyro_at_rest(conf, ImuSamples(t, vib + sway, accel), 0.0, 1.0)
