@@ -305,9 +305,10 @@ def report_markdown(found: MotionCharacterization, nums: dict[str, Any]) -> str:
         "",
         "Mean NEES of each window length against the 99.73 % band of the mean of its"
         " n_eff independent windows (`imu consistency`'s band and verdict, the"
-        " covariance with the estimated random walks: the same numbers as `mobivio imu"
-        " consistency SEQUENCE --device device.yaml --set consistency.random_walk=true`"
-        " on these windows).",
+        " covariance with the estimated random walks: the computation of `mobivio"
+        " imu consistency SEQUENCE --device device.yaml --set"
+        " consistency.random_walk=true`,"
+        " which takes every flight window, estimated-on ones included).",
         "",
         _row(["window", "windows", "n_eff", "position", "rotation", "band", "verdict"]),
         _row(["---"] * 7),
