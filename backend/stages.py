@@ -423,6 +423,38 @@ class MotionCharacterizationRun:
         return write_motion(self.found, Path(out_dir))
 
 
+def longest_segment(states_path: Path, traj: Trajectory) -> Trajectory:
+    """The keyframes of the run's longest tracking segment (states.csv's segment
+    column): a window across a re-initialization would compare unrelated states."""
+    import numpy as np
+
+    from frontend.datasets.csvio import read_numeric_csv
+
+    from .evaluation.exports import STATES_COLUMNS
+
+    _, v = read_numeric_csv(states_path, STATES_COLUMNS, skip_rows=1)
+    segment = v[:, -2].astype(int)
+    ids, counts = np.unique(segment, return_counts=True)
+    if len(ids) == 1:
+        return traj
+    keep = segment == ids[np.argmax(counts)]
+    logger.warning(
+        "%s: %d tracking segments; the longest (%d of %d keyframes) is used",
+        states_path,
+        len(ids),
+        int(keep.sum()),
+        len(keep),
+    )
+    return Trajectory(
+        traj.timestamps[keep],
+        traj.world_from_body[keep],
+        *(
+            None if x is None else x[keep]
+            for x in (traj.velocity, traj.gyro_bias, traj.accel_bias)
+        ),
+    )
+
+
 def characterize_sequence(
     sequence: Sequence | str | Path,
     config: ConfigSource = None,
@@ -461,7 +493,7 @@ def characterize_sequence(
             raise MissingInputError(
                 f"{states}: not found; --trajectory takes a mobivio run folder"
             )
-        trajectory = read_states(states)
+        trajectory = longest_segment(states, read_states(states))
         source = f"the VIO's estimate ({states})"
     elif seq.ground_truth is None:
         raise InputError(

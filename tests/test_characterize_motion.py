@@ -13,6 +13,7 @@ import pytest
 from backend.evaluation.run_io import states_csv
 from backend.stages import characterize_sequence
 from frontend.datasets.device import load_device
+from frontend.types import Trajectory
 
 from .conftest import ROOT, run_cli, shared
 
@@ -119,3 +120,21 @@ def test_sequence_options_refused_on_a_static_log(tmp_path):
     assert done.returncode == 2
     assert "only for a SEQUENCE" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_a_run_with_two_segments_keeps_the_longest(tmp_path):
+    """A window across a re-initialization would compare unrelated states: only the
+    longest tracking segment of states.csv is used."""
+    from backend.stages import longest_segment
+    from frontend.geometry import make_pose
+
+    t = np.arange(5.0)
+    traj = Trajectory(
+        t, make_pose(np.tile(np.eye(3), (5, 1, 1)), np.zeros((5, 3))),
+        np.zeros((5, 3)), np.zeros((5, 3)), np.zeros((5, 3)),
+    )  # fmt: skip
+    path = tmp_path / "states.csv"
+    path.write_text(states_csv(traj, np.array([0, 0, 1, 1, 1]), np.zeros(5)))
+    kept = longest_segment(path, traj)
+    np.testing.assert_array_equal(kept.timestamps, [2.0, 3.0, 4.0])
+    assert kept.velocity is not None and len(kept.velocity) == 3
