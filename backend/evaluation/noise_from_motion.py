@@ -77,7 +77,7 @@ def blocks_of(
     if n < 2:
         raise InputError(
             f"the flight ({hi - lo:.1f} s inside its margins) holds fewer than two"
-            f" blocks of {conf.block_s:g} s: lower noise_estimation.block_s"
+            f" blocks of {conf.block_s:g} s: lower motion.block_s"
         )
     edges = lo + conf.block_s * np.arange(n + 1)
     blocks = [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
@@ -160,7 +160,7 @@ def estimate_noise_from_motion(
     longest = max((*conf.white_windows_s, *conf.walk_windows_s))
     if conf.block_s + 1e-9 < longest:
         raise InputError(
-            f"noise_estimation.block_s {conf.block_s:g} s is shorter than the longest"
+            f"motion.block_s {conf.block_s:g} s is shorter than the longest"
             f" estimation window ({longest:g} s)"
         )
     rate = seq.imu.rate_hz
