@@ -106,8 +106,11 @@ def test_trajectory_from_a_run_folder(tmp_path):
     run.mkdir()
     zeros = np.zeros(len(gt))
     (run / "states.csv").write_text(states_csv(gt, zeros.astype(int), zeros))
-    by_run = characterize_sequence(root, overrides=SMALL, trajectory_run=run).found
+    written = characterize_sequence(root, overrides=SMALL, trajectory_run=run)
+    by_run = written.found
     assert "states.csv" in by_run.trajectory_source
+    report = (written.write(tmp_path / "out") / "report.md").read_text()
+    assert "biased low" in report  # the smoother's shrinkage is said
     np.testing.assert_allclose(
         by_run.estimate.white.density, by_gt.estimate.white.density, rtol=1e-5
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import time
 from pathlib import Path
 
@@ -16,6 +17,8 @@ from frontend.errors import InputError
 
 from .common import add_config_options, check_output_dir
 from .imu_consistency import add_consistency
+
+logger = logging.getLogger(__name__)
 
 
 def add_imu(sub: argparse._SubParsersAction) -> None:
@@ -171,6 +174,11 @@ def run_characterize_sequence(args: argparse.Namespace) -> int:
     )
     found.write(out_dir)
     est = found.found.estimate
+    if args.trajectory is not None:
+        logger.warning(
+            "along the VIO's own estimate the densities are biased low (the smoother"
+            " fused this IMU; see report.md): read them as lower bounds"
+        )
     trusted = ", ".join(f"{x:g}" for x in est.trusted_windows_s) or "none"
     print(
         f"wrote {out_dir}: white-noise density accel"

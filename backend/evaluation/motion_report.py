@@ -233,6 +233,21 @@ def report_markdown(found: MotionCharacterization, nums: dict[str, Any]) -> str:
         " out. Start of the fit and fallback: "
         f"{est.base.name}.",
         "",
+        *(
+            []
+            if found.trajectory_source == "ground truth"
+            else [
+                "⚠ Along the VIO's own estimate the residuals are shrunk by the"
+                " smoother's fusion of this same IMU (their covariance is the noise's"
+                " minus the smoother's relative-state covariance, which a run folder"
+                " does not hold), so the densities are biased low and the intervals do"
+                " not cover it: measured 0.19-0.55x the truth with pose information of"
+                " 1 cm / 5 mrad per 0.1 s keyframe, 0.64-1.04x with 1 mm / 0.3 mrad"
+                " (scripts/bench_noise_smoother_shrink.py). Prefer ground truth; read"
+                " these as lower bounds.",
+                "",
+            ]
+        ),
         "## White-noise densities (95 % confidence intervals, clustered sandwich)",
         "",
         _row(
