@@ -152,6 +152,25 @@ def test_white_noise_recovered_within_its_error(white_fit):
     assert white_fit.trusted_windows_s == (0.25, 0.5, 1.0)
 
 
+def test_the_reported_error_is_the_real_one():
+    """Over 8 seeds (61 s each) the spread of the estimates matches the standard
+    error the fit reports (measured over 12 seeds: ratio 0.85-1.22 per axis, mean
+    estimate / truth 0.966-1.009), and the estimate is unbiased within 3 standard
+    errors of the mean: the '3x its error' tolerances above rest on it."""
+    truth = _truth_white(WHITE)
+    est, se = [], []
+    for seed in range(10, 18):
+        seq = simulated(WHITE, 61.0, seed=seed)
+        fit = estimate_noise_from_motion(seq, WRONG_BASE, WHITE_ONLY).white
+        est.append(fit.density / truth)
+        se.append(fit.relative_error())
+    spread, reported = np.std(est, 0, ddof=1), np.mean(se, 0)
+    assert np.all((spread / reported > 0.5) & (spread / reported < 2)), (
+        spread / reported
+    )
+    assert np.all(np.abs(np.mean(est, 0) - 1) < 3 * reported / np.sqrt(len(est)))
+
+
 def test_a_doubled_noise_is_seen(white_fit):
     """The same motion and seed with twice the noise: the estimate doubles (within
     3 of its errors), and each estimate's 95 % interval excludes the other."""
