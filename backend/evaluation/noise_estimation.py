@@ -319,7 +319,7 @@ def fit_variances(
     w: EstimationWindows,
     free: np.ndarray,
     theta0: np.ndarray,
-    max_iterations: int = ranged(100, between(1, 100_000)),
+    max_iterations: int = 100,
     tol: float = 1e-7,
 ) -> VarianceFit:
     """Maximum likelihood of the components `free` (indices into COMPONENTS), the
