@@ -7,14 +7,23 @@ import gtsam
 import numpy as np
 import pytest
 
-from backend.evaluation.consistency import ConsistencyConfig, window_nees
+from backend.evaluation.consistency import (
+    ConsistencyConfig,
+    flight_interval,
+    window_nees,
+)
 from backend.evaluation.noise_estimation import (
     MotionNoiseConfig,
     component_covariances,
+    estimation_windows,
+    fit_variances,
     model_variances,
+    tiled_windows,
 )
-from backend.evaluation.noise_from_motion import estimate_noise_from_motion
+from backend.evaluation.noise_from_motion import blocks_of, estimate_noise_from_motion
+from backend.evaluation.smoother_shrinkage import shrinkage
 from backend.vio.noise_model import NoiseConfig, preintegration_params
+from backend.vio.preintegration import preintegrate
 from frontend.geometry import exp_so3, make_pose
 from frontend.noise import ImuNoiseModel
 from frontend.types import ImuSamples, Sequence, Trajectory
@@ -220,3 +229,83 @@ def test_random_walk_recovered_within_its_error():
     err = walk.relative_error() * walk.density
     assert np.all(np.abs(walk.density - truth) < 3 * err), (walk.density / truth, err)
     assert np.all(walk.relative_error() < 0.5)
+
+
+def fused(
+    seq: Sequence, noise: ImuNoiseModel, sigma_p: float, sigma_r: float, seed: int
+) -> tuple[Trajectory, gtsam.NonlinearFactorGraph, gtsam.Values]:
+    """A VIO-like trajectory: keyframes every 0.1 s of a GTSAM batch smoother with
+    IMU factors (the true noise, zero bias) and pose priors at truth + noise
+    (sigma_p m, sigma_r rad per axis) standing in for vision."""
+    from gtsam.symbol_shorthand import B, V, X
+
+    gt = seq.ground_truth
+    assert gt is not None
+    rng = np.random.default_rng(seed)
+    params = preintegration_params(NoiseConfig(integration_sigma=0.0), noise)
+    kf = np.arange(0, len(gt), int(round(0.1 * RATE_HZ)))
+    t = gt.timestamps
+    graph, init = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    bias = gtsam.imuBias.ConstantBias()
+    graph.add(
+        gtsam.PriorFactorConstantBias(
+            B(0), bias, gtsam.noiseModel.Isotropic.Sigma(6, 1e-6)
+        )
+    )
+    init.insert(B(0), bias)
+    prior = gtsam.noiseModel.Diagonal.Sigmas(np.r_[[sigma_r] * 3, [sigma_p] * 3])
+    for k, i in enumerate(kf):
+        T = gt.world_from_body[i]
+        R = T[:3, :3] @ exp_so3(rng.normal(size=3) * sigma_r)
+        p = T[:3, 3] + T[:3, :3] @ (rng.normal(size=3) * sigma_p)
+        graph.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(make_pose(R, p)), prior))
+        init.insert(X(k), gtsam.Pose3(T))
+        init.insert(V(k), gt.velocity[i])
+        if k:
+            pim = preintegrate(params, seq.imu, t[kf[k - 1]], t[i], bias, 1, False)
+            graph.add(gtsam.ImuFactor(X(k - 1), V(k - 1), X(k), V(k), B(0), pim))
+    values = gtsam.LevenbergMarquardtOptimizer(graph, init).optimize()
+    poses = np.array([values.atPose3(X(k)).matrix() for k in range(len(kf))])
+    vel = np.array([values.atVector(V(k)) for k in range(len(kf))])
+    zero = np.zeros((len(kf), 3))
+    return Trajectory(t[kf], poses, vel, zero, zero), graph, values
+
+
+SMOOTHED = MotionNoiseConfig(
+    white_windows_s=(0.2, 0.5),  # keyframe to keyframe
+    walk_windows_s=(),
+    check_windows_s=(0.5,),
+    block_s=5.0,
+    consistency=NO_GT_ERROR,
+)
+
+
+def test_a_vio_like_trajectory_shrinks_and_the_correction_restores():
+    """Along a smoothed trajectory (pose priors 1 cm / 5 mrad every 0.1 s) the
+    residuals are shrunk by the fusion: the plain estimate is 0.19-0.55x the truth
+    (measured). With the smoother's joint covariance subtracted
+    (`smoother_shrinkage.shrinkage`, Cov(r) = S - H P H^T) it is the truth: measured
+    within 3 % here (within 8 % with 3 mm / 1 mrad priors,
+    scripts/bench_noise_smoother_shrink.py); asserted within 25 %."""
+    seq = simulated(WHITE, 61.0, seed=1)
+    traj, graph, values = fused(seq, WHITE, 1e-2, 5e-3, seed=0)
+    est_blocks, _ = blocks_of(flight_interval(traj, SMOOTHED.consistency), SMOOTHED)
+    starts, lengths, cluster = tiled_windows(est_blocks, (0.2, 0.5), traj.timestamps)
+    along = dataclasses.replace(seq, ground_truth=traj)
+    params = preintegration_params(NoiseConfig(), WHITE)
+    w = estimation_windows(along, SMOOTHED, params, starts, lengths, cluster)
+    removed = shrinkage(
+        gtsam.Marginals(graph, values), values, traj.timestamps, seq, params,
+        starts, lengths,
+    )  # fmt: skip
+    theta0 = np.r_[model_variances(WRONG_BASE), np.full(3, 1e-14)]
+    truth = _truth_white(WHITE)
+    plain = fit_variances(w, np.arange(6), theta0).density / truth
+    corrected = (
+        fit_variances(
+            dataclasses.replace(w, cov_gt=w.cov_gt - removed), np.arange(6), theta0
+        ).density
+        / truth
+    )
+    assert np.mean(plain) < 0.6, plain  # the shrinkage is real
+    assert np.all(np.abs(corrected - 1) < 0.25), corrected

@@ -242,9 +242,11 @@ def report_markdown(found: MotionCharacterization, nums: dict[str, Any]) -> str:
                 " minus the smoother's relative-state covariance, which a run folder"
                 " does not hold), so the densities are biased low and the intervals do"
                 " not cover it: measured 0.19-0.55x the truth with pose information of"
-                " 1 cm / 5 mrad per 0.1 s keyframe, 0.64-1.04x with 1 mm / 0.3 mrad"
-                " (scripts/bench_noise_smoother_shrink.py). Prefer ground truth; read"
-                " these as lower bounds.",
+                " 1 cm / 5 mrad per 0.1 s keyframe, 0.62-1.06x with 1 mm / 0.3 mrad"
+                " (scripts/bench_noise_smoother_shrink.py; with the smoother's joint"
+                " covariance the bias is removed, backend/evaluation/"
+                "smoother_shrinkage.py). Prefer ground truth; read these as lower"
+                " bounds.",
                 "",
             ]
         ),
