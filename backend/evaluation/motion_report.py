@@ -8,34 +8,25 @@ import json
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
+import yaml
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import matplotlib.ticker  # noqa: E402
-import numpy as np  # noqa: E402
-import yaml  # noqa: E402
-
-from frontend.config import to_dict  # noqa: E402
-from frontend.datasets.atomic import atomic_dir, write_text_atomic  # noqa: E402
-from frontend.datasets.device import save_device  # noqa: E402
-from frontend.imu_noise.export import KALIBR_DEFAULT_TOPIC  # noqa: E402
-from frontend.imu_noise.export_vio import (  # noqa: E402
+from frontend.config import to_dict
+from frontend.datasets.atomic import atomic_dir, write_text_atomic
+from frontend.datasets.device import save_device
+from frontend.imu_noise.export import KALIBR_DEFAULT_TOPIC
+from frontend.imu_noise.export_vio import (
     continuous_noise,
     kalibr_imu_yaml,
 )
-from frontend.imu_noise.figures import write_figures  # noqa: E402
-from frontend.noise import ImuNoiseModel  # noqa: E402
+from frontend.imu_noise.figures import write_figures
+from frontend.noise import ImuNoiseModel
 
-from .motion_characterize import MotionCharacterization  # noqa: E402
-from .noise_estimation import WALK, WHITE, VarianceFit  # noqa: E402
+from .motion_characterize import MotionCharacterization
+from .motion_figures import UNITS, densities, density_figure, nees_figure
+from .noise_estimation import WALK, WHITE, VarianceFit
 
-UNITS = {"accel": "m/s²/√Hz", "gyro": "rad/s/√Hz"}
 WALK_UNITS = {"accel": "m/s³/√Hz", "gyro": "rad/s²/√Hz"}
-
-
-def _densities(noise: ImuNoiseModel) -> np.ndarray:
-    return np.r_[noise.accel_density, noise.gyro_density]
 
 
 def _walks(noise: ImuNoiseModel) -> np.ndarray:
@@ -122,97 +113,12 @@ def numbers(found: MotionCharacterization) -> dict[str, Any]:
             "motion_over_reference": dict(
                 zip(
                     WHITE,
-                    map(float, est.white.density / _densities(found.reference)),
+                    map(float, est.white.density / densities(found.reference)),
                     strict=True,
                 )
             ),
         }
     return out
-
-
-def _axes_plot(
-    ax: plt.Axes, rows: list[tuple[str, np.ndarray, str]], sl: slice
-) -> None:
-    x = np.arange(3)
-    for k, (label, values, style) in enumerate(rows):
-        ax.plot(x + 0.08 * (k - len(rows) / 2), values[sl], style, label=label, ms=7)
-
-
-def density_figure(found: MotionCharacterization, path: Path) -> None:
-    """White-noise densities per axis: motion (95 % CI), per window length, rest,
-    base, reference."""
-    est = found.estimate
-    fig, axs = plt.subplots(1, 2, figsize=(11, 4.2))
-    ci = est.white.interval()
-    for ax, sensor, sl in zip(
-        axs, ("accel", "gyro"), (slice(0, 3), slice(3, 6)), strict=True
-    ):
-        d = est.white.density[sl]
-        ax.errorbar(
-            np.arange(3) - 0.3,
-            d,
-            yerr=[d - ci[sl, 0], ci[sl, 1] - d],
-            fmt="o",
-            color="k",
-            capsize=4,
-            label="from motion (95 % CI)",
-        )
-        rows: list[tuple[str, np.ndarray, str]] = [
-            (f"windows of {L:g} s alone", f.density, "x")
-            for L, f in est.per_length.items()
-        ]
-        if found.rest is not None:
-            rows.append(
-                ("rest, per-sample σ (study)", found.rest.density_per_sample, "s")
-            )
-            rows.append(
-                (
-                    f"rest, Allan at {found.rest.tau_s:g} s",
-                    found.rest.density_at_tau,
-                    "D",
-                )
-            )
-        rows.append((f"base: {est.base.name}", _densities(est.base), "v"))
-        if found.reference is not None:
-            rows.append(
-                (f"reference: {found.reference.name}", _densities(found.reference), "^")
-            )
-        _axes_plot(ax, rows, sl)
-        ax.set_xticks(range(3), [f"{sensor} {c}" for c in "xyz"])
-        ax.set_yscale("log")
-        # a component the fit put at its floor (one window length alone) would
-        # stretch the axis over decades: clip to a decade below the estimate
-        ax.set_ylim(bottom=0.1 * float(ci[sl, 0].min()))
-        ax.set_ylabel(f"white-noise density ({UNITS[sensor]})")
-        ax.grid(alpha=0.3, which="both")
-    axs[1].legend(fontsize=7, loc="best")
-    fig.suptitle(f"White noise from motion: {found.sequence.name}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def nees_figure(found: MotionCharacterization, path: Path) -> None:
-    """Held-out mean NEES per window length against the two-sided band."""
-    checks = found.estimate.checks
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    L = np.array([c.length_s for c in checks])
-    band = np.array([c.band for c in checks])
-    ax.fill_between(L, band[:, 0], band[:, 1], color="0.85", label="99.73 % band")
-    ax.plot(L, [c.mean_nees[0] for c in checks], "o-", label="position")
-    ax.plot(L, [c.mean_nees[1] for c in checks], "s-", label="rotation")
-    ax.axhline(3, color="0.5", lw=0.8)
-    ax.set_xscale("log")
-    ax.set_xticks(L, [f"{x:g}" for x in L])
-    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    ax.set_xlabel("window (s)")
-    ax.set_ylabel("mean NEES (3 dof), held-out windows")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    ax.set_title("Estimated model on windows not used to estimate it")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _row(cells: list[str]) -> str:
@@ -286,9 +192,9 @@ def report_markdown(found: MotionCharacterization, nums: dict[str, Any]) -> str:
                 f"{found.rest.density_per_sample[k]:.4g}",
                 f"{found.rest.density_at_tau[k]:.4g}",
             ]
-        cells.append(f"{_densities(est.base)[k]:.4g}")
+        cells.append(f"{densities(est.base)[k]:.4g}")
         if found.reference is not None:
-            cells.append(f"{_densities(found.reference)[k]:.4g}")
+            cells.append(f"{densities(found.reference)[k]:.4g}")
         lines.append(_row(cells))
     lines += ["", f"Units: {UNITS['accel']} (accel), {UNITS['gyro']} (gyro).", ""]
     if est.walk is not None:
@@ -393,7 +299,7 @@ def report_markdown(found: MotionCharacterization, nums: dict[str, Any]) -> str:
             "",
         ]
     if found.reference is not None:
-        ratio = est.white.density / _densities(found.reference)
+        ratio = est.white.density / densities(found.reference)
         lines += [
             f"## Against {found.reference.name}",
             "",
