@@ -30,11 +30,12 @@ from frontend.config import Layer, absolutize, dump_yaml, layered, load_yaml, to
 from frontend.contracts import FrontendStats
 from frontend.datasets import load_sequence
 from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic
+from frontend.datasets.csvio import read_numeric_csv
 from frontend.datasets.device import load_device
 from frontend.datasets.euroc import read_ground_truth
 from frontend.datasets.imu_log import LogConfig, read_imu_log
 from frontend.datasets.tum import format_tum, read_tum
-from frontend.errors import InputError
+from frontend.errors import InputError, MissingInputError
 from frontend.noise import ImuNoiseModel
 from frontend.tracking.overlay import draw_tracks
 from frontend.tracking.tracker import FrontendConfig, run_frontend
@@ -42,8 +43,9 @@ from frontend.types import Sequence, Tracks, Trajectory
 
 from .baselines.sfm import SfmConfig, SfmResult, run_sfm
 from .config import PipelineConfig
+from .evaluation.exports import STATES_COLUMNS, read_states
 from .resources import CONFIGS_DIR, device_path, pipeline_path, sim_preset_path
-from .vio.noise_model import preintegration_params
+from .vio.noise_model import NoiseConfig, preintegration_params
 from .vio.pipeline import RunResult, run
 
 if TYPE_CHECKING:  # evo and scipy are imported by the stages that use them
@@ -591,3 +593,94 @@ def imu_consistency(
     }
     numbers = consistency_numbers(windows, c, recommended, meta)
     return Consistency(conf, windows, starts, numbers, recommended)
+
+
+# --- moving sequence with a trajectory -> noise characterization ---------------------
+
+
+@dataclass(frozen=True)
+class MotionCharacterizationRun:
+    """Noise from a moving recording (`evaluation.motion_characterize`)."""
+
+    found: Any  # evaluation.motion_characterize.MotionCharacterization
+
+    def write(self, out_dir: Path) -> Path:
+        """device.yaml, device_rest.yaml, imu.yaml, characterization.json, report.md,
+        figures/."""
+        from .evaluation.motion_report import write_motion
+
+        return write_motion(self.found, Path(out_dir))
+
+
+def longest_segment(states_path: Path, traj: Trajectory) -> Trajectory:
+    """The keyframes of the run's longest tracking segment (states.csv's segment
+    column): a window across a re-initialization would compare unrelated states."""
+    _, v = read_numeric_csv(states_path, STATES_COLUMNS, skip_rows=1)
+    segment = v[:, -2].astype(int)
+    ids, counts = np.unique(segment, return_counts=True)
+    if len(ids) == 1:
+        return traj
+    keep = segment == ids[np.argmax(counts)]
+    logger.warning(
+        "%s: %d tracking segments; the longest (%d of %d keyframes) is used",
+        states_path,
+        len(ids),
+        int(keep.sum()),
+        len(keep),
+    )
+    return Trajectory(
+        traj.timestamps[keep],
+        traj.world_from_body[keep],
+        *(
+            None if x is None else x[keep]
+            for x in (traj.velocity, traj.gyro_bias, traj.accel_bias)
+        ),
+    )
+
+
+def characterize_sequence(
+    sequence: Sequence | str | Path,
+    config: ConfigSource = None,
+    overrides: Seq[str] = (),
+    device: str | None = None,
+    trajectory_run: str | Path | None = None,
+    reference: str | None = None,
+    name: str | None = None,
+) -> MotionCharacterizationRun:
+    """The IMU noise of a moving sequence along its ground truth, or along a run's
+    own estimate (`trajectory_run`: a run folder's states.csv); `device` is the
+    start of the fit (default the noise the sequence states), `reference` a device
+    file to compare with."""
+    from .evaluation.motion_characterize import (
+        MotionCharacterizeConfig,
+        characterize_motion,
+    )
+
+    conf = layered(
+        MotionCharacterizeConfig,
+        config_layers(config),
+        overrides,
+        where="characterize (sequence)",
+    )
+    seq = as_sequence(sequence)
+    base = resolve_noise(PipelineConfig(noise=NoiseConfig(device=device or "")), seq)
+    trajectory = None
+    source = "ground truth"
+    if trajectory_run is not None:
+        states = Path(trajectory_run) / "states.csv"
+        if not states.is_file():
+            raise MissingInputError(
+                f"{states}: not found; --trajectory takes a mobivio run folder"
+            )
+        trajectory = longest_segment(states, read_states(states))
+        source = f"the VIO's estimate ({states})"
+    elif seq.ground_truth is None:
+        raise InputError(
+            f"{seq.root}: no ground truth; pass --trajectory RUN_DIR (a mobivio run"
+            " of this sequence) to use the VIO's own estimate"
+        )
+    ref = load_device(device_path(reference)) if reference else None
+    found = characterize_motion(
+        conf, seq, base, trajectory, source, ref, name or seq.name
+    )
+    return MotionCharacterizationRun(found)

@@ -87,6 +87,10 @@ class ConsistencyConfig:
     """Ground-truth gyroscope bias error, rad/s."""
     gt_accel_bias_sigma_m_s2: float = ranged(0.0, nonneg(100))
     """Ground-truth accelerometer bias error, m/s^2."""
+    random_walk: bool = False
+    """Add the model's bias random walk inside each window to its covariance (GTSAM's
+    combined preintegration, the bias known at the start); off: white noise only.
+    `imu characterize SEQUENCE` checks its estimate with it on."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -186,12 +190,11 @@ def right_jacobian_so3(theta: np.ndarray) -> np.ndarray:
     return np.eye(3) - (1 - np.cos(a)) / a**2 * K + (a - np.sin(a)) / a**3 * K @ K
 
 
-def window_starts(gt: Trajectory, conf: ConsistencyConfig) -> np.ndarray:
-    """Window start times over the flight, the same for every length, snapped to
-    ground-truth samples (ends are samples too when the lengths are multiples of the
-    ground truth's period)."""
+def flight_interval(gt: Trajectory, conf: ConsistencyConfig) -> tuple[float, float]:
+    """(first, last) time the ground-truth speed exceeds `conf.flight_speed_m_s` (the
+    whole ground truth when it is 0), seconds; windows keep `conf.margin_s` inside."""
     t = gt.timestamps
-    lo, hi = t[0], t[-1]
+    lo, hi = float(t[0]), float(t[-1])
     if conf.flight_speed_m_s > 0:
         if gt.velocity is None:
             raise InputError(
@@ -204,7 +207,16 @@ def window_starts(gt: Trajectory, conf: ConsistencyConfig) -> np.ndarray:
                 f"ground truth never faster than {conf.flight_speed_m_s} m/s: lower"
                 " consistency.flight_speed_m_s (0: use all of it)"
             )
-        lo, hi = fast[0], fast[-1]
+        lo, hi = float(fast[0]), float(fast[-1])
+    return lo, hi
+
+
+def window_starts(gt: Trajectory, conf: ConsistencyConfig) -> np.ndarray:
+    """Window start times over the flight, the same for every length, snapped to
+    ground-truth samples (ends are samples too when the lengths are multiples of the
+    ground truth's period)."""
+    t = gt.timestamps
+    lo, hi = flight_interval(gt, conf)
     starts = np.arange(
         lo + conf.margin_s, hi - max(conf.windows_s) - conf.margin_s, conf.spacing_s
     )
@@ -232,6 +244,21 @@ def usable_windows(gt: Trajectory, conf: ConsistencyConfig) -> tuple[float, ...]
         return lengths[:n]
     window_starts(gt, replace(conf, windows_s=lengths[:1]))
     return lengths[:1]
+
+
+def walk_only(
+    params: gtsam.PreintegrationCombinedParams,
+) -> gtsam.PreintegrationCombinedParams:
+    """`params` with the white noise and integration noise zeroed (bias random walks
+    kept)."""
+    out = gtsam.PreintegrationCombinedParams(params.n_gravity)
+    zero = np.zeros((3, 3))
+    out.setAccelerometerCovariance(zero)
+    out.setGyroscopeCovariance(zero)
+    out.setIntegrationCovariance(zero)
+    out.setBiasAccCovariance(params.getBiasAccCovariance())
+    out.setBiasOmegaCovariance(params.getBiasOmegaCovariance())
+    return out
 
 
 def _error(pred: gtsam.NavState, T0: np.ndarray, T1: np.ndarray) -> np.ndarray:
@@ -263,6 +290,11 @@ def _window(
     J = np.eye(6)
     J[:3, :3] = right_jacobian_so3(zeta[:3])
     cov_imu = J @ pim.preintMeasCov()[:6, :6] @ J.T
+    if conf.random_walk:  # the covariance is linear in the components: add the walk
+        walk = preintegrate(
+            walk_only(params), seq.imu, t0, t0 + length_s, bias, 1, combined=True
+        )
+        cov_imu = cov_imu + J @ walk.preintMeasCov()[:6, :6] @ J.T
     # ground truth: attitude at the start moves phi by -dR^T d and e_p by [dP]x d
     G_att = np.vstack([-pim.deltaRij().matrix().T, skew(pim.deltaPij())])
     cov_gt = conf.gt_attitude_sigma_rad**2 * (G_att @ G_att.T)
