@@ -41,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands.add_imu(sub)
     commands.add_track(sub)
     commands.add_run(sub)
+    commands.add_calibrate(sub)
     commands.add_eval(sub)
     commands.add_sfm(sub)
     commands.add_compare(sub)

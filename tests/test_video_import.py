@@ -95,7 +95,7 @@ def test_video_import_refuses_what_it_cannot_read(tmp_path):
     assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
     code, _, err = cli(
-        ["import", str(karma), str(tmp_path / "o2"), "--calib", "x.yaml"], tmp_path
+        ["import", str(karma), str(tmp_path / "o2"), "--imu-calib", "x.yaml"], tmp_path
     )
     assert code == 2 and "--lens" in err
 

@@ -1,6 +1,7 @@
 """One module per `mobivio` subcommand: parse arguments, call the stages, write
 outputs."""
 
+from .calibrate import add_calibrate
 from .compare import add_compare
 from .eval import add_eval
 from .experiment import add_experiment
@@ -15,6 +16,7 @@ from .track import add_track
 from .view import add_view
 
 __all__ = [
+    "add_calibrate",
     "add_compare",
     "add_eval",
     "add_experiment",

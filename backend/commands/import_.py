@@ -35,7 +35,9 @@ def add_import(sub: argparse._SubParsersAction) -> None:
         "--calib",
         type=Path,
         metavar="CAMCHAIN_YAML",
-        help="Kalibr camchain-imucam.yaml (pinhole-radtan or pinhole-equi)",
+        help="Kalibr camchain-imucam.yaml (pinhole-radtan or pinhole-equi; for a"
+        " video, e.g. from `mobivio calibrate`: replaces --lens and the documented"
+        " axes)",
     )
     p.add_argument(
         "--imu-calib",
@@ -99,10 +101,16 @@ def run_import(args: argparse.Namespace) -> int:
     bag = bool(bags)
     if not bag and (args.imu_topic or args.cam_topic or args.gt_topic):
         raise InputError(f"{src}: --imu-topic, --cam-topic, --gt-topic: bags only")
-    if videos and (args.calib or args.imu_calib or args.imu_only):
+    if videos and (args.imu_calib or args.imu_only):
         raise InputError(
             f"{src}: a video's calibration comes from --lens (and the camera's"
-            " documented axes); --calib, --imu-calib and --imu-only are not for videos"
+            " documented axes) or --calib; --imu-calib and --imu-only are not for"
+            " videos"
+        )
+    if videos and args.calib and args.lens:
+        raise InputError(
+            f"{src}: --calib (a camchain with its intrinsics) and --lens both give"
+            " the intrinsics; pass one"
         )
     if args.lens and not videos:
         raise InputError(f"{src}: --lens is for videos with an embedded IMU")
@@ -159,7 +167,7 @@ def _import_videos(src: Path, videos: list[Path], args: argparse.Namespace) -> i
             dest = tmp if video == src else tmp / video.stem
             dest.mkdir(parents=True, exist_ok=True)
             try:
-                r = import_video(video, dest, args.lens)
+                r = import_video(video, dest, args.lens, args.calib)
             except InputError as exc:
                 if video == src:
                     raise

@@ -490,12 +490,15 @@ class StabilisationCheck:
 
 
 def stabilisation_check(
-    rot: ImageRotation, g_ns: np.ndarray, gyro: np.ndarray
+    rot: ImageRotation,
+    g_ns: np.ndarray,
+    gyro: np.ndarray,
+    body_from_cam_rot: np.ndarray = BODY_FROM_CAM,
 ) -> StabilisationCheck:
     """Compare each interval's image rotation with the integrated gyro, in the
     camera frame (camera angular velocity = -log(R_21) / dt)."""
     t = g_ns * 1e-9
-    cam_from_body = BODY_FROM_CAM.T
+    cam_from_body = body_from_cam_rot.T
     img, gyr, dts = [], [], []
     for ns0, ns1, rv in rot.intervals:
         a, b = ns0 * 1e-9, ns1 * 1e-9
@@ -573,10 +576,16 @@ def _refuse_eis(tel: Telemetry, where: str) -> None:
 
 
 def import_video(
-    source: Path, dest_root: Path, lens_path: Path | None = None
+    source: Path,
+    dest_root: Path,
+    lens_path: Path | None = None,
+    camchain_path: Path | None = None,
 ) -> VideoImport:
     """Write one video with embedded IMU (see the module doc) as an ASL folder into
-    `dest_root` (an empty folder: the caller makes it atomic)."""
+    `dest_root` (an empty folder: the caller makes it atomic). A Kalibr camchain
+    (`camchain_path`, e.g. from `mobivio calibrate`) replaces the lens profile, the
+    documented axes and td 0 with its cam0 (intrinsics, T_cam_imu,
+    timeshift_cam_imu)."""
     import cv2
     from tqdm import tqdm
 
@@ -594,7 +603,17 @@ def import_video(
     if width <= 0 or height <= 0:
         raise InputError(f"{source}: unreadable video (no frame size)")
     warnings = []
-    if lens_path is not None:
+    td_s = 0.0
+    body_from_cam = np.eye(4)
+    body_from_cam[:3, :3] = BODY_FROM_CAM
+    if camchain_path is not None:
+        from .kalibr import read_camchain
+
+        chain = read_camchain(camchain_path)
+        model, body_from_cam = chain.cameras[0].model, chain.cameras[0].body_from_cam
+        td_s = chain.td_s
+        calibration = f"camchain {camchain_path}"
+    elif lens_path is not None:
         model, name = lens_profile_camera(lens_path, width, height)
         calibration = f"lens profile {name}"
     else:
@@ -608,8 +627,6 @@ def import_video(
     ns, g, a = one_clock(
         (tel.gyro_ns, tel.gyro), (tel.accel_ns, tel.accel), f"{where}: GPMF"
     )
-    body_from_cam = np.eye(4)
-    body_from_cam[:3, :3] = BODY_FROM_CAM
     cam = CameraCalibration("cam0", model, body_from_cam, 0.0)
     rot = ImageRotation(model)
     frame_ns: list[int] = []
@@ -625,15 +642,19 @@ def import_video(
             rot.add(stamp, image)
         if len(frame_ns) < 2:
             raise InputError(f"{source}: unreadable video ({len(frame_ns)} frames)")
+        kind = "camchain" if camchain_path is not None else "lens_profile"
         extra = {
-            "calibration": "guessed" if calibration == "guessed" else "lens_profile",
+            "calibration": "guessed" if calibration == "guessed" else kind,
             "calibration_source": json.dumps(
-                calibration if lens_path is None else f"{calibration} ({lens_path})"
+                calibration
+                if lens_path is None or camchain_path is not None
+                else f"{calibration} ({lens_path})"
             ),
             "camera": json.dumps(f"{tel.camera} {tel.model}"),
         }
-        stats = writer.finish((cam,), None, 0.0, str(lens_path or source), None, extra)
-    check = stabilisation_check(rot, ns, g)
+        where_calib = str(camchain_path or lens_path or source)
+        stats = writer.finish((cam,), None, td_s, where_calib, None, extra)
+    check = stabilisation_check(rot, ns, g, body_from_cam[:3, :3])
     if check.decided and check.ratio < STAB_MIN_RATIO:
         raise InputError(
             f"{source}: the image rotates {check.ratio:.2f} x what the gyro says"
