@@ -46,7 +46,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
     out = args.out or args.sequence.with_name(args.sequence.name + "_calib")
     check_output_dir(out, args.overwrite, [args.sequence, args.lens, config_file(args)])
-    files = [f] if (f := config_file(args)) else []
+    files = [c] if (c := config_file(args)) else []
     conf = layered(SelfCalConfig, files, args.set, where="calibrate config")
     seq = load_sequence(args.sequence)
     cam = seq.cameras[0].model
@@ -58,15 +58,15 @@ def run_calibrate(args: argparse.Namespace) -> int:
     command = " ".join(["mobivio", *map(shlex.quote, sys.argv[1:])])
     with atomic_dir(out) as tmp:
         written, note = write_outputs(tmp, result, conf, seq, command)
-    f = result.fit
+    fit = result.fit
     axes = ", ".join(
         f"{a} {'estimated' if o else 'UNOBSERVABLE'}"
-        for a, o in zip("xyz", f.observable, strict=True)
+        for a, o in zip("xyz", fit.observable, strict=True)
     )
     print(
-        f"wrote {out}: td {f.td_s * 1e3:.2f} ms (sigma {f.td_sigma_s * 1e3:.2f}"
-        f"{'' if f.td_observable else ', UNOBSERVABLE'}),"
-        f" rotation about camera {axes}, residual {f.residual_rms_deg:.4f} deg per"
+        f"wrote {out}: td {fit.td_s * 1e3:.2f} ms (sigma {fit.td_sigma_s * 1e3:.2f}"
+        f"{'' if fit.td_observable else ', UNOBSERVABLE'}),"
+        f" rotation about camera {axes}, residual {fit.residual_rms_deg:.4f} deg per"
         f" pair (written calibration {result.reference_residual_deg[0]:.4f});"
         f" camchain-imucam.yaml {note}"
     )

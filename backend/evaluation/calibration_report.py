@@ -55,7 +55,9 @@ def decision(result: SelfCalResult, conf: SelfCalConfig) -> tuple[bool, str]:
 
 def _unobservable_directions(f: GyroCameraFit, conf: SelfCalConfig) -> list:
     sig = np.degrees(1.0 / np.sqrt(np.maximum(f.info_eigvals, 1e-30)))
-    return [f.info_eigvecs[:, i] for i in range(3) if sig[i] > conf.max_rotation_sigma_deg]
+    return [
+        f.info_eigvecs[:, i] for i in range(3) if sig[i] > conf.max_rotation_sigma_deg
+    ]
 
 
 def camchain(result: SelfCalResult, rate_hz: float, note: str) -> str:
@@ -111,8 +113,9 @@ def window_agreement(result: SelfCalResult) -> dict[str, Any] | None:
     }
 
 
-def calibration_json(result: SelfCalResult, conf: SelfCalConfig, written: bool,
-                     note: str) -> dict[str, Any]:
+def calibration_json(
+    result: SelfCalResult, conf: SelfCalConfig, written: bool, note: str
+) -> dict[str, Any]:
     change = np.degrees(
         log_so3(result.written_body_from_cam[:3, :3].T @ result.fit.body_from_cam_rot)
     )
@@ -132,8 +135,12 @@ def calibration_json(result: SelfCalResult, conf: SelfCalConfig, written: bool,
             "median": result.reference_residual_deg[1],
         },
         "windows": [
-            {"t0": w.t0, "t1": w.t1, "fit": None if w.fit is None else _fit_dict(w.fit),
-             "reason": w.reason}
+            {
+                "t0": w.t0,
+                "t1": w.t1,
+                "fit": None if w.fit is None else _fit_dict(w.fit),
+                "reason": w.reason,
+            }
             for w in result.windows
         ],
         "window_agreement": window_agreement(result),
@@ -145,7 +152,8 @@ def calibration_json(result: SelfCalResult, conf: SelfCalConfig, written: bool,
 
 def _axis_rows(f: GyroCameraFit, conf: SelfCalConfig) -> list[str]:
     rows = [
-        "| camera axis | RMS rate (rad/s) | excited | rotation sigma (deg) | rotation |",
+        "| camera axis | RMS rate (rad/s) | excited | rotation sigma (deg)"
+        " | rotation |",
         "|---|---|---|---|---|",
     ]
     for i in range(3):
@@ -175,7 +183,8 @@ def report_md(
         f" span {conf.span_frames} frame(s)), {int(np.sum(f.weight < 1))}"
         " down-weighted by the Huber loss",
         f"- **td = {f.td_s * 1e3:.2f} ms**"
-        f"{'' if f.td_observable else ' (UNOBSERVABLE)'} (sigma {f.td_sigma_s * 1e3:.2f} ms;"
+        f"{'' if f.td_observable else ' (UNOBSERVABLE)'}"
+        f" (sigma {f.td_sigma_s * 1e3:.2f} ms;"
         f" t_imu = t_cam + td, Kalibr's timeshift_cam_imu); coarse cross-correlation"
         f" {f.coarse_td_s * 1e3:.1f} ms (peak correlation"
         f" {np.nanmax(f.td_corr):.3f})",
@@ -183,7 +192,8 @@ def report_md(
         f" z: {_vec(np.asarray(change), 3)} deg",
         f"- Gyro bias (body frame): {_vec(f.gyro_bias * 1e3, 2)} mrad/s (sigma"
         f" {_vec(f.bias_sigma * 1e3, 2)})",
-        f"- Residual per frame pair (Huber-weighted RMS / median): {f.residual_rms_deg:.4f}"
+        "- Residual per frame pair (Huber-weighted RMS / median):"
+        f" {f.residual_rms_deg:.4f}"
         f" / {info['fit']['residual_median_deg']:.4f} deg; with the written rotation"
         f" and td = {td_ref * 1e3:.1f} ms: {ref[0]:.4f} / {ref[1]:.4f} deg",
         f"- camchain-imucam.yaml: {info['decision']}",
@@ -209,21 +219,29 @@ def report_md(
     if f.notes:
         lines += [f"- {n}" for n in f.notes] + [""]
     if result.windows:
-        lines += ["## Windows (self-agreement)", "",
-                  "| window (s) | pairs | td (ms) | observable | rotation change x, y, z (deg) |",
-                  "|---|---|---|---|---|"]
+        lines += [
+            "## Windows (self-agreement)",
+            "",
+            "| window (s) | pairs | td (ms) | observable"
+            " | rotation change x, y, z (deg) |",
+            "|---|---|---|---|---|",
+        ]
         t_first = result.rotations.t0[0]
         for w in result.windows:
             span = f"{w.t0 - t_first:.1f}-{w.t1 - t_first:.1f}"
             if w.fit is None:
                 lines.append(f"| {span} | - | - | - | not fitted: {w.reason} |")
                 continue
-            ch = np.degrees(log_so3(result.written_body_from_cam[:3, :3].T
-                                    @ w.fit.body_from_cam_rot))
+            ch = np.degrees(
+                log_so3(
+                    result.written_body_from_cam[:3, :3].T @ w.fit.body_from_cam_rot
+                )
+            )
             obs = ", ".join(AXES[i] for i in range(3) if w.fit.observable[i]) or "none"
             td_w = f"{w.fit.td_s * 1e3:.2f}" if w.fit.td_observable else "unobservable"
-            lines.append(f"| {span} | {w.fit.num_pairs} | {td_w} |"
-                         f" {obs} | {_vec(ch, 3)} |")
+            lines.append(
+                f"| {span} | {w.fit.num_pairs} | {td_w} | {obs} | {_vec(ch, 3)} |"
+            )
         agree = info["window_agreement"]
         if agree is not None:
             d = agree["rotation_difference_deg_xyz_cam"]
@@ -234,14 +252,19 @@ def report_md(
                 if agree["td_both_claim"]
                 else "td is not claimed by both"
             )
-            lines += ["", f"First vs second window: {td_text}; rotation on the axes"
-                      f" both claim: {per or 'none claimed by both'}. Agreement"
-                      " between windows does not rule out a bias they share (e.g."
-                      " translation taken for rotation).", ""]
+            lines += [
+                "",
+                f"First vs second window: {td_text}; rotation on the axes"
+                f" both claim: {per or 'none claimed by both'}. Agreement"
+                " between windows does not rule out a bias they share (e.g."
+                " translation taken for rotation).",
+                "",
+            ]
     lines += [
         "## Not modelled",
         "",
-        "- The camera-IMU translation (not observable from rotations): kept as written.",
+        "- The camera-IMU translation (not observable from rotations): kept as"
+        " written.",
         "- Rolling shutter: the frame's rotation is taken at its stamp; with a rolling"
         " shutter td refers to the rows the tracks sit on, on average.",
         "- The rotation-only pair model takes translation seen against near scenery for"
@@ -278,8 +301,9 @@ def figure(result: SelfCalResult, imu_seq_gyro: Gyro, path: Path) -> None:
     ax[0].legend()
     for i, c in enumerate(("C0", "C1", "C2")):
         ax[1].plot(mid, cam_rate[:, i], ".", color=c, ms=3, label=f"image {AXES[i]}")
-        ax[1].plot(mid[ok], gyro_cam[ok, i], "-", color=c, lw=0.8,
-                   label=f"gyro {AXES[i]}")
+        ax[1].plot(
+            mid[ok], gyro_cam[ok, i], "-", color=c, lw=0.8, label=f"gyro {AXES[i]}"
+        )
     ax[1].set_ylabel("rate in camera frame (rad/s)")
     ax[1].legend(ncol=3, fontsize=7)
     tm = 0.5 * (f.pair_t0 + f.pair_t1) - t_ref

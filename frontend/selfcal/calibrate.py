@@ -204,8 +204,11 @@ def window_fits(conf: SelfCalConfig, seq: Sequence, rot: ImageRotations):
             out.append(WindowFit(a, b, None, f"{int(keep.sum())} pairs"))
             continue
         try:
-            out.append(WindowFit(a, b, fit(seq.imu, rot.subset(keep), written,
-                                           conf.settings())))
+            out.append(
+                WindowFit(
+                    a, b, fit(seq.imu, rot.subset(keep), written, conf.settings())
+                )
+            )
         except np.linalg.LinAlgError as exc:
             out.append(WindowFit(a, b, None, f"singular ({exc})"))
     return out

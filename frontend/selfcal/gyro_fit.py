@@ -86,8 +86,11 @@ class Gyro:
     def mean_rates(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(..., 3) mean rate over [a, b] (exact for the interpolated gyro)."""
         out = np.stack(
-            [np.interp(b, self.t, self.cum[:, i]) - np.interp(a, self.t, self.cum[:, i])
-             for i in range(3)],
+            [
+                np.interp(b, self.t, self.cum[:, i])
+                - np.interp(a, self.t, self.cum[:, i])
+                for i in range(3)
+            ],
             axis=-1,
         )
         return out / (b - a)[..., None]
@@ -199,7 +202,8 @@ def solve(
     """Iteratively reweighted, LM-damped Gauss-Newton from `start`."""
     s, lam = start, 1e-4
     it = 0
-    for it in range(1, max_iterations + 1):
+    while it < max_iterations:
+        it += 1
         r = residuals(gyro, rot, s.R_bc, s.td, s.bias)
         w, _ = huber_weights(r, huber_k)
         wc = np.repeat(w, 3)
@@ -217,8 +221,9 @@ def solve(
                 s, lam, accepted = cand, max(lam / 3, 1e-9), True
                 break
             lam *= 4
-        small = np.all(np.abs(dx) < np.concatenate([[1e-9] * basis.shape[1],
-                                                     [1e-8], [1e-9] * 3]))
+        small = np.all(
+            np.abs(dx) < np.concatenate([[1e-9] * basis.shape[1], [1e-8], [1e-9] * 3])
+        )
         if not accepted or small:
             break
     return s, it

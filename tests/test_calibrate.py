@@ -1,0 +1,168 @@
+"""`mobivio calibrate`: target-free camera-IMU rotation, td and gyro bias, checked
+against the simulator's truth (simulation.yaml keeps the rendered calibration and
+the clock offset; the sequence's sensor.yaml holds a rotation perturbed by 2 deg per
+axis) on a camera turning in place, and the refusal on a motion about one axis."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from backend.stages import simulate_sequence
+from frontend.datasets import load_sequence
+from frontend.datasets.kalibr import read_camchain
+from frontend.geometry import exp_so3, log_so3, quat_wxyz_from_matrix
+
+from .conftest import cli, shared
+
+TD_S = -0.015
+BODY_FROM_CAM_ROT = np.diag([1.0, -1.0, -1.0])  # the simulator's tablet default
+CAM_IN_BODY = np.array([0.05, 0.03, 0.0])
+
+
+def _turning_in_place(path: Path, kind: str, lever_m: float = 0.01) -> None:
+    """A TUM trajectory of the body whose camera turns about a point `lever_m`
+    behind its centre (a phone turned in the hand), looking at the room's walls:
+    `all` about the three camera axes (15, 25, 12 deg at 0.3-0.7 Hz), `pan` about
+    the camera's y axis only (30 deg at 0.4 Hz)."""
+    t = np.arange(0.0, 12.0, 0.005)
+    world_from_cam0 = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
+    phi = np.zeros((len(t), 3))
+    if kind == "all":
+        f, ph = np.array([0.45, 0.62, 0.33]), np.array([0.3, 2.1, 4.0])
+        phi = np.radians([15, 25, 12]) * np.sin(2 * np.pi * f * t[:, None] + ph)
+    else:
+        phi[:, 1] = np.radians(30) * np.sin(2 * np.pi * 0.4 * t)
+    world_from_cam = world_from_cam0 @ exp_so3(phi)
+    cam_pos = np.array([0.0, 0.0, 1.4]) + world_from_cam[:, :, 2] * lever_m
+    world_from_body = world_from_cam @ BODY_FROM_CAM_ROT.T
+    body_pos = cam_pos - world_from_body @ CAM_IN_BODY
+    q = quat_wxyz_from_matrix(world_from_body)
+    rows = np.column_stack([t, body_pos, q[:, 1:], q[:, :1]])
+    np.savetxt(path, rows, fmt="%.9f")
+
+
+def _simulate(tmp: Path, kind: str, seed: int = 0) -> Path:
+    _turning_in_place(tmp / f"{kind}.txt", kind)
+    conf = {
+        "duration_s": 6.0,
+        "imu": {"device": "asus_tf201", "rate_hz": 200.0},
+        "camera": {
+            "rate_hz": 30.0,
+            "width": 240,
+            "height": 180,
+            "intrinsics": [190.0, 190.0, 119.5, 89.5],
+            "effects": {"td_s": TD_S, "extrinsics_rotation_error_deg": 2.0},
+        },
+        "motion": {"source": "file", "trajectory_path": f"{kind}.txt", "start_s": 1.0},
+    }
+    (tmp / f"{kind}.yaml").write_text(yaml.safe_dump(conf))
+    out = tmp / f"seq_{kind}"
+    simulate_sequence(out, "tablet", tmp / f"{kind}.yaml", seed=seed)
+    truth = yaml.safe_load((out / "simulation.yaml").read_text())
+    rendered = np.array(truth["camera"]["body_from_cam"]).reshape(4, 4)[:3, :3]
+    assert np.allclose(rendered, BODY_FROM_CAM_ROT)
+    return out
+
+
+@pytest.fixture(scope="module")
+def all_axes(tmp_path_factory) -> Path:
+    return _simulate(tmp_path_factory.mktemp("calib_all"), "all")
+
+
+@pytest.fixture(scope="module")
+def pan(tmp_path_factory) -> Path:
+    return _simulate(tmp_path_factory.mktemp("calib_pan"), "pan")
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.linalg.norm(log_so3(a.T @ b))))
+
+
+def test_all_axes_recover_rotation_and_td(all_axes, tmp_path):
+    """Turning about all axes: the rotation within 0.3 deg and td within 1 ms of
+    the truth (measured over seeds 0-2: <= 0.014 deg, <= 0.043 ms), from a written
+    rotation 2 deg per axis
+    off; the camchain is written and read back by the Kalibr reader."""
+    out = tmp_path / "calib"
+    code, text, err = cli(["calibrate", str(all_axes), "--out", str(out)], tmp_path)
+    assert code == 0, err
+    chain = read_camchain(out / "camchain-imucam.yaml")
+    cam = chain.cameras[0]
+    written = load_sequence(all_axes).cameras[0].body_from_cam[:3, :3]
+    assert _angle_deg(written, BODY_FROM_CAM_ROT) > 1.0  # the start is off
+    assert _angle_deg(cam.body_from_cam[:3, :3], BODY_FROM_CAM_ROT) < 0.3
+    assert abs(chain.td_s - TD_S) < 0.001
+    info = json.loads((out / "calibration.json").read_text())
+    assert info["fit"]["observable_xyz_cam"] == [True, True, True]
+    assert info["fit"]["td_observable"]
+    assert info["camchain_written"]
+    ref = info["residual_written_calibration_deg"]["rms"]
+    assert info["fit"]["residual_rms_deg"] < 0.5 * ref
+    assert "x | " in (out / "report.md").read_text()
+    assert (out / "figures" / "calibration.png").stat().st_size > 10_000
+
+
+def test_one_axis_refuses_the_rotation_about_it(pan, tmp_path):
+    """A pan about the camera's y axis: x and z are reported as not excited, the
+    rotation about y as unobservable and no camchain is written; td is still
+    recovered (measured <= 0.12 ms off, seeds 0-2). With `unobservable=prior` the
+    camchain is written, with the written rotation about y."""
+    out = tmp_path / "calib"
+    code, text, err = cli(["calibrate", str(pan), "--out", str(out)], tmp_path)
+    assert code == 0, err
+    assert "y UNOBSERVABLE" in text and "NOT written" in text
+    assert not (out / "camchain-imucam.yaml").exists()
+    info = json.loads((out / "calibration.json").read_text())
+    fit = info["fit"]
+    assert fit["observable_xyz_cam"][1] is False
+    rates = fit["excitation_rms_rad_s_xyz_cam"]
+    assert rates[1] > 0.3 and rates[0] < 0.05 and rates[2] < 0.05
+    assert abs(fit["td_s"] - TD_S) < 0.001
+    report = (out / "report.md").read_text()
+    assert "| x | " in report and "| no |" in report and "**unobservable**" in report
+
+    out2 = tmp_path / "calib_prior"
+    code, text, err = cli(
+        ["calibrate", str(pan), "--out", str(out2), "--set", "unobservable=prior"],
+        tmp_path,
+    )
+    assert code == 0, err
+    chain = read_camchain(out2 / "camchain-imucam.yaml")
+    written = load_sequence(pan).cameras[0].body_from_cam[:3, :3]
+    got = chain.cameras[0].body_from_cam[:3, :3]
+    about_y = log_so3(written.T @ got)[1]
+    assert abs(np.degrees(about_y)) < 0.05  # held at the prior about y
+
+
+def test_bad_input_is_one_line(tmp_path):
+    code, _, err = cli(["calibrate", str(tmp_path / "nothing")], tmp_path)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+
+
+def test_real_clip(tmp_path):
+    """karma.mp4 (GoPro HERO5 on a drone, yaw only in its last 1.5 s): td is
+    observable from the whole clip, not from its first half (vibration only); only
+    the camera's y axis is excited; the residual is below that of GoPro's documented
+    axes with td 0 (measured 0.022 vs 0.031 deg)."""
+    video = shared("real/gopro_karma/karma.mp4")
+    seq = tmp_path / "karma"
+    lens = video.with_name("gyroflow_lens_profile_HERO5_Medium_2.7k.json")
+    code, _, err = cli(["import", str(video), str(seq), "--lens", str(lens)], tmp_path)
+    assert code == 0, err
+    out = tmp_path / "calib"
+    code, text, err = cli(
+        ["calibrate", str(seq), "--lens", str(lens), "--out", str(out)], tmp_path
+    )
+    assert code == 0, err
+    info = json.loads((out / "calibration.json").read_text())
+    fit = info["fit"]
+    assert fit["td_observable"]
+    assert fit["residual_rms_deg"] < info["residual_written_calibration_deg"]["rms"]
+    rates = fit["excitation_rms_rad_s_xyz_cam"]
+    assert rates[1] > 0.05 and rates[0] < 0.05 and rates[2] < 0.05
+    assert info["windows"][0]["fit"]["td_observable"] is False
