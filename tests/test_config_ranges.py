@@ -22,6 +22,7 @@ from frontend.datasets.bag_import import BagImportConfig
 from frontend.datasets.imu_log import LogConfig
 from frontend.errors import InputError
 from frontend.imu_noise.characterize import CharacterizeConfig
+from frontend.selfcal import SelfCalConfig
 from frontend.sim import SimulatorConfig
 
 ROOTS = (
@@ -35,6 +36,7 @@ ROOTS = (
     BagImportConfig,
     ViewConfig,
     WindowConfig,
+    SelfCalConfig,
 )
 """Every config class, through the classes nested in these."""
 
