@@ -15,39 +15,17 @@ import yaml
 from backend.stages import simulate_sequence
 from frontend.datasets import load_sequence
 from frontend.datasets.kalibr import read_camchain
-from frontend.geometry import exp_so3, log_so3, quat_wxyz_from_matrix
+from frontend.geometry import log_so3
+from frontend.sim.turning import TABLET_ROT, turning_in_place
 
 from .conftest import cli, shared
 
 TD_S = -0.015
-BODY_FROM_CAM_ROT = np.diag([1.0, -1.0, -1.0])  # the simulator's tablet default
-CAM_IN_BODY = np.array([0.05, 0.03, 0.0])
-
-
-def _turning_in_place(path: Path, kind: str, lever_m: float = 0.01) -> None:
-    """A TUM trajectory of the body whose camera turns about a point `lever_m`
-    behind its centre (a phone turned in the hand), looking at the room's walls:
-    `all` about the three camera axes (15, 25, 12 deg at 0.3-0.7 Hz), `pan` about
-    the camera's y axis only (30 deg at 0.4 Hz)."""
-    t = np.arange(0.0, 12.0, 0.005)
-    world_from_cam0 = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
-    phi = np.zeros((len(t), 3))
-    if kind == "all":
-        f, ph = np.array([0.45, 0.62, 0.33]), np.array([0.3, 2.1, 4.0])
-        phi = np.radians([15, 25, 12]) * np.sin(2 * np.pi * f * t[:, None] + ph)
-    else:
-        phi[:, 1] = np.radians(30) * np.sin(2 * np.pi * 0.4 * t)
-    world_from_cam = world_from_cam0 @ exp_so3(phi)
-    cam_pos = np.array([0.0, 0.0, 1.4]) + world_from_cam[:, :, 2] * lever_m
-    world_from_body = world_from_cam @ BODY_FROM_CAM_ROT.T
-    body_pos = cam_pos - world_from_body @ CAM_IN_BODY
-    q = quat_wxyz_from_matrix(world_from_body)
-    rows = np.column_stack([t, body_pos, q[:, 1:], q[:, :1]])
-    np.savetxt(path, rows, fmt="%.9f")
+BODY_FROM_CAM_ROT = TABLET_ROT  # the simulator's default, rendered
 
 
 def _simulate(tmp: Path, kind: str, seed: int = 0) -> Path:
-    _turning_in_place(tmp / f"{kind}.txt", kind)
+    turning_in_place(tmp / f"{kind}.txt", kind)
     conf = {
         "duration_s": 6.0,
         "imu": {"device": "asus_tf201", "rate_hz": 200.0},
