@@ -13,7 +13,8 @@ from frontend.datasets.kalibr import camchain_text
 from frontend.geometry import log_so3
 from frontend.selfcal import SelfCalConfig, SelfCalResult
 from frontend.selfcal.calibrate import Unobservable
-from frontend.selfcal.gyro_fit import Gyro, GyroCameraFit
+from frontend.selfcal.gyro_fit import GyroCameraFit
+from frontend.selfcal.least_squares import Gyro
 from frontend.types import CameraCalibration
 
 AXES = ("x", "y", "z")
