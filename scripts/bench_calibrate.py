@@ -22,9 +22,11 @@ from frontend.sim.turning import TABLET_ROT, turning_in_place
 TD_S = -0.015
 
 
-def one(work: Path, kind: str, seed: int, lever_m: float) -> str:
+def one(
+    work: Path, kind: str, seed: int, lever_m: float, about_body: bool, sets: list
+) -> str:
     work.mkdir(parents=True, exist_ok=True)
-    turning_in_place(work / "motion.txt", kind, lever_m)
+    turning_in_place(work / "motion.txt", kind, lever_m, about_body=about_body)
     conf = {
         "duration_s": 6.0,
         "imu": {"device": "asus_tf201", "rate_hz": 200.0},
@@ -70,6 +72,12 @@ def main_bench() -> None:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--motions", nargs="+", default=["all", "pan"])
     p.add_argument("--lever-m", type=float, default=0.01)
+    p.add_argument(
+        "--about-body",
+        action="store_true",
+        help="turn about the body origin (the camera 5.8 cm off it) instead",
+    )
+    p.add_argument("--set", action="append", default=[], help="SelfCalConfig override")
     p.add_argument("--work", type=Path, help="folder for the sequences [a temp dir]")
     args = p.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="bench_calibrate_"))
@@ -79,7 +87,15 @@ def main_bench() -> None:
     print("|---|---|---|---|---|")
     for seed in args.seeds:
         for kind in args.motions:
-            print(one(work / f"{kind}_{seed}", kind, seed, args.lever_m), flush=True)
+            row = one(
+                work / f"{kind}_{seed}",
+                kind,
+                seed,
+                args.lever_m,
+                args.about_body,
+                args.set,
+            )
+            print(row, flush=True)
 
 
 if __name__ == "__main__":

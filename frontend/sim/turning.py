@@ -20,11 +20,14 @@ def turning_in_place(
     duration_s: float = 12.0,
     body_from_cam_rot: np.ndarray = TABLET_ROT,
     cam_in_body_m: np.ndarray = TABLET_CAM_IN_BODY,
+    about_body: bool = False,
 ) -> None:
     """Write a TUM trajectory of the body whose camera turns about a point
     `lever_m` behind its centre (a phone turned in the hand), looking horizontally
     from (0, 0, 1.4): `all` about the three camera axes (15, 25, 12 deg at 0.45,
-    0.62, 0.33 Hz), `pan` about the camera's y axis only (30 deg at 0.4 Hz)."""
+    0.62, 0.33 Hz), `pan` about the camera's y axis only (30 deg at 0.4 Hz). With
+    `about_body` the body's origin is the point turned about (the camera then
+    swings on its offset in the body, 5.8 cm for the tablet, plus `lever_m`)."""
     t = np.arange(0.0, duration_s, 0.005)
     world_from_cam0 = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
     phi = np.zeros((len(t), 3))
@@ -38,7 +41,7 @@ def turning_in_place(
     world_from_cam = world_from_cam0 @ exp_so3(phi)
     cam_pos = np.array([0.0, 0.0, 1.4]) + world_from_cam[:, :, 2] * lever_m
     world_from_body = world_from_cam @ body_from_cam_rot.T
-    body_pos = cam_pos - world_from_body @ cam_in_body_m
+    body_pos = cam_pos - (0.0 if about_body else world_from_body @ cam_in_body_m)
     q = quat_wxyz_from_matrix(world_from_body)
     rows = np.column_stack([t, body_pos, q[:, 1:], q[:, :1]])
     np.savetxt(path, rows, fmt="%.9f")
