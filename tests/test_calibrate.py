@@ -144,3 +144,61 @@ def test_real_clip(tmp_path):
     rates = fit["excitation_rms_rad_s_xyz_cam"]
     assert rates[1] > 0.05 and rates[0] < 0.05 and rates[2] < 0.05
     assert info["windows"][0]["fit"]["td_observable"] is False
+
+
+def _bearings(rng: np.random.Generator, n: int, depth_m: tuple[float, float]):
+    """n points in front of a camera at the origin: (unit bearings, points)."""
+    xy = rng.uniform(-0.6, 0.6, (n, 2))
+    z = rng.uniform(*depth_m, n)
+    pts = np.column_stack([xy * z[:, None], z])
+    return pts / np.linalg.norm(pts, axis=1, keepdims=True), pts
+
+
+def test_pair_rotation_models_against_a_known_motion():
+    """Noise-free bearings: the rotation-only fit is exact for a pure rotation
+    (< 1e-9 rad); with a 5 cm sideways step at 1-3 m it is biased (measured 1.5
+    deg) while the essential matrix's rotation is not (measured 4e-12 deg)."""
+    from frontend.geometry import exp_so3
+    from frontend.selfcal.rotations import essential_rotation, rotation_only
+
+    rng = np.random.default_rng(3)
+    cam0_from_cam1 = exp_so3(np.radians([1.0, -2.0, 0.5]))
+    b0, pts0 = _bearings(rng, 200, (1.0, 3.0))
+    for shift in (np.zeros(3), np.array([0.05, 0.0, 0.0])):
+        pts1 = (pts0 - shift) @ cam0_from_cam1  # cam1 = cam0_from_cam1^T (p - t)
+        b1 = pts1 / np.linalg.norm(pts1, axis=1, keepdims=True)
+        fitted = rotation_only(b0, b1, 10)
+        assert fitted is not None
+        err = np.linalg.norm(log_so3(cam0_from_cam1.T @ fitted[0]))
+        if not shift.any():
+            assert err < 1e-9
+            continue
+        assert np.degrees(err) > 0.3
+        R_e = essential_rotation(b0, b1, fitted[0], 1e-4)
+        assert R_e is not None
+        assert np.degrees(np.linalg.norm(log_so3(cam0_from_cam1.T @ R_e))) < 1e-6
+
+
+def test_coarse_td_finds_a_known_shift():
+    """Image rotations made from a gyro trace 23 ms later (t_imu = t_cam + td with
+    td = -23 ms): the speed cross-correlation's peak is within 1 ms of it."""
+    from frontend.selfcal.gyro_fit import coarse_td
+    from frontend.selfcal.least_squares import Gyro
+    from frontend.selfcal.rotations import ImageRotations
+    from frontend.types import ImuSamples
+
+    t = np.arange(0.0, 10.0, 0.005)
+    w = np.column_stack(
+        [np.sin(2 * np.pi * f * t + p) for f, p in ((0.4, 0), (0.7, 1), (1.1, 2))]
+    )
+    imu = ImuSamples(t, w, np.zeros_like(w))
+    gyro = Gyro(imu)
+    t0 = np.arange(1.0, 9.0, 1 / 30)
+    t1 = t0 + 1 / 30
+    td = -0.023
+    rotvec = gyro.mean_rates(t0 + td, t1 + td) * (t1 - t0)[:, None]  # R_bc = I
+    n = len(t0)
+    rot = ImageRotations(t0, t1, rotvec, np.full(n, 50), np.zeros(n), np.zeros(n, bool))
+    found, grid, corr = coarse_td(gyro, rot, 0.3, 0.001)
+    assert abs(found - td) < 0.001
+    assert np.nanmax(corr) > 0.99
