@@ -43,17 +43,10 @@ def one(
     seq = work / "seq"
     simulate_sequence(seq, "tablet", work / "sim.yaml", seed=seed)
     out = work / "calib"
-    code = main(
-        [
-            "calibrate",
-            str(seq),
-            "--out",
-            str(out),
-            "--overwrite",
-            "--set",
-            "unobservable=prior",
-        ]
-    )
+    argv = ["calibrate", str(seq), "--out", str(out), "--overwrite"]
+    for item in ["unobservable=prior", *sets]:
+        argv += ["--set", item]
+    code = main(argv)
     assert code == 0
     info = json.loads((out / "calibration.json").read_text())
     got = read_camchain(out / "camchain-imucam.yaml").cameras[0].body_from_cam
