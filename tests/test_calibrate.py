@@ -125,25 +125,39 @@ def test_bad_input_is_one_line(tmp_path):
 def test_real_clip(tmp_path):
     """karma.mp4 (GoPro HERO5 on a drone, yaw only in its last 1.5 s): td is
     observable from the whole clip, not from its first half (vibration only); only
-    the camera's y axis is excited; the residual is below that of GoPro's documented
-    axes with td 0 (measured 0.022 vs 0.031 deg)."""
+    the camera's y axis is excited and no rotation axis is claimed (sigmas 0.3, 3.5,
+    0.3 deg), so the camchain comes only with `unobservable=prior`; the residual is
+    below that of GoPro's documented axes with td 0 (measured 0.022 vs 0.031 deg).
+    `mobivio import VIDEO --calib` then writes the camchain's td and intrinsics."""
     video = shared("real/gopro_karma/karma.mp4")
     seq = tmp_path / "karma"
     lens = video.with_name("gyroflow_lens_profile_HERO5_Medium_2.7k.json")
     code, _, err = cli(["import", str(video), str(seq), "--lens", str(lens)], tmp_path)
     assert code == 0, err
     out = tmp_path / "calib"
-    code, text, err = cli(
-        ["calibrate", str(seq), "--lens", str(lens), "--out", str(out)], tmp_path
-    )
+    argv = ["calibrate", str(seq), "--lens", str(lens), "--out", str(out)]
+    code, text, err = cli([*argv, "--set", "unobservable=prior"], tmp_path)
     assert code == 0, err
     info = json.loads((out / "calibration.json").read_text())
     fit = info["fit"]
     assert fit["td_observable"]
+    assert fit["observable_xyz_cam"] == [False, False, False]
+    assert "stated prior" in info["decision"]
     assert fit["residual_rms_deg"] < info["residual_written_calibration_deg"]["rms"]
     rates = fit["excitation_rms_rad_s_xyz_cam"]
     assert rates[1] > 0.05 and rates[0] < 0.05 and rates[2] < 0.05
     assert info["windows"][0]["fit"]["td_observable"] is False
+    chain = out / "camchain-imucam.yaml"
+    again = tmp_path / "karma_calibrated"
+    code, _, err = cli(
+        ["import", str(video), str(again), "--calib", str(chain)], tmp_path
+    )
+    assert code == 0, err
+    calibrated = load_sequence(again)
+    assert calibrated.td_s == pytest.approx(fit["td_s"], abs=1e-9)
+    assert np.allclose(
+        calibrated.cameras[0].model.intrinsics, info["camera"]["intrinsics"]
+    )
 
 
 def _bearings(rng: np.random.Generator, n: int, depth_m: tuple[float, float]):
