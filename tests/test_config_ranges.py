@@ -23,6 +23,7 @@ from frontend.datasets.bag_import import BagImportConfig
 from frontend.datasets.imu_log import LogConfig
 from frontend.errors import InputError
 from frontend.imu_noise.characterize import CharacterizeConfig
+from frontend.selfcal import SelfCalConfig
 from frontend.sim import SimulatorConfig
 
 ROOTS = (
@@ -37,6 +38,7 @@ ROOTS = (
     BagImportConfig,
     ViewConfig,
     WindowConfig,
+    SelfCalConfig,
 )
 """Every config class, through the classes nested in these."""
 

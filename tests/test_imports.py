@@ -84,6 +84,7 @@ LOCAL_IMPORTS: dict[tuple[str, str], str] = {
     ("backend.evaluation.exports", "open3d"): "open3d (~1 s): PLY export only",
     ("backend.evaluation.trajectory_io", "evo"): "evo's file readers: eval only",
     ("backend.evaluation.consistency_report", "matplotlib"): "its figures only",
+    ("backend.evaluation.calibration_report", "matplotlib"): "its figures only",
     ("frontend.geometry", "scipy"): (
         "scipy.spatial costs ~0.4 s of each frontend child's start (`_rotation`)"
     ),
