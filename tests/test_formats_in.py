@@ -396,14 +396,28 @@ def write_video(path: Path, frames: list[np.ndarray]) -> None:
     writer.release()
 
 
-def test_opencamera_sensors_export(tmp_path):
-    """OpenCamera Sensors' files (no header, x,y,z,t_ns; own gyro and accel clocks;
-    an mp4 and its frame stamps): the IMU is put on the gyro's irregular 48.53 Hz
-    stamps with the accelerometer interpolated, frames i <-> stamp i, the camchain's
+JAVA_FLOATS = ["-1.2207031E-4", "0.0012207031", "1.0E-5", "-0.03540039", "3.0517578E-5"]
+"""Gyro values as Java's `Float.toString` prints them (the app appends the float
+`event.values[j]` to a StringBuilder): scientific notation with a capital E below
+1e-3, at most 9 significant digits."""
+
+
+@pytest.mark.parametrize("sep", ["", "_"], ids=["as_the_app_writes", "as_readme"])
+def test_opencamera_sensors_export(tmp_path, sep):
+    """OpenCamera Sensors' files as the app writes them (prime-slam/OpenCamera-Sensors
+    at 1e28b2b: `RawSensorInfo.java` passes "gyro"/"accel" as the suffix of
+    `StorageUtils.createMediaFilename`, which returns prefix + date + suffix, so the
+    gyro file is `VID_20240101_120000gyro.csv`; `VideoFrameInfo.java` writes
+    `VID_<date>_imu_timestamps.csv`; `StorageUtilsWrapper.getRawSensorInfoFolder`
+    puts them in a folder named for the date, the video one level up; rows
+    `x,y,z,timestamp` with Java's float text, no header) and as the app's README
+    spells them (`_gyro.csv`). The IMU is put on the gyro's irregular 48.53 Hz stamps
+    with the accelerometer interpolated, frames i <-> stamp i, the camchain's
     timeshift kept."""
     rng = np.random.default_rng(1)
     rec = tmp_path / "20240101_120000"
     rec.mkdir()
+    video = "VID_20240101_120000"
     t0 = 7_000_000_000
     n = 12
     frames = [
@@ -411,18 +425,25 @@ def test_opencamera_sensors_export(tmp_path):
         + (rng.random((48, 64)) * 20).astype(np.uint8)
         for i in range(n)
     ]
-    write_video(tmp_path / "VID_1.mp4", frames)  # in the parent, as the app puts it
+    write_video(tmp_path / f"{video}.mp4", frames)  # in the parent, as the app does
     frame_ns = [t0 + i * 33_333_333 for i in range(n)]
-    (rec / "VID_1_imu_timestamps.csv").write_text("".join(f"{t}\n" for t in frame_ns))
+    (rec / f"{video}_imu_timestamps.csv").write_text(
+        "".join(f"{t}\n" for t in frame_ns)
+    )
+    (rec / f"{video}{sep}magnetic.csv").write_text("12.5,-3.25,40.0,7000000000\n")
     gyro_ns = t0 - 40_000_000 + np.cumsum(rng.uniform(0.7, 1.3, 25) * 1e9 / 48.53)
     gyro_ns = gyro_ns.astype(np.int64)
+    gx = [JAVA_FLOATS[k % len(JAVA_FLOATS)] for k in range(len(gyro_ns))]
     accel_ns = np.arange(t0 - 80_000_000, t0 + 700_000_000, 19_000_000)
-    (rec / "VID_1_gyro.csv").write_text(
-        "".join(f"0.1,0.2,{k * 0.01},{t}\n" for k, t in enumerate(gyro_ns))
+    (rec / f"{video}{sep}gyro.csv").write_text(
+        "".join(
+            f"{x},0.2,{k * 0.01},{t}\n"
+            for k, (x, t) in enumerate(zip(gx, gyro_ns, strict=True))
+        )
     )
     ramp = (accel_ns - t0) * 1e-9  # accel z = 9.8 + t: interpolation is exact
-    (rec / "VID_1_accel.csv").write_text(
-        "".join(f"0,0,{9.8 + r},{t}\n" for r, t in zip(ramp, accel_ns, strict=True))
+    (rec / f"{video}{sep}accel.csv").write_text(
+        "".join(f"0.0,0.0,{9.8 + r},{t}\n" for r, t in zip(ramp, accel_ns, strict=True))
     )
     calib = one_camera_camchain(tmp_path / "camchain.yaml")
     code, out, err = cli(
@@ -432,6 +453,10 @@ def test_opencamera_sensors_export(tmp_path):
     seq = load_sequence(tmp_path / "asl")
     inside = (gyro_ns >= accel_ns[0]) & (gyro_ns <= accel_ns[-1])
     np.testing.assert_array_equal(seq.imu.timestamps, gyro_ns[inside] * 1e-9)
+    # the decimal text read as written (the ASL writer keeps float64)
+    expected_gx = np.array([float(x) for x in gx])[inside]
+    np.testing.assert_allclose(seq.imu.gyro[:, 0], expected_gx, rtol=1e-12)
+    assert seq.imu.gyro[0, 0] == pytest.approx(-1.2207031e-4, rel=1e-12)
     np.testing.assert_allclose(
         seq.imu.accel[:, 2], 9.8 + (gyro_ns[inside] - t0) * 1e-9, atol=1e-12
     )
@@ -440,6 +465,21 @@ def test_opencamera_sensors_export(tmp_path):
     brightness = [seq.images[0].load(i).mean() for i in range(n)]
     np.testing.assert_allclose(brightness, [f.mean() for f in frames], atol=3)
     assert seq.td_s == -0.015
+
+
+def test_opencamera_two_recordings_in_one_folder_are_refused(tmp_path):
+    """Two gyro files (two recordings, or both spellings) are ambiguous: one line,
+    not a guess."""
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    for name in ("VID_1gyro.csv", "VID_1accel.csv", "VID_2gyro.csv", "VID_2accel.csv"):
+        (rec / name).write_text("0.0,0.0,0.0,1\n0.0,0.0,0.0,2\n")
+    calib = one_camera_camchain(tmp_path / "camchain.yaml")
+    code, _, err = cli(
+        ["import", str(rec), str(tmp_path / "asl"), "--calib", str(calib)], tmp_path
+    )
+    assert code == 2 and "OpenCamera Sensors" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("form", ["images", "video"])

@@ -1,11 +1,15 @@
 """Phone recordings -> ASL folder: OpenCamera-Sensors exports and a generic layout.
 
 OpenCamera-Sensors (Android; files as its `RawSensorInfo`/`VideoFrameInfo` write
-them, no header): `<video>_gyro.csv` and `<video>_accel.csv` with rows
-`x,y,z,timestamp_ns` (rad/s; m/s^2 with gravity, Android's TYPE_GYROSCOPE and
-TYPE_ACCELEROMETER), `<video>_imu_timestamps.csv` (older versions:
-`<video>_timestamps.csv`) with one frame stamp (ns) per line, and the video
-`<video>.mp4` in the same folder or its parent. Frame i of the video has stamp i.
+them, no header): `<video>gyro.csv` and `<video>accel.csv` (the app passes "gyro"
+and "accel" as the suffix of `StorageUtils.createMediaFilename`, so there is no
+underscore: `VID_20240101_120000gyro.csv`; its README writes `<video>_gyro.csv`, and
+both spellings are read) with rows `x,y,z,timestamp_ns` (the values as Java's
+`Float.toString` writes them, e.g. `-1.2207031E-4`; rad/s; m/s^2 with gravity,
+Android's TYPE_GYROSCOPE and TYPE_ACCELEROMETER), `<video>_imu_timestamps.csv`
+(older versions: `<video>_timestamps.csv`) with one frame stamp (ns) per line, all
+in a folder named for the recording's date, and the video `<video>.mp4` in that
+folder or its parent (where the app saves it). Frame i of the video has stamp i.
 
 Generic layout (documented in the README), a folder with:
 - `imu.csv` (`t, gx, gy, gz, ax, ay, az`), or `gyro.csv` and `accel.csv` (`t, x, y,
@@ -51,9 +55,19 @@ class PhoneImport:
     num_frames_unmatched: int  # video frames without a stamp, or stamps without one
 
 
-def _prefix(folder: Path) -> str | None:
-    gyro = sorted(folder.glob("*_gyro.csv"))
-    return gyro[0].name[: -len("_gyro.csv")] if len(gyro) == 1 else None
+def _prefix(folder: Path) -> tuple[str, str] | None:
+    """(video name, separator) of the one OpenCamera Sensors gyro file in `folder`:
+    `VID_1gyro.csv` (as the app writes it) -> ("VID_1", ""), `VID_1_gyro.csv` (as
+    its README spells it) -> ("VID_1", "_"). A video name never ends in "_" (date
+    and counter), so the two cannot be confused. The generic `gyro.csv` is not one."""
+    found = []
+    for path in folder.glob("*gyro.csv"):
+        stem = path.name[: -len("gyro.csv")]
+        sep = "_" if stem.endswith("_") else ""
+        name = stem[: len(stem) - len(sep)]
+        if name and (folder / f"{name}{sep}accel.csv").is_file():
+            found.append((name, sep))
+    return found[0] if len(found) == 1 else None
 
 
 def phone_layout(path: Path) -> str | None:
@@ -61,8 +75,7 @@ def phone_layout(path: Path) -> str | None:
     path = Path(path)
     if not path.is_dir():
         return None
-    prefix = _prefix(path)
-    if prefix and (path / f"{prefix}_accel.csv").is_file():
+    if _prefix(path) is not None:
         return "opencamera"
     has_imu = (path / "imu.csv").is_file() or (path / "gyro.csv").is_file()
     return "generic" if has_imu and (path / "frames.csv").is_file() else None
@@ -199,10 +212,11 @@ def _image_frames(folder: Path, names: list[str], where: str) -> Iterator[np.nda
 
 
 def _opencamera(folder: Path) -> tuple:
-    prefix = _prefix(folder)
-    assert prefix is not None
-    gyro = _stream(folder / f"{prefix}_gyro.csv", 4, 3, "ns")
-    accel = _stream(folder / f"{prefix}_accel.csv", 4, 3, "ns")
+    found = _prefix(folder)
+    assert found is not None
+    prefix, sep = found
+    gyro = _stream(folder / f"{prefix}{sep}gyro.csv", 4, 3, "ns")
+    accel = _stream(folder / f"{prefix}{sep}accel.csv", 4, 3, "ns")
     stamps_path = next(
         (
             folder / f"{prefix}{s}"
@@ -312,8 +326,9 @@ def import_phone(
     layout = phone_layout(source)
     if layout is None:
         raise MissingInputError(
-            f"{source}: not a phone recording (OpenCamera Sensors *_gyro.csv +"
-            " *_accel.csv, or imu.csv + frames.csv)"
+            f"{source}: not a phone recording (one OpenCamera Sensors <video>gyro.csv"
+            " + <video>accel.csv, with or without an underscore, or imu.csv +"
+            " frames.csv)"
         )
     if calib_path is None:
         raise InputError(
