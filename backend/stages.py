@@ -248,6 +248,15 @@ class Sfm:
     sequence: Sequence
     result: Any  # sfm.SfmResult, its model in `work_dir`
     work_dir: tempfile.TemporaryDirectory = field(repr=False)
+    gyro_check: Any = None  # gyro_check.GyroCheck; None: not checked
+
+    @property
+    def gyro_summary(self) -> dict[str, Any]:
+        """The gyro check's numbers, or why there are none."""
+        if self.gyro_check is not None:
+            return self.gyro_check.summary()
+        why = "off" if not self.config.gyro_check.enabled else "too few images in"
+        return {"flagged": None, "reason": f"not checked ({why} the IMU's span)"}
 
     @property
     def info(self) -> dict[str, Any]:
@@ -260,6 +269,7 @@ class Sfm:
             "lost_images": r.lost,
             "num_points": int(len(r.points)),
             "timings_s": r.timings_s,
+            "gyro_check": self.gyro_summary,
         }
 
     def write(self, out_dir: Path) -> Path:
@@ -275,6 +285,11 @@ class Sfm:
             write_ply(tmp / "points.ply", self.result.points)
             write_text_atomic(tmp / "config.yaml", dump_yaml(self.config))
             write_text_atomic(tmp / "sfm.json", json.dumps(self.info, indent=1))
+            if self.gyro_check is not None:
+                from .baselines.gyro_check import plot_gyro_check
+
+                (tmp / "figures").mkdir()
+                plot_gyro_check(tmp / "figures" / "gyro_check.png", self.gyro_check)
         return Path(out_dir)
 
 
@@ -299,12 +314,19 @@ def sfm_sequence(
 ) -> Sfm:
     """SIFT, sequential matching and incremental mapping with pycolmap (database and
     model in `work_dir`, else in the system's temporary folder)."""
+    from .baselines.gyro_check import check_reconstruction
     from .baselines.sfm import run_sfm
 
     conf = sfm_config_of(config, overrides)
     seq = as_sequence(sequence)
     work = tempfile.TemporaryDirectory(prefix="mobivio-sfm-", dir=work_dir)
-    return Sfm(conf, seq, run_sfm(conf, seq, Path(work.name) / "colmap"), work)
+    result = run_sfm(conf, seq, Path(work.name) / "colmap")
+    check = None
+    if conf.gyro_check.enabled:
+        check = check_reconstruction(
+            conf.gyro_check, result.camera_trajectory, seq, conf.camera
+        )
+    return Sfm(conf, seq, result, work, check)
 
 
 # --- run + SfM -> comparison ---------------------------------------------------------

@@ -72,10 +72,16 @@ def write_run(
 
 
 def write_sfm(
-    seq_dir: Path, out: Path, scale: float = 0.5, frame_step: int = 2
+    seq_dir: Path,
+    out: Path,
+    scale: float = 0.5,
+    frame_step: int = 2,
+    turn_deg: float = 0.0,
 ) -> Trajectory:
     """An SfM folder whose camera trajectory is the true camera trajectory in another
-    frame and scale (COLMAP's arbitrary gauge); returns that trajectory."""
+    frame and scale (COLMAP's arbitrary gauge), optionally with a spurious turn of
+    `turn_deg` about the vertical ramped in over the middle half of the frames (a
+    rotation the camera never made); returns that trajectory."""
     seq = load_sequence(seq_dir)
     assert seq.ground_truth is not None
     frames = seq.images[0].timestamps[::frame_step]
@@ -85,6 +91,13 @@ def write_sfm(
     R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
     colmap = world_from_cam.copy()
     colmap[:, :3, :3] = R @ world_from_cam[:, :3, :3]
+    if turn_deg:
+        from frontend.geometry import exp_so3
+
+        n = len(frames)
+        ramp = np.clip((np.arange(n) - n / 4) / (n / 2), 0.0, 1.0)
+        turn = exp_so3(np.radians(turn_deg) * ramp[:, None] * [0.0, 0.0, 1.0])
+        colmap[:, :3, :3] = turn @ colmap[:, :3, :3]
     colmap[:, :3, 3] = scale * world_from_cam[:, :3, 3] @ R.T + [1.0, -2.0, 0.5]
     traj = Trajectory(gt.timestamps, colmap)
     out.mkdir(parents=True)

@@ -73,6 +73,28 @@ def _transform_points(
     return (scale * points) @ T[:3, :3].T + T[:3, 3] if len(points) else points
 
 
+def gyro_check_of(sfm_dir: Path, seq: Sequence, camera: int):  # -> GyroCheck | None
+    """The SfM folder's reconstruction checked against the sequence's gyro, with the
+    folder's config (its defaults for a folder written before the check)."""
+    from frontend.config import layered
+
+    from .gyro_check import check_reconstruction
+    from .sfm import SfmConfig
+
+    path = sfm_dir / "config.yaml"
+    conf = layered(SfmConfig, [path] if path.is_file() else [], where=str(path))
+    if not conf.gyro_check.enabled:
+        return None
+    colmap_cam = read_tum(sfm_dir / "camera_trajectory.txt")
+    return check_reconstruction(conf.gyro_check, colmap_cam, seq, camera)
+
+
+def _gyro_numbers(check) -> dict[str, Any]:
+    if check is None:
+        return {"flagged": None, "reason": "not checked (off, or too few images)"}
+    return {**check.summary(), "report_line": check.report_line()}
+
+
 def compare(
     run_dir: Path, sfm_dir: Path, seq: Sequence | None = None
 ) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -80,10 +102,15 @@ def compare(
     run_metrics = _read_json(run_dir / "metrics.json")
     sfm_info = _read_json(sfm_dir / "sfm.json")
     seq = seq or load_sequence(Path(run_metrics["sequence_path"]))
-    if seq.ground_truth is None:  # COLMAP becomes the reference
+    check = gyro_check_of(sfm_dir, seq, sfm_info["camera"])
+    if seq.ground_truth is None:  # COLMAP becomes the reference, if the gyro agrees
         from .compare_reference import compare_to_colmap
 
-        return compare_to_colmap(run_dir, sfm_dir, seq, run_metrics, sfm_info)
+        ref_numbers, ref_arrays = compare_to_colmap(
+            run_dir, sfm_dir, seq, run_metrics, sfm_info, check
+        )
+        ref_numbers["colmap"]["gyro_check"] = _gyro_numbers(check)
+        return ref_numbers, {**ref_arrays, "gyro_check": check}
     body_from_cam = seq.cameras[sfm_info["camera"]].body_from_cam
     vio_cam = camera_trajectory(read_tum(run_dir / "trajectory.txt"), body_from_cam)
     colmap_cam = read_tum(sfm_dir / "camera_trajectory.txt")
@@ -127,6 +154,7 @@ def compare(
             "lost_images": sfm_info["lost_images"],
             "run_time_s": sfm_info["timings_s"]["total_s"],
             "stage_times_s": sfm_info["timings_s"],
+            "gyro_check": _gyro_numbers(check),
         },
         "path_length_m": path,
     }
@@ -141,6 +169,7 @@ def compare(
         "vio_err": vio.errors_m,
         "colmap_t": col.timestamps,
         "colmap_err": col.errors_m,
+        "gyro_check": check,
     }
     numbers["point_clouds"], arrays["clouds"] = _clouds(
         run_dir, sfm_dir, vio, col, vio_cam, colmap_cam
@@ -239,7 +268,13 @@ def write_figures(out_dir: Path, arrays: dict[str, Any]) -> list[str]:
     fig.tight_layout()
     fig.savefig(figs / "points.png", dpi=110)
     plt.close(fig)
-    return ["trajectories.png", "errors.png", "points.png"]
+    names = ["trajectories.png", "errors.png", "points.png"]
+    if arrays.get("gyro_check") is not None:
+        from .gyro_check import plot_gyro_check
+
+        plot_gyro_check(figs / "gyro_check.png", arrays["gyro_check"])
+        names.append("gyro_check.png")
+    return names
 
 
 def report_markdown(n: dict[str, Any]) -> str:
@@ -283,6 +318,8 @@ def report_markdown(n: dict[str, Any]) -> str:
         + ".",
         f"Run time ratio COLMAP / VIO: {n['run_time_ratio_colmap_over_vio']:.1f}.",
         "",
+        gyro_line(c["gyro_check"]),
+        "",
     ]
     pc = n["point_clouds"]
     if "nn_distance_m" in pc:
@@ -314,7 +351,16 @@ def report_markdown(n: dict[str, Any]) -> str:
         "![points](figures/points.png)",
         "",
     ]
+    if c["gyro_check"]["flagged"] is not None:
+        lines += ["![gyro check](figures/gyro_check.png)", ""]
     return "\n".join(lines)
+
+
+def gyro_line(g: dict[str, Any]) -> str:
+    """The report's line on the gyro check."""
+    if g["flagged"] is None:
+        return f"Gyro check of COLMAP: {g['reason']}."
+    return f"**Gyro check:** {g['report_line']}"
 
 
 def write_comparison(
@@ -322,7 +368,7 @@ def write_comparison(
 ) -> None:
     from frontend.datasets.atomic import atomic_dir, json_text
 
-    if numbers.get("reference") == "colmap":  # no ground truth
+    if "reference" in numbers:  # no ground truth: COLMAP, or none
         from . import compare_reference
 
         compare_reference.write_comparison(out_dir, numbers, arrays)

@@ -5,6 +5,9 @@ best aligns it (its scale is arbitrary; the VIO's is metric), so the numbers are
 *disagreement* of the two in metres, not an error against truth. The recovered scale
 is metres per COLMAP unit. Camera trajectories are compared, as with ground truth, so
 the lever arm never meets COLMAP's scale.
+
+A reconstruction the gyro contradicts (`gyro_check`) is not a reference: then
+`"reference"` is null, `"reference_rejected"` says why, and nothing is scored.
 """
 
 from __future__ import annotations
@@ -27,18 +30,44 @@ REFERENCE_NOTE = (
 )
 
 
+REJECTED_NOTE = (
+    "no ground truth, and COLMAP's reconstruction disagrees with the integrated gyro,"
+    " so it is not used as the reference: the VIO is not scored"
+)
+
+
 def compare_to_colmap(
     run_dir: Path,
     sfm_dir: Path,
     seq: Sequence,
     run_metrics: dict[str, Any],
     sfm_info: dict[str, Any],
+    check: Any = None,  # gyro_check.GyroCheck | None
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Numbers and figure arrays of the comparison without ground truth."""
     from .compare import _cloud_stats, _scaled, _transform_points, camera_trajectory
 
     body_from_cam = seq.cameras[sfm_info["camera"]].body_from_cam
     vio_cam = camera_trajectory(read_tum(run_dir / "trajectory.txt"), body_from_cam)
+    colmap_info = {
+        "registered": sfm_info["num_registered"],
+        "num_images": sfm_info["num_images"],
+        "registered_percent": 100
+        * sfm_info["num_registered"]
+        / max(sfm_info["num_images"], 1),
+        "lost_images": sfm_info["lost_images"],
+        "run_time_s": sfm_info["timings_s"]["total_s"],
+    }
+    if check is not None and check.flagged:
+        rejected: dict[str, Any] = {
+            "sequence": seq.name,
+            "reference": None,
+            "reference_rejected": f"COLMAP's reconstruction: {check.reason}",
+            "reference_note": REJECTED_NOTE,
+            "vio": {"run_time_s": run_metrics["timing"]["total_s"]},
+            "colmap": colmap_info,
+        }
+        return rejected, {"vio": vio_cam.positions}
     colmap_cam = read_tum(sfm_dir / "camera_trajectory.txt")
     a = ate(vio_cam, colmap_cam, Alignment.SIM3)
     colmap_in_vio = a.est_aligned.positions_xyz
@@ -58,15 +87,7 @@ def compare_to_colmap(
             "path_length_m": path,
         },
         "vio": {"run_time_s": run_metrics["timing"]["total_s"]},
-        "colmap": {
-            "registered": sfm_info["num_registered"],
-            "num_images": sfm_info["num_images"],
-            "registered_percent": 100
-            * sfm_info["num_registered"]
-            / max(sfm_info["num_images"], 1),
-            "lost_images": sfm_info["lost_images"],
-            "run_time_s": sfm_info["timings_s"]["total_s"],
-        },
+        "colmap": colmap_info,
     }
     import open3d as o3d
 
@@ -83,7 +104,34 @@ def compare_to_colmap(
     return numbers, arrays
 
 
+def _rejected_markdown(n: dict[str, Any]) -> str:
+    from .compare import gyro_line
+
+    c = n["colmap"]
+    return "\n".join([
+        f"# VIO vs COLMAP (no ground truth): {n['sequence']}",
+        "",
+        f"**No reference.** {n['reference_note'][0].upper()}"
+        f"{n['reference_note'][1:]}.",
+        "",
+        gyro_line(c["gyro_check"]),
+        "",
+        f"COLMAP registered {c['registered']}/{c['num_images']} images"
+        f" ({c['registered_percent']:.1f} %). Run time VIO"
+        f" {n['vio']['run_time_s']:.1f} s, COLMAP {c['run_time_s']:.1f} s.",
+        "",
+        "![gyro check](figures/gyro_check.png)",
+        "",
+        "![VIO trajectory](figures/trajectories.png)",
+        "",
+    ])  # fmt: skip
+
+
 def report_markdown(n: dict[str, Any]) -> str:
+    if n["reference"] is None:
+        return _rejected_markdown(n)
+    from .compare import gyro_line
+
     v, c = n["vio_vs_colmap"], n["colmap"]
     rpe_1m = f"{v['rpe_1m']['rmse']:.4f}" if v["rpe_1m"] else "–"
     lines = [
@@ -103,6 +151,8 @@ def report_markdown(n: dict[str, Any]) -> str:
         f" ({c['registered_percent']:.1f} %). Run time VIO"
         f" {n['vio']['run_time_s']:.1f} s, COLMAP {c['run_time_s']:.1f} s.",
         "",
+        gyro_line(c["gyro_check"]),
+        "",
     ]
     pc = n["point_clouds"]
     if "nn_distance_m" in pc:
@@ -118,6 +168,8 @@ def report_markdown(n: dict[str, Any]) -> str:
         "![disagreement](figures/errors.png)",
         "",
     ]
+    if c["gyro_check"]["flagged"] is not None:
+        lines += ["![gyro check](figures/gyro_check.png)", ""]
     return "\n".join(lines)
 
 
@@ -128,6 +180,14 @@ def write_figures(out_dir: Path, arrays: dict[str, Any]) -> None:
 
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)
+    if arrays.get("gyro_check") is not None:
+        from .gyro_check import plot_gyro_check
+
+        plot_gyro_check(figs / "gyro_check.png", arrays["gyro_check"])
+    if "colmap" not in arrays:  # rejected: the VIO alone
+        plot_top_and_side(figs / "trajectories.png",
+                          [("VIO (camera)", arrays["vio"], VIO_STYLE)])  # fmt: skip
+        return
     plot_top_and_side(
         figs / "trajectories.png",
         [

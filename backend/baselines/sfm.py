@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +15,8 @@ from frontend.config_ranges import COUNT, SEED, between, pos, ranged
 from frontend.errors import InputError
 from frontend.geometry import inverse, make_pose
 from frontend.types import DistortionModel, Sequence, Trajectory
+
+from .gyro_check import GyroCheckConfig
 
 logger = logging.getLogger(__name__)
 
@@ -58,6 +60,9 @@ class SfmConfig:
     """Threads for COLMAP (-1: all cores)."""
     seed: int = ranged(0, SEED)
     """COLMAP's random seed (deterministic mapping)."""
+    gyro_check: GyroCheckConfig = field(default_factory=GyroCheckConfig)
+    """The reconstruction's relative rotations checked against the integrated gyro
+    (a reconstruction that disagrees is flagged and not used as a reference)."""
 
 
 @dataclass(frozen=True)

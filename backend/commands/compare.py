@@ -91,6 +91,12 @@ def run_compare(args: argparse.Namespace) -> int:
         raise InputError(
             "compare takes RUN_DIR SFM_DIR, or one SEQUENCE folder (e.g. EuRoC ASL)"
         )
+    if "reference_rejected" in comparison.numbers:
+        print(
+            f"wrote {report_dir}: no ground truth and COLMAP not used as the"
+            f" reference: {comparison.numbers['reference_rejected']}"
+        )
+        return 0
     if comparison.numbers.get("reference") == "colmap":
         d = comparison.numbers["vio_vs_colmap"]
         print(

@@ -15,7 +15,8 @@ def add_sfm(sub: argparse._SubParsersAction) -> None:
         description="SIFT on CPU, sequential matching, incremental mapping with the "
         "calibration's intrinsics (fixed). Writes the COLMAP model (sparse/), "
         "camera_trajectory.txt (TUM, world_from_cam, COLMAP scale), points.ply,"
-        " sfm.json.",
+        " sfm.json; its relative rotations checked against the integrated gyro"
+        " (sfm.json's gyro_check, figures/gyro_check.png).",
     )
     p.add_argument(
         "sequence", type=Path, metavar="SEQUENCE", help="sequence folder or ROS bag"
@@ -38,4 +39,6 @@ def run_sfm_command(args: argparse.Namespace) -> int:
         " registered, "
         f"{info['num_points']} points, {info['timings_s']['total_s']:.1f} s"
     )
+    check = sfm.gyro_check
+    print(check.report_line() if check else f"gyro: {info['gyro_check']['reason']}")
     return 0
