@@ -189,3 +189,18 @@ def test_compare_end_to_end(compared, sim_stereo_seq, tmp_path):
     )
     assert numbers["colmap"]["ate_rmse_m"] < 0.01 * numbers["path_length_m"]
     assert "nn_distance_m" in numbers["point_clouds"]
+
+
+def test_compare_checks_colmap_against_the_gyro(compared):
+    """A real COLMAP run on a simulated sequence (its IMU is the motion's exact
+    derivative plus noise) agrees with the gyro: not flagged, in sfm.json, the
+    comparison and the report, with the figure."""
+    sfm_info = json.loads((compared / "sfm" / "sfm.json").read_text())
+    assert sfm_info["gyro_check"]["flagged"] is False
+    assert (compared / "sfm" / "figures" / "gyro_check.png").stat().st_size > 20_000
+    numbers = json.loads((compared / "report" / "comparison.json").read_text())
+    gyro = numbers["colmap"]["gyro_check"]
+    assert gyro["flagged"] is False and gyro["num_images"] >= 10
+    assert gyro["pair_fraction_over"] <= 0.1 and gyro["span_fraction_over"] <= 0.1
+    assert "agrees with the gyro" in (compared / "report" / "report.md").read_text()
+    assert (compared / "report" / "figures" / "gyro_check.png").is_file()

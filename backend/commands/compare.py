@@ -91,6 +91,8 @@ def run_compare(args: argparse.Namespace) -> int:
         raise InputError(
             "compare takes RUN_DIR SFM_DIR, or one SEQUENCE folder (e.g. EuRoC ASL)"
         )
+    gyro = comparison.numbers["colmap"].get("gyro_check", {})
+    print(gyro.get("report_line") or f"gyro check: {gyro.get('reason', 'none')}")
     if "reference_rejected" in comparison.numbers:
         print(
             f"wrote {report_dir}: no ground truth and COLMAP not used as the"
