@@ -9,9 +9,13 @@ it is flagged. Simulated sequences agree with their gyro by construction (the IM
 the motion's analytic derivative plus the device's noise): a flag there is a false
 alarm. `--extra NAME=SEQUENCE` adds recorded sequences (e.g. the GoPro clip after
 `mobivio import`), their COLMAP model in --work/sfm_NAME (reused).
+`--gt-as-reconstruction MAV0` checks a real IMU against its own ground truth (EuRoC
+ASL `mav0` with imu0 and state_groundtruth_estimate0, e.g. V1_02_imu_gt) taken as
+the reconstruction at 20 Hz: real gyro noise and bias, no COLMAP.
 
     .venv/bin/python scripts/bench_sfm_gyro_check.py [--presets tablet phone]
         [--seeds 0 1] [--frame-step 3] [--extra karma=out/karma]
+        [--gt-as-reconstruction ../shared/data/euroc/V1_02_imu_gt/mav0]
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import argparse
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from backend.baselines.compare import gyro_check_of
 from frontend.datasets import is_sequence, load_sequence
@@ -38,9 +44,27 @@ def _sfm(cli: list[str], seq: Path, out: Path, frame_step: int) -> str | None:
     return lines[-1] if lines else f"exit {done.returncode}"
 
 
-def _row(name: str, seq_dir: Path, sfm_dir: Path) -> str:
-    seq = load_sequence(seq_dir)
-    check = gyro_check_of(sfm_dir, seq, 0)
+def _ground_truth_check(mav0: Path):  # -> GyroCheck | None
+    """The IMU of an ASL folder against its ground truth, every 10th pose."""
+    from backend.baselines.gyro_check import GyroCheckConfig, check_rotations
+    from frontend.geometry import make_pose, matrix_from_quat_wxyz
+    from frontend.types import ImuSamples, Trajectory
+
+    imu = np.loadtxt(mav0 / "imu0" / "data.csv", delimiter=",", comments="#")
+    gt = np.loadtxt(
+        mav0 / "state_groundtruth_estimate0" / "data.csv", delimiter=",", comments="#"
+    )
+    samples = ImuSamples(imu[:, 0] * 1e-9, imu[:, 1:4], imu[:, 4:7])
+    t = gt[:, 0] * 1e-9
+    gt = gt[(t >= samples.timestamps[0]) & (t <= samples.timestamps[-1])][::10]
+    poses = make_pose(matrix_from_quat_wxyz(gt[:, 4:8]), gt[:, 1:4])
+    traj = Trajectory(gt[:, 0] * 1e-9, poses)
+    return check_rotations(GyroCheckConfig(), traj, samples, np.eye(4))
+
+
+def _row(name: str, seq_dir: Path | None, sfm_dir: Path | None, check=None) -> str:
+    if check is None and seq_dir is not None and sfm_dir is not None:
+        check = gyro_check_of(sfm_dir, load_sequence(seq_dir), 0)
     if check is None:
         return f"| {name} | not checked (too few images in the IMU's span) |"
     s = check.summary()
@@ -60,11 +84,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--presets", nargs="+", default=["tablet", "phone"])
+    parser.add_argument("--presets", nargs="*", default=["tablet", "phone"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--duration", type=float, default=None, help="simulated, s")
     parser.add_argument("--frame-step", type=int, default=3)
     parser.add_argument("--extra", nargs="*", default=[], metavar="NAME=SEQUENCE")
+    parser.add_argument("--gt-as-reconstruction", type=Path, metavar="MAV0")
     parser.add_argument("--work", type=Path, default=Path("out/bench_sfm_gyro"))
     args = parser.parse_args()
     cli = [sys.executable, "-m", "backend.cli"]
@@ -91,6 +116,10 @@ def main() -> None:
         " max deg | flagged |"
     )
     print("| --- " * 15 + "|")
+    if args.gt_as_reconstruction:
+        gt_check = _ground_truth_check(args.gt_as_reconstruction)
+        name = f"{args.gt_as_reconstruction.parent.name} (ground truth, no COLMAP)"
+        print(_row(name, None, None, gt_check), flush=True)
     for name, seq in cases:
         sfm_dir = args.work / f"sfm_{name.replace(' ', '_')}"
         failed = _sfm(cli, seq, sfm_dir, args.frame_step)
