@@ -255,8 +255,12 @@ class Sfm:
         """The gyro check's numbers, or why there are none."""
         if self.gyro_check is not None:
             return self.gyro_check.summary()
-        why = "off" if not self.config.gyro_check.enabled else "too few images in"
-        return {"flagged": None, "reason": f"not checked ({why} the IMU's span)"}
+        why = (
+            "gyro_check.enabled is false"
+            if not self.config.gyro_check.enabled
+            else "fewer than 3 registered images within the IMU's span"
+        )
+        return {"flagged": None, "reason": f"not checked ({why})"}
 
     @property
     def info(self) -> dict[str, Any]:

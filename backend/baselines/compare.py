@@ -91,7 +91,11 @@ def gyro_check_of(sfm_dir: Path, seq: Sequence, camera: int):  # -> GyroCheck | 
 
 def _gyro_numbers(check) -> dict[str, Any]:
     if check is None:
-        return {"flagged": None, "reason": "not checked (off, or too few images)"}
+        return {
+            "flagged": None,
+            "reason": "not checked (gyro_check.enabled is false, or fewer than 3"
+            " registered images within the IMU's span)",
+        }
     return {**check.summary(), "report_line": check.report_line()}
 
 
