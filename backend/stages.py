@@ -41,6 +41,7 @@ from frontend.tracking.overlay import draw_tracks
 from frontend.tracking.tracker import FrontendConfig, run_frontend
 from frontend.types import Sequence, Tracks, Trajectory
 
+from .baselines.gyro_check import check_reconstruction, plot_gyro_check
 from .baselines.sfm import SfmConfig, SfmResult, run_sfm
 from .config import PipelineConfig
 from .evaluation.exports import STATES_COLUMNS, read_states
@@ -260,6 +261,19 @@ class Sfm:
     sequence: Sequence
     result: SfmResult  # its model in `work_dir`
     work_dir: tempfile.TemporaryDirectory = field(repr=False)
+    gyro_check: Any = None  # gyro_check.GyroCheck; None: not checked
+
+    @property
+    def gyro_summary(self) -> dict[str, Any]:
+        """The gyro check's numbers, or why there are none."""
+        if self.gyro_check is not None:
+            return self.gyro_check.summary()
+        why = (
+            "gyro_check.enabled is false"
+            if not self.config.gyro_check.enabled
+            else "fewer than 3 registered images within the IMU's span"
+        )
+        return {"flagged": None, "reason": f"not checked ({why})"}
 
     @property
     def info(self) -> dict[str, Any]:
@@ -272,6 +286,7 @@ class Sfm:
             "lost_images": r.lost,
             "num_points": int(len(r.points)),
             "timings_s": r.timings_s,
+            "gyro_check": self.gyro_summary,
         }
 
     def write(self, out_dir: Path) -> Path:
@@ -285,6 +300,9 @@ class Sfm:
             write_ply(tmp / "points.ply", self.result.points)
             write_text_atomic(tmp / "config.yaml", dump_yaml(self.config))
             write_text_atomic(tmp / "sfm.json", json.dumps(self.info, indent=1))
+            if self.gyro_check is not None:
+                (tmp / "figures").mkdir()
+                plot_gyro_check(tmp / "figures" / "gyro_check.png", self.gyro_check)
         return Path(out_dir)
 
 
@@ -310,7 +328,13 @@ def sfm_sequence(
     conf = sfm_config_of(config, overrides)
     seq = as_sequence(sequence)
     work = tempfile.TemporaryDirectory(prefix="mobivio-sfm-", dir=work_dir)
-    return Sfm(conf, seq, run_sfm(conf, seq, Path(work.name) / "colmap"), work)
+    result = run_sfm(conf, seq, Path(work.name) / "colmap")
+    check = None
+    if conf.gyro_check.enabled:
+        check = check_reconstruction(
+            conf.gyro_check, result.camera_trajectory, seq, conf.camera
+        )
+    return Sfm(conf, seq, result, work, check)
 
 
 # --- run + SfM -> comparison ---------------------------------------------------------

@@ -85,6 +85,7 @@ LOCAL_IMPORTS: dict[tuple[str, str], str] = {
     ("backend.evaluation.trajectory_io", "evo"): "evo's file readers: eval only",
     ("backend.evaluation.consistency_report", "matplotlib"): "its figures only",
     ("backend.evaluation.calibration_report", "matplotlib"): "its figures only",
+    ("backend.baselines.gyro_check", "matplotlib"): "its figure only",
     ("frontend.geometry", "scipy"): (
         "scipy.spatial costs ~0.4 s of each frontend child's start (`_rotation`)"
     ),

@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from frontend.config import layered  # noqa: E402
 from frontend.datasets import load_sequence  # noqa: E402
 from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic  # noqa: E402
 from frontend.datasets.tum import read_tum  # noqa: E402
@@ -22,12 +23,36 @@ from . import compare_reference  # noqa: E402
 from .compare_common import (  # noqa: E402
     camera_trajectory,
     cloud_stats,
+    gyro_line,
     read_json,
     read_point_clouds,
     scaled,
     transform_points,
 )
 from .compare_reference import compare_to_colmap  # noqa: E402
+from .gyro_check import check_reconstruction, plot_gyro_check  # noqa: E402
+from .sfm import SfmConfig  # noqa: E402
+
+
+def gyro_check_of(sfm_dir: Path, seq: Sequence, camera: int):  # -> GyroCheck | None
+    """The SfM folder's reconstruction checked against the sequence's gyro, with the
+    folder's config (its defaults for a folder written before the check)."""
+    path = sfm_dir / "config.yaml"
+    conf = layered(SfmConfig, [path] if path.is_file() else [], where=str(path))
+    if not conf.gyro_check.enabled:
+        return None
+    colmap_cam = read_tum(sfm_dir / "camera_trajectory.txt")
+    return check_reconstruction(conf.gyro_check, colmap_cam, seq, camera)
+
+
+def _gyro_numbers(check) -> dict[str, Any]:
+    if check is None:
+        return {
+            "flagged": None,
+            "reason": "not checked (gyro_check.enabled is false, or fewer than 3"
+            " registered images within the IMU's span)",
+        }
+    return {**check.summary(), "report_line": check.report_line()}
 
 
 def compare(
@@ -37,8 +62,13 @@ def compare(
     run_metrics = read_json(run_dir / "metrics.json")
     sfm_info = read_json(sfm_dir / "sfm.json")
     seq = seq or load_sequence(Path(run_metrics["sequence_path"]))
-    if seq.ground_truth is None:  # COLMAP becomes the reference
-        return compare_to_colmap(run_dir, sfm_dir, seq, run_metrics, sfm_info)
+    check = gyro_check_of(sfm_dir, seq, sfm_info["camera"])
+    if seq.ground_truth is None:  # COLMAP becomes the reference, if the gyro agrees
+        ref_numbers, ref_arrays = compare_to_colmap(
+            run_dir, sfm_dir, seq, run_metrics, sfm_info, check
+        )
+        ref_numbers["colmap"]["gyro_check"] = _gyro_numbers(check)
+        return ref_numbers, {**ref_arrays, "gyro_check": check}
     body_from_cam = seq.cameras[sfm_info["camera"]].body_from_cam
     vio_cam = camera_trajectory(read_tum(run_dir / "trajectory.txt"), body_from_cam)
     colmap_cam = read_tum(sfm_dir / "camera_trajectory.txt")
@@ -82,6 +112,7 @@ def compare(
             "lost_images": sfm_info["lost_images"],
             "run_time_s": sfm_info["timings_s"]["total_s"],
             "stage_times_s": sfm_info["timings_s"],
+            "gyro_check": _gyro_numbers(check),
         },
         "path_length_m": path,
     }
@@ -96,6 +127,7 @@ def compare(
         "vio_err": vio.errors_m,
         "colmap_t": col.timestamps,
         "colmap_err": col.errors_m,
+        "gyro_check": check,
     }
     numbers["point_clouds"], arrays["clouds"] = _clouds(
         run_dir, sfm_dir, vio, col, vio_cam, colmap_cam
@@ -185,7 +217,11 @@ def write_figures(out_dir: Path, arrays: dict[str, Any]) -> list[str]:
     fig.tight_layout()
     fig.savefig(figs / "points.png", dpi=110)
     plt.close(fig)
-    return ["trajectories.png", "errors.png", "points.png"]
+    names = ["trajectories.png", "errors.png", "points.png"]
+    if arrays.get("gyro_check") is not None:
+        plot_gyro_check(figs / "gyro_check.png", arrays["gyro_check"])
+        names.append("gyro_check.png")
+    return names
 
 
 def report_markdown(n: dict[str, Any]) -> str:
@@ -229,6 +265,8 @@ def report_markdown(n: dict[str, Any]) -> str:
         + ".",
         f"Run time ratio COLMAP / VIO: {n['run_time_ratio_colmap_over_vio']:.1f}.",
         "",
+        gyro_line(c["gyro_check"]),
+        "",
     ]
     pc = n["point_clouds"]
     if "nn_distance_m" in pc:
@@ -260,13 +298,15 @@ def report_markdown(n: dict[str, Any]) -> str:
         "![points](figures/points.png)",
         "",
     ]
+    if c["gyro_check"]["flagged"] is not None:
+        lines += ["![gyro check](figures/gyro_check.png)", ""]
     return "\n".join(lines)
 
 
 def write_comparison(
     out_dir: Path, numbers: dict[str, Any], arrays: dict[str, Any]
 ) -> None:
-    if numbers.get("reference") == "colmap":  # no ground truth
+    if "reference" in numbers:  # no ground truth: COLMAP, or none
         compare_reference.write_comparison(out_dir, numbers, arrays)
         return
     with atomic_dir(out_dir) as tmp:

@@ -78,3 +78,10 @@ def scaled(traj: Trajectory, scale: float) -> Trajectory:
     T = traj.world_from_body.copy()
     T[:, :3, 3] *= scale
     return Trajectory(traj.timestamps, T)
+
+
+def gyro_line(g: dict[str, Any]) -> str:
+    """The report's line on the gyro check."""
+    if g["flagged"] is None:
+        return f"Gyro check of COLMAP: {g['reason']}."
+    return f"**Gyro check:** {g['report_line']}"
