@@ -13,6 +13,7 @@ axis (accel x y z, gyro x y z). Not a timing.
     python scripts/bench_noise_smoother_shrink.py
 """
 
+import argparse
 import dataclasses
 import sys
 from pathlib import Path
@@ -43,7 +44,13 @@ from backend.vio.noise_model import NoiseConfig, preintegration_params  # noqa: 
 
 
 def main() -> None:
-    seq = simulated(WHITE, 61.0, seed=1)
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--seed", type=int, default=1, help="seed of the simulated IMU")
+    args = p.parse_args()
+    seq = simulated(WHITE, 61.0, seed=args.seed)
     truth = _truth_white(WHITE)
     params = preintegration_params(NoiseConfig(), WHITE)
     theta0 = np.r_[model_variances(WRONG_BASE), np.full(3, 1e-14)]

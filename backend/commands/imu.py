@@ -100,10 +100,13 @@ def run_characterize(args: argparse.Namespace) -> int:
     import numpy as np
 
     from frontend.datasets import is_sequence
+    from frontend.datasets.rosbag import is_bag
 
     from ..stages import characterize_imu
 
-    if args.log.is_dir() and is_sequence(args.log):
+    # a bag is read as an IMU log (its IMU topic); to characterize a moving bag along
+    # its ground truth, `mobivio import` it first
+    if args.log.is_dir() and not is_bag(args.log) and is_sequence(args.log):
         return run_characterize_sequence(args)
     for flag, value in (
         ("--trajectory", args.trajectory),
