@@ -23,6 +23,7 @@ from . import compare_reference  # noqa: E402
 from .compare_common import (  # noqa: E402
     camera_trajectory,
     cloud_stats,
+    colmap_numbers,
     gyro_line,
     read_json,
     read_point_clouds,
@@ -104,13 +105,7 @@ def compare(
             "num_poses": col.num_pairs,
             "sim3_scale": col.scale,
             "rpe_1m": rpe(gt_for_colmap, scaled(colmap_cam, col.scale), 1.0),
-            "registered": sfm_info["num_registered"],
-            "num_images": sfm_info["num_images"],
-            "registered_percent": 100
-            * sfm_info["num_registered"]
-            / max(sfm_info["num_images"], 1),
-            "lost_images": sfm_info["lost_images"],
-            "run_time_s": sfm_info["timings_s"]["total_s"],
+            **colmap_numbers(sfm_info),
             "stage_times_s": sfm_info["timings_s"],
             "gyro_check": _gyro_numbers(check),
         },

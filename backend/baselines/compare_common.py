@@ -85,3 +85,16 @@ def gyro_line(g: dict[str, Any]) -> str:
     if g["flagged"] is None:
         return f"Gyro check of COLMAP: {g['reason']}."
     return f"**Gyro check:** {g['report_line']}"
+
+
+def colmap_numbers(sfm_info: dict[str, Any]) -> dict[str, Any]:
+    """What `sfm.json` says of the reconstruction, as the comparison reports it."""
+    return {
+        "registered": sfm_info["num_registered"],
+        "num_images": sfm_info["num_images"],
+        "registered_percent": 100
+        * sfm_info["num_registered"]
+        / max(sfm_info["num_images"], 1),
+        "lost_images": sfm_info["lost_images"],
+        "run_time_s": sfm_info["timings_s"]["total_s"],
+    }

@@ -30,6 +30,7 @@ from ..evaluation.report import VIO_STYLE, plot_top_and_side  # noqa: E402
 from .compare_common import (  # noqa: E402
     camera_trajectory,
     cloud_stats,
+    colmap_numbers,
     gyro_line,
     read_point_clouds,
     scaled,
@@ -61,15 +62,7 @@ def compare_to_colmap(
     """Numbers and figure arrays of the comparison without ground truth."""
     body_from_cam = seq.cameras[sfm_info["camera"]].body_from_cam
     vio_cam = camera_trajectory(read_tum(run_dir / "trajectory.txt"), body_from_cam)
-    colmap_info = {
-        "registered": sfm_info["num_registered"],
-        "num_images": sfm_info["num_images"],
-        "registered_percent": 100
-        * sfm_info["num_registered"]
-        / max(sfm_info["num_images"], 1),
-        "lost_images": sfm_info["lost_images"],
-        "run_time_s": sfm_info["timings_s"]["total_s"],
-    }
+    colmap_info = colmap_numbers(sfm_info)
     if check is not None and check.flagged:
         rejected: dict[str, Any] = {
             "sequence": seq.name,

@@ -40,6 +40,7 @@ from ..paths import checked_name, inside
 from .asl_stream import AslStats, AslStreamWriter
 from .csvio import open_text
 from .kalibr import read_camchain, read_kalibr_imu
+from .video_frames import video_frames
 
 logger = logging.getLogger(__name__)
 
@@ -182,19 +183,7 @@ def one_clock(gyro: tuple, accel: tuple, where: str) -> tuple:
 
 
 def _video_frames(path: Path) -> Iterator[np.ndarray]:
-    import cv2
-
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise InputError(f"{path}: OpenCV cannot open this video (codec or file)")
-    try:
-        while True:
-            ok, frame = cap.read()
-            if not ok:
-                return
-            yield cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
-    finally:
-        cap.release()
+    return (grey for _, grey in video_frames(path))
 
 
 def _image_frames(folder: Path, names: list[str], where: str) -> Iterator[np.ndarray]:

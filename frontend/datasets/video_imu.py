@@ -77,7 +77,6 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -91,6 +90,7 @@ from .asl_stream import AslStats, AslStreamWriter
 from .euroc import asl_dir
 from .kalibr import read_camchain
 from .phone import VIDEO_SUFFIXES, one_clock
+from .video_frames import video_frames
 
 logger = logging.getLogger(__name__)
 
@@ -403,25 +403,6 @@ def guessed_camera(width: int, height: int) -> CameraModel:
 
 
 # --- frames and the stabilisation check ---------------------------------------
-
-
-def video_frames(path: Path) -> Iterator[tuple[int, np.ndarray]]:
-    """(stamp ns from the container, grey image) per frame."""
-    import cv2
-
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise InputError(f"{path}: OpenCV cannot open this video (codec or file)")
-    try:
-        while True:
-            ok, frame = cap.read()
-            if not ok:
-                return
-            ms = cap.get(cv2.CAP_PROP_POS_MSEC)  # the frame just read
-            grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
-            yield int(round(ms * 1e6)), grey
-    finally:
-        cap.release()
 
 
 def _rotation_fit(b1: np.ndarray, b2: np.ndarray) -> np.ndarray | None:
