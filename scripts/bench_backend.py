@@ -79,7 +79,7 @@ def replay(seq_dir: Path, name: str, sets: list[str], cache: Path, profile: str 
     wall = time.perf_counter() - start
     if prof is not None:
         prof.disable()
-    updates = np.concatenate([sm.stats.update_ms for sm in est.finished])
+    updates = np.concatenate([w.smoother.stats.update_ms for w in est.finished])
     span = frames[-1].timestamp - frames[0].timestamp
     poses = np.round(np.stack([s[0] for s in est.out_states]), 9)
     digest = hashlib.md5(poses.tobytes()).hexdigest()[:10]
