@@ -104,7 +104,7 @@ class GyroCheck:
             f" {s['span_error_deg']['p90']:.2f} deg"
             f" ({100 * s['span_fraction_over']:.0f} % over, p90 bound"
             f" {s['span_bound_deg']['p90']:.2f} deg); accumulated drift max"
-            f" {s['drift_max_deg']:.1f} deg. {self.reason}."
+            f" {s['drift_max_deg']:.1f} deg; {self.reason}."
         )
 
 
@@ -256,7 +256,7 @@ def check_rotations(
             " reference"
         )
     else:
-        reason = f"at most {limit} of pairs and spans beyond their bound"
+        reason = f"no more than {limit} of pairs or spans beyond their bound"
     numbers = {
         "num_images": int(len(t)),
         "td_s": td,
