@@ -17,7 +17,7 @@ from backend.cli import main
 from backend.stages import simulate_sequence
 from frontend.datasets.kalibr import read_camchain
 from frontend.geometry import log_so3
-from frontend.sim.turning import TABLET_ROT, turning_in_place
+from frontend.sim.turning import TABLET_ROT, turning_in_place, turning_simulation
 
 TD_S = -0.015
 
@@ -27,18 +27,7 @@ def one(
 ) -> str:
     work.mkdir(parents=True, exist_ok=True)
     turning_in_place(work / "motion.txt", kind, lever_m, about_body=about_body)
-    conf = {
-        "duration_s": 6.0,
-        "imu": {"device": "asus_tf201", "rate_hz": 200.0},
-        "camera": {
-            "rate_hz": 30.0,
-            "width": 240,
-            "height": 180,
-            "intrinsics": [190.0, 190.0, 119.5, 89.5],
-            "effects": {"td_s": TD_S, "extrinsics_rotation_error_deg": 2.0},
-        },
-        "motion": {"source": "file", "trajectory_path": "motion.txt", "start_s": 1.0},
-    }
+    conf = turning_simulation("motion.txt", TD_S)
     (work / "sim.yaml").write_text(yaml.safe_dump(conf))
     seq = work / "seq"
     simulate_sequence(seq, "tablet", work / "sim.yaml", seed=seed)

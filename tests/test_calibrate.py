@@ -16,7 +16,7 @@ from backend.stages import simulate_sequence
 from frontend.datasets import load_sequence
 from frontend.datasets.kalibr import read_camchain
 from frontend.geometry import log_so3
-from frontend.sim.turning import TABLET_ROT, turning_in_place
+from frontend.sim.turning import TABLET_ROT, turning_in_place, turning_simulation
 
 from .conftest import cli, shared
 
@@ -26,18 +26,7 @@ BODY_FROM_CAM_ROT = TABLET_ROT  # the simulator's default, rendered
 
 def _simulate(tmp: Path, kind: str, seed: int = 0) -> Path:
     turning_in_place(tmp / f"{kind}.txt", kind)
-    conf = {
-        "duration_s": 6.0,
-        "imu": {"device": "asus_tf201", "rate_hz": 200.0},
-        "camera": {
-            "rate_hz": 30.0,
-            "width": 240,
-            "height": 180,
-            "intrinsics": [190.0, 190.0, 119.5, 89.5],
-            "effects": {"td_s": TD_S, "extrinsics_rotation_error_deg": 2.0},
-        },
-        "motion": {"source": "file", "trajectory_path": f"{kind}.txt", "start_s": 1.0},
-    }
+    conf = turning_simulation(f"{kind}.txt", TD_S)
     (tmp / f"{kind}.yaml").write_text(yaml.safe_dump(conf))
     out = tmp / f"seq_{kind}"
     simulate_sequence(out, "tablet", tmp / f"{kind}.yaml", seed=seed)

@@ -40,8 +40,10 @@ def synced(tmp_path_factory) -> dict[str, Path]:
 @pytest.mark.parametrize("rig", ["stereo", "mono"])
 def test_td_stays_at_zero_on_a_synchronised_rig(rig, synced):
     """Measured (seed 4): max |td| after start-up 0.34 ms stereo, 0.27 ms mono; the
-    bound is the issue's 0.5 ms. A td that settles at a phone's readout/2 (the
-    middle-row error), or follows its prior's 20 ms sigma, fails."""
+    bound is the issue's 0.5 ms (1.5x the measured, not 3x: the issue's floor). A td
+    that settles at a phone's readout/2 (the middle-row error), or follows its
+    prior's 20 ms sigma, fails. An estimator that never moves td from its prior
+    would pass here; tests/test_camera_effects.py's -15 ms recovery catches that."""
     path = synced[rig]
     seq = load_sequence(path)
     noise = load_device(path / "device.yaml")

@@ -45,3 +45,26 @@ def turning_in_place(
     q = quat_wxyz_from_matrix(world_from_body)
     rows = np.column_stack([t, body_pos, q[:, 1:], q[:, :1]])
     np.savetxt(path, rows, fmt="%.9f")
+
+
+def turning_simulation(trajectory_name: str, td_s: float) -> dict:
+    """The simulator overrides (on the `tablet` preset) of the calibration tests and
+    benchmark: 6 s of the trajectory file `trajectory_name` (beside the overrides'
+    file), a 200 Hz IMU, a small 30 Hz camera with images `-td_s` late and its written
+    camera-IMU rotation 2 deg off per axis."""
+    return {
+        "duration_s": 6.0,
+        "imu": {"device": "asus_tf201", "rate_hz": 200.0},
+        "camera": {
+            "rate_hz": 30.0,
+            "width": 240,
+            "height": 180,
+            "intrinsics": [190.0, 190.0, 119.5, 89.5],
+            "effects": {"td_s": td_s, "extrinsics_rotation_error_deg": 2.0},
+        },
+        "motion": {
+            "source": "file",
+            "trajectory_path": trajectory_name,
+            "start_s": 1.0,
+        },
+    }
