@@ -46,7 +46,7 @@ from .baselines.sfm import SfmConfig, SfmResult, run_sfm
 from .config import PipelineConfig
 from .evaluation.exports import STATES_COLUMNS, read_states
 from .resources import CONFIGS_DIR, device_path, pipeline_path, sim_preset_path
-from .vio.noise_model import NoiseConfig, preintegration_params
+from .vio.noise_model import NoiseConfig, adapted_model, preintegration_params
 from .vio.pipeline import RunResult, run
 
 if TYPE_CHECKING:  # evo and scipy are imported by the stages that use them
@@ -246,8 +246,31 @@ def run_sequence(
     seq = as_sequence(sequence)
     check_runnable(seq)
     conf = resolve_timing(pipeline_config(config, overrides), seq)
-    result = run(conf, seq, resolve_noise(conf, seq), work_dir=work_dir)
-    return Run(conf, seq, result, compute_metrics(result, seq))
+    noise, noise_info = run_noise(conf, seq)
+    result = run(conf, seq, noise, work_dir=work_dir)
+    metrics = compute_metrics(result, seq)
+    metrics["noise"] = noise_info
+    return Run(conf, seq, result, metrics)
+
+
+def run_noise(conf: PipelineConfig, seq: Sequence) -> tuple[ImuNoiseModel, dict]:
+    """The IMU noise a run uses (`resolve_noise`, then `noise.adapt`) and what
+    metrics.json's `noise` says about it: its source and densities."""
+    noise = resolve_noise(conf, seq)
+    t0 = seq.images[0].timestamps[0] + conf.start_s
+    t1 = np.inf if conf.max_duration_s is None else t0 + conf.max_duration_s
+    noise, info = adapted_model(conf.noise, noise, seq.imu, (t0, t1))
+    source = (
+        f"device file {device_path(conf.noise.device)}"
+        if conf.noise.device
+        else "the sequence's stated IMU noise (imu0/sensor.yaml, Kalibr imu.yaml)"
+    )
+    info = {"source": source, **info}
+    if info["adapted"]:
+        info["source"] = (
+            f"white noise estimated from the recording; walks from {source}"
+        )
+    return noise, info
 
 
 # --- sequence -> SfM -----------------------------------------------------------------

@@ -51,6 +51,32 @@ def _camera_line(cam: dict) -> str:
     return f"- Camera: td {td}; shutter {shutter}; exposure {exposure}"
 
 
+def _noise_line(noise: dict | None) -> str:
+    """Which IMU noise the run used and where it came from."""
+    if not noise:
+        return "- IMU noise: not recorded"
+    used = noise["used"]
+    acc = ", ".join(f"{used[f'accel_{a}']:.3g}" for a in "xyz")
+    gyr = ", ".join(f"{used[f'gyro_{a}']:.3g}" for a in "xyz")
+    line = (
+        f"- IMU noise: {noise['source']}; white noise accel {acc} m/s^2/sqrt(Hz),"
+        f" gyro {gyr} rad/s/sqrt(Hz)"
+    )
+    if noise.get("inflation", 1.0) != 1.0:
+        line += f", x {noise['inflation']:g} (noise.inflation)"
+    if noise["adapted"]:
+        stated = noise["stated"]
+        ratio = [used[k] / stated[k] for k in used]
+        lo, hi = noise["estimate"]["band_hz"]
+        line += (
+            f" (estimated / stated: {min(ratio):.2g}-{max(ratio):.2g}x; band"
+            f" {lo:.3g}-{hi:.3g} Hz)"
+        )
+    elif noise.get("adapt_failed"):
+        line += f" ({noise['adapt_failed']})"
+    return line
+
+
 def _calibration_line(calib: dict | None) -> str:
     """What the run did about the written calibration (`calibration.refine`)."""
     if not calib:
@@ -273,6 +299,7 @@ def write_report(
         f" {metrics['zupt_keyframes']}",
         _camera_line(metrics["camera_timing"]),
         _calibration_line(metrics.get("calibration")),
+        _noise_line(metrics.get("noise")),
         "",
     ]
     lines += _segment_lines(metrics)

@@ -8,13 +8,15 @@ covariance is set here, explicitly.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import gtsam
 import numpy as np
 
-from frontend.config_ranges import nonneg, pos, ranged
+from frontend.config_ranges import between, nonneg, pos, ranged
+from frontend.imu_noise.in_motion import AXES, noise_in_motion
 from frontend.noise import ImuNoiseModel
+from frontend.types import ImuSamples
 
 GRAVITY_M_S2 = 9.81
 
@@ -33,6 +35,14 @@ class NoiseConfig:
     observable)."""
     min_random_walk_gyro: float = ranged(1e-6, nonneg())
     """Floor on the gyroscope bias random walk, rad/s^2/sqrt(Hz)."""
+    adapt: bool = False
+    """Replace the stated white-noise densities by the ones read from the run's own
+    IMU spectrum (`frontend.imu_noise.in_motion`; random walks stay as stated);
+    metrics.json's `noise` says which model was used and where it came from."""
+    adapt_band: tuple[float, float] = ranged((0.2, 0.8), between(0, 1), lengths=(2,))
+    """The band the white floor is read in, fractions of the Nyquist frequency."""
+    adapt_num_bands: int = ranged(6, between(1, 100))
+    """Sub-bands of `adapt_band`; the median one gives the density."""
 
 
 def continuous_covariances(
@@ -79,3 +89,46 @@ def inflated_params(
     out.setBiasAccCovariance(params.getBiasAccCovariance())
     out.setBiasOmegaCovariance(params.getBiasOmegaCovariance())
     return out
+
+
+def adapted_model(
+    conf: NoiseConfig,
+    noise: ImuNoiseModel,
+    imu: ImuSamples,
+    span: tuple[float, float],
+) -> tuple[ImuNoiseModel, dict[str, object]]:
+    """(the model a run uses, what metrics.json's `noise` says about it): the stated
+    `noise`, or with `conf.adapt` its white-noise densities read from the IMU's
+    spectrum over `span` (s, IMU clock). A span too short for a spectrum keeps the
+    stated model, and says so."""
+    info: dict[str, object] = {
+        "stated": _densities(noise),
+        "used": _densities(noise),
+        "adapted": False,
+        "inflation": conf.inflation,
+    }
+    if not conf.adapt:
+        return noise, info
+    try:
+        est = noise_in_motion(
+            imu, conf.adapt_band, conf.adapt_num_bands, t0=span[0], t1=span[1]
+        )
+    except ValueError as e:
+        info["adapt_failed"] = f"kept the stated model: {e}"
+        return noise, info
+    rate = noise.rate_hz
+    model = replace(
+        noise,
+        name=f"{noise.name}, white noise estimated from the recording",
+        accel_sigma=est.density[:3] * np.sqrt(rate),
+        gyro_sigma=est.density[3:] * np.sqrt(rate),
+        accel_covariance=None,
+        gyro_covariance=None,
+    )
+    info.update(adapted=True, used=_densities(model), estimate=est.summary())
+    return model, info
+
+
+def _densities(noise: ImuNoiseModel) -> dict[str, float]:
+    d = np.r_[noise.accel_density, noise.gyro_density]
+    return dict(zip(AXES, map(float, d), strict=True))
