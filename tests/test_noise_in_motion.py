@@ -83,4 +83,13 @@ def test_a_run_reports_the_model_it_used(sim_stereo_seq):
     # 3 s at 48.53 Hz: a coarse spectrum, but an order of magnitude is not in doubt
     assert np.all(np.abs(np.log(used / truth_d)) < np.log(1.6)), used / truth_d
     np.testing.assert_allclose(np.r_[model.accel_density, model.gyro_density], used)
-    np.testing.assert_allclose(model.accel_random_walk, wrong.accel_random_walk)
+    # the walks follow the white noise, per sensor (here: 10x too large, as stated)
+    ratio = used / np.r_[wrong.accel_density, wrong.gyro_density]
+    np.testing.assert_allclose(
+        model.accel_random_walk / wrong.accel_random_walk,
+        np.exp(np.log(ratio[:3]).mean()),
+    )
+    assert 0.05 < model.gyro_random_walk[0] / wrong.gyro_random_walk[0] < 0.2
+    kept = replace(plain, noise=NoiseConfig(adapt=True, adapt_walks=False))
+    model, _ = run_noise(kept, seq)
+    np.testing.assert_array_equal(model.gyro_random_walk, wrong.gyro_random_walk)

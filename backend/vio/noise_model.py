@@ -42,7 +42,17 @@ class NoiseConfig:
     adapt_band: tuple[float, float] = ranged((0.2, 0.8), between(0, 1), lengths=(2,))
     """The band the white floor is read in, fractions of the Nyquist frequency."""
     adapt_num_bands: int = ranged(6, between(1, 100))
-    """Sub-bands of `adapt_band`; the median one gives the density."""
+    """Sub-bands of `adapt_band` (`frontend.imu_noise.in_motion`)."""
+    adapt_motion_factor: float = ranged(2.0, between(1, 1e6))
+    """A sub-band starting below `adapt_motion_hz` is motion, not noise, while its
+    power is above this many times the median of the ones above it."""
+    adapt_motion_hz: float = ranged(10.0, nonneg(1e6))
+    """No body motion above this frequency, Hz: sub-bands above it are all noise
+    (vibration included)."""
+    adapt_walks: bool = True
+    """Scale the stated random walks by the geometric-mean ratio of the estimated to
+    the stated white noise, per sensor (a run of seconds cannot measure them, and a
+    sensor whose stated white noise is off is as a rule off in its walks as well)."""
 
 
 def continuous_covariances(
@@ -111,21 +121,45 @@ def adapted_model(
         return noise, info
     try:
         est = noise_in_motion(
-            imu, conf.adapt_band, conf.adapt_num_bands, t0=span[0], t1=span[1]
+            imu,
+            conf.adapt_band,
+            conf.adapt_num_bands,
+            conf.adapt_motion_factor,
+            conf.adapt_motion_hz,
+            t0=span[0],
+            t1=span[1],
         )
     except ValueError as e:
         info["adapt_failed"] = f"kept the stated model: {e}"
         return noise, info
     rate = noise.rate_hz
+    walk_a, walk_g = noise.accel_random_walk, noise.gyro_random_walk
+    if conf.adapt_walks:
+        ratio = np.log(est.density / np.r_[noise.accel_density, noise.gyro_density])
+        walk_a = walk_a * np.exp(ratio[:3].mean())
+        walk_g = walk_g * np.exp(ratio[3:].mean())
     model = replace(
         noise,
         name=f"{noise.name}, white noise estimated from the recording",
         accel_sigma=est.density[:3] * np.sqrt(rate),
         gyro_sigma=est.density[3:] * np.sqrt(rate),
+        accel_random_walk=walk_a,
+        gyro_random_walk=walk_g,
         accel_covariance=None,
         gyro_covariance=None,
     )
-    info.update(adapted=True, used=_densities(model), estimate=est.summary())
+    info.update(
+        adapted=True,
+        used=_densities(model),
+        random_walks={
+            "stated": [
+                *map(float, noise.accel_random_walk),
+                *map(float, noise.gyro_random_walk),
+            ],
+            "used": [*map(float, walk_a), *map(float, walk_g)],
+        },
+        estimate=est.summary(),
+    )
     return model, info
 
 
