@@ -29,6 +29,7 @@ from frontend.imu_noise.characterize import (
     NoiseCharacterization,
     characterize,
 )
+from frontend.imu_noise.in_motion import MotionSpectrumNoise, noise_in_motion
 from frontend.noise import ImuNoiseModel
 from frontend.types import ImuSamples, Sequence, Trajectory
 
@@ -99,6 +100,9 @@ class MotionCharacterization:
     estimate: MotionNoiseResult
     rest: RestSegment | None
     reference: ImuNoiseModel | None  # a device file to compare with (--reference)
+    # the spectrum's floor over the flight, what `noise.adapt` would read (None: too
+    # short a flight for a spectrum)
+    spectrum: MotionSpectrumNoise | None = None
 
 
 def find_rest(
@@ -176,6 +180,13 @@ def characterize_motion(
         logger.info("%s: no rest of %g s in the trajectory", seq.root, conf.rest_min_s)
     else:
         rest = rest_segment(seq, interval, conf)
+    try:
+        spectrum = noise_in_motion(
+            seq.imu, t0=estimate.flight[0], t1=estimate.flight[1]
+        )
+    except ValueError as e:
+        logger.info("%s: no spectrum floor (%s)", seq.root, e)
+        spectrum = None
     return MotionCharacterization(
-        conf, seq, trajectory_source, estimate, rest, reference
+        conf, seq, trajectory_source, estimate, rest, reference, spectrum
     )

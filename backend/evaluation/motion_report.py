@@ -107,6 +107,8 @@ def numbers(found: MotionCharacterization) -> dict[str, Any]:
                 )
             ),
         }
+    if found.spectrum is not None:
+        out["spectrum_floor"] = found.spectrum.summary()
     if found.reference is not None:
         out["reference"] = {
             "name": found.reference.name,
@@ -166,6 +168,7 @@ def report_markdown(found: MotionCharacterization, nums: dict[str, Any]) -> str:
                 if found.rest is not None
                 else []
             )
+            + (["spectrum floor"] if found.spectrum is not None else [])
             + ["base"]
             + (["reference"] if found.reference is not None else [])
         ),
@@ -175,6 +178,7 @@ def report_markdown(found: MotionCharacterization, nums: dict[str, Any]) -> str:
                 5
                 + len(est.per_length)
                 + (2 if found.rest is not None else 0)
+                + (1 if found.spectrum is not None else 0)
                 + (1 if found.reference is not None else 0)
             )
         ),
@@ -192,11 +196,23 @@ def report_markdown(found: MotionCharacterization, nums: dict[str, Any]) -> str:
                 f"{found.rest.density_per_sample[k]:.4g}",
                 f"{found.rest.density_at_tau[k]:.4g}",
             ]
+        if found.spectrum is not None:
+            cells.append(f"{found.spectrum.density[k]:.4g}")
         cells.append(f"{densities(est.base)[k]:.4g}")
         if found.reference is not None:
             cells.append(f"{densities(found.reference)[k]:.4g}")
         lines.append(_row(cells))
     lines += ["", f"Units: {UNITS['accel']} (accel), {UNITS['gyro']} (gyro).", ""]
+    if found.spectrum is not None:
+        lo, hi = found.spectrum.band_hz
+        lines += [
+            "Spectrum floor: the white level of the IMU's own spectrum over the flight"
+            f" ({lo:.3g}-{hi:.3g} Hz, vibration included), what"
+            " `--set noise.adapt=true` gives a run (frontend/imu_noise/in_motion.py). It sees every"
+            " frequency's power per sample; the windows above see what survives"
+            " 0.25-0.5 s of integration, so on a vibrating device it reads higher.",
+            "",
+        ]
     if est.walk is not None:
         wk, wci = est.walk, est.walk.interval()
         lines += [
