@@ -209,8 +209,9 @@ def report_markdown(found: MotionCharacterization, nums: dict[str, Any]) -> str:
             "Spectrum floor: the white level of the IMU's own spectrum over the flight"
             f" ({lo:.3g}-{hi:.3g} Hz, vibration included), what"
             " `--set noise.adapt=true` gives a run (frontend/imu_noise/in_motion.py)."
-            " It sees every frequency's power per sample; the windows above see what survives"
-            " 0.25-0.5 s of integration, so on a vibrating device it reads higher.",
+            " It sees every frequency's power per sample; the windows above see what"
+            " survives 0.25-0.5 s of integration, so on a vibrating device it reads"
+            " higher.",
             "",
         ]
     if est.walk is not None:
