@@ -322,7 +322,7 @@ def _positive(value: object) -> bool:
         return False
 
 
-def _check_imu_is_body(imu_dir: Path) -> None:
+def check_imu_is_body(imu_dir: Path) -> None:
     """The body frame is the IMU frame (cameras' and ground truth's `T_BS` are
     relative to it): refuse an `imu0/sensor.yaml` whose `T_BS` says otherwise."""
     body_from_imu = _body_from_sensor(imu_dir)
@@ -345,7 +345,7 @@ def load_sequence(root: Path) -> Sequence:
             f"{root}: no mav0/imu0 folder; a sequence must use the EuRoC ASL layout"
         )
     imu = read_imu(mav0 / "imu0" / "data.csv")
-    _check_imu_is_body(mav0 / "imu0")
+    check_imu_is_body(mav0 / "imu0")
     cam_dirs = sorted(p for p in mav0.glob("cam[0-9]") if p.is_dir())
     images = tuple(read_image_stream(d) for d in cam_dirs)
     seq_root = root if mav0 != root else root.parent

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+import yaml
 from tqdm import tqdm
 
 from ..config import StrEnum, dump_yaml
@@ -25,6 +26,7 @@ from .camera_effects import CameraEffectsConfig, exposure_times, perturbed, phot
 from .handheld import HandheldConfig, handheld_motion
 from .imu import SimulatedImu, simulate_imu
 from .motion import SplineMotion, motion_from_poses
+from .recorded import Recording, check_orientation, fit_loss, read_recording, replay
 from .scene import Renderer, SceneConfig, add_sensor_noise, build_room
 
 logger = logging.getLogger(__name__)
@@ -55,6 +57,11 @@ class MotionSource(StrEnum):
     FILE = "file"
 
 
+class ImuSource(StrEnum):
+    SIMULATED = "simulated"
+    RECORDED = "recorded"
+
+
 @dataclass(frozen=True, kw_only=True)
 class MotionConfig:
     source: MotionSource = MotionSource.HANDHELD
@@ -72,8 +79,20 @@ class MotionConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class ImuSimConfig:
+    source: ImuSource = ImuSource.SIMULATED
+    """`simulated` (from the motion and `device`) or `recorded` (the samples of
+    `recording_path`, replayed on the ground truth of motion source `file`)."""
+    recording_path: str = ""
+    """EuRoC `imu0/data.csv` for source `recorded`, on the trajectory file's clock,
+    with the device's datasheet noise in the `sensor.yaml` beside it (written as the
+    sequence's `sensor.yaml`). Relative: to the working directory."""
+    replay_knot_rate_hz: float = ranged(50.0, pos(1000))
+    """Knot rate of the spline through the ground truth for source `recorded` (at
+    most the ground truth's own rate), Hz: 50 Hz carried the recorded gyro best on
+    200 Hz EuRoC ground truth, the samples themselves on 20 Hz (docs/log)."""
     device: str = "asus_tf201"
-    """Device noise file: a name in configs/devices or a path."""
+    """Device noise file: a name in configs/devices or a path (source
+    `simulated`)."""
     rate_hz: float | None = ranged(None, pos(10_000))
     """IMU sample rate, Hz; default: the device's rate."""
     use_noise: bool = True
@@ -142,6 +161,11 @@ class Simulation:
     written_cameras: tuple[CameraCalibration, ...]  # calibration as written (perturbed)
     gain: np.ndarray  # (F,) auto-exposure gain per frame
     offset: np.ndarray  # (F,) auto-exposure offset per frame, grey levels
+    stated_noise: ImuNoiseModel | None = None
+    """The noise `sensor.yaml` states when it is not the simulation's (a recorded
+    IMU: its datasheet; no `device.yaml` is written then)."""
+    fit_loss: dict | None = None
+    """A recorded IMU against the spline's motion (`recorded.fit_loss`)."""
 
 
 def _pose16(values: tuple[float, ...], name: str) -> np.ndarray:
@@ -174,7 +198,10 @@ def _cameras(conf: CameraSimConfig) -> tuple[CameraCalibration, ...]:
 
 
 def _file_motion(
-    conf: MotionConfig, duration_s: float, trajectory: Trajectory
+    conf: MotionConfig,
+    duration_s: float,
+    trajectory: Trajectory,
+    knot_rate_hz: float = 100.0,
 ) -> SplineMotion:
     t0 = trajectory.timestamps[0] + conf.start_s - 1.0  # 1 s margin on both ends
     t1 = t0 + duration_s + 2.0
@@ -188,25 +215,68 @@ def _file_motion(
         )
     keep = (trajectory.timestamps >= t0 - 0.5) & (trajectory.timestamps <= t1 + 0.5)
     motion = motion_from_poses(
-        trajectory.timestamps[keep], trajectory.world_from_body[keep], conf.smoothing_s
+        trajectory.timestamps[keep],
+        trajectory.world_from_body[keep],
+        conf.smoothing_s,
+        knot_rate_hz,
     )
     # the spline's clock starts at the first kept sample; sequence time 0 is t0 + 1 s
     return motion.moved(t0 + 1.0 - trajectory.timestamps[keep][0])
 
 
+def _recording(conf: SimulatorConfig, trajectory: Trajectory | None) -> Recording:
+    """The recording of source `recorded`, with what the replay needs checked."""
+    if conf.motion.source is not MotionSource.FILE or trajectory is None:
+        raise InputError(
+            f"imu.source is 'recorded' but motion.source is '{conf.motion.source}'"
+            " without a trajectory: set motion.source=file and"
+            " motion.trajectory_path to the recording's ground truth"
+        )
+    if not conf.imu.recording_path:
+        raise InputError(
+            "imu.source is 'recorded' but imu.recording_path is not set; pass --set"
+            " imu.recording_path=FILE (an EuRoC imu0/data.csv)"
+        )
+    check_orientation(trajectory, conf.motion.trajectory_path)
+    if conf.motion.smoothing_s > 0:
+        logger.warning(
+            "imu.source recorded with motion.smoothing_s=%g: the images follow a"
+            " smoothed ground truth the recorded IMU did not; set"
+            " motion.smoothing_s=0",
+            conf.motion.smoothing_s,
+        )
+    return read_recording(Path(conf.imu.recording_path))
+
+
+def _knot_rate(conf: ImuSimConfig, trajectory: Trajectory) -> float:
+    """The replay's knot rate: `replay_knot_rate_hz`, at most the ground truth's."""
+    gt_rate = 1.0 / float(np.median(np.diff(trajectory.timestamps)))
+    return min(conf.replay_knot_rate_hz, gt_rate)
+
+
+def _frame_times(conf: CameraSimConfig, duration_s: float) -> np.ndarray:
+    num = int(np.floor((duration_s - conf.time_offset_s) * conf.rate_hz)) + 1
+    return conf.time_offset_s + np.arange(num) / conf.rate_hz
+
+
 def simulate(
     conf: SimulatorConfig, noise: ImuNoiseModel, trajectory: Trajectory | None = None
 ) -> Simulation:
-    """Motion, IMU and ground truth (no images). `trajectory` feeds source `file`."""
+    """Motion, IMU and ground truth (no images). `trajectory` feeds source `file`;
+    with `imu.source` recorded the IMU is the recording's and `noise` is unused."""
     rng = np.random.default_rng(conf.seed)
     cameras = _cameras(conf.camera)
     room = np.asarray(conf.scene.room_size_m, float)
+    recording = None
+    if conf.imu.source is ImuSource.RECORDED:
+        recording = _recording(conf, trajectory)
     if conf.motion.source is MotionSource.FILE:
         if trajectory is None:
             raise InputError(
                 "motion.source is 'file' but no motion.trajectory_path was given"
             )
-        motion = _file_motion(conf.motion, conf.duration_s, trajectory)
+        knots = 100.0 if recording is None else _knot_rate(conf.imu, trajectory)
+        motion = _file_motion(conf.motion, conf.duration_s, trajectory, knots)
         positions = motion.state(np.linspace(0, conf.duration_s, 500)).world_from_body[
             :, :3, 3
         ]
@@ -222,37 +292,36 @@ def simulate(
             cameras[0].body_from_cam,
             rng,
         )
-    rate = conf.imu.rate_hz or noise.rate_hz
-    num_imu = int(np.floor(conf.duration_s * rate)) + 1
-    imu_t = np.arange(num_imu) / rate
-    frame_t = (
-        conf.camera.time_offset_s
-        + np.arange(
-            int(
-                np.floor(
-                    (conf.duration_s - conf.camera.time_offset_s) * conf.camera.rate_hz
-                )
-            )
-            + 1
+    loss = None
+    biases: tuple[np.ndarray | None, np.ndarray | None]
+    if recording is None:
+        rate = conf.imu.rate_hz or noise.rate_hz
+        imu_t = np.arange(int(np.floor(conf.duration_s * rate)) + 1) / rate
+        sim_imu = simulate_imu(motion, imu_t, noise, rng, conf.imu.use_noise)
+        imu_ns = conf.start_time_ns + np.round(imu_t * 1e9).astype(np.int64)
+        biases = (sim_imu.gyro_bias, sim_imu.accel_bias)
+    else:
+        assert trajectory is not None
+        rep = replay(recording, trajectory, conf.motion.start_s, conf.duration_s)
+        imu_t = rep.samples.timestamps
+        zero = np.zeros_like(rep.samples.gyro)
+        sim_imu = SimulatedImu(
+            rep.samples,
+            zero if rep.gyro_bias is None else rep.gyro_bias,
+            zero if rep.accel_bias is None else rep.accel_bias,
         )
-        / conf.camera.rate_hz
-    )
+        imu_ns = conf.start_time_ns + rep.rel_ns  # the recorded stamps, moved
+        biases = (rep.gyro_bias, rep.accel_bias)
+        loss = fit_loss(motion, rep)
+    frame_t = _frame_times(conf.camera, conf.duration_s)
     frame_t = frame_t[frame_t <= imu_t[-1]]
-    sim_imu = simulate_imu(motion, imu_t, noise, rng, conf.imu.use_noise)
-    imu_ns = conf.start_time_ns + np.round(imu_t * 1e9).astype(np.int64)
     effects = conf.camera.effects
     # the camera clock: t_cam = t_imu - td (Kalibr's sign)
     frame_ns = conf.start_time_ns + np.round((frame_t - effects.td_s) * 1e9).astype(
         np.int64
     )
     state = motion.state(imu_t)
-    truth = Trajectory(
-        imu_ns * 1e-9,
-        state.world_from_body,
-        state.velocity,
-        sim_imu.gyro_bias,
-        sim_imu.accel_bias,
-    )
+    truth = Trajectory(imu_ns * 1e-9, state.world_from_body, state.velocity, *biases)
     effects_rng = np.random.default_rng([conf.seed, 11])
     written = tuple(perturbed(c, effects, effects_rng) for c in cameras)
     gain, offset = photometric(frame_t, effects.auto_exposure, effects_rng)
@@ -268,6 +337,8 @@ def simulate(
         written,
         gain,
         offset,
+        None if recording is None else recording.noise,
+        loss,
     )
 
 
@@ -347,7 +418,7 @@ def write_sequence(
         asl = euroc.asl_dir(tmp)
         euroc.write_imu(asl / "imu0" / "data.csv", sim.imu.samples, sim.imu_ns)
         rate = sim.imu.samples.rate_hz
-        model = noise.at_rate(rate)
+        model = (sim.stated_noise or noise).at_rate(rate)
 
         def rms(values: np.ndarray) -> float:
             return float(np.sqrt(np.mean(values**2)))
@@ -389,9 +460,16 @@ def write_sequence(
         room = tuple(float(x) for x in sim.room_size_m)
         conf = replace(conf, scene=replace(conf.scene, room_size_m=room))
         (tmp / "simulation.yaml").write_text(dump_yaml(conf), encoding="utf-8")
-        save_device(
-            tmp / "device.yaml", model, header="IMU noise used by the simulation"
-        )
+        if sim.stated_noise is None:  # a recording: the reader takes sensor.yaml
+            save_device(
+                tmp / "device.yaml", model, header="IMU noise used by the simulation"
+            )
+        if sim.fit_loss is not None:
+            (tmp / "recorded_imu.yaml").write_text(
+                "# the recorded IMU against the spline through the ground truth\n"
+                + yaml.safe_dump(sim.fit_loss, sort_keys=False),
+                encoding="utf-8",
+            )
         faces = scene_faces(conf, sim.ground_truth)
         render_s = render_frames(conf, sim, tmp, Renderer(faces, conf.scene.ambient))
     return {
