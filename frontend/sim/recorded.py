@@ -127,7 +127,8 @@ def fit_loss(motion: SplineMotion, rep: Replay, mean_s: float = 0.1) -> dict:
     """What the spline through the ground truth does not carry: per-axis RMS of
     recorded gyro minus the ground truth's gyro bias minus the spline's angular
     velocity (rad/s), and the same for the specific force (m/s^2), at the full rate
-    and over `mean_s` block means (below the rotor vibration)."""
+    over `mean_s` moving means (below the rotor vibration), and the mean over the
+    span (what the ground truth's biases or gravity direction leave)."""
     state = motion.state(rep.samples.timestamps)
     zero = np.zeros_like(rep.samples.gyro)
     bg = rep.gyro_bias if rep.gyro_bias is not None else zero
@@ -142,6 +143,8 @@ def fit_loss(motion: SplineMotion, rep: Replay, mean_s: float = 0.1) -> dict:
         "mean_s": mean_s,
         "gyro_rms_of_means_rad_s": _rms(uniform_filter1d(d_gyro, size, axis=0)),
         "accel_rms_of_means_m_s2": _rms(uniform_filter1d(d_accel, size, axis=0)),
+        "gyro_mean_rad_s": [float(x) for x in d_gyro.mean(axis=0)],
+        "accel_mean_m_s2": [float(x) for x in d_accel.mean(axis=0)],
         "gyro_signal_rms_rad_s": _rms(state.gyro),
         "accel_signal_std_m_s2": [float(x) for x in state.specific_force.std(axis=0)],
     }
