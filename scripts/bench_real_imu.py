@@ -16,12 +16,13 @@ plus every `--mode NAME:KEY=VALUE[,KEY=VALUE...]` (e.g. `--mode
 adapt:noise.adapt=true`). Prints what the spline fit of the ground truth loses per
 window (`recorded_imu.yaml`), then per window and camera set the ATE (SE(3), % of
 path) of each model with its segment count (`*`: an approximate start), the best
-fixed model and the default's ratio to it.
+fixed model and the default's ratio to it; `--seeds` renders each window in other
+scenes (the ATE of one seed is chaotic, NOTES.md), with the same recorded IMU.
 
     flock /work/heavy.lock .venv/bin/python scripts/bench_real_imu.py
         [--windows v101_10 ...] [--cams mono stereo] [--models datasheet x3 ...]
-        [--mode NAME:KEY=VALUE,...] [--duration 18] [--work out/bench_real_imu]
-        [--simulate-only]
+        [--mode NAME:KEY=VALUE,...] [--duration 18] [--seeds 0 1 2]
+        [--work out/bench_real_imu] [--simulate-only]
 
 The data come from ../shared/data/euroc (see its README.md); nothing is copied.
 """
@@ -35,6 +36,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from frontend.datasets import is_sequence
@@ -70,9 +72,11 @@ def parse_mode(text: str) -> tuple[str, list[str]]:
     return name, re.split(r",(?=[\w.]+=)", sets)
 
 
-def simulate(work: Path, name: str, duration_s: float) -> Path:
+def simulate(work: Path, name: str, duration_s: float, seed: int) -> Path:
+    """The window's sequence (the scene, its textures and image noise from `seed`;
+    the IMU is the recording's whatever the seed)."""
     folder, start_s = WINDOWS[name]
-    seq = work / f"{name}_{duration_s:g}s"
+    seq = work / f"{name}_{duration_s:g}s{_seed_tag(seed)}"
     if is_sequence(seq):
         return seq
     asl = asl_dir(EUROC / folder)
@@ -86,18 +90,28 @@ def simulate(work: Path, name: str, duration_s: float) -> Path:
         f"imu.recording_path={asl / 'imu0' / 'data.csv'}",
     ]
     cmd = [*CLI, "simulate", str(seq), "--preset", "euroc", "--overwrite"]
+    cmd += ["--seed", str(seed)]
     subprocess.run(cmd + sum((["--set", s] for s in sets), []), check=True)
     return seq
 
 
-def run(seq: Path, out: Path, sets: list[str]) -> dict:
+def _seed_tag(seed: int) -> str:
+    return "" if seed == 0 else f"_s{seed}"
+
+
+def run(seq: Path, out: Path, sets: list[str]) -> dict | None:
+    """The run's metrics.json (reused when present); None when the run failed."""
     if not (out / "metrics.json").is_file():
         cmd = [*CLI, "run", str(seq), "--out", str(out), "--overwrite"]
-        subprocess.run(cmd + sum((["--set", s] for s in sets), []), check=True)
+        done = subprocess.run(cmd + sum((["--set", s] for s in sets), []))
+        if done.returncode != 0:
+            return None
     return json.loads((out / "metrics.json").read_text())
 
 
-def cell(m: dict) -> str:
+def cell(m: dict | None) -> str:
+    if m is None:
+        return "failed"
     approx = any("approximate" in g["init_method"] for g in m["segments"])
     pct = m["ate"]["rmse_percent_of_path"]
     return f"{pct:.3f} ({m['num_segments']}){'*' if approx else ' '}"
@@ -135,13 +149,20 @@ def main() -> None:
     parser.add_argument("--models", nargs="+", default=list(FIXED), choices=FIXED)
     parser.add_argument("--mode", type=parse_mode, action="append", default=[])
     parser.add_argument("--duration", type=float, default=18.0)
+    parser.add_argument(
+        "--seeds", type=int, nargs="+", default=[0], help="scene seeds per window"
+    )
     parser.add_argument("--work", type=Path, default=Path("out/bench_real_imu"))
     parser.add_argument("--simulate-only", action="store_true")
     args = parser.parse_args()
     if not EUROC.is_dir():
         sys.exit(f"{EUROC}: the shared EuRoC data is absent (../shared/data/README.md)")
-    seqs = {name: simulate(args.work, name, args.duration) for name in args.windows}
-    print_fit_loss(seqs)
+    seqs = {
+        (name, seed): simulate(args.work, name, args.duration, seed)
+        for name in args.windows
+        for seed in args.seeds
+    }
+    print_fit_loss({name: seq for (name, seed), seq in seqs.items() if seed == 0})
     if args.simulate_only:
         return
     models = {name: FIXED[name] for name in args.models} | dict(args.mode)
@@ -150,31 +171,46 @@ def main() -> None:
         " fixed models; ratio: datasheet / best"
     )
     print(
-        f"{'window':9} {'cams':6} {'path m':>6} "
+        f"{'window':9} {'seed':>4} {'cams':6} {'path m':>6} "
         + " ".join(f"{name:>13}" for name in models)
         + "  best       ratio"
     )
-    for name, seq in seqs.items():
+    ratios = []
+    for (name, seed), seq in seqs.items():
         for cams in args.cams:
+            tag = f"{cams}_{{}}{_seed_tag(seed)}"
             metrics = {
                 model: run(
-                    seq, args.work / f"run_{name}_{cams}_{model}", CAMS[cams] + sets
+                    seq,
+                    args.work / f"run_{name}_{tag.format(model)}",
+                    CAMS[cams] + sets,
                 )
                 for model, sets in models.items()
             }
-            fixed = {k: metrics[k]["ate"]["rmse_m"] for k in FIXED if k in metrics}
-            best = min(fixed, key=fixed.__getitem__)
-            ratio = (
-                f"{fixed['datasheet'] / fixed[best]:.2f}"
-                if "datasheet" in fixed
-                else "-"
-            )
-            path = next(iter(metrics.values()))["ate"]["path_length_m"]
+            fixed = {
+                k: m["ate"]["rmse_m"]
+                for k, m in metrics.items()
+                if k in FIXED and m is not None
+            }
+            best = min(fixed, key=fixed.__getitem__) if fixed else "-"
+            ratio = "-"
+            if "datasheet" in fixed:
+                ratios.append(fixed["datasheet"] / fixed[best])
+                ratio = f"{ratios[-1]:.2f}"
+            done = [m for m in metrics.values() if m is not None]
+            path = done[0]["ate"]["path_length_m"] if done else float("nan")
             print(
-                f"{name:9} {cams:6} {path:6.1f} "
+                f"{name:9} {seed:4d} {cams:6} {path:6.1f} "
                 + " ".join(f"{cell(m):>13}" for m in metrics.values())
                 + f"  {best:10} {ratio}"
             )
+    if ratios:
+        gmean = np.exp(np.log(ratios).mean())
+        print(
+            f"datasheet / best fixed: geometric mean {gmean:.2f},"
+            f" range {min(ratios):.2f}-{max(ratios):.2f}, within 10 % on"
+            f" {sum(r <= 1.1 for r in ratios)} of {len(ratios)}"
+        )
 
 
 if __name__ == "__main__":
