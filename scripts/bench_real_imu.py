@@ -175,7 +175,8 @@ def main() -> None:
         + " ".join(f"{name:>13}" for name in models)
         + "  best       ratio"
     )
-    ratios = []
+    ratios: dict[str, list[float]] = {cams: [] for cams in args.cams}
+    to_best: dict[str, dict[str, list[float]]] = {c: {} for c in args.cams}
     for (name, seed), seq in seqs.items():
         for cams in args.cams:
             tag = f"{cams}_{{}}{_seed_tag(seed)}"
@@ -195,8 +196,12 @@ def main() -> None:
             best = min(fixed, key=fixed.__getitem__) if fixed else "-"
             ratio = "-"
             if "datasheet" in fixed:
-                ratios.append(fixed["datasheet"] / fixed[best])
-                ratio = f"{ratios[-1]:.2f}"
+                ratios[cams].append(fixed["datasheet"] / fixed[best])
+                ratio = f"{ratios[cams][-1]:.2f}"
+            for model, m in metrics.items():
+                if fixed and m is not None:
+                    value = m["ate"]["rmse_m"] / fixed[best]
+                    to_best[cams].setdefault(model, []).append(value)
             done = [m for m in metrics.values() if m is not None]
             path = done[0]["ate"]["path_length_m"] if done else float("nan")
             print(
@@ -204,13 +209,21 @@ def main() -> None:
                 + " ".join(f"{cell(m):>13}" for m in metrics.values())
                 + f"  {best:10} {ratio}"
             )
-    if ratios:
-        gmean = np.exp(np.log(ratios).mean())
-        print(
-            f"datasheet / best fixed: geometric mean {gmean:.2f},"
-            f" range {min(ratios):.2f}-{max(ratios):.2f}, within 10 % on"
-            f" {sum(r <= 1.1 for r in ratios)} of {len(ratios)}"
-        )
+    for cams, values in ratios.items():
+        if values:
+            gmean = np.exp(np.log(values).mean())
+            print(
+                f"{cams}: datasheet / best fixed: geometric mean {gmean:.2f}, range"
+                f" {min(values):.2f}-{max(values):.2f}, within 10 % on"
+                f" {sum(r <= 1.1 for r in values)} of {len(values)}"
+            )
+            print(
+                f"{cams}: ATE / best fixed, geometric mean per model: "
+                + ", ".join(
+                    f"{model} {np.exp(np.log(v).mean()):.2f} ({len(v)})"
+                    for model, v in to_best[cams].items()
+                )
+            )
 
 
 if __name__ == "__main__":
