@@ -18,6 +18,8 @@ window (`recorded_imu.yaml`), then per window and camera set the ATE (SE(3), % o
 path) of each model with its segment count (`*`: an approximate start), the best
 fixed model and the default's ratio to it; `--seeds` renders each window in other
 scenes (the ATE of one seed is chaotic, NOTES.md), with the same recorded IMU.
+`--simulated-imu` is the control: the same windows with an IMU simulated from the
+spline with the datasheet noise (where the datasheet is the truth).
 
     flock /work/heavy.lock .venv/bin/python scripts/bench_real_imu.py
         [--windows v101_10 ...] [--cams mono stereo] [--models datasheet x3 ...]
@@ -72,11 +74,16 @@ def parse_mode(text: str) -> tuple[str, list[str]]:
     return name, re.split(r",(?=[\w.]+=)", sets)
 
 
-def simulate(work: Path, name: str, duration_s: float, seed: int) -> Path:
+def simulate(
+    work: Path, name: str, duration_s: float, seed: int, recorded: bool = True
+) -> Path:
     """The window's sequence (the scene, its textures and image noise from `seed`;
-    the IMU is the recording's whatever the seed)."""
+    the IMU is the recording's whatever the seed). `recorded=False`: the control, an
+    IMU simulated on the same motion with the datasheet noise (the preset's device)
+    and seeded biases."""
     folder, start_s = WINDOWS[name]
-    seq = work / f"{name}_{duration_s:g}s{_seed_tag(seed)}"
+    kind = "" if recorded else "_simimu"
+    seq = work / f"{name}_{duration_s:g}s{kind}{_seed_tag(seed)}"
     if is_sequence(seq):
         return seq
     asl = asl_dir(EUROC / folder)
@@ -86,9 +93,12 @@ def simulate(work: Path, name: str, duration_s: float, seed: int) -> Path:
         f"motion.start_s={start_s}",
         "motion.smoothing_s=0",
         f"duration_s={duration_s}",
-        "imu.source=recorded",
-        f"imu.recording_path={asl / 'imu0' / 'data.csv'}",
     ]
+    if recorded:
+        sets += [
+            "imu.source=recorded",
+            f"imu.recording_path={asl / 'imu0' / 'data.csv'}",
+        ]
     cmd = [*CLI, "simulate", str(seq), "--preset", "euroc", "--overwrite"]
     cmd += ["--seed", str(seed)]
     subprocess.run(cmd + sum((["--set", s] for s in sets), []), check=True)
@@ -154,15 +164,23 @@ def main() -> None:
     )
     parser.add_argument("--work", type=Path, default=Path("out/bench_real_imu"))
     parser.add_argument("--simulate-only", action="store_true")
+    parser.add_argument(
+        "--simulated-imu",
+        action="store_true",
+        help="control: an IMU simulated with the datasheet noise on the same motion",
+    )
     args = parser.parse_args()
     if not EUROC.is_dir():
         sys.exit(f"{EUROC}: the shared EuRoC data is absent (../shared/data/README.md)")
     seqs = {
-        (name, seed): simulate(args.work, name, args.duration, seed)
+        (name, seed): simulate(
+            args.work, name, args.duration, seed, not args.simulated_imu
+        )
         for name in args.windows
         for seed in args.seeds
     }
-    print_fit_loss({name: seq for (name, seed), seq in seqs.items() if seed == 0})
+    if not args.simulated_imu:
+        print_fit_loss({n: seq for (n, seed), seq in seqs.items() if seed == 0})
     if args.simulate_only:
         return
     models = {name: FIXED[name] for name in args.models} | dict(args.mode)
@@ -179,7 +197,8 @@ def main() -> None:
     to_best: dict[str, dict[str, list[float]]] = {c: {} for c in args.cams}
     for (name, seed), seq in seqs.items():
         for cams in args.cams:
-            tag = f"{cams}_{{}}{_seed_tag(seed)}"
+            kind = "_simimu" if args.simulated_imu else ""
+            tag = f"{cams}_{{}}{kind}{_seed_tag(seed)}"
             metrics = {
                 model: run(
                     seq,
