@@ -88,8 +88,10 @@ class ImuSimConfig:
     sequence's `sensor.yaml`). Relative: to the working directory."""
     replay_knot_rate_hz: float = ranged(50.0, pos(1000))
     """Knot rate of the spline through the ground truth for source `recorded` (at
-    most the ground truth's own rate), Hz: 50 Hz carried the recorded gyro best on
-    200 Hz EuRoC ground truth, the samples themselves on 20 Hz (docs/log)."""
+    most the ground truth's own rate), Hz. On EuRoC's 200 Hz ground truth 50 Hz
+    leaves the residual below the vibration within 15 % of 100 Hz's and less at the
+    full rate; finer knots than the samples add spurious acceleration
+    (docs/log/2026-12-25-real-imu.md)."""
     device: str = "asus_tf201"
     """Device noise file: a name in configs/devices or a path (source
     `simulated`)."""
