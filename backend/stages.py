@@ -149,11 +149,19 @@ def simulator_config(
         # the files users bring
         layers[0] = (
             f"preset {preset}",
-            absolutize(load_yaml(preset_file), {"trajectory_path"}, preset_file.parent),
+            absolutize(
+                load_yaml(preset_file),
+                {"trajectory_path", "recording_path"},
+                preset_file.parent,
+            ),
         )
     sets = [*overrides, *([f"seed={seed}"] if seed is not None else [])]
     conf = layered(
-        SimulatorConfig, layers, sets, {"trajectory_path"}, f"simulator ({preset})"
+        SimulatorConfig,
+        layers,
+        sets,
+        {"trajectory_path", "recording_path"},
+        f"simulator ({preset})",
     )
     return conf
 

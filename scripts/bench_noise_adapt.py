@@ -2,7 +2,9 @@
 
 Simulates tablet sequences (preset `tablet`, 20 s, seeds given), writes copies whose
 `imu0/sensor.yaml` states the noise (white and random walks) times each factor
-(images linked, not copied), and runs `mobivio run` on each with the stated noise and
+(images linked, not copied; the simulation's `device.yaml` left out, so the noise
+comes from `sensor.yaml` as in a user's recording; it states the per-axis RMS), and
+runs `mobivio run` on each with the stated noise and
 with `--set noise.adapt=true`. Prints the ATE (SE(3), cm) per seed and factor, and
 each run's ratio to the run given the true noise (factor 1, not adapted): the issue
 asks the adaptive run to end within 10 % of it. Accuracy only, not a timing.
@@ -51,6 +53,9 @@ def scaled_copy(seq: Path, out: Path, factor: float) -> Path:
         return f"{m.group(1)}: {float(m.group(2)) * factor:.6g}"
 
     yaml.write_text(re.sub(pattern, scale, text, flags=re.MULTILINE))
+    # the simulation's own device.yaml states the truth and a reader prefers it: a
+    # user's recording has only sensor.yaml
+    (tmp / "device.yaml").unlink()
     tmp.rename(out)
     return out
 
