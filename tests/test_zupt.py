@@ -53,3 +53,24 @@ def test_slow_rotation_under_vibration_is_not_rest():
     conf = ZuptConfig()
     assert gyro_at_rest(conf, ImuSamples(t, vib, accel), 0.0, 1.0)
     assert not gyro_at_rest(conf, ImuSamples(t, vib + sway, accel), 0.0, 1.0)
+
+
+def test_keyframes_faster_than_the_blocks(v1_01):
+    """Keyframes at rest come 0.2-0.3 s apart, fewer than 4 blocks of 0.1 s: the block
+    test looks back 0.4 s from the later one. V1_01 at rest (0.5-4.5 s) in 0.25 s
+    intervals from 1 s (the rotors settle by then): rest in all 14; in flight
+    (5.5-140 s, 537 intervals, hover and slow passages included) in none (measured
+    both ways; before the look-back no short interval at rest passed, and a vibrating
+    mono start lost track: 2 segments, tests/test_vibrating_rest.py)."""
+    imu, t0 = v1_01.imu, v1_01.imu.timestamps[0]
+    conf = ZuptConfig()
+    rest = [
+        gyro_at_rest(conf, imu, t0 + a, t0 + a + 0.25)
+        for a in np.arange(1.0, 4.3, 0.25)
+    ]
+    assert len(rest) == 14 and all(rest)
+    flying = [
+        gyro_at_rest(conf, imu, t0 + a, t0 + a + 0.25)
+        for a in np.arange(5.5, 139.75, 0.25)
+    ]
+    assert len(flying) == 537 and not any(flying)

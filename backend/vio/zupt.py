@@ -58,13 +58,17 @@ def is_still(
 
 
 def gyro_at_rest(conf: ZuptConfig, imu: ImuSamples, t0: float, t1: float) -> bool:
-    """The gyro between t0 and t1 is quiet: its samples' per-axis std, or (with at
-    least 4 blocks) the std of its `block_s` means, below `max_gyro_std`."""
+    """The gyro between t0 and t1 is quiet: its samples' per-axis std, or the std of
+    its `block_s` means over at least 4 blocks, below `max_gyro_std`. Keyframes at
+    rest come faster than 4 blocks (0.25 s apart on EuRoC-like rigs), so the block
+    test looks back from t1 over 4 blocks when the interval is shorter."""
     window = imu.slice(t0, t1)
     if len(window) <= 2:
         return False
     if window.gyro.std(0).max() < conf.max_gyro_std:
         return True
+    if t1 - t0 < 4 * conf.block_s:
+        window = imu.slice(t1 - 4 * conf.block_s, t1)
     per_block = max(1, int(round(conf.block_s * window.rate_hz)))
     num_blocks = len(window) // per_block
     if num_blocks < 4:
