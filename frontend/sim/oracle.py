@@ -20,8 +20,13 @@ from ..datasets.tum import read_tum
 from ..errors import MissingInputError
 from ..geometry import StereoRig, inverse, triangulate
 from ..types import Tracks
-from .scene import Renderer
-from .simulate import MotionSource, Simulation, SimulatorConfig, scene_faces, simulate
+from .simulate import (
+    MotionSource,
+    Simulation,
+    SimulatorConfig,
+    scene_renderer,
+    simulate,
+)
 
 
 class SimulationOracle:
@@ -42,9 +47,7 @@ class SimulationOracle:
                 read_ground_truth(path) if path.suffix == ".csv" else read_tum(path)
             )
         self.sim: Simulation = simulate(self.conf, noise, trajectory)
-        self.renderer = Renderer(
-            scene_faces(self.conf, self.sim.ground_truth), self.conf.scene.ambient
-        )
+        self.renderer = scene_renderer(self.conf, self.sim.ground_truth)
         states = self.sim.motion.state(self.sim.frame_t)
         self._world_from_cam = [
             states.world_from_body @ c.body_from_cam for c in self.sim.cameras

@@ -1,4 +1,5 @@
-"""A textured room with boxes, ray cast on the CPU with open3d's RaycastingScene.
+"""A textured room with boxes (or a far coast, `coast.py`), ray cast on the CPU with
+open3d's RaycastingScene.
 
 Every surface is a textured rectangle ("face"). A ray's hit point is mapped to
 texture coordinates on its face and looked up in one texture atlas (bilinear), so
@@ -13,6 +14,7 @@ import cv2
 import numpy as np
 
 from ..camera import pixel_grid, unproject
+from ..config import StrEnum
 from ..config_ranges import UNIT, between, nonneg, pos, ranged
 from ..types import CameraModel
 
@@ -26,6 +28,7 @@ class Face:
     v_axis: np.ndarray  # (3,) unit vector
     size_m: tuple[float, float]  # extent along u and v, metres
     texture: np.ndarray  # (H, W) float32 intensities 0..255; H along v, W along u
+    flow_m_s: float = 0.0  # the texture scrolls along u at this speed (surf), m/s
 
     @property
     def normal(self) -> np.ndarray:
@@ -33,10 +36,19 @@ class Face:
         return n / np.linalg.norm(n)
 
 
+class SceneKind(StrEnum):
+    ROOM = "room"
+    COAST = "coast"
+
+
 @dataclass(frozen=True, kw_only=True)
 class SceneConfig:
     """The rendered environment."""
 
+    kind: SceneKind = SceneKind.ROOM
+    """room: a closed textured room with boxes (near, 0.5-6 m); coast: water, surf,
+    a cliff and hills tens to hundreds of metres away under a featureless sky
+    (`SimulatorConfig.coast`)."""
     room_size_m: tuple[float, ...] = ranged((6.0, 5.0, 3.0), pos(1000), lengths=(3,))
     """Room extent along x, y, z in metres (grown to fit a trajectory if needed)."""
     num_boxes: int = ranged(10, between(0, 1000))
@@ -149,11 +161,24 @@ _PAD = 2  # texels of replicated border around each face in the atlas
 class Renderer:
     """Casts one ray per pixel through a lens model into a list of faces."""
 
-    def __init__(self, faces: list[Face], ambient: float = 0.45):
+    def __init__(
+        self,
+        faces: list[Face],
+        ambient: float = 0.45,
+        sky: tuple[float, float] | None = None,
+        mip_levels: int = 0,
+    ):
+        """`sky`: grey levels at the horizon and zenith of rays that hit nothing
+        (a smooth gradient); None: black. `mip_levels` > 0: texture looked up at
+        the level of detail of each ray's footprint (distance and incidence; blurred
+        copies of the atlas, blended between the two nearest), as a lens and a
+        pixel's area would average far and grazing surfaces; 0: always the full
+        texture (near scenes, where a pixel never covers many texels)."""
         import open3d as o3d
 
         self._o3d = o3d
         self.faces = faces
+        self._sky = sky
         verts: list[np.ndarray] = []
         tris: list[list[int]] = []
         for f in faces:
@@ -178,7 +203,7 @@ class Renderer:
                 _PAD,
                 _PAD,
                 _PAD,
-                cv2.BORDER_REPLICATE,
+                cv2.BORDER_WRAP if f.flow_m_s else cv2.BORDER_REPLICATE,
             )
             for f in faces
         ]
@@ -196,6 +221,21 @@ class Renderer:
                 f"texture atlas {atlas.shape} too large: raise SceneConfig.texel_m"
             )
         self._atlas = atlas
+        self._levels = [atlas] + [
+            cv2.GaussianBlur(atlas, (0, 0), 0.45 * 2**k)
+            for k in range(1, mip_levels + 1)
+        ]
+        # per triangle: texel size (metres) and the face's normal, for the footprint
+        self._texel = np.repeat(
+            [
+                max(f.size_m[0] / f.texture.shape[1], f.size_m[1] / f.texture.shape[0])
+                for f in faces
+            ],
+            2,
+        ).astype(np.float32)
+        self._normal = np.repeat([f.normal for f in faces], 2, axis=0).astype(
+            np.float32
+        )
         # atlas coordinates of each triangle's three vertices (texel centres at
         # integers)
         corners = []
@@ -207,6 +247,13 @@ class Renderer:
             )
             corners += [[a, b, d], [a, d, c]]
         tri = np.asarray(corners, np.float32)  # (T, 3, 2)
+        # scrolling faces: texels per second along u, and the face's width in texels
+        self._flow = np.repeat(
+            [f.flow_m_s * f.texture.shape[1] / f.size_m[0] for f in faces], 2
+        ).astype(np.float32)
+        self._width = np.repeat([f.texture.shape[1] for f in faces], 2).astype(
+            np.float32
+        )
         self._tex0, self._tex_du, self._tex_dv = (
             tri[:, 0],
             tri[:, 1] - tri[:, 0],
@@ -264,8 +311,40 @@ class Renderer:
         hit = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(rays))
         return hit["t_hit"].numpy().astype(np.float64)
 
-    def _shade(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Cast rays (N, 6): intensity (N,), distance (N,), face index (N,)."""
+    def _lookup(self, tex: np.ndarray, lod: np.ndarray | None) -> np.ndarray:
+        """Atlas values (N,) at atlas coordinates (N, 2); `lod` (N,) the level of
+        detail of each (None: the full texture)."""
+        n, cols = len(tex), 1024  # remap wants both map sides below 32767
+
+        def remap(atlas: np.ndarray, where: np.ndarray) -> np.ndarray:
+            m = len(where)
+            padded = np.zeros((-(-m // cols) * cols, 2), np.float32)
+            padded[:m] = where
+            return cv2.remap(
+                atlas,
+                padded.reshape(-1, cols, 2),
+                None,
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_REPLICATE,
+            ).ravel()[:m]
+
+        if lod is None:
+            return remap(self._atlas, tex)
+        value = np.zeros(n, np.float32)
+        for k, atlas in enumerate(self._levels):
+            weight = np.clip(1 - np.abs(lod - k), 0, 1)
+            if k == len(self._levels) - 1:
+                weight[lod > k] = 1
+            use = np.flatnonzero(weight > 0)
+            if len(use):
+                value[use] += weight[use] * remap(atlas, tex[use])
+        return value
+
+    def _shade(
+        self, rays: np.ndarray, t: float = 0.0, pixel_rad: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cast rays (N, 6) at time t (seconds, for scrolling textures) from pixels
+        `pixel_rad` wide: intensity (N,), distance (N,), face index (N,)."""
         hit = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(rays))
         dist = hit["t_hit"].numpy()
         valid = np.isfinite(dist)
@@ -277,17 +356,26 @@ class Renderer:
             + bary[:, :1] * self._tex_du[tri]
             + bary[:, 1:] * self._tex_dv[tri]
         )
-        n, cols = len(tex), 1024  # remap wants both map sides below 32767
-        padded = np.zeros((-(-n // cols) * cols, 2), np.float32)
-        padded[:n] = tex
-        value = cv2.remap(
-            self._atlas,
-            padded.reshape(-1, cols, 2),
-            None,
-            cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_REPLICATE,
-        ).ravel()[:n]
+        flow = self._flow[tri]
+        moving = valid & (flow != 0)
+        if moving.any():
+            u0 = _PAD - 0.5  # a face's first texel column starts here in the atlas
+            width = self._width[tri[moving]]
+            tex[moving, 0] = u0 + np.mod(tex[moving, 0] - u0 - flow[moving] * t, width)
+        lod = None
+        if len(self._levels) > 1 and pixel_rad > 0:
+            direction = rays[:, 3:] / np.linalg.norm(rays[:, 3:], axis=1, keepdims=True)
+            incidence = np.abs(np.sum(direction * self._normal[tri], axis=1))
+            footprint = (
+                np.where(valid, dist, 0) * pixel_rad / np.maximum(incidence, 0.05)
+            )
+            lod = np.log2(np.maximum(footprint / self._texel[tri], 1.0))
+        value = self._lookup(tex, lod)
         value[~valid] = 0
+        if self._sky is not None and not valid.all():
+            up = rays[~valid, 5] / np.linalg.norm(rays[~valid, 3:], axis=1)
+            horizon, zenith = self._sky
+            value[~valid] = horizon + (zenith - horizon) * np.clip(up, 0, 1)
         return value, np.where(valid, dist, np.inf), np.where(valid, tri // 2, -1)
 
     def _rays(
@@ -306,13 +394,14 @@ class Renderer:
         return rays
 
     def render(
-        self, model: CameraModel, world_from_cam: np.ndarray
+        self, model: CameraModel, world_from_cam: np.ndarray, t: float = 0.0
     ) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free intensity (H, W) float32 and ray depth along the bearing (H, W),
         metres.
 
         `world_from_cam` is the camera pose (4, 4), or one pose per image row
-        (H, 4, 4): a rolling shutter images each row at its own time. One ray per
+        (H, 4, 4): a rolling shutter images each row at its own time; `t` (seconds)
+        is the time scrolling textures (surf) are shown at. One ray per
         pixel centre; pixels on silhouettes (where the face changes) are re-rendered
         as the mean of 4 sub-pixel rays, as a lens and a sensor pixel's area would
         blur them: aliased staircase edges make false corners that slide.
@@ -321,8 +410,9 @@ class Renderer:
         if world_from_cam.ndim == 3 and len(world_from_cam) != model.height:
             raise ValueError(f"{len(world_from_cam)} row poses for {model.height} rows")
         rows = np.repeat(np.arange(model.height), model.width)
+        pixel_rad = 1.0 / float(model.K[0, 0])
         value, dist, face = self._shade(
-            self._rays(world_from_cam, self._bearings_of(model), rows)
+            self._rays(world_from_cam, self._bearings_of(model), rows), t, pixel_rad
         )
         face = face.reshape(shape)
         edge = np.zeros(shape, bool)
@@ -337,7 +427,8 @@ class Renderer:
             idx = np.flatnonzero(near_edge)
             sub = self._sub_bearings_of(model)[:, idx].reshape(-1, 3)
             sub_rows = np.tile(rows[idx], 4)
-            samples = self._shade(self._rays(world_from_cam, sub, sub_rows))[0]
+            sub_rays = self._rays(world_from_cam, sub, sub_rows)
+            samples = self._shade(sub_rays, t, pixel_rad)[0]
             value[idx] = samples.reshape(4, -1).mean(axis=0)
         return value.reshape(shape), dist.reshape(shape)
 

@@ -22,10 +22,12 @@ from ..geometry import make_pose
 from ..noise import ImuNoiseModel
 from ..types import CameraCalibration, CameraModel, DistortionModel, Trajectory
 from .camera_effects import CameraEffectsConfig, exposure_times, perturbed, photometric
+from .coast import CoastConfig, build_coast
 from .handheld import HandheldConfig, handheld_motion
 from .imu import SimulatedImu, simulate_imu
 from .motion import SplineMotion, motion_from_poses
-from .scene import Renderer, SceneConfig, add_sensor_noise, build_room
+from .outdoor import OutdoorMotionConfig, outdoor_motion
+from .scene import Renderer, SceneConfig, SceneKind, add_sensor_noise, build_room
 
 logger = logging.getLogger(__name__)
 
@@ -53,12 +55,14 @@ TABLET_BODY_FROM_CAM = (
 class MotionSource(StrEnum):
     HANDHELD = "handheld"
     FILE = "file"
+    OUTDOOR = "outdoor"
 
 
 @dataclass(frozen=True, kw_only=True)
 class MotionConfig:
     source: MotionSource = MotionSource.HANDHELD
-    """`handheld` (procedural) or `file` (a real trajectory, smoothed)."""
+    """`handheld` (procedural, in a room), `file` (a real trajectory, smoothed) or
+    `outdoor` (procedural, in front of the coast scene's cliff)."""
     trajectory_path: str = ""
     """TUM `.txt` or EuRoC ground-truth `.csv`, for source `file` (relative: to the
     config)."""
@@ -68,6 +72,9 @@ class MotionConfig:
     """Gaussian smoothing of the file trajectory, seconds (realistic accelerations)."""
     handheld: HandheldConfig = field(default_factory=HandheldConfig)
     """Procedural hand-held motion, for source `handheld`."""
+    outdoor: OutdoorMotionConfig = field(default_factory=OutdoorMotionConfig)
+    """Procedural far-scene motion (drone, walk, pan, tripod, hover), for source
+    `outdoor`."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -125,6 +132,8 @@ class SimulatorConfig:
     imu: ImuSimConfig = field(default_factory=ImuSimConfig)
     camera: CameraSimConfig = field(default_factory=CameraSimConfig)
     scene: SceneConfig = field(default_factory=SceneConfig)
+    coast: CoastConfig = field(default_factory=CoastConfig)
+    """Layout of the far scene, when `scene.kind` is coast."""
 
 
 @dataclass(frozen=True)
@@ -214,6 +223,10 @@ def simulate(
         lo[2] = min(lo[2], 0.0)  # the room's floor is z = 0
         room = np.maximum(hi - lo, room)
         motion = motion.moved(offset_m=-lo)
+    elif conf.motion.source is MotionSource.OUTDOOR:
+        motion = outdoor_motion(
+            conf.motion.outdoor, conf.duration_s, cameras[0].body_from_cam, rng
+        )
     else:
         motion = handheld_motion(
             conf.motion.handheld,
@@ -272,9 +285,23 @@ def simulate(
 
 
 def scene_faces(conf: SimulatorConfig, ground_truth: Trajectory) -> list:
-    """The rendered room of a simulation (deterministic given the config and truth)."""
+    """The rendered room or coast of a simulation (deterministic given the config and
+    truth)."""
     keep_clear = ground_truth.positions[:: max(1, len(ground_truth) // 400)]
-    return build_room(conf.scene, np.random.default_rng([conf.seed, 7]), keep_clear)
+    rng = np.random.default_rng([conf.seed, 7])
+    if conf.scene.kind is SceneKind.COAST:
+        return build_coast(conf.coast, rng, keep_clear)
+    return build_room(conf.scene, rng, keep_clear)
+
+
+def scene_renderer(conf: SimulatorConfig, ground_truth: Trajectory) -> Renderer:
+    """The renderer of a simulation's scene (the coast's sky is a gradient, and its
+    far and grazing faces are looked up at their level of detail)."""
+    faces = scene_faces(conf, ground_truth)
+    if conf.scene.kind is not SceneKind.COAST:
+        return Renderer(faces, conf.scene.ambient)
+    horizon, zenith = conf.coast.sky_intensity
+    return Renderer(faces, conf.scene.ambient, (horizon, zenith), mip_levels=5)
 
 
 def _frames_world_from_cam(sim: Simulation, cam: CameraCalibration) -> np.ndarray:
@@ -292,13 +319,15 @@ def _render_one(
     """One frame: the pose at its time, or rolling shutter rows and blur samples."""
     effects = conf.camera.effects
     if effects.readout_s == 0 and effects.exposure_s == 0:
-        return renderer.render(cam.model, world_from_cam)[0]
+        return renderer.render(cam.model, world_from_cam, sim.frame_t[j])[0]
     times = exposure_times(sim.frame_t[j], cam.model.height, effects)
     poses = sim.motion.state(times.ravel()).world_from_body @ cam.body_from_cam
     poses = poses.reshape(times.shape + (4, 4))
     renders = [
-        renderer.render(cam.model, p if effects.readout_s > 0 else p[0])[0]
-        for p in poses
+        renderer.render(
+            cam.model, p if effects.readout_s > 0 else p[0], float(ts.mean())
+        )[0]
+        for p, ts in zip(poses, times, strict=True)
     ]
     return np.mean(renders, axis=0)
 
@@ -392,8 +421,8 @@ def write_sequence(
         save_device(
             tmp / "device.yaml", model, header="IMU noise used by the simulation"
         )
-        faces = scene_faces(conf, sim.ground_truth)
-        render_s = render_frames(conf, sim, tmp, Renderer(faces, conf.scene.ambient))
+        renderer = scene_renderer(conf, sim.ground_truth)
+        render_s = render_frames(conf, sim, tmp, renderer)
     return {
         "render_s": render_s,
         "num_frames": float(len(sim.frame_t) * len(sim.cameras)),
