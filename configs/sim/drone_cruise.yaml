@@ -3,7 +3,7 @@
 # swinging between 4.2 and 7.8 m/s, heading turns of +-20 deg, the gimbal keeping the
 # camera level (pitch -5 deg, 0.1 deg residual jitter) with its yaw following the
 # heading, looking sideways at the cliff. Scene: uniform water, a surf band whose foam
-# moves, the cliff (80 m), hills 380 m away and a featureless sky. Camera: mono
+# moves, the cliff (80 m), hills 280 m away and a featureless sky. Camera: mono
 # 320x240 at 30 Hz (63 deg wide), rolling shutter 20 ms stamped at the first row,
 # 2 ms exposure (daylight), auto exposure, stamps 15 ms late, intrinsics 0.4 % off;
 # IMU 200 Hz (ADIS16448 noise).

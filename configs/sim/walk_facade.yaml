@@ -1,7 +1,7 @@
 # Far scene: a hand-held phone carried along a quay at 1.4 m/s, looking across the
-# river at a 12 m facade 40 m away (towers 340 m away behind it): step bob 3 cm at
+# river at a 12 m facade 40 m away (towers 240 m away behind it): step bob 3 cm at
 # 2 Hz, sway, 0.5 deg hand shake, looking around +-15 deg every 10 s. The ground
-# and water are uniform, the sky a gradient: every feature is 40-400 m away.
+# and water are uniform, the sky a gradient: every feature is 40-370 m away.
 # Camera as in drone_cruise but the phone's shutter (25 ms readout); IMU: the
 # tablet (48.53 Hz, Table 1 noise).
 duration_s: 15.0
