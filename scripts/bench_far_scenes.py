@@ -55,16 +55,20 @@ def _simulate(cli: list[str], preset: str, seed: int, seq: Path, sets) -> None:
     subprocess.run(cmd + ["--overwrite"], check=True, capture_output=True)
 
 
-def _run(cli: list[str], seq: Path, out: Path, sets: list[str]) -> dict:
+def _run(cli: list[str], seq: Path, out: Path, sets: list[str]) -> dict | str:
+    """The run's metrics, or the last line of its error when it crashed (kept in
+    OUT.log, so a crash is not re-run)."""
     log = out.with_suffix(".log")
     if not (out / "metrics.json").is_file():
+        if log.is_file() and "Traceback" in log.read_text():
+            return log.read_text().strip().splitlines()[-1]
         cmd = [*cli, "run", str(seq), "--out", str(out), "--overwrite"]
         for item in sets:
             cmd += ["--set", item]
         done = subprocess.run(cmd, capture_output=True, text=True)
         log.write_text(done.stdout + done.stderr)
         if done.returncode:
-            raise RuntimeError(f"{seq}: mobivio run failed\n{done.stderr[-2000:]}")
+            return done.stderr.strip().splitlines()[-1]
     return json.loads((out / "metrics.json").read_text())
 
 
@@ -148,6 +152,7 @@ def _row(preset: str, seed: int, seq: Path, run: Path, m: dict) -> dict:
             s["init_method"] == "moving_approximate" for s in m["segments"]
         ),
         "ends": [s["end_reason"] for s in m["segments"]],
+        "inits": [s["init_method"] for s in m["segments"]],
         "seg_starts": [
             round(s["start_t"] - m["first_frame_t"], 2) for s in m["segments"]
         ],
@@ -172,7 +177,8 @@ def _format(r: dict) -> str:
         f"  attitude {r['attitude_deg']:6.2f} deg  path est/true {r['path_ratio']:7.2f}"
         f"  scale unknown {'yes' if r['scale_unknown'] else 'no'}"
         f"  parallax waits {r['waits_parallax']:3}\n"
-        f"    ends {','.join(r['ends'])} (starts {r['seg_starts']})"
+        f"    ends {','.join(r['ends'])} (starts {r['seg_starts']};"
+        f" {','.join(r['inits'])})"
         f"  frames {r['statuses']}  recoveries {r['recoveries']}"
     )
 
@@ -207,7 +213,9 @@ def _inject(seq: Path, dst: Path, kind: str) -> Path:
     return dst
 
 
-def _inject_row(preset: str, seed: int, kind: str, m: dict) -> str:
+def _inject_row(preset: str, seed: int, kind: str, m: dict | str) -> str:
+    if isinstance(m, str):
+        return f"{preset:12} s{seed} {kind:10}  mobivio run CRASHED: {m}"
     first = m["first_frame_t"]
     ended = [
         s
