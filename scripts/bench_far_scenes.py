@@ -9,7 +9,8 @@ m/s^2, from the simulated IMU less the true biases, rotated by the true attitude
 the start-up latency from the onset (first keyframe output - onset), segments, the
 approximate-start flag, what ended each segment, ATE as % of path (SE(3); the
 target for translating presets), the attitude error RMS over the run after one yaw
-alignment (the target for rotation-dominant ones), the estimated path length over
+alignment (the target for rotation-dominant ones; beside it, for reference, the
+gyro alone integrated from the rest at the start), the estimated path length over
 the true one (a scale the run invented shows here) and whether the run reports its
 scale as unknown. The run's log lines about the moving start are counted too
 ("no two-view pair with enough parallax").
@@ -39,6 +40,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from frontend.datasets import is_sequence
 from frontend.datasets.euroc import read_ground_truth
 from frontend.datasets.tum import read_tum
+from frontend.geometry import gravity_aligned_rotation
 
 TRANSLATING = ["drone_cruise", "walk_facade"]
 ROTATING = ["pan", "tripod_turn", "hover"]
@@ -94,6 +96,45 @@ def motion_onset(seq: Path) -> float:
     return float(t[np.argmax(moving)]) if moving.any() else float("nan")
 
 
+def yaw_aligned_rms_deg(est_r: Rotation, gt_r: Rotation) -> float:
+    """RMS angle (degrees) between two attitude series after the one yaw (about
+    world z) that fits best: gravity is observable, yaw is not."""
+
+    def rms(yaw: float) -> float:
+        d = (Rotation.from_euler("z", yaw) * est_r).inv() * gt_r
+        return float(np.sqrt(np.mean(d.magnitude() ** 2)))
+
+    grid = np.radians(np.arange(-180, 180, 1.0))
+    best = grid[np.argmin([rms(y) for y in grid])]
+    return float(
+        np.degrees(min(rms(y) for y in best + np.radians(np.linspace(-1, 1, 201))))
+    )
+
+
+def gyro_only_attitude_deg(seq: Path, t_first: float, rest_s: float = 0.4) -> float:
+    """Reference: the attitude error RMS (degrees, one yaw aligned) of the gyro alone
+    from the first frame on, integrated from the tilt of the accelerometer's mean
+    over the first `rest_s` (the presets rest 0.5 s) with the gyro's mean there as
+    its bias: what attitude tracking without vision, started at rest, gets."""
+    imu = _imu(seq)
+    gt = read_ground_truth(seq / "mav0/state_groundtruth_estimate0/data.csv")
+    t = imu[:, 0] * 1e-9
+    rest = t < t[0] + rest_s
+    R = Rotation.from_matrix(gravity_aligned_rotation(imu[rest, 4:7].mean(0)))
+    steps = Rotation.from_rotvec(
+        (imu[:-1, 1:4] - imu[rest, 1:4].mean(0)) * np.diff(t)[:, None]
+    )
+    quats = [R.as_quat()]
+    for step in steps:
+        R = R * step
+        quats.append(R.as_quat())
+    keep = t >= t_first
+    est_r = Rotation.from_quat(np.asarray(quats)[keep])
+    return yaw_aligned_rms_deg(
+        est_r, Rotation.from_matrix(gt.world_from_body[keep, :3, :3])
+    )
+
+
 def attitude_error(seq: Path, run: Path, td_s: float) -> tuple[float, float]:
     """(attitude error RMS in degrees over the run after one yaw alignment, estimated
     path length / true path length at the same times). trajectory.txt is stamped
@@ -107,15 +148,7 @@ def attitude_error(seq: Path, run: Path, td_s: float) -> tuple[float, float]:
     est_r = Rotation.from_matrix(est.world_from_body[keep, :3, :3])
     gt_r = Slerp(gt.timestamps, Rotation.from_matrix(gt.world_from_body[:, :3, :3]))(t)
 
-    # gravity is observable, yaw is not: one yaw for the run (a grid, then refined)
-    def rms(yaw: float) -> float:
-        d = (Rotation.from_euler("z", yaw) * est_r).inv() * gt_r
-        return float(np.sqrt(np.mean(d.magnitude() ** 2)))
-
-    grid = np.radians(np.arange(-180, 180, 1.0))
-    best = grid[np.argmin([rms(y) for y in grid])]
-    fine = best + np.radians(np.linspace(-1, 1, 201))
-    err = min(rms(y) for y in fine)
+    err = yaw_aligned_rms_deg(est_r, gt_r)
     p_est = est.positions[keep]
     p_gt = np.stack(
         [np.interp(t, gt.timestamps, gt.positions[:, i]) for i in range(3)], 1
@@ -123,7 +156,7 @@ def attitude_error(seq: Path, run: Path, td_s: float) -> tuple[float, float]:
     ratio = np.linalg.norm(np.diff(p_est, axis=0), axis=1).sum() / max(
         np.linalg.norm(np.diff(p_gt, axis=0), axis=1).sum(), 1e-9
     )
-    return float(np.degrees(err)), float(ratio)
+    return err, float(ratio)
 
 
 def _statuses(run: Path) -> dict[str, int]:
@@ -159,6 +192,7 @@ def _row(preset: str, seed: int, seq: Path, run: Path, m: dict) -> dict:
         "ate_percent": m["ate"]["rmse_percent_of_path"],
         "path_m": m["ate"]["path_length_m"],
         "attitude_deg": att,
+        "gyro_only_deg": gyro_only_attitude_deg(seq, m["first_frame_t"]),
         "path_ratio": ratio,
         "scale_unknown": bool(m.get("scale_unknown", False)),
         "waits_parallax": log.count("no two-view pair with enough parallax"),
@@ -174,7 +208,8 @@ def _format(r: dict) -> str:
         f"  latency {r['latency_s']:5.2f} s  segments {r['segments']}"
         f"  approx {'yes' if r['approximate'] else 'no ':3}"
         f"  ATE {r['ate_percent']:7.2f} % of {r['path_m']:5.1f} m"
-        f"  attitude {r['attitude_deg']:6.2f} deg  path est/true {r['path_ratio']:7.2f}"
+        f"  attitude {r['attitude_deg']:6.2f} deg (gyro alone {r['gyro_only_deg']:.2f})"
+        f"  path est/true {r['path_ratio']:7.2f}"
         f"  scale unknown {'yes' if r['scale_unknown'] else 'no'}"
         f"  parallax waits {r['waits_parallax']:3}\n"
         f"    ends {','.join(r['ends'])} (starts {r['seg_starts']};"
