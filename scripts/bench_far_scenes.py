@@ -258,6 +258,10 @@ def _inject_row(preset: str, seed: int, kind: str, m: dict | str) -> str:
         if FAIL_S[0] - 0.5 <= s["end_t"] - first <= FAIL_S[1] + 2.0
     ]
     after = [s for s in m["segments"] if s["start_t"] - first >= FAIL_S[0]]
+    tracking = any(
+        s["start_t"] - first + s["latency_s"] <= FAIL_S[0] <= s["end_t"] - first
+        for s in m["segments"]
+    )
     declared = ", ".join(
         f"{s['end_reason']} at {s['end_t'] - first:.2f} s" for s in ended
     )
@@ -265,7 +269,8 @@ def _inject_row(preset: str, seed: int, kind: str, m: dict | str) -> str:
         f"{s['init_method']} at {s['start_t'] - first:.2f} s" for s in after
     )
     return (
-        f"{preset:12} s{seed} {kind:10}  declared: {declared or 'no'}"
+        f"{preset:12} s{seed} {kind:10}  tracking at {FAIL_S[0]:.0f} s:"
+        f" {'yes' if tracking else 'no '}  declared: {declared or 'no'}"
         f"  re-initialized: {'yes' if after else 'no'} ({again})"
         f"  segments {m['num_segments']}"
         f" ends {','.join(s['end_reason'] for s in m['segments'])}"
