@@ -63,14 +63,16 @@ def _run(cli: list[str], seq: Path, out: Path, sets: list[str]) -> dict | str:
     log = out.with_suffix(".log")
     if not (out / "metrics.json").is_file():
         if log.is_file() and "Traceback" in log.read_text():
-            return log.read_text().strip().splitlines()[-1]
+            errors = [x for x in log.read_text().splitlines() if "Error" in x]
+            return (errors or ["crashed"])[-1]
         cmd = [*cli, "run", str(seq), "--out", str(out), "--overwrite"]
         for item in sets:
             cmd += ["--set", item]
         done = subprocess.run(cmd, capture_output=True, text=True)
         log.write_text(done.stdout + done.stderr)
         if done.returncode:
-            return done.stderr.strip().splitlines()[-1]
+            errors = [x for x in done.stderr.splitlines() if "Error" in x]
+            return (errors or done.stderr.strip().splitlines())[-1]
     return json.loads((out / "metrics.json").read_text())
 
 
@@ -259,7 +261,8 @@ def _inject_row(preset: str, seed: int, kind: str, m: dict | str) -> str:
     ]
     after = [s for s in m["segments"] if s["start_t"] - first >= FAIL_S[0]]
     tracking = any(
-        s["start_t"] - first + s["latency_s"] <= FAIL_S[0] <= s["end_t"] - first
+        s["start_t"] - first + s["latency_s"] <= FAIL_S[0]
+        and s["end_t"] - first >= FAIL_S[0] - 0.5
         for s in m["segments"]
     )
     declared = ", ".join(
@@ -340,9 +343,11 @@ def main() -> None:
             seq = args.work / name
             _simulate(cli, preset, seed, seq, args.sets)
             run = args.work / f"run_{name}"
-            rows.append(
-                _row(preset, seed, seq, run, _run(cli, seq, run, args.run_sets))
-            )
+            m = _run(cli, seq, run, args.run_sets)
+            if isinstance(m, str):
+                print(f"{preset:12} s{seed}  mobivio run CRASHED: {m}", flush=True)
+                continue
+            rows.append(_row(preset, seed, seq, run, m))
             print(_format(rows[-1]), flush=True)
         for kind in args.inject:
             name = f"{preset}_s{args.seeds[0]}"
