@@ -134,6 +134,22 @@ def test_imu_gap(mono_seq, tmp_path, gap_s):
             assert seg["rmse_m"] < 0.045, seg
 
 
+def test_a_frozen_imu_is_declared(mono_seq, tmp_path):
+    """The IMU keeps delivering samples from 4 s on, all a copy of one (a stalled
+    driver): the segment ends `imu_frozen` (before: nothing noticed it, and a frozen
+    IMU even read as rest; scripts/bench_far_scenes.py --inject frozen_imu)."""
+    seq = _copy(mono_seq, tmp_path / "frozen")
+    t0 = _t0_ns(seq)
+    header, imu = _imu_rows(seq)
+    stuck = imu[:, 0] >= t0 + int(4.0e9)
+    imu[stuck, 1:] = imu[np.argmax(stuck), 1:]
+    _write_imu(seq, header, imu)
+    _, m = _run(seq)
+    assert m["segments"][0]["end_reason"] == "imu_frozen", m["segments"]
+    freeze_s = (t0 + int(4.0e9)) * 1e-9  # declared within a second of the freeze
+    assert freeze_s - 0.05 <= m["segments"][0]["end_t"] <= freeze_s + 1.0
+
+
 class _FailingOnce:
     """An IncrementalFixedLagSmoother whose update applies and then raises GTSAM's
     indeterminant-system error once, as the real one does when its Cholesky loses a

@@ -74,3 +74,28 @@ def test_keyframes_faster_than_the_blocks(v1_01):
         for a in np.arange(5.5, 139.75, 0.25)
     ]
     assert len(flying) == 537 and not any(flying)
+
+
+def test_a_steady_turn_and_a_frozen_imu_are_not_rest(v1_01):
+    """A tripod turning steadily at 0.37 rad/s has block means that agree as well as
+    a rest's: the old `is_static` said rest, set the turn rate as the gyro bias, and
+    the health check ended the segment at its first keyframe again and again
+    (RecursionError on `tripod_turn --seed 3`). A stalled driver repeating one sample
+    moves no channel at all. Neither is rest; the real rest before take-off still
+    is (with its 77 mrad/s z bias under the 0.15 rad/s bound)."""
+    rate = 200.0
+    t = np.arange(0, 1.0, 1 / rate)
+    rng = np.random.default_rng(0)
+    accel = np.tile([0.0, 0.0, 9.81], (len(t), 1)) + 0.02 * rng.normal(size=(len(t), 3))
+    turn = np.tile([0.0, 0.0, 0.37], (len(t), 1)) + 1e-3 * rng.normal(size=(len(t), 3))
+    init, zupt = InitConfig(), ZuptConfig()
+    assert not is_static(init, ImuSamples(t, turn, accel), 0.0, 1.0)
+    quiet = turn - [0.0, 0.0, 0.37]
+    assert is_static(init, ImuSamples(t, quiet, accel), 0.0, 1.0)  # the control
+    stuck = ImuSamples(
+        t, np.tile(quiet[0], (len(t), 1)), np.tile(accel[0], (len(t), 1))
+    )
+    assert not is_static(init, stuck, 0.0, 1.0)
+    assert not gyro_at_rest(zupt, stuck, 0.0, 1.0)
+    imu, t0 = v1_01.imu, v1_01.imu.timestamps[0]
+    assert is_static(init, imu, t0 + 1.0, t0 + 2.0)

@@ -40,6 +40,7 @@ from .initialization import (
     InitMode,
     aligned_state,
     bias_sigmas,
+    frozen,
     initialize,
 )
 from .observations import KeyframeObservations
@@ -204,6 +205,8 @@ class Estimator:
         gap = largest_gap_s(self.seq.imu, self.last[0], frame.timestamp)
         if gap > self.conf.smoother.max_imu_gap_s:
             return "imu_gap"
+        if rec.enabled and frozen(self.seq.imu.slice(self.last[0], frame.timestamp)):
+            return "imu_frozen"  # samples keep coming, all the same: a stalled sensor
         return None
 
     def _end_segment(self, reason: str) -> None:
@@ -436,6 +439,10 @@ class Estimator:
             if reason is not None:  # the failing keyframe stays out of the outputs
                 self.last_t = t
                 self._end_segment(reason)
+                if k == 0:  # the start itself failed: starting again from this
+                    # same frame would repeat it; the next keyframe starts anew
+                    self.frame_log.append((t, -1, self._status()))
+                    return
                 self._buffer(frame)
                 return
             self.healthy = state

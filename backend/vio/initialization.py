@@ -90,6 +90,11 @@ class InitConfig:
     block_s: float = ranged(0.1, pos(3600))
     """Block length whose means are compared: averages out vibration (rotors),
     seconds."""
+    max_rest_rate_rad_s: float = ranged(0.15, pos())
+    """At rest the mean gyro rate is its bias, below this (rad/s): a steady turn
+    faster than it is not rest (its block means agree too). Below the health
+    check's `recovery.max_gyro_bias_rad_s`, so a static start never begins with a
+    bias the monitor rejects."""
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
     """Moving start: visual-inertial alignment of the first keyframes."""
     bias_prior: BiasPriorConfig = field(default_factory=BiasPriorConfig)
@@ -111,11 +116,14 @@ class InitialState:
 
 def is_static(conf: InitConfig, imu: ImuSamples, t0: float, t1: float) -> bool:
     """Rest: means over short blocks stay put (white noise and vibration average
-    out)."""
+    out), the mean rate is a plausible bias (a steady turn's block means agree too),
+    and the samples move at all (a frozen IMU repeats one sample)."""
     w = imu.slice(t0, t1)
     per_block = max(1, int(round(conf.block_s * w.rate_hz))) if len(w) > 1 else 1
     num_blocks = len(w) // per_block
     if num_blocks < 4:
+        return False
+    if frozen(w) or np.linalg.norm(w.gyro.mean(0)) > conf.max_rest_rate_rad_s:
         return False
     n = num_blocks * per_block
     gyro = w.gyro[:n].reshape(num_blocks, per_block, 3).mean(1)
@@ -123,6 +131,16 @@ def is_static(conf: InitConfig, imu: ImuSamples, t0: float, t1: float) -> bool:
     return bool(
         gyro.std(0).max() < conf.max_gyro_std
         and accel.std(0).max() < conf.max_accel_std
+    )
+
+
+def frozen(samples: ImuSamples) -> bool:
+    """Every channel repeats one value: no sensor at rest does that (its noise or
+    at least its quantization moves), a stalled driver does."""
+    return bool(
+        len(samples) >= 5
+        and np.all(np.ptp(samples.gyro, axis=0) == 0)
+        and np.all(np.ptp(samples.accel, axis=0) == 0)
     )
 
 

@@ -46,7 +46,13 @@ class VisionConfig:
     min_depth_m: float = ranged(0.2, pos())
     """Landmarks triangulated closer are rejected, metres."""
     max_depth_m: float = ranged(30.0, pos(), at_least="min_depth_m")
-    """Landmarks triangulated farther are rejected, metres."""
+    """Landmarks triangulated from the stereo pair farther are rejected, metres (the
+    baseline bounds their error)."""
+    max_depth_motion_m: float = ranged(1000.0, pos(), at_least="min_depth_m")
+    """Landmarks triangulated along the motion farther are rejected, metres. Their
+    error is bounded by `min_parallax_deg`, not by a depth: a far scene (a drone over
+    a coast at 40-300 m) needs them, and with the stereo limit (30 m) it lost track
+    every ~3 s (scripts/bench_far_scenes.py)."""
     min_parallax_deg: float = ranged(2.0, ANGLE)
     """Mono landmarks need this much angle between their first and last rays,
     degrees."""
@@ -244,7 +250,7 @@ class Landmarks(Contributor):
             if self.reprojection_px(cam_from_world, point, 0, xy) > gate:
                 return None
             depth = (cam_from_world[:3, :3] @ point + cam_from_world[:3, 3])[2]
-            if not (self.conf.min_depth_m < depth < self.conf.max_depth_m):
+            if not (self.conf.min_depth_m < depth < self.conf.max_depth_motion_m):
                 return None
         return point
 

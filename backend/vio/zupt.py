@@ -18,6 +18,7 @@ import numpy as np
 from frontend.config_ranges import nonneg, pos, ranged
 from frontend.types import CameraCalibration, ImuSamples
 
+from .initialization import frozen
 from .observations import KeyframeObservations
 
 
@@ -63,7 +64,7 @@ def gyro_at_rest(conf: ZuptConfig, imu: ImuSamples, t0: float, t1: float) -> boo
     rest come faster than 4 blocks (0.25 s apart on EuRoC-like rigs), so the block
     test looks back from t1 over 4 blocks when the interval is shorter."""
     window = imu.slice(t0, t1)
-    if len(window) <= 2:
+    if len(window) <= 2 or frozen(window):  # a stalled IMU is not a resting one
         return False
     if window.gyro.std(0).max() < conf.max_gyro_std:
         return True
