@@ -4,7 +4,7 @@ The Python API (imported lazily, so `mobivio --help` stays fast)::
 
     from backend import run_sequence
     run = run_sequence("V1_01_easy", overrides=["smoother.lag_s=3"])
-    print(run.metrics["ate"]["rmse_m"])
+    print(run.metrics.ate.rmse_m)  # typed: backend.evaluation.run_metrics
     run.write("runs/V1_01_easy")
 
 Likewise `simulate_sequence`, `sfm_sequence`, `compare_runs`, `run_and_compare`,

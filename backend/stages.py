@@ -45,6 +45,7 @@ from .baselines.gyro_check import check_reconstruction, plot_gyro_check
 from .baselines.sfm import SfmConfig, SfmResult, run_sfm
 from .config import PipelineConfig
 from .evaluation.exports import STATES_COLUMNS, read_states
+from .evaluation.run_metrics import RunMetrics
 from .resources import CONFIGS_DIR, device_path, pipeline_path, sim_preset_path
 from .vio.noise_model import NoiseConfig, preintegration_params
 from .vio.pipeline import RunResult, run
@@ -208,7 +209,7 @@ class Run:
     config: PipelineConfig
     sequence: Sequence
     result: RunResult  # tracks stay in its temporary folder
-    metrics: dict[str, Any]
+    metrics: RunMetrics  # metrics.json
 
     @property
     def trajectory(self) -> Trajectory:

@@ -35,7 +35,9 @@ def test_python_api_equals_cli(sim_stereo_seq, tmp_path):
     np.testing.assert_allclose(
         api.trajectory.world_from_body, b.world_from_body, atol=1e-12
     )
-    assert api.metrics["ate"]["rmse_m"] < 0.01 * api.metrics["ate"]["path_length_m"]
+    ate = api.metrics.ate
+    assert ate is not None and ate.rmse_m is not None
+    assert ate.rmse_m < 0.01 * ate.path_length_m
     other = run_cli(
         "run",
         str(sim_stereo_seq),
@@ -52,7 +54,7 @@ def test_python_api_equals_cli(sim_stereo_seq, tmp_path):
 CALL = """
 from backend import run_sequence
 run = run_sequence({seq!r}, overrides=[{short!r}])
-print("keyframes", run.metrics["num_keyframes"])
+print("keyframes", run.metrics.num_keyframes)
 """
 
 

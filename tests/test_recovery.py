@@ -59,7 +59,7 @@ def _run(seq: Path, *overrides: str):
     s = load_sequence(seq)
     conf = load_pipeline_config([], list(overrides))
     res = run(conf, s, load_device(seq / "device.yaml"))
-    return res, compute_metrics(res, s)
+    return res, compute_metrics(res, s).to_json()
 
 
 def test_black_frames_and_wrong_velocity_start_a_new_segment(mono_seq, tmp_path):

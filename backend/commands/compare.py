@@ -56,10 +56,12 @@ def run_compare(args: argparse.Namespace) -> int:
             seq_dir, out, args.config, None, args.set, args.sfm_set, claim.work_dir
         )
         report_dir = out / "report"
-        ate = run.metrics.get("ate")
-        ate_text = f"ATE {ate['rmse_m'] * 100:.2f} cm" if ate else "no ground truth"
-        if ate and ate["rmse_m"] is None:
-            ate_text = f"ATE undefined ({ate['undefined_reason']})"
+        ate = run.metrics.ate
+        ate_text = "no ground truth"
+        if ate is not None and ate.rmse_m is not None:
+            ate_text = f"ATE {ate.rmse_m * 100:.2f} cm"
+        elif ate is not None:
+            ate_text = f"ATE undefined ({ate.undefined_reason})"
         print(f"wrote {out / 'run'}: {ate_text}")
         info = sfm.info
         print(

@@ -88,21 +88,22 @@ def run_run(args: argparse.Namespace) -> int:
     for seq, out, claim in zip(seqs, outs, claims, strict=True):
         run = run_sequence(seq, conf, work_dir=claim.work_dir)
         run.write(out)
-        metrics = run.metrics
+        m = run.metrics
         ate_text = ""
-        if "ate" in metrics and metrics["ate"]["rmse_m"] is None:
-            ate_text = f", ATE undefined ({metrics['ate']['undefined_reason']})"
-        elif "ate" in metrics:
-            a = metrics["ate"]
+        a = m.ate
+        if a is not None and a.rmse_m is not None:
+            pct = a.rmse_percent_of_path
             ate_text = (
-                f", ATE {a['rmse_m'] * 100:.2f} cm "
-                f"({a['rmse_percent_of_path']:.2f} % of {a['path_length_m']:.1f} m)"
+                f", ATE {a.rmse_m * 100:.2f} cm "
+                f"({pct or 0.0:.2f} % of {a.path_length_m:.1f} m)"
             )
+        elif a is not None:
+            ate_text = f", ATE undefined ({a.undefined_reason})"
         print(
-            f"wrote {out}: {metrics['num_keyframes']} keyframes, init"
-            f" {metrics['init_method']}{ate_text}, "
-            f"real-time factor {metrics['timing']['real_time_factor']:.2f}, recoveries"
-            f" {metrics['num_recoveries']}"
+            f"wrote {out}: {m.num_keyframes} keyframes, init"
+            f" {m.init_method}{ate_text}, "
+            f"real-time factor {m.timing.real_time_factor:.2f}, recoveries"
+            f" {m.num_recoveries}"
         )
         if args.view:
             from ..evaluation.exports import read_run

@@ -28,8 +28,22 @@ from ..vio.covariance import world_blocks
 from ..vio.pipeline import RunResult
 from .exports import COVARIANCE_FILE
 from .metrics import Alignment, AteResult, UndefinedMetric, ate, rpe
+from .records import from_json
+from .run_metrics import (
+    AteMetrics,
+    CalibrationMetrics,
+    CameraTimingMetrics,
+    KeyframeAte,
+    PoseCovarianceMetrics,
+    PosyawAte,
+    RunMetrics,
+    SegmentAte,
+    SegmentInfo,
+    TimingMetrics,
+)
 
 RPE_DELTAS_M = (1.0, 2.0, 5.0, 10.0)
+ATE_REFERENCE = "ground truth interpolated at estimate times"
 
 
 def states_csv(traj: Trajectory, segment: np.ndarray, td_s: np.ndarray) -> str:
@@ -74,15 +88,15 @@ def covariance_csv(
     return header + "\n" + "\n".join(lines) + "\n"
 
 
-def covariance_metrics(covariance: np.ndarray) -> dict[str, Any]:
+def covariance_metrics(covariance: np.ndarray) -> PoseCovarianceMetrics:
     """The median position sigma over keyframes, sqrt(trace) of the position block
     (the predicted RMS of the 3-D position error), and the indeterminate count."""
     sigma = np.sqrt(np.trace(covariance[:, 3:, 3:], axis1=1, axis2=2))
     finite = sigma[np.isfinite(sigma)]
-    return {
-        "position_sigma_m_p50": float(np.median(finite)) if len(finite) else None,
-        "num_indeterminate": len(sigma) - len(finite),
-    }
+    return PoseCovarianceMetrics(
+        position_sigma_m_p50=float(np.median(finite)) if len(finite) else None,
+        num_indeterminate=len(sigma) - len(finite),
+    )
 
 
 def frame_status_csv(frame_log: list[tuple[float, int, str]]) -> str:
@@ -92,7 +106,7 @@ def frame_status_csv(frame_log: list[tuple[float, int, str]]) -> str:
 
 
 def segment_metrics(result: RunResult) -> dict[str, Any]:
-    """Segments, start-up latency and the time not tracking."""
+    """Segments, start-up latency and the time not tracking (`RunMetrics` fields)."""
     log = result.frame_log
     times = np.array([t for t, _, _ in log])
     tracking = np.array([s == "tracking" for _, _, s in log])
@@ -109,14 +123,14 @@ def segment_metrics(result: RunResult) -> dict[str, Any]:
         "frames_tracking": int(tracking.sum()),
         "frames_not_tracking": int((~tracking).sum()),
         "segments": [
-            {
-                "id": g.id,
-                "init_method": g.init_method,
-                "start_t": g.start_t,
-                "end_t": g.end_t,
-                "latency_s": g.latency_s,
-                "end_reason": g.end_reason,
-            }
+            SegmentInfo(
+                id=g.id,
+                init_method=g.init_method,
+                start_t=g.start_t,
+                end_t=g.end_t,
+                latency_s=g.latency_s,
+                end_reason=g.end_reason,
+            )
             for g in result.segments
         ],
     }
@@ -144,51 +158,65 @@ def write_ply(path: Path, points: np.ndarray) -> None:
     write_bytes_atomic(path, header.encode("ascii") + pts.tobytes())
 
 
-def compute_metrics(result: RunResult, seq: Sequence) -> dict[str, Any]:
+def compute_metrics(result: RunResult, seq: Sequence) -> RunMetrics:
+    """The run's numbers (`metrics.json`)."""
     f, s = result.frontend, result.smoother
     upd = np.asarray(s.update_ms) if s.update_ms else np.zeros(1)
-    metrics: dict[str, Any] = {
-        "sequence": seq.name,
-        "sequence_path": str(Path(seq.root).resolve()),
-        "init_method": result.init_method,
-        "lag_s": result.lag_s,
-        "num_frames": f.num_frames,
-        "num_keyframes": s.num_keyframes,
-        "num_landmarks": s.num_landmarks,
-        "tracked_frames": f.num_frames - f.frame_status.get("skipped", 0),
-        "dropped_frames": {
+    t = result.timings_s
+    cov = result.keyframe_covariance
+    timing = TimingMetrics(
+        frontend_s=t["frontend_s"],
+        backend_s=t["backend_s"],
+        total_s=t["total_s"],
+        sequence_s=t["sequence_s"],
+        real_time_factor=t["real_time_factor"],
+        frontend_cpu_s=t["frontend_cpu_s"],
+        estimator_cpu_s=t["estimator_cpu_s"],
+        cpu_per_sequence_s=t["cpu_per_sequence_s"],
+        update_ms_p50=float(np.percentile(upd, 50)),
+        update_ms_p95=float(np.percentile(upd, 95)),
+        frontend_ms_per_frame=f.ms_per_frame,
+        covariance_ms_p50=None if cov is None else float(np.median(s.covariance_ms)),
+    )
+    camera_timing = CameraTimingMetrics(
+        td_s=float(result.keyframe_td[-1]) if len(result.keyframe_td) else 0.0,
+        td_estimated=result.td_estimated,
+        readout_s=result.readout_s,
+        rolling_shutter_stamp=result.shutter_stamp,
+        td_at_bound_keyframes=result.td_at_bound_keyframes,
+        exposure_changes=f.exposure_changes,
+        exposure_gain_range=(f.exposure_gain_range[0], f.exposure_gain_range[1]),
+    )
+    calibration = (
+        None
+        if result.calibration is None
+        else from_json(CalibrationMetrics, result.calibration, "calibration")
+    )
+    gt = seq.ground_truth
+    return RunMetrics(
+        sequence=seq.name,
+        sequence_path=str(Path(seq.root).resolve()),
+        init_method=result.init_method,
+        lag_s=result.lag_s,
+        num_frames=f.num_frames,
+        num_keyframes=s.num_keyframes,
+        num_landmarks=s.num_landmarks,
+        tracked_frames=f.num_frames - f.frame_status.get("skipped", 0),
+        dropped_frames={
             k: v for k, v in f.frame_status.items() if k not in ("ok", "skipped")
         },
-        "frames_without_imu": seq.frames_without_imu,
-        "frontend_resets": f.num_resets,
-        "recoveries": dict(s.recoveries),
-        "num_recoveries": int(sum(s.recoveries.values())),
-        "zupt_keyframes": s.zupt_keyframes,
+        frames_without_imu=seq.frames_without_imu,
+        frontend_resets=f.num_resets,
+        recoveries=dict(s.recoveries),
+        num_recoveries=int(sum(s.recoveries.values())),
+        zupt_keyframes=s.zupt_keyframes,
         **segment_metrics(result),
-        "camera_timing": {
-            "td_s": float(result.keyframe_td[-1]) if len(result.keyframe_td) else 0.0,
-            "td_estimated": result.td_estimated,
-            "readout_s": result.readout_s,
-            "rolling_shutter_stamp": result.shutter_stamp,
-            "td_at_bound_keyframes": result.td_at_bound_keyframes,
-            "exposure_changes": f.exposure_changes,
-            "exposure_gain_range": list(f.exposure_gain_range),
-        },
-        "calibration": result.calibration,
-        "timing": {
-            **result.timings_s,
-            "update_ms_p50": float(np.percentile(upd, 50)),
-            "update_ms_p95": float(np.percentile(upd, 95)),
-            "frontend_ms_per_frame": f.ms_per_frame,
-        },
-    }
-    if result.keyframe_covariance is not None:
-        metrics["pose_covariance"] = covariance_metrics(result.keyframe_covariance)
-        metrics["timing"]["covariance_ms_p50"] = float(np.median(s.covariance_ms))
-    gt = seq.ground_truth
-    if gt is not None:
-        metrics.update(accuracy_metrics(gt, result))
-    return metrics
+        camera_timing=camera_timing,
+        calibration=calibration,
+        timing=timing,
+        pose_covariance=None if cov is None else covariance_metrics(cov),
+        **({} if gt is None else accuracy_metrics(gt, result)),
+    )
 
 
 def _ate_or_reason(
@@ -202,62 +230,68 @@ def _ate_or_reason(
         return exc.reason
 
 
+def _percent(rmse: float, path: float) -> float:
+    return 100 * rmse / max(path, 1e-9)
+
+
 def accuracy_metrics(gt: Trajectory, result: RunResult) -> dict[str, Any]:
-    """ATE (SE(3) and 4-DoF), per segment and per keyframe estimate, and RPE. A
-    metric that cannot be computed is null, with `undefined_reason`: the run and
-    its other numbers are kept."""
+    """ATE (SE(3) and 4-DoF), per segment and per keyframe estimate, and RPE (the
+    `RunMetrics` accuracy fields). A metric that cannot be computed is None, with
+    `undefined_reason`: the run and its other numbers are kept."""
     traj = result.trajectory
     gt_span = gt.positions[
         (gt.timestamps >= traj.timestamps[0]) & (gt.timestamps <= traj.timestamps[-1])
     ]
     path = float(np.linalg.norm(np.diff(gt_span, axis=0), axis=1).sum())
-    out: dict[str, Any] = {}
     a = _ate_or_reason(gt, traj)
     if isinstance(a, str):
-        reason, stats, rot, pairs = a, {}, None, 0
-    else:
-        reason, stats, rot, pairs = (
-            None,
-            a.trans_stats,
-            a.rot_stats["rmse"],
-            a.num_pairs,
+        se3 = AteMetrics(
+            alignment="se3",
+            reference=ATE_REFERENCE,
+            rmse_m=None,
+            mean_m=None,
+            median_m=None,
+            max_m=None,
+            rot_rmse_deg=None,
+            num_pairs=0,
+            path_length_m=path,
+            rmse_percent_of_path=None,
+            undefined_reason=a,
         )
-    rmse = stats.get("rmse")
-    out["ate"] = {
-        "alignment": "se3",
-        "reference": "ground truth interpolated at estimate times",
-        "rmse_m": rmse,
-        "mean_m": stats.get("mean"),
-        "median_m": stats.get("median"),
-        "max_m": stats.get("max"),
-        "rot_rmse_deg": rot,
-        "num_pairs": pairs,
-        "path_length_m": path,
-        "rmse_percent_of_path": None if rmse is None else 100 * rmse / max(path, 1e-9),
-    }
-    if reason is not None:
-        out["ate"]["undefined_reason"] = reason
-    out["ate_segments"] = _segment_ates(gt, result)
+    else:
+        st = a.trans_stats
+        se3 = AteMetrics(
+            alignment="se3",
+            reference=ATE_REFERENCE,
+            rmse_m=st["rmse"],
+            mean_m=st["mean"],
+            median_m=st["median"],
+            max_m=st["max"],
+            rot_rmse_deg=a.rot_stats["rmse"],
+            num_pairs=a.num_pairs,
+            path_length_m=path,
+            rmse_percent_of_path=_percent(st["rmse"], path),
+        )
     # VIO convention (rpg_trajectory_evaluation): gravity makes roll and pitch
     # observable, so 4-DoF (position + yaw) alignment beside SE(3)
     posyaw = _ate_or_reason(gt, traj, Alignment.POSYAW)
     if isinstance(posyaw, str):
-        out["ate_posyaw"] = {
-            "alignment": "posyaw",
-            **dict.fromkeys(
-                ("rmse_m", "max_m", "rot_rmse_deg", "rmse_percent_of_path"), None
-            ),
-            "undefined_reason": posyaw,
-        }
+        four = PosyawAte(
+            alignment="posyaw",
+            rmse_m=None,
+            max_m=None,
+            rot_rmse_deg=None,
+            rmse_percent_of_path=None,
+            undefined_reason=posyaw,
+        )
     else:
-        out["ate_posyaw"] = {
-            "alignment": "posyaw",
-            "rmse_m": posyaw.trans_stats["rmse"],
-            "max_m": posyaw.trans_stats["max"],
-            "rot_rmse_deg": posyaw.rot_stats["rmse"],
-            "rmse_percent_of_path": 100 * posyaw.trans_stats["rmse"] / max(path, 1e-9),
-        }
-    out["rpe"] = {f"{d:g}m": _rpe_or_none(gt, traj, d) for d in RPE_DELTAS_M}
+        four = PosyawAte(
+            alignment="posyaw",
+            rmse_m=posyaw.trans_stats["rmse"],
+            max_m=posyaw.trans_stats["max"],
+            rot_rmse_deg=posyaw.rot_stats["rmse"],
+            rmse_percent_of_path=_percent(posyaw.trans_stats["rmse"], path),
+        )
     # keyframe states three ways, on the same keyframes and tracks: as first
     # estimated (causal), as they left the fixed-lag window, and batch smoothing
     keyframe_ate = {
@@ -265,15 +299,22 @@ def accuracy_metrics(gt: Trajectory, result: RunResult) -> dict[str, Any]:
         "fixed_lag": result.smoothed,
         "batch": result.batch,
     }
-    out["ate_keyframes"] = {
-        name: _ate_summary(gt, kf)
-        for name, kf in keyframe_ate.items()
-        if kf is not None
+    return {
+        "ate": se3,
+        "ate_segments": _segment_ates(gt, result),
+        "ate_posyaw": four,
+        "rpe": {f"{d:g}m": _rpe_or_none(gt, traj, d) for d in RPE_DELTAS_M},
+        "ate_keyframes": {
+            name: _ate_summary(gt, kf)
+            for name, kf in keyframe_ate.items()
+            if kf is not None
+        },
     }
-    return out
 
 
-def _rpe_or_none(gt: Trajectory, traj: Trajectory, delta_m: float) -> Any:
+def _rpe_or_none(
+    gt: Trajectory, traj: Trajectory, delta_m: float
+) -> dict[str, float] | None:
     """RPE statistics, None when undefined (path shorter than delta, too few
     poses)."""
     try:
@@ -282,14 +323,13 @@ def _rpe_or_none(gt: Trajectory, traj: Trajectory, delta_m: float) -> Any:
         return None
 
 
-def _segment_ates(gt: Trajectory, result: RunResult) -> list[dict[str, Any]]:
+def _segment_ates(gt: Trajectory, result: RunResult) -> list[SegmentAte]:
     """SE(3) ATE of each segment aligned on its own (a re-initialized segment has
-    its own position and yaw gauge); null with the reason when it cannot be
+    its own position and yaw gauge); None with the reason when it cannot be
     computed (fewer than 3 poses, a static segment)."""
     out = []
     for seg in result.segments:
         rows = np.flatnonzero(result.trajectory_segment == seg.id)
-        entry: dict[str, Any] = {"id": seg.id, "num_poses": int(len(rows))}
         a: AteResult | str = (
             f"{len(rows)} tracking poses: at least 3 needed for an SE(3) alignment"
         )
@@ -299,7 +339,9 @@ def _segment_ates(gt: Trajectory, result: RunResult) -> list[dict[str, Any]]:
             a = _ate_or_reason(gt, part)
             path = gt.between(part.timestamps[0], part.timestamps[-1]).path_length_m
         if isinstance(a, str):
-            entry.update(
+            entry = SegmentAte(
+                id=seg.id,
+                num_poses=int(len(rows)),
                 rmse_m=None,
                 path_length_m=path,
                 rmse_percent_of_path=None,
@@ -307,29 +349,28 @@ def _segment_ates(gt: Trajectory, result: RunResult) -> list[dict[str, Any]]:
             )
         else:
             assert path is not None
-            entry.update(
+            entry = SegmentAte(
+                id=seg.id,
+                num_poses=int(len(rows)),
                 rmse_m=a.trans_stats["rmse"],
                 path_length_m=path,
-                rmse_percent_of_path=100 * a.trans_stats["rmse"] / max(path, 1e-9),
+                rmse_percent_of_path=_percent(a.trans_stats["rmse"], path),
             )
         out.append(entry)
     return out
 
 
-def _ate_summary(gt: Trajectory, traj: Trajectory) -> dict[str, Any]:
+def _ate_summary(gt: Trajectory, traj: Trajectory) -> KeyframeAte:
     a = _ate_or_reason(gt, traj)
     if isinstance(a, str):
-        return {
-            "rmse_m": None,
-            "rot_rmse_deg": None,
-            "num_pairs": 0,
-            "undefined_reason": a,
-        }
-    return {
-        "rmse_m": a.trans_stats["rmse"],
-        "rot_rmse_deg": a.rot_stats["rmse"],
-        "num_pairs": a.num_pairs,
-    }
+        return KeyframeAte(
+            rmse_m=None, rot_rmse_deg=None, num_pairs=0, undefined_reason=a
+        )
+    return KeyframeAte(
+        rmse_m=a.trans_stats["rmse"],
+        rot_rmse_deg=a.rot_stats["rmse"],
+        num_pairs=a.num_pairs,
+    )
 
 
 def refined_camera(
@@ -354,8 +395,8 @@ def write_run(
     conf: PipelineConfig,
     seq: Sequence,
     result: RunResult,
-    metrics: dict[str, Any] | None = None,
-) -> dict[str, Any]:
+    metrics: RunMetrics | None = None,
+) -> RunMetrics:
     """Write the whole run folder atomically; returns the metrics."""
     from .report import write_report
 
@@ -383,7 +424,7 @@ def write_run(
                 write_camera_yaml(
                     tmp / f"{cam.name}_refined.yaml",
                     refined_camera(cam, result.calibration, n),
-                    td_s=metrics["camera_timing"]["td_s"],
+                    td_s=metrics.camera_timing.td_s,
                     readout_s=result.readout_s if n == 0 else None,
                 )
         write_ply(tmp / "landmarks.ply", result.landmarks)
@@ -392,6 +433,6 @@ def write_run(
             tmp / "frontend_stats.json",
             json.dumps(dataclasses.asdict(result.frontend), indent=1),
         )
-        write_report(tmp, seq, result, metrics)
-        write_text_atomic(tmp / "metrics.json", json_text(metrics))
+        write_report(tmp, seq, result, metrics.to_json())
+        write_text_atomic(tmp / "metrics.json", json_text(metrics.to_json()))
     return metrics

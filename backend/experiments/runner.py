@@ -101,12 +101,12 @@ def execute_run(run: RunSpec, seq_dir: str, run_dir: str) -> dict[str, Any]:
                 vio, _, comparison = run_and_compare(
                     seq_dir, out, conf, run.sfm_config, work_dir=claim.work_dir
                 )
-                metrics = vio.metrics
+                metrics = vio.metrics.to_json()
                 metrics.update(_comparison_metrics(comparison.numbers))
             else:
                 vio = run_sequence(seq_dir, conf, work_dir=claim.work_dir)
                 vio.write(out)
-                metrics = vio.metrics
+                metrics = vio.metrics.to_json()
         finally:
             release(claim)
         metrics["wall_s"] = time.perf_counter() - start
