@@ -41,7 +41,12 @@ from frontend.tracking.overlay import draw_tracks
 from frontend.tracking.tracker import FrontendConfig, run_frontend
 from frontend.types import Sequence, Tracks, Trajectory
 
-from .baselines.gyro_check import check_reconstruction, plot_gyro_check
+from .baselines.gyro_check import (
+    GyroCheck,
+    GyroSummary,
+    check_reconstruction,
+    plot_gyro_check,
+)
 from .baselines.sfm import SfmConfig, SfmResult, run_sfm
 from .config import PipelineConfig
 from .evaluation.exports import STATES_COLUMNS, read_states
@@ -51,10 +56,21 @@ from .vio.noise_model import NoiseConfig, preintegration_params
 from .vio.pipeline import RunResult, run
 
 if TYPE_CHECKING:  # evo and scipy are imported by the stages that use them
+    from .baselines.compare import Comparison
     from .evaluation.consistency import ConsistencyRunConfig, WindowNees
     from .evaluation.metrics import Alignment, AteResult
 
 logger = logging.getLogger(__name__)
+
+
+def __getattr__(name: str) -> Any:
+    """`Comparison` moved to `baselines.compare` (matplotlib: imported when asked)."""
+    if name == "Comparison":
+        from .baselines.compare import Comparison
+
+        return Comparison
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 ConfigSource = Any  # a config dataclass instance, a YAML path, a mapping, or None
 
@@ -262,19 +278,19 @@ class Sfm:
     sequence: Sequence
     result: SfmResult  # its model in `work_dir`
     work_dir: tempfile.TemporaryDirectory = field(repr=False)
-    gyro_check: Any = None  # gyro_check.GyroCheck; None: not checked
+    gyro_check: GyroCheck | None = None  # None: not checked
 
     @property
-    def gyro_summary(self) -> dict[str, Any]:
+    def gyro_summary(self) -> GyroSummary:
         """The gyro check's numbers, or why there are none."""
         if self.gyro_check is not None:
-            return self.gyro_check.summary()
+            return self.gyro_check.record()
         why = (
             "gyro_check.enabled is false"
             if not self.config.gyro_check.enabled
             else "fewer than 3 registered images within the IMU's span"
         )
-        return {"flagged": None, "reason": f"not checked ({why})"}
+        return GyroSummary(flagged=None, reason=f"not checked ({why})")
 
     @property
     def info(self) -> dict[str, Any]:
@@ -287,7 +303,7 @@ class Sfm:
             "lost_images": r.lost,
             "num_points": int(len(r.points)),
             "timings_s": r.timings_s,
-            "gyro_check": self.gyro_summary,
+            "gyro_check": self.gyro_summary.to_json(),
         }
 
     def write(self, out_dir: Path) -> Path:
@@ -341,21 +357,6 @@ def sfm_sequence(
 # --- run + SfM -> comparison ---------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Comparison:
-    """VIO vs COLMAP vs ground truth."""
-
-    numbers: dict[str, Any]
-    arrays: dict[str, Any] = field(repr=False)
-
-    def write(self, out_dir: Path) -> Path:
-        """comparison.json, report.md, figures/."""
-        from .baselines.compare import write_comparison
-
-        write_comparison(Path(out_dir), self.numbers, self.arrays)
-        return Path(out_dir)
-
-
 def compare_runs(
     run_dir: Path, sfm_dir: Path, sequence: Sequence | str | Path | None = None
 ) -> Comparison:
@@ -363,7 +364,7 @@ def compare_runs(
     from .baselines.compare import compare
 
     seq = None if sequence is None else as_sequence(sequence)
-    return Comparison(*compare(Path(run_dir), Path(sfm_dir), seq))
+    return compare(Path(run_dir), Path(sfm_dir), seq)
 
 
 def run_and_compare(

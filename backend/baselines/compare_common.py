@@ -13,6 +13,9 @@ import numpy as np
 from frontend.errors import MissingInputError
 from frontend.types import Trajectory
 
+from .compare_numbers import ColmapRun, IcpFit, NearestNeighbour, PointCloudStats
+from .gyro_check import GyroSummary
+
 
 def camera_trajectory(traj: Trajectory, body_from_cam: np.ndarray) -> Trajectory:
     """world_from_cam = world_from_body @ body_from_cam, with the metric lever arm."""
@@ -34,12 +37,13 @@ def read_point_clouds(run_dir: Path, sfm_dir: Path) -> tuple[np.ndarray, np.ndar
     return vio_pts, col_pts
 
 
-def cloud_stats(vio_points: np.ndarray, colmap_points: np.ndarray) -> dict[str, Any]:
-    """Nearest-neighbour distances VIO -> COLMAP (both in the GT frame), and ICP."""
+def cloud_stats(vio_points: np.ndarray, colmap_points: np.ndarray) -> PointCloudStats:
+    """Nearest-neighbour distances VIO -> COLMAP (both in one frame), and ICP."""
     import open3d as o3d
 
-    if len(vio_points) < 3 or len(colmap_points) < 3:
-        return {"num_vio": int(len(vio_points)), "num_colmap": int(len(colmap_points))}
+    num_vio, num_colmap = int(len(vio_points)), int(len(colmap_points))
+    if num_vio < 3 or num_colmap < 3:
+        return PointCloudStats(num_vio=num_vio, num_colmap=num_colmap)
     a = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(vio_points))
     b = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(colmap_points))
     d = np.asarray(a.compute_point_cloud_distance(b))
@@ -50,22 +54,20 @@ def cloud_stats(vio_points: np.ndarray, colmap_points: np.ndarray) -> dict[str, 
         np.eye(4),
         o3d.pipelines.registration.TransformationEstimationPointToPoint(),
     )
-    return {
-        "num_vio": int(len(vio_points)),
-        "num_colmap": int(len(colmap_points)),
-        "nn_distance_m": {
-            "median": float(np.median(d)),
-            "mean": float(d.mean()),
-            "p90": float(np.percentile(d, 90)),
-        },
-        "icp": {
-            "fitness": float(icp.fitness),
-            "inlier_rmse_m": float(icp.inlier_rmse),
-            "correction_translation_m": float(
-                np.linalg.norm(icp.transformation[:3, 3])
-            ),
-        },
-    }
+    return PointCloudStats(
+        num_vio=num_vio,
+        num_colmap=num_colmap,
+        nn_distance_m=NearestNeighbour(
+            median=float(np.median(d)),
+            mean=float(d.mean()),
+            p90=float(np.percentile(d, 90)),
+        ),
+        icp=IcpFit(
+            fitness=float(icp.fitness),
+            inlier_rmse_m=float(icp.inlier_rmse),
+            correction_translation_m=float(np.linalg.norm(icp.transformation[:3, 3])),
+        ),
+    )
 
 
 def transform_points(
@@ -80,21 +82,21 @@ def scaled(traj: Trajectory, scale: float) -> Trajectory:
     return Trajectory(traj.timestamps, T)
 
 
-def gyro_line(g: dict[str, Any]) -> str:
+def gyro_line(g: GyroSummary) -> str:
     """The report's line on the gyro check."""
-    if g["flagged"] is None:
-        return f"Gyro check of COLMAP: {g['reason']}."
-    return f"**Gyro check:** {g['report_line']}"
+    if g.flagged is None:
+        return f"Gyro check of COLMAP: {g.reason}."
+    return f"**Gyro check:** {g.report_line}"
 
 
-def colmap_numbers(sfm_info: dict[str, Any]) -> dict[str, Any]:
+def colmap_numbers(sfm_info: dict[str, Any]) -> ColmapRun:
     """What `sfm.json` says of the reconstruction, as the comparison reports it."""
-    return {
-        "registered": sfm_info["num_registered"],
-        "num_images": sfm_info["num_images"],
-        "registered_percent": 100
+    return ColmapRun(
+        registered=sfm_info["num_registered"],
+        num_images=sfm_info["num_images"],
+        registered_percent=100
         * sfm_info["num_registered"]
         / max(sfm_info["num_images"], 1),
-        "lost_images": sfm_info["lost_images"],
-        "run_time_s": sfm_info["timings_s"]["total_s"],
-    }
+        lost_images=sfm_info["lost_images"],
+        run_time_s=sfm_info["timings_s"]["total_s"],
+    )

@@ -8,10 +8,12 @@ the lever arm never meets COLMAP's scale.
 
 A reconstruction the gyro contradicts (`gyro_check`) is not a reference: then
 `"reference"` is null, `"reference_rejected"` says why, and nothing is scored.
+`AgainstSfm` is this reference strategy of `compare.Comparison`.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +23,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic  # noqa: E402
 from frontend.datasets.tum import read_tum  # noqa: E402
 from frontend.types import Sequence  # noqa: E402
 
@@ -36,7 +37,13 @@ from .compare_common import (  # noqa: E402
     scaled,
     transform_points,
 )
-from .gyro_check import plot_gyro_check  # noqa: E402
+from .compare_numbers import (  # noqa: E402
+    ColmapReference,
+    SfmNumbers,
+    VioTime,
+    VioVsColmap,
+)
+from .gyro_check import GyroCheck, GyroSummary, plot_gyro_check  # noqa: E402
 
 REFERENCE_NOTE = (
     "no ground truth: COLMAP's camera trajectory is the reference, mapped into the"
@@ -51,74 +58,134 @@ REJECTED_NOTE = (
 )
 
 
+@dataclass(frozen=True, kw_only=True)
+class SfmFigures:
+    """What the figures draw, in the VIO's frame (camera positions, metres)."""
+
+    vio: np.ndarray
+    """(N, 3) the VIO camera's positions."""
+    colmap: np.ndarray | None
+    """(N, 3) COLMAP's, mapped onto the VIO (None: rejected)."""
+    t: np.ndarray | None
+    """(N,) their stamps, seconds."""
+    disagreement_m: np.ndarray | None
+    """(N,) the position disagreement, metres."""
+    gyro_check: GyroCheck | None
+    """The gyro check (None: not checked)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class AgainstSfm:
+    """The reference strategy without ground truth: COLMAP, if the gyro agrees."""
+
+    numbers: SfmNumbers
+    """comparison.json."""
+    figures: SfmFigures
+    """The figures' arrays."""
+
+    @property
+    def gyro(self) -> GyroSummary:
+        return self.numbers.colmap.gyro_check
+
+    def report_markdown(self) -> str:
+        return report_markdown(self.numbers)
+
+    def write_figures(self, out_dir: Path) -> None:
+        write_figures(out_dir, self.figures)
+
+    def summary_line(self, report_dir: Path) -> str:
+        """What `mobivio compare` prints."""
+        n = self.numbers
+        if n.vio_vs_colmap is None:
+            return (
+                f"wrote {report_dir}: no ground truth and COLMAP not used as the"
+                f" reference: {n.reference_rejected}"
+            )
+        d = n.vio_vs_colmap
+        return (
+            f"wrote {report_dir}: no ground truth, COLMAP is the reference: VIO vs"
+            f" COLMAP {d.ate_rmse_m * 100:.2f} cm after Sim(3) (COLMAP scale"
+            f" {d.colmap_scale_m_per_unit:.4f} m/unit)"
+        )
+
+
 def compare_to_colmap(
     run_dir: Path,
     sfm_dir: Path,
     seq: Sequence,
     run_metrics: dict[str, Any],
     sfm_info: dict[str, Any],
-    check: Any = None,  # gyro_check.GyroCheck | None
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Numbers and figure arrays of the comparison without ground truth."""
+    check: GyroCheck | None,
+    gyro: GyroSummary,
+) -> AgainstSfm:
+    """The comparison without ground truth (`gyro`: the check as JSON holds it)."""
     body_from_cam = seq.cameras[sfm_info["camera"]].body_from_cam
     vio_cam = camera_trajectory(read_tum(run_dir / "trajectory.txt"), body_from_cam)
-    colmap_info = colmap_numbers(sfm_info)
+    colmap = ColmapReference(run=colmap_numbers(sfm_info), gyro_check=gyro)
+    vio_time = VioTime(run_time_s=run_metrics["timing"]["total_s"])
     if check is not None and check.flagged:
-        rejected: dict[str, Any] = {
-            "sequence": seq.name,
-            "reference": None,
-            "reference_rejected": f"COLMAP's reconstruction: {check.reason}",
-            "reference_note": REJECTED_NOTE,
-            "vio": {"run_time_s": run_metrics["timing"]["total_s"]},
-            "colmap": colmap_info,
-        }
-        return rejected, {"vio": vio_cam.positions}
+        rejected = SfmNumbers(
+            sequence=seq.name,
+            reference=None,
+            reference_rejected=f"COLMAP's reconstruction: {check.reason}",
+            reference_note=REJECTED_NOTE,
+            vio=vio_time,
+            colmap=colmap,
+        )
+        figures = SfmFigures(
+            vio=vio_cam.positions,
+            colmap=None,
+            t=None,
+            disagreement_m=None,
+            gyro_check=check,
+        )
+        return AgainstSfm(numbers=rejected, figures=figures)
     colmap_cam = read_tum(sfm_dir / "camera_trajectory.txt")
     a = ate(vio_cam, colmap_cam, Alignment.SIM3)
-    colmap_in_vio = a.est_aligned.positions_xyz
     path = float(np.linalg.norm(np.diff(a.ref.positions_xyz, axis=0), axis=1).sum())
-    numbers: dict[str, Any] = {
-        "sequence": seq.name,
-        "reference": "colmap",
-        "reference_note": REFERENCE_NOTE,
-        "vio_vs_colmap": {
-            "alignment": "sim3 (COLMAP onto VIO)",
-            "ate_rmse_m": a.trans_stats["rmse"],
-            "ate_stats_m": a.trans_stats,
-            "rot_rmse_deg": a.rot_stats["rmse"],
-            "num_poses": a.num_pairs,
-            "colmap_scale_m_per_unit": a.scale,
-            "rpe_1m": rpe(vio_cam, scaled(colmap_cam, a.scale), 1.0),
-            "path_length_m": path,
-        },
-        "vio": {"run_time_s": run_metrics["timing"]["total_s"]},
-        "colmap": colmap_info,
-    }
     vio_pts, col_pts = read_point_clouds(run_dir, sfm_dir)
     col_pts = transform_points(col_pts, a.aligned_from_est, a.scale)
-    numbers["point_clouds"] = cloud_stats(vio_pts, col_pts)
-    arrays = {
-        "vio": a.ref.positions_xyz,
-        "colmap": colmap_in_vio,
-        "t": a.timestamps,
-        "disagreement_m": a.errors_m,
-    }
-    return numbers, arrays
+    numbers = SfmNumbers(
+        sequence=seq.name,
+        reference="colmap",
+        reference_note=REFERENCE_NOTE,
+        vio_vs_colmap=VioVsColmap(
+            alignment="sim3 (COLMAP onto VIO)",
+            ate_rmse_m=a.trans_stats["rmse"],
+            ate_stats_m=a.trans_stats,
+            rot_rmse_deg=a.rot_stats["rmse"],
+            num_poses=a.num_pairs,
+            colmap_scale_m_per_unit=a.scale,
+            rpe_1m=rpe(vio_cam, scaled(colmap_cam, a.scale), 1.0),
+            path_length_m=path,
+        ),
+        vio=vio_time,
+        colmap=colmap,
+        point_clouds=cloud_stats(vio_pts, col_pts),
+    )
+    figures = SfmFigures(
+        vio=a.ref.positions_xyz,
+        colmap=a.est_aligned.positions_xyz,
+        t=a.timestamps,
+        disagreement_m=a.errors_m,
+        gyro_check=check,
+    )
+    return AgainstSfm(numbers=numbers, figures=figures)
 
 
-def _rejected_markdown(n: dict[str, Any]) -> str:
-    c = n["colmap"]
+def _rejected_markdown(n: SfmNumbers) -> str:
+    c = n.colmap
     return "\n".join([
-        f"# VIO vs COLMAP (no ground truth): {n['sequence']}",
+        f"# VIO vs COLMAP (no ground truth): {n.sequence}",
         "",
-        f"**No reference.** {n['reference_note'][0].upper()}"
-        f"{n['reference_note'][1:]}.",
+        f"**No reference.** {n.reference_note[0].upper()}"
+        f"{n.reference_note[1:]}.",
         "",
-        gyro_line(c["gyro_check"]),
+        gyro_line(c.gyro_check),
         "",
-        f"COLMAP registered {c['registered']}/{c['num_images']} images"
-        f" ({c['registered_percent']:.1f} %). Run time VIO"
-        f" {n['vio']['run_time_s']:.1f} s, COLMAP {c['run_time_s']:.1f} s.",
+        f"COLMAP registered {c.run.registered}/{c.run.num_images} images"
+        f" ({c.run.registered_percent:.1f} %). Run time VIO"
+        f" {n.vio.run_time_s:.1f} s, COLMAP {c.run.run_time_s:.1f} s.",
         "",
         "![gyro check](figures/gyro_check.png)",
         "",
@@ -127,37 +194,36 @@ def _rejected_markdown(n: dict[str, Any]) -> str:
     ])  # fmt: skip
 
 
-def report_markdown(n: dict[str, Any]) -> str:
-    if n["reference"] is None:
+def report_markdown(n: SfmNumbers) -> str:
+    v, c = n.vio_vs_colmap, n.colmap
+    if v is None:
         return _rejected_markdown(n)
-    v, c = n["vio_vs_colmap"], n["colmap"]
-    rpe_1m = f"{v['rpe_1m']['rmse']:.4f}" if v["rpe_1m"] else "–"
+    rpe_1m = f"{v.rpe_1m['rmse']:.4f}" if v.rpe_1m else "–"
     lines = [
-        f"# VIO vs COLMAP (no ground truth): {n['sequence']}",
+        f"# VIO vs COLMAP (no ground truth): {n.sequence}",
         "",
-        f"**Reference: COLMAP.** {n['reference_note'][0].upper()}"
-        f"{n['reference_note'][1:]}.",
+        f"**Reference: COLMAP.** {n.reference_note[0].upper()}{n.reference_note[1:]}.",
         "",
         "| poses | disagreement RMSE (m) | max (m) | rot. RMSE (deg) | RPE 1 m RMSE (m)"
         " | COLMAP scale (m/unit) | VIO path (m) |",
         "| --- | --- | --- | --- | --- | --- | --- |",
-        f"| {v['num_poses']} | {v['ate_rmse_m']:.4f} | {v['ate_stats_m']['max']:.4f}"
-        f" | {v['rot_rmse_deg']:.3f} | {rpe_1m} | {v['colmap_scale_m_per_unit']:.4f}"
-        f" | {v['path_length_m']:.2f} |",
+        f"| {v.num_poses} | {v.ate_rmse_m:.4f} | {v.ate_stats_m['max']:.4f}"
+        f" | {v.rot_rmse_deg:.3f} | {rpe_1m} | {v.colmap_scale_m_per_unit:.4f}"
+        f" | {v.path_length_m:.2f} |",
         "",
-        f"COLMAP registered {c['registered']}/{c['num_images']} images"
-        f" ({c['registered_percent']:.1f} %). Run time VIO"
-        f" {n['vio']['run_time_s']:.1f} s, COLMAP {c['run_time_s']:.1f} s.",
+        f"COLMAP registered {c.run.registered}/{c.run.num_images} images"
+        f" ({c.run.registered_percent:.1f} %). Run time VIO"
+        f" {n.vio.run_time_s:.1f} s, COLMAP {c.run.run_time_s:.1f} s.",
         "",
-        gyro_line(c["gyro_check"]),
+        gyro_line(c.gyro_check),
         "",
     ]
-    pc = n["point_clouds"]
-    if "nn_distance_m" in pc:
+    pc = n.point_clouds
+    if pc is not None and pc.nn_distance_m is not None:
         lines += [
-            f"Point clouds in the VIO frame: {pc['num_vio']} VIO landmarks,"
-            f" {pc['num_colmap']} COLMAP points; VIO -> nearest COLMAP point median"
-            f" {pc['nn_distance_m']['median'] * 100:.2f} cm.",
+            f"Point clouds in the VIO frame: {pc.num_vio} VIO landmarks,"
+            f" {pc.num_colmap} COLMAP points; VIO -> nearest COLMAP point median"
+            f" {pc.nn_distance_m.median * 100:.2f} cm.",
             "",
         ]
     lines += [
@@ -166,41 +232,33 @@ def report_markdown(n: dict[str, Any]) -> str:
         "![disagreement](figures/errors.png)",
         "",
     ]
-    if c["gyro_check"]["flagged"] is not None:
+    if c.gyro_check.flagged is not None:
         lines += ["![gyro check](figures/gyro_check.png)", ""]
     return "\n".join(lines)
 
 
-def write_figures(out_dir: Path, arrays: dict[str, Any]) -> None:
+def write_figures(out_dir: Path, figures: SfmFigures) -> None:
     figs = out_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)
-    if arrays.get("gyro_check") is not None:
-        plot_gyro_check(figs / "gyro_check.png", arrays["gyro_check"])
-    if "colmap" not in arrays:  # rejected: the VIO alone
+    if figures.gyro_check is not None:
+        plot_gyro_check(figs / "gyro_check.png", figures.gyro_check)
+    if figures.colmap is None:  # rejected: the VIO alone
         plot_top_and_side(figs / "trajectories.png",
-                          [("VIO (camera)", arrays["vio"], VIO_STYLE)])  # fmt: skip
+                          [("VIO (camera)", figures.vio, VIO_STYLE)])  # fmt: skip
         return
+    assert figures.t is not None and figures.disagreement_m is not None
     plot_top_and_side(
         figs / "trajectories.png",
         [
-            ("VIO (camera)", arrays["vio"], VIO_STYLE),
-            ("COLMAP (Sim(3) onto VIO)", arrays["colmap"], {"color": "tab:blue"}),
+            ("VIO (camera)", figures.vio, VIO_STYLE),
+            ("COLMAP (Sim(3) onto VIO)", figures.colmap, {"color": "tab:blue"}),
         ],
     )
     fig, ax = plt.subplots(figsize=(10, 3.5))
-    ax.plot(arrays["t"] - arrays["t"][0], arrays["disagreement_m"] * 100, lw=1)
+    ax.plot(figures.t - figures.t[0], figures.disagreement_m * 100, lw=1)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("VIO - COLMAP camera position (cm)")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(figs / "errors.png", dpi=110)
     plt.close(fig)
-
-
-def write_comparison(
-    out_dir: Path, numbers: dict[str, Any], arrays: dict[str, Any]
-) -> None:
-    with atomic_dir(out_dir) as tmp:
-        write_figures(tmp, arrays)
-        write_text_atomic(tmp / "comparison.json", json_text(numbers))
-        write_text_atomic(tmp / "report.md", report_markdown(numbers))

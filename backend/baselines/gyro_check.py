@@ -38,6 +38,7 @@ from frontend.noise import ImuNoiseModel
 from frontend.tracking.gyro import GyroIntegrator
 from frontend.types import ImuSamples, Sequence, Trajectory
 
+from ..evaluation.records import inline, optional, to_json
 from ..vio.initialization import InitConfig, is_static
 
 
@@ -75,13 +76,84 @@ class GyroCheckConfig:
     """Flag when more than this fraction of pairs or of spans exceed their bound."""
 
 
+@dataclass(frozen=True, kw_only=True)
+class GyroBias:
+    """The gyro bias subtracted before integrating."""
+
+    how: str
+    """rest (the mean over the first rest window) or zero."""
+    rad_s: list[float]
+    """(3,) the bias, rad/s."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class GyroCheckNumbers:
+    """The check's numbers (`sfm.json` and `comparison.json`'s `gyro_check`).
+    Error and bound statistics are median, p90 and max, degrees (NaN: none)."""
+
+    num_images: int
+    """Registered images within the IMU's span."""
+    td_s: float
+    """Camera-IMU offset used (t_imu = t_cam + td), seconds."""
+    gyro_bias: GyroBias
+    """The bias subtracted."""
+    bound_terms: dict[str, float]
+    """The bound's terms: bias_rad_s, noise_density (rad/s/sqrt(Hz)),
+    rotation_calibration_rad, td_uncertainty_s, floor_rad."""
+    sigmas: float
+    """Gyro white noise allowed, standard deviations."""
+    max_fraction_over: float
+    """Flagged above this fraction of pairs or spans over their bound."""
+    span_s: float
+    """Span length, seconds."""
+    pair_error_deg: dict[str, float]
+    """Consecutive pairs' disagreement, degrees."""
+    pair_bound_deg: dict[str, float]
+    """Their bounds, degrees."""
+    pair_fraction_over: float
+    """Fraction of pairs over their bound."""
+    span_error_deg: dict[str, float]
+    """Spans' disagreement, degrees."""
+    span_bound_deg: dict[str, float]
+    """Their bounds, degrees."""
+    span_fraction_over: float
+    """Fraction of spans over their bound."""
+    num_spans: int
+    """Spans checked."""
+    drift_max_deg: float
+    """Largest accumulated disagreement from the first image, degrees."""
+    drift_end_deg: float
+    """Accumulated disagreement at the last image, degrees."""
+    gyro_rotation_max_deg: float
+    """Largest gyro rotation from the first image, degrees."""
+    colmap_rotation_max_deg: float
+    """Largest COLMAP rotation from the first image, degrees."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class GyroSummary:
+    """The verdict and its numbers as JSON holds them (one flat block)."""
+
+    flagged: bool | None
+    """Whether the reconstruction disagrees with the gyro (None: not checked)."""
+    reason: str
+    """Why flagged, why it agrees, or why it was not checked."""
+    numbers: GyroCheckNumbers | None = inline(optional=True)
+    """The check's numbers (None: not checked)."""
+    report_line: str | None = optional()
+    """The report's sentence (comparison.json only)."""
+
+    def to_json(self) -> dict[str, Any]:
+        return to_json(self)
+
+
 @dataclass(frozen=True)
 class GyroCheck:
     """The check's numbers (`summary()` goes to JSON) and the arrays of its figure."""
 
     flagged: bool
     reason: str  # why flagged, or why it agrees
-    summary_numbers: dict[str, Any]
+    summary_numbers: GyroCheckNumbers
     times: np.ndarray  # (K,) camera stamps of the registered images, seconds
     colmap_angle_deg: np.ndarray  # (K,) rotation from the first image, COLMAP
     gyro_angle_deg: np.ndarray  # (K,) the same from the gyro
@@ -89,22 +161,33 @@ class GyroCheck:
     pair_error_deg: np.ndarray  # (K-1,) consecutive pairs
     pair_bound_deg: np.ndarray  # (K-1,)
 
+    def record(self, with_report_line: bool = False) -> GyroSummary:
+        """The verdict and numbers as JSON holds them."""
+        line = self.report_line() if with_report_line else None
+        return GyroSummary(
+            flagged=self.flagged,
+            reason=self.reason,
+            numbers=self.summary_numbers,
+            report_line=line,
+        )
+
     def summary(self) -> dict[str, Any]:
-        return {"flagged": self.flagged, "reason": self.reason, **self.summary_numbers}
+        """`sfm.json`'s `gyro_check` mapping."""
+        return self.record().to_json()
 
     def report_line(self) -> str:
         s = self.summary_numbers
         verdict = "DISAGREES with the gyro" if self.flagged else "agrees with the gyro"
         return (
             f"COLMAP {verdict}: consecutive pairs median"
-            f" {s['pair_error_deg']['median']:.2f} deg, p90"
-            f" {s['pair_error_deg']['p90']:.2f} deg"
-            f" ({100 * s['pair_fraction_over']:.0f} % over their bound, p90 bound"
-            f" {s['pair_bound_deg']['p90']:.2f} deg); {s['span_s']:g} s spans p90"
-            f" {s['span_error_deg']['p90']:.2f} deg"
-            f" ({100 * s['span_fraction_over']:.0f} % over, p90 bound"
-            f" {s['span_bound_deg']['p90']:.2f} deg); accumulated drift max"
-            f" {s['drift_max_deg']:.1f} deg; {self.reason}."
+            f" {s.pair_error_deg['median']:.2f} deg, p90"
+            f" {s.pair_error_deg['p90']:.2f} deg"
+            f" ({100 * s.pair_fraction_over:.0f} % over their bound, p90 bound"
+            f" {s.pair_bound_deg['p90']:.2f} deg); {s.span_s:g} s spans p90"
+            f" {s.span_error_deg['p90']:.2f} deg"
+            f" ({100 * s.span_fraction_over:.0f} % over, p90 bound"
+            f" {s.span_bound_deg['p90']:.2f} deg); accumulated drift max"
+            f" {s.drift_max_deg:.1f} deg; {self.reason}."
         )
 
 
@@ -257,26 +340,26 @@ def check_rotations(
         )
     else:
         reason = f"no more than {limit} of pairs or spans beyond their bound"
-    numbers = {
-        "num_images": int(len(t)),
-        "td_s": td,
-        "gyro_bias": {"how": how, "rad_s": bias.tolist()},
-        "bound_terms": {key: float(v) for key, v in terms.items()},
-        "sigmas": conf.sigmas,
-        "max_fraction_over": conf.max_fraction_over,
-        "span_s": conf.span_s,
-        "pair_error_deg": _stats(pair_err),
-        "pair_bound_deg": _stats(pair_bound),
-        "pair_fraction_over": pair_over,
-        "span_error_deg": _stats(span_err),
-        "span_bound_deg": _stats(span_bound),
-        "span_fraction_over": span_over,
-        "num_spans": int(len(span_err)),
-        "drift_max_deg": float(drift.max()),
-        "drift_end_deg": float(drift[-1]),
-        "gyro_rotation_max_deg": float(_angle_deg(gyro_0k).max()),
-        "colmap_rotation_max_deg": float(_angle_deg(colmap_0k).max()),
-    }
+    numbers = GyroCheckNumbers(
+        num_images=int(len(t)),
+        td_s=td,
+        gyro_bias=GyroBias(how=how, rad_s=bias.tolist()),
+        bound_terms={key: float(v) for key, v in terms.items()},
+        sigmas=conf.sigmas,
+        max_fraction_over=conf.max_fraction_over,
+        span_s=conf.span_s,
+        pair_error_deg=_stats(pair_err),
+        pair_bound_deg=_stats(pair_bound),
+        pair_fraction_over=pair_over,
+        span_error_deg=_stats(span_err),
+        span_bound_deg=_stats(span_bound),
+        span_fraction_over=span_over,
+        num_spans=int(len(span_err)),
+        drift_max_deg=float(drift.max()),
+        drift_end_deg=float(drift[-1]),
+        gyro_rotation_max_deg=float(_angle_deg(gyro_0k).max()),
+        colmap_rotation_max_deg=float(_angle_deg(colmap_0k).max()),
+    )
     return GyroCheck(
         flagged, reason, numbers, t, _angle_deg(colmap_0k), _angle_deg(gyro_0k),
         drift, pair_err, pair_bound,

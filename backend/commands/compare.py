@@ -86,28 +86,7 @@ def run_compare(args: argparse.Namespace) -> int:
         raise InputError(
             "compare takes RUN_DIR SFM_DIR, or one SEQUENCE folder (e.g. EuRoC ASL)"
         )
-    gyro = comparison.numbers["colmap"].get("gyro_check", {})
-    print(gyro.get("report_line") or f"gyro check: {gyro.get('reason', 'none')}")
-    if "reference_rejected" in comparison.numbers:
-        print(
-            f"wrote {report_dir}: no ground truth and COLMAP not used as the"
-            f" reference: {comparison.numbers['reference_rejected']}"
-        )
-        return 0
-    if comparison.numbers.get("reference") == "colmap":
-        d = comparison.numbers["vio_vs_colmap"]
-        print(
-            f"wrote {report_dir}: no ground truth, COLMAP is the reference: VIO vs"
-            f" COLMAP {d['ate_rmse_m'] * 100:.2f} cm after Sim(3) (COLMAP scale"
-            f" {d['colmap_scale_m_per_unit']:.4f} m/unit)"
-        )
-        return 0
-    v, c = comparison.numbers["vio"], comparison.numbers["colmap"]
-    print(
-        f"wrote {report_dir}: VIO ATE {v['ate_rmse_m'] * 100:.2f} cm (SE(3), scale"
-        f" error {v['scale_error_percent']:.2f} %), COLMAP ATE"
-        f" {c['ate_rmse_m'] * 100:.2f} cm (Sim(3)), registered"
-        f" {c['registered_percent']:.0f} %, time VIO {v['run_time_s']:.1f} s vs COLMAP"
-        f" {c['run_time_s']:.1f} s"
-    )
+    gyro = comparison.gyro
+    print(gyro.report_line or f"gyro check: {gyro.reason}")
+    print(comparison.summary_line(report_dir))
     return 0

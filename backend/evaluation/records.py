@@ -3,9 +3,12 @@ are frozen dataclasses, and their JSON is built from the fields, in field order.
 
 `to_json(record)` writes a dataclass as a mapping (enums as their values, tuples as
 lists); a field made with `optional()` is left out while it is None (a key that
-today's files hold only sometimes, such as `undefined_reason`). `from_json(cls,
-data)` reads such a mapping back, strictly: an unknown or missing key raises, so
-`to_json(from_json(cls, d)) == d` holds exactly for every file the writer made.
+today's files hold only sometimes, such as `undefined_reason`), and a field made
+with `inline()` writes its record's keys into the parent's mapping (a flat JSON
+block built from two records). `from_json(cls, data)` reads such a mapping back,
+strictly: an unknown or missing key raises, so `to_json(from_json(cls, d)) == d`
+holds exactly for every file the writer made. `json_text` writes non-finite numbers
+as null: a `float` field (not `float | None`) reads null back as NaN.
 """
 
 from __future__ import annotations
@@ -22,11 +25,22 @@ from typing import Any, TypeVar
 T = TypeVar("T")
 
 _OMIT_NONE = "omit_none"
+_INLINE = "inline"
 
 
 def optional() -> Any:
     """A field that defaults to None and is left out of the JSON while None."""
     return dataclasses.field(default=None, metadata={_OMIT_NONE: True})
+
+
+def inline(optional: bool = False) -> Any:
+    """A record field whose keys go into the parent's mapping (`optional`: it
+    defaults to None, and then no keys)."""
+    if optional:
+        return dataclasses.field(
+            default=None, metadata={_OMIT_NONE: True, _INLINE: True}
+        )
+    return dataclasses.field(metadata={_INLINE: True})
 
 
 def to_json(value: Any) -> Any:
@@ -37,7 +51,10 @@ def to_json(value: Any) -> Any:
             v = getattr(value, f.name)
             if v is None and f.metadata.get(_OMIT_NONE):
                 continue
-            out[f.name] = to_json(v)
+            if f.metadata.get(_INLINE):
+                out.update(to_json(v))
+            else:
+                out[f.name] = to_json(v)
         return out
     if isinstance(value, enum.Enum):
         return value.value
@@ -76,14 +93,25 @@ def _read(tp: Any, data: Any, where: str) -> Any:
         if not isinstance(data, Mapping):
             raise ValueError(f"{where}: expected a mapping, got {data!r}")
         fields = {f.name: f for f in dataclasses.fields(tp)}
-        unknown = sorted(set(data) - set(fields))
+        hints = _hints(tp)
+        values: dict[str, Any] = {}
+        own = dict(data)
+        for name, f in fields.items():
+            if f.metadata.get(_INLINE):
+                kinds = list(typing.get_args(hints[name])) or [hints[name]]
+                kind = next(a for a in kinds if a is not type(None))
+                keys = {g.name for g in dataclasses.fields(kind)}
+                part = {k: own.pop(k) for k in list(own) if k in keys}
+                if part or f.default is dataclasses.MISSING:
+                    values[name] = _read(kind, part, where)
+        unknown = sorted(set(own) - set(fields))
         if unknown:
             raise ValueError(f"{where}: unknown keys {unknown}")
-        hints = _hints(tp)
-        values = {}
         for name, f in fields.items():
-            if name in data:
-                values[name] = _read(hints[name], data[name], f"{where}.{name}")
+            if f.metadata.get(_INLINE):
+                continue
+            if name in own:
+                values[name] = _read(hints[name], own[name], f"{where}.{name}")
             elif f.default is dataclasses.MISSING:
                 raise ValueError(f"{where}: missing key {name!r}")
         return tp(**values)
@@ -99,6 +127,8 @@ def _read(tp: Any, data: Any, where: str) -> Any:
         item = args[0]
         items = [_read(item, v, f"{where}[{i}]") for i, v in enumerate(data)]
         return items if origin is list else tuple(items)
+    if tp is float and data is None:  # json_text wrote a non-finite number
+        return float("nan")
     if not _is_kind(tp, data):
         raise ValueError(f"{where}: expected {tp}, got {data!r}")
     return data
