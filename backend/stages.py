@@ -26,7 +26,15 @@ import cv2
 import numpy as np
 
 from frontend.clock import prior_td
-from frontend.config import Layer, absolutize, dump_yaml, layered, load_yaml, to_dict
+from frontend.config import (
+    Layer,
+    StrEnum,
+    absolutize,
+    dump_yaml,
+    layered,
+    load_yaml,
+    to_dict,
+)
 from frontend.contracts import FrontendStats
 from frontend.datasets import load_sequence
 from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic
@@ -41,6 +49,7 @@ from frontend.tracking.overlay import draw_tracks
 from frontend.tracking.tracker import FrontendConfig, run_frontend
 from frontend.types import Sequence, Tracks, Trajectory
 
+from .baselines.colmap_export import ColmapModel, build_reconstruction
 from .baselines.gyro_check import (
     GyroCheck,
     GyroSummary,
@@ -49,6 +58,8 @@ from .baselines.gyro_check import (
 )
 from .baselines.sfm import SfmConfig, SfmResult, run_sfm
 from .config import PipelineConfig
+from .evaluation import exports
+from .evaluation.export_files import KittiFiles, RpgFiles, TrajectoryFile
 from .evaluation.exports import STATES_COLUMNS, read_states
 from .evaluation.run_metrics import RunMetrics
 from .resources import CONFIGS_DIR, device_path, pipeline_path, sim_preset_path
@@ -530,6 +541,97 @@ def evaluate_trajectories(
     a = ate(gt, est, align, max_diff_s, interpolate_gt)
     rpe_m = {f"{d:g}m": rpe(gt, est, d, max_diff_s, interpolate_gt) for d in deltas_m}
     return Evaluation(align, a, rpe_m)
+
+
+# --- run folders -> another tool's trajectory format --------------------------------
+
+
+class ExportFormat(StrEnum):
+    """What `export_run` writes (docs/exports.md)."""
+
+    TUM = "tum"  # body poses, TUM text
+    EUROC = "euroc"  # body poses, EuRoC CSV with ns stamps (states.csv: 17 columns)
+    KITTI = "kitti"  # cam0 poses relative to the first, times, ground truth beside
+    RPG = "rpg"  # rpg_trajectory_evaluation folder; several runs are trials
+    COLMAP = "colmap"  # COLMAP text model of the camera poses and its database
+
+
+ExportContent = TrajectoryFile | KittiFiles | RpgFiles | ColmapModel
+
+
+@dataclass(frozen=True)
+class Export:
+    """A run's trajectory in another tool's format, ready to write."""
+
+    format: ExportFormat
+    content: ExportContent  # the files, one record per format
+    inputs: tuple[Path, ...]  # what the outputs must not be or hold
+
+    @property
+    def folder(self) -> bool:
+        """Whether the output is a folder (rpg, colmap) or files (tum, euroc, kitti:
+        OUT and the files named after it)."""
+        return self.content.folder
+
+    def outputs(self, out: Path) -> list[Path]:
+        """The paths `write(out)` writes (a folder, or the files)."""
+        return self.content.outputs(Path(out))
+
+    def write(self, out: Path) -> Path:
+        """Write the files (atomically each) or the folder (atomically)."""
+        self.content.write(Path(out))
+        return Path(out)
+
+    def summary(self, out: Path) -> str:
+        """What was written, in one line (`mobivio export` prints it)."""
+        return self.content.summary(Path(out))
+
+
+def export_run(
+    run_dirs: Seq[Path],
+    format: ExportFormat | str,
+    trajectory: str = "trajectory.txt",
+    sequence: Path | None = None,
+    align: str = "posyaw",
+    points: bool = False,
+) -> Export:
+    """Read run folders (several only for rpg: trials of one sequence) and build
+    the export of their `trajectory` file; `sequence` replaces the sequence named
+    in metrics.json (rpg and kitti ground truth, kitti and COLMAP cameras), `align`
+    is rpg's align_type, `points` adds landmarks.ply to the COLMAP model."""
+    fmt = ExportFormat(format)
+    if not run_dirs:
+        raise InputError("export takes RUN_DIR [RUN_DIR ...] OUT")
+    if len(run_dirs) > 1 and fmt is not ExportFormat.RPG:
+        raise InputError(
+            f"--format {fmt} takes one RUN_DIR; several are trials of --format rpg"
+        )
+    runs = [exports.read_run(Path(d), trajectory) for d in run_dirs]
+    run, traj = runs[0], runs[0].trajectory
+    inputs = tuple(Path(d) for d in run_dirs)
+    content: ExportContent
+    if fmt in (ExportFormat.TUM, ExportFormat.EUROC):
+        text = format_tum(traj) if fmt is ExportFormat.TUM else exports.euroc_csv(traj)
+        content = TrajectoryFile(format=str(fmt), text=text, num_poses=len(traj))
+        return Export(fmt, content, (*inputs, *([sequence] if sequence else [])))
+    seq = exports.run_sequence_of(run, sequence)
+    if fmt is ExportFormat.KITTI:
+        content = KittiFiles(kitti=exports.kitti_export(traj, seq))
+        return Export(fmt, content, (*inputs, *([sequence] if sequence else [])))
+    if fmt is ExportFormat.RPG:
+        content = RpgFiles(rpg=exports.rpg_folder(runs, seq, align))
+    else:
+        landmarks = exports.read_landmarks(run.path) if points else None
+        rec, info = build_reconstruction(
+            traj, seq, landmarks, run.pose_td(traj.timestamps)
+        )
+        content = ColmapModel(
+            reconstruction=rec,
+            info=info,
+            run_path=run.path,
+            trajectory_name=run.trajectory_name,
+        )
+    return Export(fmt, content, (*inputs, Path(seq.root)))
 
 
 # --- sequence with ground truth -> IMU noise consistency (NEES) ----------------------

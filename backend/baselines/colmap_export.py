@@ -16,18 +16,24 @@ which the extractor keeps (`write_database`), and `image_list.txt`.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from frontend.datasets.atomic import atomic_dir, write_text_atomic
 from frontend.errors import InputError
 from frontend.geometry import inverse
 from frontend.types import Sequence, Trajectory
 
 from .sfm import colmap_camera
+
+if TYPE_CHECKING:  # pycolmap (~1 s) is imported by the export only
+    import pycolmap
 
 logger = logging.getLogger(__name__)
 
@@ -79,7 +85,7 @@ def build_reconstruction(
     seq: Sequence,
     points: np.ndarray | None = None,
     td_s: float | np.ndarray = 0.0,
-):  # -> tuple[pycolmap.Reconstruction, ColmapExport]
+) -> tuple[pycolmap.Reconstruction, ColmapExport]:
     """A pycolmap Reconstruction with one camera per sequence camera and one posed
     image per matched frame (COLMAP ids start at 1)."""
     import pycolmap
@@ -140,7 +146,7 @@ def build_reconstruction(
     return rec, ColmapExport(root, counts, num_points, cameras)
 
 
-def write_database(rec, path: Path) -> None:  # rec: pycolmap.Reconstruction
+def write_database(rec: pycolmap.Reconstruction, path: Path) -> None:
     """A COLMAP database holding the model's rigs, cameras, frames and images with
     their ids (no features): COLMAP's feature extractor keeps an image that is
     already in the database, with its id and camera, so `point_triangulator` then
@@ -159,3 +165,45 @@ def write_database(rec, path: Path) -> None:  # rec: pycolmap.Reconstruction
             db.write_image(rec.images[image_id], use_image_id=True)
     finally:
         db.close()
+
+
+@dataclass(frozen=True, kw_only=True)
+class ColmapModel:
+    """A run's camera poses as a COLMAP text model with its database (a seed for
+    `point_triangulator`), `image_list.txt` and `export.json`."""
+
+    reconstruction: pycolmap.Reconstruction
+    """The model (one camera per sequence camera, one image per matched pose)."""
+    info: ColmapExport
+    """What was put into it."""
+    run_path: Path
+    """The run folder."""
+    trajectory_name: str
+    """The run's file the poses came from."""
+
+    folder = True
+
+    def outputs(self, out: Path) -> list[Path]:
+        return [out]
+
+    def write(self, out: Path) -> None:
+        rec, info = self.reconstruction, self.info
+        with atomic_dir(out) as tmp:
+            rec.write_text(str(tmp))
+            # point_triangulator pairs database and model by id: a database holding
+            # the model's images and cameras keeps them through feature extraction
+            write_database(rec, tmp / "database.db")
+            names = [rec.images[i].name for i in sorted(rec.images)]
+            write_text_atomic(tmp / "image_list.txt", "\n".join(names) + "\n")
+            meta = {
+                "run": str(self.run_path.resolve()),
+                "trajectory": self.trajectory_name,
+                "image_path": str(info.image_path),
+                "cameras": info.cameras,
+                "num_images": info.num_images,
+                "num_points": info.num_points,
+            }
+            write_text_atomic(tmp / "export.json", json.dumps(meta, indent=1))
+
+    def summary(self, out: Path) -> str:
+        return f"wrote {out}: COLMAP model, images {self.info.num_images}"

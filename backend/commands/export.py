@@ -4,7 +4,6 @@ and `mobivio export-noise DEVICE OUT --format F` (IMU noise for other VIOs)."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from frontend.errors import InputError
@@ -100,106 +99,22 @@ def add_export_noise(sub: argparse._SubParsersAction) -> None:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    from frontend.datasets.atomic import write_text_atomic
-
-    from ..evaluation import exports
+    from ..stages import export_run
 
     if len(args.paths) < 2:
         raise InputError("export takes RUN_DIR [RUN_DIR ...] OUT")
     *run_dirs, out = args.paths
-    if len(run_dirs) > 1 and args.format != "rpg":
-        raise InputError(
-            f"--format {args.format} takes one RUN_DIR; several are trials of"
-            " --format rpg"
-        )
-    runs = [exports.read_run(d, args.trajectory) for d in run_dirs]
-    traj = runs[0].trajectory
-    if args.format in ("rpg", "colmap"):
-        seq = exports.run_sequence_of(runs[0], args.sequence)
-        check_output_dir(out, args.overwrite, [*run_dirs, seq.root])
-        if args.format == "rpg":
-            _write_rpg(out, runs, seq, args.align)
-            print(f"wrote {out}: {len(runs)} trial(s), align_type {args.align}")
-        else:
-            info = _write_colmap(out, runs[0], seq, args.points)
-            print(f"wrote {out}: COLMAP model, images {info}")
-        return 0
-    claim_file(out, args.overwrite, [*run_dirs, args.sequence])
-    if args.format == "tum":
-        from frontend.datasets.tum import format_tum
-
-        write_text_atomic(out, format_tum(traj))
-    elif args.format == "euroc":
-        write_text_atomic(out, exports.euroc_csv(traj))
-    else:
-        return _write_kitti(out, runs[0], args, [*run_dirs, args.sequence])
-    print(f"wrote {out}: {len(traj)} poses ({args.format})")
-    return 0
-
-
-def _write_kitti(out: Path, run, args: argparse.Namespace, inputs: list) -> int:
-    from frontend.datasets.atomic import write_text_atomic
-
-    from ..evaluation import exports
-
-    seq = exports.run_sequence_of(run, args.sequence)
-    kitti = exports.kitti_export(run.trajectory, seq)
-    times = claim_file(exports.kitti_times_path(out), args.overwrite, inputs)
-    gt_path = exports.kitti_gt_path(out)
-    if kitti.ground_truth is not None:
-        claim_file(gt_path, args.overwrite, inputs)
-    write_text_atomic(out, exports.kitti_text(kitti.poses))
-    write_text_atomic(times, exports.kitti_times(kitti.times))
-    text = f"wrote {out}: {len(kitti.times)} cam0 poses (kitti, first at identity)"
-    if kitti.ground_truth is not None:
-        write_text_atomic(gt_path, exports.kitti_text(kitti.ground_truth))
-        text += f", {gt_path.name}: ground truth on the same frames"
-        if kitti.num_dropped:
-            text += f" ({kitti.num_dropped} frames without ground truth left out)"
-    else:
-        text += f"; no ground truth file: {kitti.note}"
-    print(text + f", {times.name}")
-    return 0
-
-
-def _write_rpg(out: Path, runs: list, seq, align: str) -> None:
-    from frontend.datasets.atomic import atomic_dir, write_text_atomic
-
-    from ..evaluation.exports import rpg_folder
-
-    files = rpg_folder(runs, seq, align).files()
-    with atomic_dir(out) as tmp:
-        for name, text in files.items():
-            write_text_atomic(tmp / name, text)
-
-
-def _write_colmap(out: Path, run, seq, with_points: bool) -> dict[str, int]:
-    from frontend.datasets.atomic import atomic_dir, write_text_atomic
-
-    from ..baselines.colmap_export import build_reconstruction, write_database
-    from ..evaluation.exports import read_landmarks
-
-    points = read_landmarks(run.path) if with_points else None
-    rec, info = build_reconstruction(
-        run.trajectory, seq, points, run.pose_td(run.trajectory.timestamps)
+    export = export_run(
+        run_dirs, args.format, args.trajectory, args.sequence, args.align, args.points
     )
-    with atomic_dir(out) as tmp:
-        rec.write_text(str(tmp))
-        # point_triangulator pairs database and model by id: a database holding
-        # the model's images and cameras keeps them through feature extraction
-        write_database(rec, tmp / "database.db")
-        names = [rec.images[i].name for i in sorted(rec.images)]
-        write_text_atomic(tmp / "image_list.txt", "\n".join(names) + "\n")
-        meta = {
-            "run": str(run.path.resolve()),
-            "trajectory": run.trajectory_name,
-            "image_path": str(info.image_path),
-            "cameras": info.cameras,
-            "num_images": info.num_images,
-            "num_points": info.num_points,
-        }
-        write_text_atomic(tmp / "export.json", json.dumps(meta, indent=1))
-    return info.num_images
+    if export.folder:
+        check_output_dir(out, args.overwrite, export.inputs)
+    else:
+        for path in export.outputs(out):
+            claim_file(path, args.overwrite, export.inputs)
+    export.write(out)
+    print(export.summary(out))
+    return 0
 
 
 def run_export_noise(args: argparse.Namespace) -> int:
