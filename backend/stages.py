@@ -67,9 +67,17 @@ from .vio.noise_model import NoiseConfig, preintegration_params
 from .vio.pipeline import RunResult, run
 
 if TYPE_CHECKING:  # evo and scipy are imported by the stages that use them
+    from frontend.datasets.imu_log import ImuLog
+    from frontend.imu_noise.characterize import (
+        CharacterizeConfig,
+        NoiseCharacterization,
+    )
+    from frontend.sim import SimulatorConfig
+
     from .baselines.compare import Comparison
     from .evaluation.consistency import ConsistencyRunConfig, WindowNees
     from .evaluation.metrics import Alignment, AteResult
+    from .evaluation.motion_characterize import MotionCharacterization
 
 logger = logging.getLogger(__name__)
 
@@ -165,7 +173,7 @@ def simulator_config(
     config: ConfigSource = None,
     overrides: Seq[str] = (),
     seed: int | None = None,
-) -> Any:  # frontend.sim.SimulatorConfig
+) -> SimulatorConfig:
     """The simulator config: the preset <- `config` <- `overrides` <- `seed`."""
     from frontend.sim import SimulatorConfig
 
@@ -186,13 +194,39 @@ def simulator_config(
     return conf
 
 
+@dataclass(frozen=True, kw_only=True)
+class Simulated:
+    """What `simulate_sequence` wrote (the sequence folder is written by the call)."""
+
+    out_dir: Path
+    """The ASL sequence folder."""
+    duration_s: float
+    """Simulated time, seconds."""
+    num_imu_samples: int
+    """IMU samples written."""
+    imu_rate_hz: float
+    """IMU rate, Hz."""
+    num_frames: int
+    """Frames per camera."""
+    num_cameras: int
+    """Cameras (1 mono, 2 stereo)."""
+    camera_rate_hz: float
+    """Camera rate, Hz."""
+    path_length_m: float
+    """Ground-truth path length, metres."""
+    render_s: float
+    """Wall time of the rendering, seconds."""
+    elapsed_s: float
+    """Wall time of the whole simulation, seconds."""
+
+
 def simulate_sequence(
     out_dir: Path,
     preset: str = "tablet",
     config: ConfigSource = None,
     overrides: Seq[str] = (),
     seed: int | None = None,
-) -> dict[str, Any]:
+) -> Simulated:
     """Write a synthetic ASL sequence with ground truth; returns its numbers."""
     from frontend.sim import simulate, write_sequence
     from frontend.sim.simulate import MotionSource
@@ -213,17 +247,18 @@ def simulate_sequence(
     start = time.perf_counter()
     sim = simulate(conf, noise, trajectory)
     stats = write_sequence(Path(out_dir), conf, sim, noise)
-    return {
-        **stats,
-        "duration_s": conf.duration_s,
-        "num_imu_samples": len(sim.imu.samples),
-        "imu_rate_hz": sim.imu.samples.rate_hz,
-        "num_frames": len(sim.frame_t),
-        "num_cameras": len(sim.cameras),
-        "camera_rate_hz": conf.camera.rate_hz,
-        "path_length_m": sim.ground_truth.path_length_m,
-        "elapsed_s": time.perf_counter() - start,
-    }
+    return Simulated(
+        out_dir=Path(out_dir),
+        duration_s=conf.duration_s,
+        num_imu_samples=len(sim.imu.samples),
+        imu_rate_hz=sim.imu.samples.rate_hz,
+        num_frames=len(sim.frame_t),
+        num_cameras=len(sim.cameras),
+        camera_rate_hz=conf.camera.rate_hz,
+        path_length_m=sim.ground_truth.path_length_m,
+        render_s=stats["render_s"],
+        elapsed_s=time.perf_counter() - start,
+    )
 
 
 # --- sequence -> run -----------------------------------------------------------------
@@ -408,10 +443,10 @@ def run_and_compare(
 class Characterization:
     """Noise analysis of an IMU at rest (the device file's A and Omega, Allan fits)."""
 
-    config: Any  # imu_noise.characterize.CharacterizeConfig
-    log: Any  # datasets.imu_log.ImuLog
-    result: Any  # imu_noise.characterize.NoiseCharacterization
-    name: str
+    config: CharacterizeConfig
+    log: ImuLog
+    result: NoiseCharacterization
+    name: str  # the device's name in its files
 
     def write(self, out_dir: Path) -> Path:
         """device.yaml, Kalibr imu.yaml, report.md, numbers, figures/."""
@@ -432,7 +467,7 @@ def characterize_imu(
     log_path: str | Path,
     config: ConfigSource = None,
     overrides: Seq[str] = (),
-    log_config: Any = None,
+    log_config: LogConfig | None = None,
     name: str | None = None,
 ) -> Characterization:
     """Read a static IMU log (`LogConfig`: format, units, rate) and analyse it."""
@@ -644,8 +679,26 @@ class Consistency:
     config: ConsistencyRunConfig  # as used: unusable window lengths left out
     windows: list[WindowNees]  # one per window length
     starts: np.ndarray  # (K,) window start times, seconds
-    numbers: dict[str, Any]  # consistency.json
-    recommended_inflation: float
+    recommended_inflation: float  # factor on every IMU sigma centring the NEES
+    sequence_name: str
+    device_name: str  # the noise model's name
+
+    @property
+    def numbers(self) -> dict[str, Any]:
+        """consistency.json's mapping."""
+        from .evaluation.consistency_report import consistency_numbers
+
+        c = self.config.consistency
+        meta = {
+            "sequence": self.sequence_name,
+            "device": self.device_name,
+            "inflation": self.config.noise.inflation,
+            "spacing_s": c.spacing_s,
+            "substeps": c.substeps,
+            "window_starts_s": [float(t) for t in self.starts],
+            "config": to_dict(self.config),
+        }
+        return consistency_numbers(self.windows, c, self.recommended_inflation, meta)
 
     def write(self, out_dir: Path) -> Path:
         """consistency.json, report.md, figures/consistency.png."""
@@ -673,7 +726,6 @@ def imu_consistency(
         window_nees,
         window_starts,
     )
-    from .evaluation.consistency_report import consistency_numbers
 
     conf = layered(
         ConsistencyRunConfig,
@@ -710,17 +762,7 @@ def imu_consistency(
     starts = window_starts(seq.ground_truth, c)
     windows = [window_nees(c, params, seq, L, starts) for L in c.windows_s]
     recommended = recommended_inflation(windows, c.short_window_s, conf.noise.inflation)
-    meta = {
-        "sequence": seq.name,
-        "device": noise.name,
-        "inflation": conf.noise.inflation,
-        "spacing_s": c.spacing_s,
-        "substeps": c.substeps,
-        "window_starts_s": [float(t) for t in starts],
-        "config": to_dict(conf),
-    }
-    numbers = consistency_numbers(windows, c, recommended, meta)
-    return Consistency(conf, windows, starts, numbers, recommended)
+    return Consistency(conf, windows, starts, recommended, seq.name, noise.name)
 
 
 # --- moving sequence with a trajectory -> noise characterization ---------------------
@@ -730,7 +772,7 @@ def imu_consistency(
 class MotionCharacterizationRun:
     """Noise from a moving recording (`evaluation.motion_characterize`)."""
 
-    found: Any  # evaluation.motion_characterize.MotionCharacterization
+    found: MotionCharacterization
 
     def write(self, out_dir: Path) -> Path:
         """device.yaml, device_rest.yaml, imu.yaml, characterization.json, report.md,

@@ -53,10 +53,10 @@ def run_simulate(args: argparse.Namespace) -> int:
     check_output_dir(args.out_dir, args.overwrite, [args.config, preset])
     n = simulate_sequence(args.out_dir, args.preset, args.config, args.set, args.seed)
     print(
-        f"wrote {args.out_dir}: {n['duration_s']:g} s, {n['num_imu_samples']} IMU"
-        f" samples at {n['imu_rate_hz']:.2f} Hz, {n['num_frames']} frames x"
-        f" {n['num_cameras']} camera(s) at {n['camera_rate_hz']:g} Hz, path"
-        f" {n['path_length_m']:.2f} m ({n['elapsed_s']:.1f} s, rendering"
-        f" {n['render_s']:.1f} s)"
+        f"wrote {args.out_dir}: {n.duration_s:g} s, {n.num_imu_samples} IMU"
+        f" samples at {n.imu_rate_hz:.2f} Hz, {n.num_frames} frames x"
+        f" {n.num_cameras} camera(s) at {n.camera_rate_hz:g} Hz, path"
+        f" {n.path_length_m:.2f} m ({n.elapsed_s:.1f} s, rendering"
+        f" {n.render_s:.1f} s)"
     )
     return 0
