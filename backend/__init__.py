@@ -8,8 +8,9 @@ The Python API (imported lazily, so `mobivio --help` stays fast)::
     run.write("runs/V1_01_easy")
 
 Likewise `simulate_sequence`, `sfm_sequence`, `compare_runs`, `run_and_compare`,
-`characterize_imu`, `track_sequence`, `imu_consistency` and `evaluate_trajectories`
-(see `backend.stages`), and `PipelineConfig` (its defaults are the CLI's defaults).
+`characterize_imu`, `characterize_sequence`, `track_sequence`, `export_run`,
+`imu_consistency` and `evaluate_trajectories` (see `backend.stages`; each returns a
+typed result), and `PipelineConfig` (its defaults are the CLI's defaults).
 """
 
 from __future__ import annotations
@@ -21,8 +22,10 @@ if TYPE_CHECKING:
     from .config import PipelineConfig
     from .stages import (
         characterize_imu,
+        characterize_sequence,
         compare_runs,
         evaluate_trajectories,
+        export_run,
         imu_consistency,
         run_and_compare,
         run_sequence,
@@ -34,8 +37,10 @@ if TYPE_CHECKING:
 _EXPORTS = {
     "PipelineConfig": "config",
     "characterize_imu": "stages",
+    "characterize_sequence": "stages",
     "compare_runs": "stages",
     "evaluate_trajectories": "stages",
+    "export_run": "stages",
     "imu_consistency": "stages",
     "run_and_compare": "stages",
     "run_sequence": "stages",
@@ -46,8 +51,10 @@ _EXPORTS = {
 __all__ = [
     "PipelineConfig",
     "characterize_imu",
+    "characterize_sequence",
     "compare_runs",
     "evaluate_trajectories",
+    "export_run",
     "imu_consistency",
     "run_and_compare",
     "run_sequence",

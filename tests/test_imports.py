@@ -296,6 +296,7 @@ MOVED = (
         "backend.baselines.compare_common",
     ),
     ("backend.config", "PipelineConfig", "backend.vio.config"),
+    ("backend.stages", "Comparison", "backend.baselines.compare"),
 )
 
 
