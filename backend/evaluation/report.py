@@ -16,33 +16,39 @@ from frontend.types import Sequence  # noqa: E402
 
 from ..vio.pipeline import RunResult  # noqa: E402
 from .metrics import Alignment, UndefinedMetric, ate  # noqa: E402
+from .run_metrics import (  # noqa: E402
+    AteMetrics,
+    CalibrationMetrics,
+    CameraTimingMetrics,
+    RunMetrics,
+)
 
 
-def _tracked(metrics: dict) -> str:
+def _tracked(metrics: RunMetrics) -> str:
     """' (N tracked)' when the frontend skipped frames (slow motion)."""
-    n = metrics.get("tracked_frames", metrics["num_frames"])
-    return "" if n == metrics["num_frames"] else f" ({n} tracked)"
+    n = metrics.tracked_frames
+    return "" if n == metrics.num_frames else f" ({n} tracked)"
 
 
-def _camera_line(cam: dict) -> str:
+def _camera_line(cam: CameraTimingMetrics) -> str:
     """What the run did about the camera: clock offset, rolling shutter, exposure."""
-    td = f"{1e3 * cam['td_s']:.1f} ms" + (
-        " (estimated)" if cam.get("td_estimated") else " (fixed)"
+    td = f"{1e3 * cam.td_s:.1f} ms" + (
+        " (estimated)" if cam.td_estimated else " (fixed)"
     )
-    readout = cam.get("readout_s") or 0.0
-    stamp = str(cam.get("rolling_shutter_stamp", "middle_row")).replace("_", " ")
+    readout = cam.readout_s or 0.0
+    stamp = str(cam.rolling_shutter_stamp).replace("_", " ")
     shutter = (
         f"rolling, {1e3 * readout:.1f} ms readout, {stamp} stamps"
         if readout
         else "global"
     )
-    if cam.get("td_at_bound_keyframes"):
+    if cam.td_at_bound_keyframes:
         td += (
-            f" - **at its bound on {cam['td_at_bound_keyframes']} keyframes**"
+            f" - **at its bound on {cam.td_at_bound_keyframes} keyframes**"
             " (timing.td_max_offset_s from the prior: check timing.td_s)"
         )
-    changes = cam.get("exposure_changes", 0)
-    lo, hi = cam.get("exposure_gain_range", (1.0, 1.0))
+    changes = cam.exposure_changes
+    lo, hi = cam.exposure_gain_range
     exposure = (
         f"compensated on {changes} frames (gain {lo:.2f}-{hi:.2f} of the first)"
         if changes
@@ -51,36 +57,36 @@ def _camera_line(cam: dict) -> str:
     return f"- Camera: td {td}; shutter {shutter}; exposure {exposure}"
 
 
-def _calibration_line(calib: dict | None) -> str:
+def _calibration_line(calib: CalibrationMetrics | None) -> str:
     """What the run did about the written calibration (`calibration.refine`)."""
-    if not calib:
+    if calib is None:
         return "- Calibration: as written"
 
-    def seen(key: str) -> str:
-        if key not in calib:
+    def seen(observed: bool | None) -> str:
+        if observed is None:
             return ""
-        return " observed" if calib[key] else " not observed (the prior set it)"
+        return " observed" if observed else " not observed (the prior set it)"
 
-    parts = [f"rotation moved {calib['rotation_change_deg']:.2f} deg"]
-    if "rotation_sigma_deg" in calib:
-        parts[-1] += f" (sigma {max(calib['rotation_sigma_deg']):.2f} deg,"
-        parts[-1] += seen("rotation_observed") + ")"
-    move = 1e3 * float(np.linalg.norm(calib["translation_change_m"]))
+    parts = [f"rotation moved {calib.rotation_change_deg:.2f} deg"]
+    if calib.rotation_sigma_deg is not None:
+        parts[-1] += f" (sigma {max(calib.rotation_sigma_deg):.2f} deg,"
+        parts[-1] += seen(calib.rotation_observed) + ")"
+    move = 1e3 * float(np.linalg.norm(calib.translation_change_m))
     parts.append(f"translation moved {move:.1f} mm")
-    if "translation_sigma_m" in calib:
-        parts[-1] += f" (sigma {1e3 * max(calib['translation_sigma_m']):.1f} mm,"
-        parts[-1] += seen("translation_observed") + ")"
-    if "intrinsics" in calib:
-        fx, fy, cx, cy = calib["intrinsics"]
+    if calib.translation_sigma_m is not None:
+        parts[-1] += f" (sigma {1e3 * max(calib.translation_sigma_m):.1f} mm,"
+        parts[-1] += seen(calib.translation_observed) + ")"
+    if calib.intrinsics is not None:
+        fx, fy, cx, cy = calib.intrinsics
         parts.append(f"intrinsics {fx:.1f} {fy:.1f} {cx:.1f} {cy:.1f}")
-        if "intrinsics_sigma" in calib:
-            s = calib["intrinsics_sigma"]
+        if calib.intrinsics_sigma is not None:
+            s = calib.intrinsics_sigma
             parts[-1] += (
-                f" (sigma focal {max(s[:2]):.1f} px,{seen('focal_observed')};"
+                f" (sigma focal {max(s[:2]):.1f} px,{seen(calib.focal_observed)};"
                 f" principal point {max(s[2:]):.1f} px,"
-                f"{seen('principal_point_observed')})"
+                f"{seen(calib.principal_point_observed)})"
             )
-    return f"- Calibration: refined online ({calib['refine']}): " + "; ".join(parts)
+    return f"- Calibration: refined online ({calib.refine}): " + "; ".join(parts)
 
 
 def plot_top_and_side(
@@ -172,16 +178,16 @@ def _bias_figure(path: Path, seq: Sequence, result: RunResult) -> None:
     plt.close(fig)
 
 
-def _segment_lines(metrics: dict[str, Any]) -> list[str]:
+def _segment_lines(metrics: RunMetrics) -> list[str]:
     """A warning when tracking was lost or the start was approximate, and the table
     of segments (each aligned on its own for its ATE)."""
-    segs = metrics["segments"]
+    segs = metrics.segments
     lines = []
-    approx = [g["id"] for g in segs if g["init_method"] == "moving_approximate"]
+    approx = [g.id for g in segs if g.init_method == "moving_approximate"]
     if len(segs) > 1:
         lines += [
             f"> **Tracking was lost {len(segs) - 1} time(s)**: the run re-initialized"
-            f" into {len(segs)} segments, {metrics['time_lost_s']:.2f} s without an"
+            f" into {len(segs)} segments, {metrics.time_lost_s:.2f} s without an"
             " estimate. Positions and yaw of different segments are not tied: compare"
             " each segment on its own (table below).",
             "",
@@ -192,10 +198,11 @@ def _segment_lines(metrics: dict[str, Any]) -> list[str]:
             " alignment did not succeed (last resort; expect a poor start).",
             "",
         ]
-    by_id = {e["id"]: e for e in metrics.get("ate_segments", [])}
-    t0 = metrics["first_frame_t"]
+    segment_ates = metrics.ate_segments or []
+    by_id = {e.id: e for e in segment_ates}
+    t0 = metrics.first_frame_t
     lines += [
-        f"Start-up latency {metrics['startup_latency_s']:.2f} s.",
+        f"Start-up latency {metrics.startup_latency_s:.2f} s.",
         "",
         "| segment | initialization | start (s after the first frame) | end (s) |"
         " latency (s) | ended by |"
@@ -203,18 +210,19 @@ def _segment_lines(metrics: dict[str, Any]) -> list[str]:
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for g in segs:
-        e = by_id.get(g["id"], {})
-        ate_m = _num(e.get("rmse_m"), ".4f", "undefined" if e else "-")
-        pct = _num(e.get("rmse_percent_of_path"), ".3f", "-")
+        e = by_id.get(g.id)
+        ate_m = _num(None if e is None else e.rmse_m, ".4f",
+                     "-" if e is None else "undefined")  # fmt: skip
+        pct = _num(None if e is None else e.rmse_percent_of_path, ".3f", "-")
         lines.append(
-            f"| {g['id']} | {g['init_method']} | {g['start_t'] - t0:.2f}"
-            f" | {g['end_t'] - t0:.2f}"
-            f" | {g['latency_s']:.2f} | {g['end_reason']} | {ate_m} | {pct} |"
+            f"| {g.id} | {g.init_method} | {g.start_t - t0:.2f}"
+            f" | {g.end_t - t0:.2f}"
+            f" | {g.latency_s:.2f} | {g.end_reason} | {ate_m} | {pct} |"
         )
     undefined = [
-        f"segment {e['id']}: {e['undefined_reason']}"
-        for e in metrics.get("ate_segments", [])
-        if e.get("undefined_reason")
+        f"segment {e.id}: {e.undefined_reason}"
+        for e in segment_ates
+        if e.undefined_reason
     ]
     if undefined:
         lines += ["", "ATE undefined for " + "; ".join(undefined) + "."]
@@ -226,8 +234,62 @@ def _num(value: float | None, fmt: str, missing: str = "undefined") -> str:
     return missing if value is None else format(value, fmt)
 
 
+def _accuracy_lines(metrics: RunMetrics, m: AteMetrics) -> list[str]:
+    """The accuracy section: SE(3) and 4-DoF ATE, keyframe estimates, RPE."""
+    lines = [
+        "## Accuracy (evo, SE(3) alignment; 4-DoF below)",
+        "",
+        "| ATE RMSE (m) | % of path | mean (m) | max (m) | rotation RMSE (deg) |"
+        " path (m) |",
+        "| --- | --- | --- | --- | --- | --- |",
+        f"| {_num(m.rmse_m, '.4f')} | {_num(m.rmse_percent_of_path, '.3f')} |"
+        f" {_num(m.mean_m, '.4f')} |"
+        f" {_num(m.max_m, '.4f')} |"
+        f" {_num(m.rot_rmse_deg, '.3f')} | {m.path_length_m:.2f} |",
+        "",
+    ]
+    if m.undefined_reason:
+        lines += [f"ATE undefined: {m.undefined_reason}.", ""]
+    p = metrics.ate_posyaw
+    if p is not None and (p.rmse_m is None or p.rmse_percent_of_path is None):
+        reason = p.undefined_reason
+        lines += [f"4-DoF (position + yaw) alignment: undefined ({reason}).", ""]
+    elif p is not None:
+        lines += [
+            "4-DoF (position + yaw) alignment, the VIO convention:"
+            f" ATE RMSE {p.rmse_m:.4f} m ({p.rmse_percent_of_path:.3f} % of"
+            f" path), max {_num(p.max_m, '.4f')} m, rotation RMSE"
+            f" {_num(p.rot_rmse_deg, '.3f')} deg.",
+            "",
+        ]
+    kf = metrics.ate_keyframes or {}
+    if kf:
+        labels = {
+            "causal": "causal (as first estimated)",
+            "fixed_lag": "fixed-lag smoothed (as it left the window)",
+            "batch": "batch (full smoothing)",
+        }
+        lines += [
+            "Keyframe states on the same tracks:",
+            "",
+            "| keyframe estimate | ATE RMSE (m) | rotation RMSE (deg) |",
+            "| --- | --- | --- |",
+        ]
+        lines += [
+            f"| {labels[k]} | {_num(v.rmse_m, '.4f')} | {_num(v.rot_rmse_deg, '.3f')} |"
+            for k, v in kf.items()
+        ] + [""]
+    rows = [(k, v) for k, v in (metrics.rpe or {}).items() if v is not None]
+    if rows:
+        lines += ["| RPE over | RMSE (m) | mean (m) |", "| --- | --- | --- |"]
+        lines += [f"| {k} | {v['rmse']:.4f} | {v['mean']:.4f} |" for k, v in rows] + [
+            ""
+        ]
+    return lines
+
+
 def write_report(
-    out_dir: Path, seq: Sequence, result: RunResult, metrics: dict[str, Any]
+    out_dir: Path, seq: Sequence, result: RunResult, metrics: RunMetrics
 ) -> None:
     figs = out_dir / "figures"
     figs.mkdir(exist_ok=True)
@@ -251,83 +313,33 @@ def write_report(
     plot_top_and_side(figs / "trajectory.png", series)
     if result.keyframes.gyro_bias is not None:
         _bias_figure(figs / "biases.png", seq, result)
-    t = metrics["timing"]
+    t = metrics.timing
     lines = [
         f"# mobivio run: {seq.name}",
         "",
-        f"- {metrics['num_frames']} frames{_tracked(metrics)},"
-        f" {metrics['num_keyframes']} keyframes,"
-        f" {metrics['num_landmarks']} landmarks;"
-        f" initialization: **{metrics['init_method']}**; window {metrics['lag_s']:.3g}"
+        f"- {metrics.num_frames} frames{_tracked(metrics)},"
+        f" {metrics.num_keyframes} keyframes,"
+        f" {metrics.num_landmarks} landmarks;"
+        f" initialization: **{metrics.init_method}**; window {metrics.lag_s:.3g}"
         " s",
-        f"- Time: {t['total_s']:.1f} s for {t['sequence_s']:.1f} s of data (real-time"
+        f"- Time: {t.total_s:.1f} s for {t.sequence_s:.1f} s of data (real-time"
         " factor"
-        f" {t['real_time_factor']:.2f});"
-        f" frontend {t['frontend_ms_per_frame']:.1f} ms/frame; smoother update p50"
-        f" {t['update_ms_p50']:.1f} ms,"
-        f" p95 {t['update_ms_p95']:.1f} ms;"
-        f" CPU {t['cpu_per_sequence_s']:.2f} s per s of data",
-        f"- Recoveries: {metrics['num_recoveries']} {metrics['recoveries'] or ''};"
+        f" {t.real_time_factor:.2f});"
+        f" frontend {t.frontend_ms_per_frame:.1f} ms/frame; smoother update p50"
+        f" {t.update_ms_p50:.1f} ms,"
+        f" p95 {t.update_ms_p95:.1f} ms;"
+        f" CPU {t.cpu_per_sequence_s:.2f} s per s of data",
+        f"- Recoveries: {metrics.num_recoveries} {metrics.recoveries or ''};"
         " dropped frames:"
-        f" {metrics['dropped_frames'] or 'none'}; zero-velocity keyframes:"
-        f" {metrics['zupt_keyframes']}",
-        _camera_line(metrics["camera_timing"]),
-        _calibration_line(metrics.get("calibration")),
+        f" {metrics.dropped_frames or 'none'}; zero-velocity keyframes:"
+        f" {metrics.zupt_keyframes}",
+        _camera_line(metrics.camera_timing),
+        _calibration_line(metrics.calibration),
         "",
     ]
     lines += _segment_lines(metrics)
-    if "ate" in metrics:
-        m = metrics["ate"]
-        lines += [
-            "## Accuracy (evo, SE(3) alignment; 4-DoF below)",
-            "",
-            "| ATE RMSE (m) | % of path | mean (m) | max (m) | rotation RMSE (deg) |"
-            " path (m) |",
-            "| --- | --- | --- | --- | --- | --- |",
-            f"| {_num(m['rmse_m'], '.4f')} | {_num(m['rmse_percent_of_path'], '.3f')} |"
-            f" {_num(m['mean_m'], '.4f')} |"
-            f" {_num(m['max_m'], '.4f')} |"
-            f" {_num(m['rot_rmse_deg'], '.3f')} | {m['path_length_m']:.2f} |",
-            "",
-        ]
-        if m.get("undefined_reason"):
-            lines += [f"ATE undefined: {m['undefined_reason']}.", ""]
-        if "ate_posyaw" in metrics and metrics["ate_posyaw"]["rmse_m"] is None:
-            reason = metrics["ate_posyaw"]["undefined_reason"]
-            lines += [f"4-DoF (position + yaw) alignment: undefined ({reason}).", ""]
-        elif "ate_posyaw" in metrics:
-            p = metrics["ate_posyaw"]
-            lines += [
-                "4-DoF (position + yaw) alignment, the VIO convention:"
-                f" ATE RMSE {p['rmse_m']:.4f} m ({p['rmse_percent_of_path']:.3f} % of"
-                f" path), max {p['max_m']:.4f} m, rotation RMSE"
-                f" {p['rot_rmse_deg']:.3f} deg.",
-                "",
-            ]
-        kf = metrics.get("ate_keyframes", {})
-        if kf:
-            labels = {
-                "causal": "causal (as first estimated)",
-                "fixed_lag": "fixed-lag smoothed (as it left the window)",
-                "batch": "batch (full smoothing)",
-            }
-            lines += [
-                "Keyframe states on the same tracks:",
-                "",
-                "| keyframe estimate | ATE RMSE (m) | rotation RMSE (deg) |",
-                "| --- | --- | --- |",
-            ]
-            lines += [
-                f"| {labels[k]} | {_num(v['rmse_m'], '.4f')} |"
-                f" {_num(v['rot_rmse_deg'], '.3f')} |"
-                for k, v in kf.items()
-            ] + [""]
-        rows = [(k, v) for k, v in metrics["rpe"].items() if v is not None]
-        if rows:
-            lines += ["| RPE over | RMSE (m) | mean (m) |", "| --- | --- | --- |"]
-            lines += [
-                f"| {k} | {v['rmse']:.4f} | {v['mean']:.4f} |" for k, v in rows
-            ] + [""]
+    if metrics.ate is not None:
+        lines += _accuracy_lines(metrics, metrics.ate)
     lines += ["## Figures", "", "![trajectory](figures/trajectory.png)", ""]
     if error_figure:
         lines += ["![error over time](figures/error.png)", ""]

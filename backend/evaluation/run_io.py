@@ -433,6 +433,6 @@ def write_run(
             tmp / "frontend_stats.json",
             json.dumps(dataclasses.asdict(result.frontend), indent=1),
         )
-        write_report(tmp, seq, result, metrics.to_json())
+        write_report(tmp, seq, result, metrics)
         write_text_atomic(tmp / "metrics.json", json_text(metrics.to_json()))
     return metrics
