@@ -130,13 +130,14 @@ def test_optional_fields_and_nan():
 
 def test_a_fresh_run_writes_the_old_layout(tiny_seq, tmp_path):
     """metrics.json of a run made now (ground truth, covariance on) has the keys of
-    the a53e09c file, in order, and reads back into its record."""
+    the a53e09c file, in order (and `noise`, which came later), and reads back into
+    its record."""
     from backend import run_sequence
 
     run = run_sequence(tiny_seq, overrides=["smoother.covariance=true"])
     run.write(tmp_path / "run")
     written = json.loads((tmp_path / "run" / "metrics.json").read_text())
-    assert list(written) == METRICS_KEYS
+    assert list(written) == [*METRICS_KEYS, "noise"]  # noise: added after a53e09c
     assert written == run.metrics.to_json()
     assert RunMetrics.from_json(written) == run.metrics
     old = json.loads((DATA / "metrics_covariance_calibration.json").read_text())

@@ -41,7 +41,7 @@ STAGES: dict[str, tuple[str, ...]] = {
 HELPERS = {  # configs, inputs and checks the stages share: no results
     "config_layers", "as_sequence", "resolve_noise", "check_runnable",
     "resolve_timing", "simulator_config", "pipeline_config", "sfm_config_of",
-    "longest_segment",
+    "longest_segment", "run_noise",
 }  # fmt: skip
 UNTYPED_ALLOWED = {
     # (dataclass, field) -> why it is not typed yet; the test fails once it is

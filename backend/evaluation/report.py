@@ -20,6 +20,7 @@ from .run_metrics import (  # noqa: E402
     AteMetrics,
     CalibrationMetrics,
     CameraTimingMetrics,
+    NoiseMetrics,
     RunMetrics,
 )
 
@@ -55,6 +56,32 @@ def _camera_line(cam: CameraTimingMetrics) -> str:
         else "steady"
     )
     return f"- Camera: td {td}; shutter {shutter}; exposure {exposure}"
+
+
+def _noise_line(noise: NoiseMetrics | None) -> str:
+    """Which IMU noise the run used and where it came from."""
+    if noise is None:
+        return "- IMU noise: not recorded"
+    used = noise.used
+    acc = ", ".join(f"{used[f'accel_{a}']:.3g}" for a in "xyz")
+    gyr = ", ".join(f"{used[f'gyro_{a}']:.3g}" for a in "xyz")
+    line = (
+        f"- IMU noise: {noise.source}; white noise accel {acc} m/s^2/sqrt(Hz),"
+        f" gyro {gyr} rad/s/sqrt(Hz)"
+    )
+    if noise.inflation != 1.0:
+        line += f", x {noise.inflation:g} (noise.inflation)"
+    if noise.adapted and noise.estimate is not None:
+        stated = noise.stated
+        ratio = [used[k] / stated[k] for k in used]
+        lo, hi = noise.estimate.band_hz
+        line += (
+            f" (estimated / stated: {min(ratio):.2g}-{max(ratio):.2g}x; band"
+            f" {lo:.3g}-{hi:.3g} Hz)"
+        )
+    elif noise.adapt_failed:
+        line += f" ({noise.adapt_failed})"
+    return line
 
 
 def _calibration_line(calib: CalibrationMetrics | None) -> str:
@@ -335,6 +362,7 @@ def write_report(
         f" {metrics.zupt_keyframes}",
         _camera_line(metrics.camera_timing),
         _calibration_line(metrics.calibration),
+        _noise_line(metrics.noise),
         "",
     ]
     lines += _segment_lines(metrics)

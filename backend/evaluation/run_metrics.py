@@ -206,6 +206,62 @@ class KeyframeAte:
 
 
 @dataclass(frozen=True, kw_only=True)
+class NoiseEstimate:
+    """The white-noise floor read from the run's IMU spectrum
+    (`frontend.imu_noise.in_motion`)."""
+
+    method: str
+    """How it was read."""
+    band_hz: list[float]
+    """The frequency band of the floor, Hz."""
+    duration_s: float
+    """IMU time used, seconds."""
+    segment_samples: int
+    """Samples per Welch segment."""
+    num_segments: int
+    """Welch segments."""
+    density: dict[str, float]
+    """Density per axis (accel_x..gyro_z): m/s^2/sqrt(Hz), rad/s/sqrt(Hz)."""
+    sub_band_spread: dict[str, float]
+    """Max / min of the sub-band densities per axis (1: a flat floor)."""
+    sub_bands_kept: dict[str, int]
+    """Sub-bands above the motion per axis."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class RandomWalks:
+    """Bias random walks: accel x, y, z (m/s^3/sqrt(Hz)), then gyro
+    (rad/s^2/sqrt(Hz))."""
+
+    stated: list[float]
+    """As the noise model states them."""
+    used: list[float]
+    """As the run used them (noise.adapt_walks scales them)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class NoiseMetrics:
+    """The IMU noise the run used and where it came from (`stages.run_noise`)."""
+
+    source: str
+    """The device file, the sequence's stated noise, or the estimate."""
+    stated: dict[str, float]
+    """Stated white-noise densities per axis (accel_x..gyro_z)."""
+    used: dict[str, float]
+    """The densities the run used."""
+    adapted: bool
+    """Whether `noise.adapt` replaced the white noise by the estimate."""
+    inflation: float
+    """noise.inflation, on every sigma."""
+    adapt_failed: str | None = optional()
+    """Why the stated model was kept although noise.adapt was on."""
+    random_walks: RandomWalks | None = optional()
+    """The random walks (adapted runs)."""
+    estimate: NoiseEstimate | None = optional()
+    """The spectrum's estimate (adapted runs)."""
+
+
+@dataclass(frozen=True, kw_only=True)
 class RunMetrics:
     """Everything `metrics.json` holds, in its key order."""
 
@@ -274,6 +330,8 @@ class RunMetrics:
     None where undefined (ground truth only)."""
     ate_keyframes: dict[str, KeyframeAte] | None = optional()
     """Keyframe ATE by estimate: causal, fixed_lag, batch (ground truth only)."""
+    noise: NoiseMetrics | None = optional()
+    """The IMU noise used (`run_sequence` sets it)."""
 
     def to_json(self) -> dict[str, Any]:
         """The mapping `metrics.json` holds."""
