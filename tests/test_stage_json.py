@@ -112,6 +112,21 @@ def test_reading_is_strict():
         from_json(TruthNumbers, old)
 
 
+def test_experiment_metric_names_know_every_metrics_field():
+    """`experiments.METRIC_KEYS` (what an experiment file may ask for) names every
+    top-level field of `RunMetrics`, and the fixed second levels of its blocks."""
+    from dataclasses import fields
+
+    from backend.evaluation.run_metrics import AteMetrics, PoseCovarianceMetrics
+    from backend.experiments.spec import METRIC_KEYS
+
+    assert {f.name for f in fields(RunMetrics)} <= set(METRIC_KEYS)
+    for key, record in (
+        ("ate", AteMetrics), ("pose_covariance", PoseCovarianceMetrics)
+    ):  # fmt: skip
+        assert METRIC_KEYS[key] == {f.name for f in fields(record)}, key
+
+
 def test_optional_fields_and_nan():
     """An optional field is left out while None; json_text's null for a non-finite
     float reads back as NaN."""

@@ -253,6 +253,8 @@ METRIC_KEYS: dict[str, set[str] | None] = {
     },
     "rpe": None,
     "ate_keyframes": None,
+    "pose_covariance": {"position_sigma_m_p50", "num_indeterminate"},
+    "noise": None,
     "wall_s": set(),
     "colmap": {"ate_rmse_m", "sim3_scale", "registered_percent", "run_time_s"},
     "vio_vs_colmap": {"vio_ate_rmse_m", "vio_scale_error_percent", "time_ratio"},
