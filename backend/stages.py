@@ -1,9 +1,13 @@
 """The stages, written once: simulate -> sequence folder, sequence -> run, sequence ->
 SfM, run + SfM -> comparison, IMU log -> noise characterization, sequence -> feature
-tracks, sequence -> IMU noise consistency, two trajectories -> ATE/RPE.
+tracks, run folders -> export, sequence -> IMU noise consistency, two trajectories ->
+ATE/RPE.
 
-Each stage returns a result that holds its numbers and writes its folder with
-`write(out_dir)` (atomically). The CLI commands, the experiment runner and Python users
+Each stage returns a typed result (frozen dataclasses all the way down, checked by
+tests/test_stage_results.py) that holds its numbers and writes its folder with
+`write(out_dir)` (atomically); the numbers written as JSON are records
+(`evaluation.run_metrics`, `baselines.compare_numbers`) serialised field by field by
+`evaluation.records`. The CLI commands, the experiment runner and Python users
 (`from backend import run_sequence`) all call these; nothing here parses arguments.
 A `config` is a config object, a YAML file, or None (the code's defaults, which are
 the shipped defaults); `overrides` are `--set`-style `key.sub=value` strings.
