@@ -1,9 +1,13 @@
 """The stages, written once: simulate -> sequence folder, sequence -> run, sequence ->
 SfM, run + SfM -> comparison, IMU log -> noise characterization, sequence -> feature
-tracks, sequence -> IMU noise consistency, two trajectories -> ATE/RPE.
+tracks, run folders -> export, sequence -> IMU noise consistency, two trajectories ->
+ATE/RPE.
 
-Each stage returns a result that holds its numbers and writes its folder with
-`write(out_dir)` (atomically). The CLI commands, the experiment runner and Python users
+Each stage returns a typed result (frozen dataclasses all the way down, checked by
+tests/test_stage_results.py) that holds its numbers and writes its folder with
+`write(out_dir)` (atomically); the numbers written as JSON are records
+(`evaluation.run_metrics`, `baselines.compare_numbers`) serialised field by field by
+`evaluation.records`. The CLI commands, the experiment runner and Python users
 (`from backend import run_sequence`) all call these; nothing here parses arguments.
 A `config` is a config object, a YAML file, or None (the code's defaults, which are
 the shipped defaults); `overrides` are `--set`-style `key.sub=value` strings.
@@ -26,7 +30,15 @@ import cv2
 import numpy as np
 
 from frontend.clock import prior_td
-from frontend.config import Layer, absolutize, dump_yaml, layered, load_yaml, to_dict
+from frontend.config import (
+    Layer,
+    StrEnum,
+    absolutize,
+    dump_yaml,
+    layered,
+    load_yaml,
+    to_dict,
+)
 from frontend.contracts import FrontendStats
 from frontend.datasets import load_sequence
 from frontend.datasets.atomic import atomic_dir, json_text, write_text_atomic
@@ -41,19 +53,48 @@ from frontend.tracking.overlay import draw_tracks
 from frontend.tracking.tracker import FrontendConfig, run_frontend
 from frontend.types import Sequence, Tracks, Trajectory
 
-from .baselines.gyro_check import check_reconstruction, plot_gyro_check
+from .baselines.colmap_export import ColmapModel, build_reconstruction
+from .baselines.gyro_check import (
+    GyroCheck,
+    GyroSummary,
+    check_reconstruction,
+    plot_gyro_check,
+)
 from .baselines.sfm import SfmConfig, SfmResult, run_sfm
 from .config import PipelineConfig
+from .evaluation import exports
+from .evaluation.export_files import KittiFiles, RpgFiles, TrajectoryFile
 from .evaluation.exports import STATES_COLUMNS, read_states
+from .evaluation.records import from_json
+from .evaluation.run_metrics import NoiseMetrics, RunMetrics
 from .resources import CONFIGS_DIR, device_path, pipeline_path, sim_preset_path
 from .vio.noise_model import NoiseConfig, adapted_model, preintegration_params
 from .vio.pipeline import RunResult, run
 
 if TYPE_CHECKING:  # evo and scipy are imported by the stages that use them
+    from frontend.datasets.imu_log import ImuLog
+    from frontend.imu_noise.characterize import (
+        CharacterizeConfig,
+        NoiseCharacterization,
+    )
+    from frontend.sim import SimulatorConfig
+
+    from .baselines.compare import Comparison
     from .evaluation.consistency import ConsistencyRunConfig, WindowNees
     from .evaluation.metrics import Alignment, AteResult
+    from .evaluation.motion_characterize import MotionCharacterization
 
 logger = logging.getLogger(__name__)
+
+
+def __getattr__(name: str) -> Any:
+    """`Comparison` moved to `baselines.compare` (matplotlib: imported when asked)."""
+    if name == "Comparison":
+        from .baselines.compare import Comparison
+
+        return Comparison
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 ConfigSource = Any  # a config dataclass instance, a YAML path, a mapping, or None
 
@@ -137,7 +178,7 @@ def simulator_config(
     config: ConfigSource = None,
     overrides: Seq[str] = (),
     seed: int | None = None,
-) -> Any:  # frontend.sim.SimulatorConfig
+) -> SimulatorConfig:
     """The simulator config: the preset <- `config` <- `overrides` <- `seed`."""
     from frontend.sim import SimulatorConfig
 
@@ -166,13 +207,39 @@ def simulator_config(
     return conf
 
 
+@dataclass(frozen=True, kw_only=True)
+class Simulated:
+    """What `simulate_sequence` wrote (the sequence folder is written by the call)."""
+
+    out_dir: Path
+    """The ASL sequence folder."""
+    duration_s: float
+    """Simulated time, seconds."""
+    num_imu_samples: int
+    """IMU samples written."""
+    imu_rate_hz: float
+    """IMU rate, Hz."""
+    num_frames: int
+    """Frames per camera."""
+    num_cameras: int
+    """Cameras (1 mono, 2 stereo)."""
+    camera_rate_hz: float
+    """Camera rate, Hz."""
+    path_length_m: float
+    """Ground-truth path length, metres."""
+    render_s: float
+    """Wall time of the rendering, seconds."""
+    elapsed_s: float
+    """Wall time of the whole simulation, seconds."""
+
+
 def simulate_sequence(
     out_dir: Path,
     preset: str = "tablet",
     config: ConfigSource = None,
     overrides: Seq[str] = (),
     seed: int | None = None,
-) -> dict[str, Any]:
+) -> Simulated:
     """Write a synthetic ASL sequence with ground truth; returns its numbers."""
     from frontend.sim import simulate, write_sequence
     from frontend.sim.simulate import MotionSource
@@ -193,17 +260,18 @@ def simulate_sequence(
     start = time.perf_counter()
     sim = simulate(conf, noise, trajectory)
     stats = write_sequence(Path(out_dir), conf, sim, noise)
-    return {
-        **stats,
-        "duration_s": conf.duration_s,
-        "num_imu_samples": len(sim.imu.samples),
-        "imu_rate_hz": sim.imu.samples.rate_hz,
-        "num_frames": len(sim.frame_t),
-        "num_cameras": len(sim.cameras),
-        "camera_rate_hz": conf.camera.rate_hz,
-        "path_length_m": sim.ground_truth.path_length_m,
-        "elapsed_s": time.perf_counter() - start,
-    }
+    return Simulated(
+        out_dir=Path(out_dir),
+        duration_s=conf.duration_s,
+        num_imu_samples=len(sim.imu.samples),
+        imu_rate_hz=sim.imu.samples.rate_hz,
+        num_frames=len(sim.frame_t),
+        num_cameras=len(sim.cameras),
+        camera_rate_hz=conf.camera.rate_hz,
+        path_length_m=sim.ground_truth.path_length_m,
+        render_s=stats["render_s"],
+        elapsed_s=time.perf_counter() - start,
+    )
 
 
 # --- sequence -> run -----------------------------------------------------------------
@@ -216,7 +284,7 @@ class Run:
     config: PipelineConfig
     sequence: Sequence
     result: RunResult  # tracks stay in its temporary folder
-    metrics: dict[str, Any]
+    metrics: RunMetrics  # metrics.json
 
     @property
     def trajectory(self) -> Trajectory:
@@ -256,12 +324,13 @@ def run_sequence(
     conf = resolve_timing(pipeline_config(config, overrides), seq)
     noise, noise_info = run_noise(conf, seq)
     result = run(conf, seq, noise, work_dir=work_dir)
-    metrics = compute_metrics(result, seq)
-    metrics["noise"] = noise_info
+    metrics = dataclasses.replace(compute_metrics(result, seq), noise=noise_info)
     return Run(conf, seq, result, metrics)
 
 
-def run_noise(conf: PipelineConfig, seq: Sequence) -> tuple[ImuNoiseModel, dict]:
+def run_noise(
+    conf: PipelineConfig, seq: Sequence
+) -> tuple[ImuNoiseModel, NoiseMetrics]:
     """The IMU noise a run uses (`resolve_noise`, then `noise.adapt`) and what
     metrics.json's `noise` says about it: its source and densities."""
     noise = resolve_noise(conf, seq)
@@ -278,7 +347,7 @@ def run_noise(conf: PipelineConfig, seq: Sequence) -> tuple[ImuNoiseModel, dict]
         info["source"] = (
             f"white noise estimated from the recording; walks from {source}"
         )
-    return noise, info
+    return noise, from_json(NoiseMetrics, info, "noise")
 
 
 # --- sequence -> SfM -----------------------------------------------------------------
@@ -292,19 +361,19 @@ class Sfm:
     sequence: Sequence
     result: SfmResult  # its model in `work_dir`
     work_dir: tempfile.TemporaryDirectory = field(repr=False)
-    gyro_check: Any = None  # gyro_check.GyroCheck; None: not checked
+    gyro_check: GyroCheck | None = None  # None: not checked
 
     @property
-    def gyro_summary(self) -> dict[str, Any]:
+    def gyro_summary(self) -> GyroSummary:
         """The gyro check's numbers, or why there are none."""
         if self.gyro_check is not None:
-            return self.gyro_check.summary()
+            return self.gyro_check.record()
         why = (
             "gyro_check.enabled is false"
             if not self.config.gyro_check.enabled
             else "fewer than 3 registered images within the IMU's span"
         )
-        return {"flagged": None, "reason": f"not checked ({why})"}
+        return GyroSummary(flagged=None, reason=f"not checked ({why})")
 
     @property
     def info(self) -> dict[str, Any]:
@@ -317,7 +386,7 @@ class Sfm:
             "lost_images": r.lost,
             "num_points": int(len(r.points)),
             "timings_s": r.timings_s,
-            "gyro_check": self.gyro_summary,
+            "gyro_check": self.gyro_summary.to_json(),
         }
 
     def write(self, out_dir: Path) -> Path:
@@ -371,21 +440,6 @@ def sfm_sequence(
 # --- run + SfM -> comparison ---------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Comparison:
-    """VIO vs COLMAP vs ground truth."""
-
-    numbers: dict[str, Any]
-    arrays: dict[str, Any] = field(repr=False)
-
-    def write(self, out_dir: Path) -> Path:
-        """comparison.json, report.md, figures/."""
-        from .baselines.compare import write_comparison
-
-        write_comparison(Path(out_dir), self.numbers, self.arrays)
-        return Path(out_dir)
-
-
 def compare_runs(
     run_dir: Path, sfm_dir: Path, sequence: Sequence | str | Path | None = None
 ) -> Comparison:
@@ -393,7 +447,7 @@ def compare_runs(
     from .baselines.compare import compare
 
     seq = None if sequence is None else as_sequence(sequence)
-    return Comparison(*compare(Path(run_dir), Path(sfm_dir), seq))
+    return compare(Path(run_dir), Path(sfm_dir), seq)
 
 
 def run_and_compare(
@@ -426,10 +480,10 @@ def run_and_compare(
 class Characterization:
     """Noise analysis of an IMU at rest (the device file's A and Omega, Allan fits)."""
 
-    config: Any  # imu_noise.characterize.CharacterizeConfig
-    log: Any  # datasets.imu_log.ImuLog
-    result: Any  # imu_noise.characterize.NoiseCharacterization
-    name: str
+    config: CharacterizeConfig
+    log: ImuLog
+    result: NoiseCharacterization
+    name: str  # the device's name in its files
 
     def write(self, out_dir: Path) -> Path:
         """device.yaml, Kalibr imu.yaml, report.md, numbers, figures/."""
@@ -450,7 +504,7 @@ def characterize_imu(
     log_path: str | Path,
     config: ConfigSource = None,
     overrides: Seq[str] = (),
-    log_config: Any = None,
+    log_config: LogConfig | None = None,
     name: str | None = None,
 ) -> Characterization:
     """Read a static IMU log (`LogConfig`: format, units, rate) and analyse it."""
@@ -561,6 +615,97 @@ def evaluate_trajectories(
     return Evaluation(align, a, rpe_m)
 
 
+# --- run folders -> another tool's trajectory format --------------------------------
+
+
+class ExportFormat(StrEnum):
+    """What `export_run` writes (docs/exports.md)."""
+
+    TUM = "tum"  # body poses, TUM text
+    EUROC = "euroc"  # body poses, EuRoC CSV with ns stamps (states.csv: 17 columns)
+    KITTI = "kitti"  # cam0 poses relative to the first, times, ground truth beside
+    RPG = "rpg"  # rpg_trajectory_evaluation folder; several runs are trials
+    COLMAP = "colmap"  # COLMAP text model of the camera poses and its database
+
+
+ExportContent = TrajectoryFile | KittiFiles | RpgFiles | ColmapModel
+
+
+@dataclass(frozen=True)
+class Export:
+    """A run's trajectory in another tool's format, ready to write."""
+
+    format: ExportFormat
+    content: ExportContent  # the files, one record per format
+    inputs: tuple[Path, ...]  # what the outputs must not be or hold
+
+    @property
+    def folder(self) -> bool:
+        """Whether the output is a folder (rpg, colmap) or files (tum, euroc, kitti:
+        OUT and the files named after it)."""
+        return self.content.folder
+
+    def outputs(self, out: Path) -> list[Path]:
+        """The paths `write(out)` writes (a folder, or the files)."""
+        return self.content.outputs(Path(out))
+
+    def write(self, out: Path) -> Path:
+        """Write the files (atomically each) or the folder (atomically)."""
+        self.content.write(Path(out))
+        return Path(out)
+
+    def summary(self, out: Path) -> str:
+        """What was written, in one line (`mobivio export` prints it)."""
+        return self.content.summary(Path(out))
+
+
+def export_run(
+    run_dirs: Seq[Path],
+    format: ExportFormat | str,
+    trajectory: str = "trajectory.txt",
+    sequence: Path | None = None,
+    align: str = "posyaw",
+    points: bool = False,
+) -> Export:
+    """Read run folders (several only for rpg: trials of one sequence) and build
+    the export of their `trajectory` file; `sequence` replaces the sequence named
+    in metrics.json (rpg and kitti ground truth, kitti and COLMAP cameras), `align`
+    is rpg's align_type, `points` adds landmarks.ply to the COLMAP model."""
+    fmt = ExportFormat(format)
+    if not run_dirs:
+        raise InputError("export takes RUN_DIR [RUN_DIR ...] OUT")
+    if len(run_dirs) > 1 and fmt is not ExportFormat.RPG:
+        raise InputError(
+            f"--format {fmt} takes one RUN_DIR; several are trials of --format rpg"
+        )
+    runs = [exports.read_run(Path(d), trajectory) for d in run_dirs]
+    run, traj = runs[0], runs[0].trajectory
+    inputs = tuple(Path(d) for d in run_dirs)
+    content: ExportContent
+    if fmt in (ExportFormat.TUM, ExportFormat.EUROC):
+        text = format_tum(traj) if fmt is ExportFormat.TUM else exports.euroc_csv(traj)
+        content = TrajectoryFile(format=str(fmt), text=text, num_poses=len(traj))
+        return Export(fmt, content, (*inputs, *([sequence] if sequence else [])))
+    seq = exports.run_sequence_of(run, sequence)
+    if fmt is ExportFormat.KITTI:
+        content = KittiFiles(kitti=exports.kitti_export(traj, seq))
+        return Export(fmt, content, (*inputs, *([sequence] if sequence else [])))
+    if fmt is ExportFormat.RPG:
+        content = RpgFiles(rpg=exports.rpg_folder(runs, seq, align))
+    else:
+        landmarks = exports.read_landmarks(run.path) if points else None
+        rec, info = build_reconstruction(
+            traj, seq, landmarks, run.pose_td(traj.timestamps)
+        )
+        content = ColmapModel(
+            reconstruction=rec,
+            info=info,
+            run_path=run.path,
+            trajectory_name=run.trajectory_name,
+        )
+    return Export(fmt, content, (*inputs, Path(seq.root)))
+
+
 # --- sequence with ground truth -> IMU noise consistency (NEES) ----------------------
 
 
@@ -571,8 +716,26 @@ class Consistency:
     config: ConsistencyRunConfig  # as used: unusable window lengths left out
     windows: list[WindowNees]  # one per window length
     starts: np.ndarray  # (K,) window start times, seconds
-    numbers: dict[str, Any]  # consistency.json
-    recommended_inflation: float
+    recommended_inflation: float  # factor on every IMU sigma centring the NEES
+    sequence_name: str
+    device_name: str  # the noise model's name
+
+    @property
+    def numbers(self) -> dict[str, Any]:
+        """consistency.json's mapping."""
+        from .evaluation.consistency_report import consistency_numbers
+
+        c = self.config.consistency
+        meta = {
+            "sequence": self.sequence_name,
+            "device": self.device_name,
+            "inflation": self.config.noise.inflation,
+            "spacing_s": c.spacing_s,
+            "substeps": c.substeps,
+            "window_starts_s": [float(t) for t in self.starts],
+            "config": to_dict(self.config),
+        }
+        return consistency_numbers(self.windows, c, self.recommended_inflation, meta)
 
     def write(self, out_dir: Path) -> Path:
         """consistency.json, report.md, figures/consistency.png."""
@@ -600,7 +763,6 @@ def imu_consistency(
         window_nees,
         window_starts,
     )
-    from .evaluation.consistency_report import consistency_numbers
 
     conf = layered(
         ConsistencyRunConfig,
@@ -637,17 +799,7 @@ def imu_consistency(
     starts = window_starts(seq.ground_truth, c)
     windows = [window_nees(c, params, seq, L, starts) for L in c.windows_s]
     recommended = recommended_inflation(windows, c.short_window_s, conf.noise.inflation)
-    meta = {
-        "sequence": seq.name,
-        "device": noise.name,
-        "inflation": conf.noise.inflation,
-        "spacing_s": c.spacing_s,
-        "substeps": c.substeps,
-        "window_starts_s": [float(t) for t in starts],
-        "config": to_dict(conf),
-    }
-    numbers = consistency_numbers(windows, c, recommended, meta)
-    return Consistency(conf, windows, starts, numbers, recommended)
+    return Consistency(conf, windows, starts, recommended, seq.name, noise.name)
 
 
 # --- moving sequence with a trajectory -> noise characterization ---------------------
@@ -657,7 +809,7 @@ def imu_consistency(
 class MotionCharacterizationRun:
     """Noise from a moving recording (`evaluation.motion_characterize`)."""
 
-    found: Any  # evaluation.motion_characterize.MotionCharacterization
+    found: MotionCharacterization
 
     def write(self, out_dir: Path) -> Path:
         """device.yaml, device_rest.yaml, imu.yaml, characterization.json, report.md,

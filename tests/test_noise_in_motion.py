@@ -75,11 +75,11 @@ def test_a_run_reports_the_model_it_used(sim_stereo_seq):
     truth_d = np.r_[truth.accel_density, truth.gyro_density]
     plain = PipelineConfig()
     model, info = run_noise(plain, seq)
-    assert model is wrong and not info["adapted"] and "sensor.yaml" in info["source"]
+    assert model is wrong and not info.adapted and "sensor.yaml" in info.source
     adapt = replace(plain, noise=NoiseConfig(adapt=True))
     model, info = run_noise(adapt, seq)
-    used = np.array(list(info["used"].values()))
-    assert info["adapted"] and "estimated from the recording" in info["source"]
+    used = np.array(list(info.used.values()))
+    assert info.adapted and "estimated from the recording" in info.source
     # 3 s at 48.53 Hz: a coarse spectrum, but an order of magnitude is not in doubt
     assert np.all(np.abs(np.log(used / truth_d)) < np.log(1.6)), used / truth_d
     np.testing.assert_allclose(np.r_[model.accel_density, model.gyro_density], used)
