@@ -38,7 +38,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from frontend.datasets import is_sequence
-from frontend.datasets.euroc import read_ground_truth
+from frontend.datasets.euroc import asl_dir, read_ground_truth
 from frontend.datasets.tum import read_tum
 from frontend.geometry import gravity_aligned_rotation
 
@@ -77,14 +77,14 @@ def _run(cli: list[str], seq: Path, out: Path, sets: list[str]) -> dict | str:
 
 
 def _imu(seq: Path) -> np.ndarray:
-    return np.loadtxt(seq / "mav0/imu0/data.csv", delimiter=",", comments="#")
+    return np.loadtxt(asl_dir(seq) / "imu0/data.csv", delimiter=",", comments="#")
 
 
 def motion_onset(seq: Path) -> float:
     """The first IMU sample (absolute s) with |w| > 0.2 rad/s or |a - g| > 0.5 m/s^2
     (IMU less the true biases; a rotated to the world by the true attitude)."""
     imu = _imu(seq)
-    gt = read_ground_truth(seq / "mav0/state_groundtruth_estimate0/data.csv")
+    gt = read_ground_truth(asl_dir(seq) / "state_groundtruth_estimate0/data.csv")
     t = imu[:, 0] * 1e-9
     if not np.allclose(t, gt.timestamps):
         raise RuntimeError(f"{seq}: ground truth not at the IMU stamps")
@@ -119,7 +119,7 @@ def gyro_only_attitude_deg(seq: Path, t_first: float, rest_s: float = 0.4) -> fl
     over the first `rest_s` (the presets rest 0.5 s) with the gyro's mean there as
     its bias: what attitude tracking without vision, started at rest, gets."""
     imu = _imu(seq)
-    gt = read_ground_truth(seq / "mav0/state_groundtruth_estimate0/data.csv")
+    gt = read_ground_truth(asl_dir(seq) / "state_groundtruth_estimate0/data.csv")
     t = imu[:, 0] * 1e-9
     rest = t < t[0] + rest_s
     R = Rotation.from_matrix(gravity_aligned_rotation(imu[rest, 4:7].mean(0)))
@@ -143,7 +143,7 @@ def attitude_error(seq: Path, run: Path, td_s: float) -> tuple[float, float]:
     with the camera's stamps and each pose is the state at stamp + td (the run's
     td): the truth is taken there (at 0.4 rad/s a 15 ms offset is 0.35 deg)."""
     est = read_tum(run / "trajectory.txt")
-    gt = read_ground_truth(seq / "mav0/state_groundtruth_estimate0/data.csv")
+    gt = read_ground_truth(asl_dir(seq) / "state_groundtruth_estimate0/data.csv")
     t_all = est.timestamps + td_s
     keep = (t_all >= gt.timestamps[0]) & (t_all <= gt.timestamps[-1])
     t = t_all[keep]
@@ -227,25 +227,25 @@ def _inject(seq: Path, dst: Path, kind: str) -> Path:
     tmp = dst.with_name(dst.name + ".part")
     shutil.rmtree(tmp, ignore_errors=True)
     shutil.copytree(seq, tmp)
-    lines = (tmp / "mav0/cam0/data.csv").read_text().splitlines()
+    lines = (asl_dir(tmp) / "cam0/data.csv").read_text().splitlines()
     t0 = int(lines[1].split(",")[0])
     lo, hi = (t0 + int(x * 1e9) for x in FAIL_S)
     if kind == "black":
         for line in lines[1:]:
             stamp, name = line.split(",")
             if lo <= int(stamp) < hi:
-                path = tmp / "mav0/cam0/data" / name
+                path = asl_dir(tmp) / "cam0/data" / name
                 image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
                 cv2.imwrite(str(path), np.zeros_like(image))
     else:
-        text = (tmp / "mav0/imu0/data.csv").read_text().splitlines()
+        text = (asl_dir(tmp) / "imu0/data.csv").read_text().splitlines()
         header, rows = text[:1], [r.split(",") for r in text[1:]]
         stamps = np.array([int(r[0]) for r in rows])
         inside = np.flatnonzero((stamps >= lo) & (stamps < hi))
         for i in inside:
             rows[i] = [rows[i][0], *rows[inside[0] - 1][1:]]
         body = "\n".join(header + [",".join(r) for r in rows]) + "\n"
-        (tmp / "mav0/imu0/data.csv").write_text(body)
+        (asl_dir(tmp) / "imu0/data.csv").write_text(body)
     tmp.rename(dst)
     return dst
 

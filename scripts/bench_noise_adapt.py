@@ -22,6 +22,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from frontend.datasets.euroc import asl_dir
+
 FIELDS = (
     "gyroscope_noise_density",
     "gyroscope_random_walk",
@@ -44,7 +46,7 @@ def scaled_copy(seq: Path, out: Path, factor: float) -> Path:
     tmp = out.with_name(out.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     shutil.copytree(seq, tmp, copy_function=lambda s, d: Path(d).symlink_to(s))
-    yaml = tmp / "mav0" / "imu0" / "sensor.yaml"
+    yaml = asl_dir(tmp) / "imu0" / "sensor.yaml"
     text = yaml.resolve().read_text()
     yaml.unlink()
     pattern = rf"^({'|'.join(FIELDS)}):\s*([-+0-9.eE]+)"
@@ -80,7 +82,7 @@ def main() -> None:
     worst = 0.0
     for seed in args.seeds:
         seq = args.work / f"tablet_s{seed}"
-        if not (seq / "mav0").exists():
+        if not asl_dir(seq).exists():
             mobivio(
                 "simulate", str(seq), "--preset", "tablet", "--seed", str(seed),
                 "--set", f"duration_s={args.duration}", "--overwrite",
