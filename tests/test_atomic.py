@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import errno
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -251,7 +253,9 @@ def test_killed_experiment_resumes_without_loss(tiny_seq: Path, tmp_path: Path):
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc")
-def test_killed_run_leaves_no_multiprocessing_folder(tiny_seq: Path, tmp_path: Path):
+def test_killed_run_leaves_no_multiprocessing_folder(
+    tiny_seq: Path, tmp_path: Path, request: pytest.FixtureRequest
+):
     """kill -9 of `run` skips multiprocessing's own clean-up of its `pymp-*` folder
     (the fork server's socket; CPython `multiprocessing/util.py` `get_temp_dir`
     removes it only at a normal exit). mobivio marks its own and the next start
@@ -260,8 +264,12 @@ def test_killed_run_leaves_no_multiprocessing_folder(tiny_seq: Path, tmp_path: P
 
     Fails before: the killed run's pymp-* stays in TMPDIR for ever.
     """
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
+    # a short TMPDIR: multiprocessing's socket path below it must fit AF_UNIX's 108
+    # bytes, which pytest's own folders leave no room for once numbered past 99
+    tmp = Path(
+        tempfile.mkdtemp(prefix="mv", dir="/tmp" if Path("/tmp").is_dir() else None)
+    )
+    request.addfinalizer(lambda: shutil.rmtree(tmp, ignore_errors=True))
     (tmp / "pymp-other").mkdir()  # not mobivio's: never touched
     env = {**os.environ, "TMPDIR": str(tmp)}
     out = tmp_path / "work" / "run"
