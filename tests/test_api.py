@@ -38,6 +38,10 @@ def test_python_api_equals_cli(sim_stereo_seq, tmp_path):
     ate = api.metrics.ate
     assert ate is not None and ate.rmse_m is not None
     assert ate.rmse_m < 0.01 * ate.path_length_m
+    # the README's and older scripts' mapping access still reads the same value
+    assert api.metrics["ate"]["rmse_m"] == ate.rmse_m
+    with pytest.raises(KeyError):
+        api.metrics["no_such_metric"]
     other = run_cli(
         "run",
         str(sim_stereo_seq),

@@ -337,6 +337,11 @@ class RunMetrics:
         """The mapping `metrics.json` holds."""
         return to_json(self)
 
+    def __getitem__(self, key: str) -> Any:
+        """`run.metrics["ate"]["rmse_m"]` as before the metrics were typed: the
+        metrics.json value of `key` (KeyError for a key it does not hold)."""
+        return self.to_json()[key]
+
     @classmethod
     def from_json(cls, data: dict[str, Any], where: str = "metrics.json") -> RunMetrics:
         """Read `metrics.json`'s mapping (ValueError names a key that does not fit)."""
